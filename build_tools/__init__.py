@@ -1,0 +1,1 @@
+"""Turns fmu_src/ into FMUs: variable tables -> generated C + modelDescription.xml -> .fmu."""

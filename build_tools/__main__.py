@@ -1,0 +1,46 @@
+"""python -m build_tools [--out build] [--sanitize] [--only ID ...]
+
+Builds every model in fmu_src/ into build/fmus/<ModelIdentifier>.fmu (offline,
+reproducible: same sources -> byte-identical FMUs on the same compiler)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from . import docs, package, tables
+
+VERSION = "0.1.0"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m build_tools", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", type=Path, default=tables.ROOT / "build",
+                    help="build directory (default: build/)")
+    ap.add_argument("--sanitize", action="store_true",
+                    help="ASan+UBSan build into <out>/fmus-asan/ (for the compliance suite)")
+    ap.add_argument("--only", nargs="*", default=None, help="model identifiers to build")
+    ap.add_argument("--docs", action="store_true",
+                    help="also rewrite the generated variable tables in docs/variables.md")
+    args = ap.parse_args(argv)
+    try:
+        models = tables.all_models()
+        if args.only:
+            models = [m for m in models if m.identifier in args.only]
+        fmu_dir = args.out / ("fmus-asan" if args.sanitize else "fmus")
+        for m in models:
+            fmu = package.package(m, args.out, fmu_dir, VERSION, sanitize=args.sanitize)
+            print(f"built {fmu}")
+        if args.docs:
+            path = docs.write(tables.all_models())
+            print(f"wrote {path}")
+    except (tables.TableError, package.BuildError) as exc:
+        print(f"build_tools: error: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

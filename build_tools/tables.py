@@ -1,0 +1,197 @@
+"""Load and check the per-model variable tables (fmu_src/<model>/variables.toml).
+
+The table is the single source of truth for a model's interface: value references are
+assigned here (time = 0, then table order), and the C header, modelDescription.xml and the
+README tables are all generated from the resulting :class:`ModelTable`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+import tomllib
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+FMU_SRC = ROOT / "fmu_src"
+COMMON = FMU_SRC / "common"
+
+TYPES = ("Real", "Integer", "Boolean")
+CAUSALITIES = ("parameter", "calculatedParameter", "input", "output", "local", "independent")
+VARIABILITIES = ("constant", "fixed", "tunable", "discrete", "continuous")
+
+
+class TableError(ValueError):
+    """A variable table is inconsistent; the message names the file and the variable."""
+
+
+@dataclass
+class Variable:
+    name: str
+    type: str
+    causality: str
+    variability: str
+    description: str = ""
+    unit: str | None = None
+    start: float | int | bool | None = None
+    initial: str | None = None
+    min: float | None = None
+    max: float | None = None
+    state: bool = False
+    derivative_of: str | None = None
+    dependencies: list[str] | None = None
+    vr: int = -1
+
+    @property
+    def cname(self) -> str:
+        return re.sub(r"[^A-Za-z0-9_]", "_", self.name.replace("der(", "der_").rstrip(")"))
+
+    @property
+    def index(self) -> int:
+        """1-based position in ModelVariables."""
+        return self.vr + 1
+
+    @property
+    def settable_before_init(self) -> bool:
+        return self.causality in ("input", "parameter") or self.initial in ("exact", "approx")
+
+
+@dataclass
+class ModelTable:
+    identifier: str
+    description: str
+    directory: Path
+    sources: list[str]
+    variables: list[Variable] = field(default_factory=list)
+
+    def by_name(self, name: str) -> Variable:
+        for v in self.variables:
+            if v.name == name:
+                return v
+        raise KeyError(name)
+
+    @property
+    def states(self) -> list[Variable]:
+        return [v for v in self.variables if v.state]
+
+    @property
+    def derivatives(self) -> list[Variable]:
+        # ordered like the states
+        ders = {v.derivative_of: v for v in self.variables if v.derivative_of}
+        return [ders[s.name] for s in self.states]
+
+    @property
+    def real_inputs(self) -> list[Variable]:
+        return [v for v in self.variables if v.causality == "input" and v.type == "Real"]
+
+    @property
+    def outputs(self) -> list[Variable]:
+        return [v for v in self.variables if v.causality == "output"]
+
+    @property
+    def jac_rows(self) -> list[Variable]:
+        return self.derivatives + [v for v in self.outputs if v.type == "Real"]
+
+    @property
+    def jac_cols(self) -> list[Variable]:
+        return self.states + self.real_inputs
+
+    @property
+    def guid(self) -> str:
+        """Deterministic: a UUID5 of the interface, so rebuilding gives the same FMU."""
+        text = repr([(v.name, v.type, v.causality, v.variability, v.start, v.vr)
+                     for v in self.variables])
+        digest = hashlib.sha1(text.encode()).hexdigest()
+        return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, self.identifier + digest)) + "}"
+
+
+def _variable(raw: dict, where: str) -> Variable:
+    known = set(Variable.__dataclass_fields__) - {"vr"}
+    extra = set(raw) - known
+    if extra:
+        raise TableError(f"{where}: unknown key(s) {sorted(extra)}")
+    try:
+        v = Variable(**raw)
+    except TypeError as exc:
+        raise TableError(f"{where}: {exc}") from None
+    if v.type not in TYPES:
+        raise TableError(f"{where}: type {v.type!r} not one of {TYPES}")
+    if v.causality not in CAUSALITIES:
+        raise TableError(f"{where}: causality {v.causality!r} not one of {CAUSALITIES}")
+    if v.variability not in VARIABILITIES:
+        raise TableError(f"{where}: variability {v.variability!r}")
+    if v.causality in ("parameter", "input") and v.start is None:
+        raise TableError(f"{where}: {v.causality} {v.name} needs a start value")
+    return v
+
+
+def _load_raw(directory: Path) -> dict:
+    path = directory / "variables.toml"
+    with path.open("rb") as f:
+        return tomllib.load(f)
+
+
+def load(directory: Path) -> ModelTable:
+    """Load fmu_src/<directory>/variables.toml, resolve includes, assign value references."""
+    raw = _load_raw(directory)
+    where = str(directory / "variables.toml")
+    model = raw.get("model", {})
+    variables: list[Variable] = []
+    for i, rv in enumerate(raw.get("variables", [])):
+        variables.append(_variable(rv, f"{where} variable #{i + 1} ({rv.get('name', '?')})"))
+    # parameters of other models, unchanged (same names, units, defaults)
+    for other in model.get("include_parameters", []):
+        other_raw = _load_raw(FMU_SRC / other)
+        for i, rv in enumerate(other_raw.get("variables", [])):
+            if rv.get("causality") == "parameter":
+                variables.append(_variable(rv, f"{FMU_SRC / other} variable #{i + 1}"))
+    with (COMMON / "solver_variables.toml").open("rb") as f:
+        for i, rv in enumerate(tomllib.load(f)["variables"]):
+            variables.append(_variable(rv, f"solver_variables.toml #{i + 1}"))
+
+    time = Variable("time", "Real", "independent", "continuous", "Simulation time", unit="s")
+    table = ModelTable(
+        identifier=model["identifier"],
+        description=model.get("description", ""),
+        directory=directory,
+        sources=list(model.get("sources", [])),
+        variables=[time, *variables],
+    )
+    for vr, v in enumerate(table.variables):
+        v.vr = vr
+    check(table)
+    return table
+
+
+def check(table: ModelTable) -> None:
+    names = [v.name for v in table.variables]
+    dup = {n for n in names if names.count(n) > 1}
+    if dup:
+        raise TableError(f"{table.identifier}: duplicate variable names {sorted(dup)}")
+    cnames = [v.cname for v in table.variables]
+    if len(set(cnames)) != len(cnames):
+        raise TableError(f"{table.identifier}: variable names collide as C identifiers")
+    state_names = {v.name for v in table.states}
+    for v in table.variables:
+        if v.state and (v.type != "Real" or v.variability != "continuous"):
+            raise TableError(f"{table.identifier}: state {v.name} must be a continuous Real")
+        if v.derivative_of and v.derivative_of not in state_names:
+            raise TableError(f"{table.identifier}: {v.name} is the derivative of unknown "
+                             f"state {v.derivative_of}")
+        if v.causality == "output" and v.dependencies is None and not v.state:
+            raise TableError(f"{table.identifier}: output {v.name} must declare dependencies")
+        for d in v.dependencies or []:
+            dv = next((w for w in table.variables if w.name == d), None)
+            if dv is None or not (dv.causality in ("input", "independent") or dv.state):
+                raise TableError(f"{table.identifier}: {v.name} depends on {d!r}, which is "
+                                 "not an input, a state or time")
+    for s in table.states:
+        if not any(v.derivative_of == s.name for v in table.variables):
+            raise TableError(f"{table.identifier}: state {s.name} has no derivative variable")
+
+
+def all_models() -> list[ModelTable]:
+    """Every model in fmu_src/ (a folder with a variables.toml)."""
+    return [load(d) for d in sorted(FMU_SRC.iterdir()) if (d / "variables.toml").exists()]

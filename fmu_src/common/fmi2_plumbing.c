@@ -1,0 +1,795 @@
+/* FMI 2.0 Model Exchange + Co-Simulation functions, written once for every model.
+ * Each function checks the instance's life state against a mask of allowed states and
+ * answers fmi2Error with a log line otherwise (never crashes the host). */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "fmu_common.h"
+#include "rosenbrock.h"
+
+/* ---------- logging ---------- */
+
+static void vlog(const ModelInstance *comp, fmi2Status status, const char *category,
+                 const char *fmt, va_list ap) {
+    if (!comp || !comp->cb || !comp->cb->logger) return;
+    int always = status == fmi2Error || status == fmi2Warning || status == fmi2Fatal;
+    if (!always && !comp->logging_on) return;
+    char msg[1024];
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    /* the logger treats '#' specially (value references): escape it */
+    char out[2100];
+    size_t o = 0;
+    for (size_t i = 0; msg[i] && o + 2 < sizeof out; i++) {
+        if (msg[i] == '#') out[o++] = '#';
+        out[o++] = msg[i];
+    }
+    out[o] = '\0';
+    comp->cb->logger(comp->cb->componentEnvironment, comp->instance_name, status, category,
+                     "%s", out);
+}
+
+void fmu_log(const ModelInstance *comp, fmi2Status status, const char *category,
+             const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vlog(comp, status, category, fmt, ap);
+    va_end(ap);
+}
+
+fmi2Status fmu_error(const ModelInstance *comp, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vlog(comp, fmi2Error, "logStatusError", fmt, ap);
+    va_end(ap);
+    return fmi2Error;
+}
+
+fmi2Status fmu_warning(const ModelInstance *comp, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vlog(comp, fmi2Warning, "logStatusWarning", fmt, ap);
+    va_end(ap);
+    return fmi2Warning;
+}
+
+static const char *life_name(int life) {
+    switch (life) {
+        case ST_INSTANTIATED: return "Instantiated";
+        case ST_INITIALIZATION: return "InitializationMode";
+        case ST_EVENT: return "EventMode";
+        case ST_CONTINUOUS: return "ContinuousTimeMode";
+        case ST_STEP_COMPLETE: return "StepComplete";
+        case ST_TERMINATED: return "Terminated";
+        case ST_ERROR: return "Error";
+        default: return "unknown";
+    }
+}
+
+#define ALL_STATES (ST_INSTANTIATED | ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS | \
+                    ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR)
+#define AFTER_INIT (ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS | ST_STEP_COMPLETE | \
+                    ST_TERMINATED | ST_ERROR)
+
+enum { ME_ONLY = 1, CS_ONLY = 2, BOTH = 3 };
+
+/* Validate instance pointer, interface kind and life state. */
+static int allowed(const ModelInstance *comp, const char *fn, int mask, int kinds) {
+    if (!comp) return 0;
+    if (comp->s.magic != STATE_MAGIC) return 0;
+    if (kinds == ME_ONLY && comp->s.is_cosim) {
+        fmu_error(comp, "%s: not available, instance was instantiated for Co-Simulation", fn);
+        return 0;
+    }
+    if (kinds == CS_ONLY && !comp->s.is_cosim) {
+        fmu_error(comp, "%s: not available, instance was instantiated for Model Exchange", fn);
+        return 0;
+    }
+    if (!(comp->s.life & mask)) {
+        fmu_error(comp, "%s: illegal call in state %s", fn, life_name(comp->s.life));
+        return 0;
+    }
+    return 1;
+}
+
+#define CHECK(fn, mask, kinds)                                              \
+    ModelInstance *comp = (ModelInstance *)c;                               \
+    if (!allowed(comp, fn, mask, kinds)) return fmi2Error
+
+#define CHECK_ARRAY(fn, ptr, n)                                             \
+    if ((n) > 0 && !(ptr)) return fmu_error(comp, "%s: NULL array", fn)
+
+static void *field(ModelInstance *comp, const VarInfo *vi) {
+    return (char *)&comp->s.v + vi->offset;
+}
+
+/* ---------- inputs ---------- */
+
+double input_value(const ModelInstance *comp, int k, double t) {
+    double base = *(const double *)((const char *)&comp->s.v + VAR_INFO[INPUT_VRS[k]].offset);
+    double tau = t - comp->s.step_start;
+    return base + comp->s.input_der[k][0] * tau + 0.5 * comp->s.input_der[k][1] * tau * tau;
+}
+
+double input_rate(const ModelInstance *comp, int k, double t) {
+    double tau = t - comp->s.step_start;
+    return comp->s.input_der[k][0] + comp->s.input_der[k][1] * tau;
+}
+
+static int input_index(fmi2ValueReference vr) {
+    for (int k = 0; k < N_REAL_INPUTS; k++)
+        if (INPUT_VRS[k] == vr) return k;
+    return -1;
+}
+
+/* ---------- life cycle ---------- */
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+static void reset_instance(ModelInstance *comp) {
+    int is_cosim = comp->s.is_cosim;
+    memset(&comp->s, 0, sizeof comp->s);
+    comp->s.magic = STATE_MAGIC;
+    comp->s.size = (unsigned)sizeof(InstanceState);
+    strncpy(comp->s.guid, MODEL_GUID, sizeof comp->s.guid - 1);
+    comp->s.is_cosim = is_cosim;
+    comp->s.life = ST_INSTANTIATED;
+    vars_set_start(&comp->s.v);
+    for (int i = 0; i < MODEL_MEMORY; i++) comp->s.memory[i] = NAN;
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
+                              fmi2String fmuGUID, fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn) {
+    (void)fmuResourceLocation;
+    (void)visible;
+    if (!functions || !functions->allocateMemory || !functions->freeMemory) return NULL;
+    ModelInstance tmp;
+    memset(&tmp, 0, sizeof tmp);
+    tmp.cb = functions;
+    tmp.instance_name = (char *)(instanceName ? instanceName : "?");
+    tmp.logging_on = 1;
+    tmp.s.magic = STATE_MAGIC;
+    if (!instanceName || !instanceName[0]) {
+        fmu_error(&tmp, "fmi2Instantiate: missing instance name");
+        return NULL;
+    }
+    if (!fmuGUID || strcmp(fmuGUID, MODEL_GUID) != 0) {
+        fmu_error(&tmp, "fmi2Instantiate: wrong GUID %s, expected %s",
+                  fmuGUID ? fmuGUID : "(null)", MODEL_GUID);
+        return NULL;
+    }
+    if (fmuType != fmi2ModelExchange && fmuType != fmi2CoSimulation) {
+        fmu_error(&tmp, "fmi2Instantiate: unknown fmuType %d", (int)fmuType);
+        return NULL;
+    }
+    ModelInstance *comp = functions->allocateMemory(1, sizeof(ModelInstance));
+    if (!comp) return NULL;
+    size_t len = strlen(instanceName) + 1;
+    comp->instance_name = functions->allocateMemory(len, 1);
+    if (!comp->instance_name) {
+        functions->freeMemory(comp);
+        return NULL;
+    }
+    memcpy(comp->instance_name, instanceName, len);
+    comp->cb = functions;
+    comp->logging_on = loggingOn ? 1 : 0;
+    comp->s.is_cosim = fmuType == fmi2CoSimulation;
+    reset_instance(comp);
+    fmu_log(comp, fmi2OK, "logAll", "instantiated %s for %s", MODEL_NAME,
+            comp->s.is_cosim ? "Co-Simulation" : "Model Exchange");
+    return comp;
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+    ModelInstance *comp = (ModelInstance *)c;
+    if (!comp || comp->s.magic != STATE_MAGIC) return;
+    fmi2CallbackFreeMemory release = comp->cb->freeMemory;
+    comp->s.magic = 0;
+    release(comp->instance_name);
+    release(comp);
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[]) {
+    CHECK("fmi2SetDebugLogging", ALL_STATES, BOTH);
+    CHECK_ARRAY("fmi2SetDebugLogging", categories, nCategories);
+    static const char *known[] = {"logAll", "logStatusWarning", "logStatusError", "logSolver"};
+    for (size_t i = 0; i < nCategories; i++) {
+        int ok = 0;
+        for (size_t j = 0; j < sizeof known / sizeof known[0]; j++)
+            if (categories[i] && strcmp(categories[i], known[j]) == 0) ok = 1;
+        if (!ok)
+            return fmu_error(comp, "fmi2SetDebugLogging: unknown log category %s",
+                             categories[i] ? categories[i] : "(null)");
+    }
+    comp->logging_on = loggingOn ? 1 : 0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
+                               fmi2Real tolerance, fmi2Real startTime,
+                               fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    CHECK("fmi2SetupExperiment", ST_INSTANTIATED, BOTH);
+    (void)toleranceDefined;
+    (void)tolerance;
+    if (!isfinite(startTime))
+        return fmu_error(comp, "fmi2SetupExperiment: startTime is not finite");
+    if (stopTimeDefined && !(stopTime >= startTime))
+        return fmu_error(comp, "fmi2SetupExperiment: stopTime %g < startTime %g", stopTime,
+                         startTime);
+    comp->s.time = startTime;
+    comp->s.v.time = startTime;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    CHECK("fmi2EnterInitializationMode", ST_INSTANTIATED, BOTH);
+    comp->s.life = ST_INITIALIZATION;
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    CHECK("fmi2ExitInitializationMode", ST_INITIALIZATION, BOTH);
+    if (!(comp->s.v.solver_rtol > 0.0) || !(comp->s.v.solver_atol > 0.0))
+        return fmu_error(comp, "fmi2ExitInitializationMode: solver_rtol and solver_atol "
+                               "must be > 0 (got %g, %g)",
+                         comp->s.v.solver_rtol, comp->s.v.solver_atol);
+    fmi2Status st = model_validate(comp);
+    if (st > fmi2Warning) return st;
+    fmi2Status st2 = model_check_inputs(comp, 0);
+    if (st2 > fmi2Warning) return st2;
+    model_update(comp);
+    comp->s.step_start = comp->s.time;
+    comp->s.life = comp->s.is_cosim ? ST_STEP_COMPLETE : ST_EVENT;
+    return st > st2 ? st : st2;
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) {
+    CHECK("fmi2Terminate", ST_EVENT | ST_CONTINUOUS | ST_STEP_COMPLETE | ST_ERROR, BOTH);
+    comp->s.life = ST_TERMINATED;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    CHECK("fmi2Reset", ALL_STATES, BOTH);
+    reset_instance(comp);
+    return fmi2OK;
+}
+
+/* ---------- get / set ---------- */
+
+static const VarInfo *lookup(ModelInstance *comp, const char *fn, fmi2ValueReference vr,
+                             VarType type) {
+    static const char *type_names[] = {"Real", "Integer", "Boolean"};
+    if (vr >= N_VARIABLES) {
+        fmu_error(comp, "%s: unknown value reference %u", fn, (unsigned)vr);
+        return NULL;
+    }
+    const VarInfo *vi = &VAR_INFO[vr];
+    if (vi->type != type) {
+        fmu_error(comp, "%s: variable %s (value reference %u) is of type %s", fn, vi->name,
+                  (unsigned)vr, type_names[vi->type]);
+        return NULL;
+    }
+    return vi;
+}
+
+/* May this variable be set in the current life state? (FMI 2.0 sec 2.2.7) */
+static int settable(ModelInstance *comp, const VarInfo *vi) {
+    if (vi->causality == CAUS_INDEPENDENT || vi->causality == CAUS_CALCULATED_PARAMETER ||
+        vi->variability == VAR_CONSTANT)
+        return 0;
+    switch (comp->s.life) {
+        case ST_INSTANTIATED:
+            return vi->settable_before_init;
+        case ST_INITIALIZATION:
+            return vi->settable_before_init;
+        case ST_EVENT:
+            return vi->causality == CAUS_INPUT ||
+                   (vi->causality == CAUS_PARAMETER && vi->variability == VAR_TUNABLE);
+        case ST_CONTINUOUS:
+            return vi->causality == CAUS_INPUT && vi->variability == VAR_CONTINUOUS;
+        case ST_STEP_COMPLETE:
+            return vi->causality == CAUS_INPUT ||
+                   (vi->causality == CAUS_PARAMETER && vi->variability == VAR_TUNABLE);
+        default:
+            return 0;
+    }
+}
+
+static int values_dirty(const ModelInstance *comp) {
+    return comp->s.life & (ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS | ST_STEP_COMPLETE);
+}
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       fmi2Real value[]) {
+    CHECK("fmi2GetReal", AFTER_INIT, BOTH);
+    CHECK_ARRAY("fmi2GetReal", vr, nvr);
+    CHECK_ARRAY("fmi2GetReal", value, nvr);
+    if (values_dirty(comp)) model_update(comp);
+    for (size_t i = 0; i < nvr; i++) {
+        const VarInfo *vi = lookup(comp, "fmi2GetReal", vr[i], VT_REAL);
+        if (!vi) return fmi2Error;
+        value[i] = *(double *)field(comp, vi);
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Integer value[]) {
+    CHECK("fmi2GetInteger", AFTER_INIT, BOTH);
+    CHECK_ARRAY("fmi2GetInteger", vr, nvr);
+    CHECK_ARRAY("fmi2GetInteger", value, nvr);
+    for (size_t i = 0; i < nvr; i++) {
+        const VarInfo *vi = lookup(comp, "fmi2GetInteger", vr[i], VT_INTEGER);
+        if (!vi) return fmi2Error;
+        value[i] = *(fmi2Integer *)field(comp, vi);
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Boolean value[]) {
+    CHECK("fmi2GetBoolean", AFTER_INIT, BOTH);
+    CHECK_ARRAY("fmi2GetBoolean", vr, nvr);
+    CHECK_ARRAY("fmi2GetBoolean", value, nvr);
+    for (size_t i = 0; i < nvr; i++) {
+        const VarInfo *vi = lookup(comp, "fmi2GetBoolean", vr[i], VT_BOOLEAN);
+        if (!vi) return fmi2Error;
+        value[i] = *(fmi2Boolean *)field(comp, vi);
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         fmi2String value[]) {
+    CHECK("fmi2GetString", AFTER_INIT, BOTH);
+    (void)value;
+    if (nvr > 0) return fmu_error(comp, "fmi2GetString: the model has no String variables");
+    (void)vr;
+    return fmi2OK;
+}
+
+/* All values are checked before any is written: a rejected call changes nothing. */
+static fmi2Status set_values(ModelInstance *comp, const char *fn, VarType type,
+                             const fmi2ValueReference vr[], size_t nvr, const void *values) {
+    int input_changed = 0;
+    for (size_t i = 0; i < nvr; i++) {
+        const VarInfo *vi = lookup(comp, fn, vr[i], type);
+        if (!vi) return fmi2Error;
+        if (!settable(comp, vi))
+            return fmu_error(comp, "%s: variable %s cannot be set in state %s", fn, vi->name,
+                             life_name(comp->s.life));
+        double x = type == VT_REAL      ? ((const fmi2Real *)values)[i]
+                   : type == VT_INTEGER ? ((const fmi2Integer *)values)[i]
+                                        : ((const fmi2Boolean *)values)[i];
+        if (type == VT_REAL && !isfinite(x))
+            return fmu_error(comp, "%s: variable %s: value %g is not finite", fn, vi->name, x);
+        if (vi->has_min && x < vi->min)
+            return fmu_error(comp, "%s: variable %s: value %g is below its minimum %g", fn,
+                             vi->name, x, vi->min);
+        if (vi->has_max && x > vi->max)
+            return fmu_error(comp, "%s: variable %s: value %g is above its maximum %g", fn,
+                             vi->name, x, vi->max);
+    }
+    for (size_t i = 0; i < nvr; i++) {
+        const VarInfo *vi = &VAR_INFO[vr[i]];
+        void *p = field(comp, vi);
+        if (type == VT_REAL) {
+            *(double *)p = ((const fmi2Real *)values)[i];
+            int k = input_index(vr[i]);
+            if (k >= 0) {
+                /* a new input value starts a new extrapolation polynomial */
+                comp->s.input_der[k][0] = comp->s.input_der[k][1] = 0.0;
+                input_changed = 1;
+            }
+        } else if (type == VT_INTEGER) {
+            *(fmi2Integer *)p = ((const fmi2Integer *)values)[i];
+        } else {
+            *(fmi2Boolean *)p = ((const fmi2Boolean *)values)[i] ? fmi2True : fmi2False;
+        }
+    }
+    if (input_changed && (comp->s.life & (ST_EVENT | ST_CONTINUOUS | ST_STEP_COMPLETE)))
+        return model_check_inputs(comp, 0);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       const fmi2Real value[]) {
+    CHECK("fmi2SetReal", ST_INSTANTIATED | ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS |
+                             ST_STEP_COMPLETE, BOTH);
+    CHECK_ARRAY("fmi2SetReal", vr, nvr);
+    CHECK_ARRAY("fmi2SetReal", value, nvr);
+    return set_values(comp, "fmi2SetReal", VT_REAL, vr, nvr, value);
+}
+
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Integer value[]) {
+    CHECK("fmi2SetInteger", ST_INSTANTIATED | ST_INITIALIZATION | ST_EVENT |
+                                ST_STEP_COMPLETE, BOTH);
+    CHECK_ARRAY("fmi2SetInteger", vr, nvr);
+    CHECK_ARRAY("fmi2SetInteger", value, nvr);
+    return set_values(comp, "fmi2SetInteger", VT_INTEGER, vr, nvr, value);
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Boolean value[]) {
+    CHECK("fmi2SetBoolean", ST_INSTANTIATED | ST_INITIALIZATION | ST_EVENT |
+                                ST_STEP_COMPLETE, BOTH);
+    CHECK_ARRAY("fmi2SetBoolean", vr, nvr);
+    CHECK_ARRAY("fmi2SetBoolean", value, nvr);
+    return set_values(comp, "fmi2SetBoolean", VT_BOOLEAN, vr, nvr, value);
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         const fmi2String value[]) {
+    CHECK("fmi2SetString", ST_INSTANTIATED | ST_INITIALIZATION | ST_EVENT |
+                               ST_STEP_COMPLETE, BOTH);
+    (void)vr;
+    (void)value;
+    if (nvr > 0) return fmu_error(comp, "fmi2SetString: the model has no String variables");
+    return fmi2OK;
+}
+
+/* ---------- FMU state ---------- */
+
+#define STATE_MASK (ST_INSTANTIATED | ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS | \
+                    ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR)
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    CHECK("fmi2GetFMUstate", STATE_MASK, BOTH);
+    if (!FMUstate) return fmu_error(comp, "fmi2GetFMUstate: FMUstate is NULL");
+    InstanceState *st = (InstanceState *)*FMUstate;
+    if (!st) {
+        st = comp->cb->allocateMemory(1, sizeof(InstanceState));
+        if (!st) return fmu_error(comp, "fmi2GetFMUstate: out of memory");
+    } else if (st->magic != STATE_MAGIC) {
+        return fmu_error(comp, "fmi2GetFMUstate: FMUstate is not a state of this FMU");
+    }
+    memcpy(st, &comp->s, sizeof *st);
+    *FMUstate = st;
+    return fmi2OK;
+}
+
+static fmi2Status restore(ModelInstance *comp, const char *fn, const InstanceState *st) {
+    if (st->magic != STATE_MAGIC || st->size != sizeof(InstanceState) ||
+        strncmp(st->guid, MODEL_GUID, sizeof st->guid) != 0)
+        return fmu_error(comp, "%s: state does not belong to this FMU", fn);
+    if (st->is_cosim != comp->s.is_cosim)
+        return fmu_error(comp, "%s: state was taken from a %s instance", fn,
+                         st->is_cosim ? "Co-Simulation" : "Model Exchange");
+    memcpy(&comp->s, st, sizeof comp->s);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
+    CHECK("fmi2SetFMUstate", STATE_MASK, BOTH);
+    if (!FMUstate) return fmu_error(comp, "fmi2SetFMUstate: FMUstate is NULL");
+    return restore(comp, "fmi2SetFMUstate", (const InstanceState *)FMUstate);
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    CHECK("fmi2FreeFMUstate", STATE_MASK, BOTH);
+    if (!FMUstate) return fmu_error(comp, "fmi2FreeFMUstate: FMUstate is NULL");
+    if (*FMUstate) {
+        ((InstanceState *)*FMUstate)->magic = 0;
+        comp->cb->freeMemory(*FMUstate);
+    }
+    *FMUstate = NULL;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
+    CHECK("fmi2SerializedFMUstateSize", STATE_MASK, BOTH);
+    if (!FMUstate || !size) return fmu_error(comp, "fmi2SerializedFMUstateSize: NULL argument");
+    *size = sizeof(InstanceState);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte bytes[],
+                                 size_t size) {
+    CHECK("fmi2SerializeFMUstate", STATE_MASK, BOTH);
+    if (!FMUstate || !bytes) return fmu_error(comp, "fmi2SerializeFMUstate: NULL argument");
+    if (size < sizeof(InstanceState))
+        return fmu_error(comp, "fmi2SerializeFMUstate: buffer of %zu bytes, need %zu", size,
+                         sizeof(InstanceState));
+    const InstanceState *st = (const InstanceState *)FMUstate;
+    if (st->magic != STATE_MAGIC)
+        return fmu_error(comp, "fmi2SerializeFMUstate: not a state of this FMU");
+    memcpy(bytes, st, sizeof *st);
+    return fmi2OK;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[],
+                                   size_t size, fmi2FMUstate *FMUstate) {
+    CHECK("fmi2DeSerializeFMUstate", STATE_MASK, BOTH);
+    if (!serializedState || !FMUstate)
+        return fmu_error(comp, "fmi2DeSerializeFMUstate: NULL argument");
+    if (size != sizeof(InstanceState))
+        return fmu_error(comp, "fmi2DeSerializeFMUstate: %zu bytes, expected %zu", size,
+                         sizeof(InstanceState));
+    InstanceState tmp;
+    memcpy(&tmp, serializedState, sizeof tmp);
+    if (tmp.magic != STATE_MAGIC || tmp.size != sizeof(InstanceState) ||
+        strncmp(tmp.guid, MODEL_GUID, sizeof tmp.guid) != 0)
+        return fmu_error(comp, "fmi2DeSerializeFMUstate: bytes are not a state of this FMU");
+    InstanceState *st = (InstanceState *)*FMUstate;
+    if (!st) {
+        st = comp->cb->allocateMemory(1, sizeof(InstanceState));
+        if (!st) return fmu_error(comp, "fmi2DeSerializeFMUstate: out of memory");
+    }
+    memcpy(st, &tmp, sizeof tmp);
+    *FMUstate = st;
+    return fmi2OK;
+}
+
+/* ---------- directional derivatives ---------- */
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
+                                        size_t nUnknown, const fmi2ValueReference vKnown_ref[],
+                                        size_t nKnown, const fmi2Real dvKnown[],
+                                        fmi2Real dvUnknown[]) {
+    CHECK("fmi2GetDirectionalDerivative", ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS |
+                                              ST_STEP_COMPLETE | ST_TERMINATED, BOTH);
+    CHECK_ARRAY("fmi2GetDirectionalDerivative", vUnknown_ref, nUnknown);
+    CHECK_ARRAY("fmi2GetDirectionalDerivative", vKnown_ref, nKnown);
+    CHECK_ARRAY("fmi2GetDirectionalDerivative", dvKnown, nKnown);
+    CHECK_ARRAY("fmi2GetDirectionalDerivative", dvUnknown, nUnknown);
+    for (size_t i = 0; i < nUnknown; i++)
+        if (vUnknown_ref[i] >= N_VARIABLES || JAC_ROW_OF_VR[vUnknown_ref[i]] < 0)
+            return fmu_error(comp, "fmi2GetDirectionalDerivative: value reference %u is not "
+                                   "a state derivative or a Real output", (unsigned)vUnknown_ref[i]);
+    for (size_t j = 0; j < nKnown; j++)
+        if (vKnown_ref[j] >= N_VARIABLES || JAC_COL_OF_VR[vKnown_ref[j]] < 0)
+            return fmu_error(comp, "fmi2GetDirectionalDerivative: value reference %u is not "
+                                   "a state or a Real input", (unsigned)vKnown_ref[j]);
+    double J[N_JAC_ROWS * N_JAC_COLS];
+    model_update(comp);
+    model_jacobian(comp, J);
+    for (size_t i = 0; i < nUnknown; i++) {
+        int r = JAC_ROW_OF_VR[vUnknown_ref[i]];
+        double acc = 0.0;
+        for (size_t j = 0; j < nKnown; j++) acc += J[r * N_JAC_COLS + JAC_COL_OF_VR[vKnown_ref[j]]] * dvKnown[j];
+        dvUnknown[i] = acc;
+    }
+    return fmi2OK;
+}
+
+/* ---------- Model Exchange ---------- */
+
+static void gather_states(const ModelInstance *comp, double *x) {
+    for (int i = 0; i < N_STATES; i++)
+        x[i] = *(const double *)((const char *)&comp->s.v + VAR_INFO[STATE_VRS[i]].offset);
+}
+
+static void scatter_states(ModelInstance *comp, const double *x) {
+    for (int i = 0; i < N_STATES; i++)
+        *(double *)((char *)&comp->s.v + VAR_INFO[STATE_VRS[i]].offset) = x[i];
+}
+
+fmi2Status fmi2EnterEventMode(fmi2Component c) {
+    CHECK("fmi2EnterEventMode", ST_EVENT | ST_CONTINUOUS, ME_ONLY);
+    comp->s.life = ST_EVENT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
+    CHECK("fmi2NewDiscreteStates", ST_EVENT, ME_ONLY);
+    if (!info) return fmu_error(comp, "fmi2NewDiscreteStates: fmi2EventInfo is NULL");
+    info->newDiscreteStatesNeeded = fmi2False;
+    info->terminateSimulation = fmi2False;
+    info->nominalsOfContinuousStatesChanged = fmi2False;
+    info->valuesOfContinuousStatesChanged = fmi2False;
+    info->nextEventTimeDefined = fmi2False;
+    info->nextEventTime = 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
+    CHECK("fmi2EnterContinuousTimeMode", ST_EVENT, ME_ONLY);
+    comp->s.life = ST_CONTINUOUS;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation) {
+    CHECK("fmi2CompletedIntegratorStep", ST_CONTINUOUS, ME_ONLY);
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (!enterEventMode || !terminateSimulation)
+        return fmu_error(comp, "fmi2CompletedIntegratorStep: NULL argument");
+    *enterEventMode = fmi2False;
+    *terminateSimulation = fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
+    CHECK("fmi2SetTime", ST_EVENT | ST_CONTINUOUS, ME_ONLY);
+    if (!isfinite(time)) return fmu_error(comp, "fmi2SetTime: time %g is not finite", time);
+    comp->s.time = time;
+    comp->s.step_start = time;
+    comp->s.v.time = time;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
+    CHECK("fmi2SetContinuousStates", ST_CONTINUOUS, ME_ONLY);
+    if (nx != N_STATES)
+        return fmu_error(comp, "fmi2SetContinuousStates: nx = %zu, the model has %d states", nx,
+                         N_STATES);
+    CHECK_ARRAY("fmi2SetContinuousStates", x, nx);
+    for (size_t i = 0; i < nx; i++)
+        if (!isfinite(x[i]))
+            return fmu_error(comp, "fmi2SetContinuousStates: state %s = %g is not finite",
+                             VAR_INFO[STATE_VRS[i]].name, x[i]);
+    scatter_states(comp, x);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
+    CHECK("fmi2GetDerivatives", ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS | ST_TERMINATED |
+                                    ST_ERROR, ME_ONLY);
+    if (nx != N_STATES)
+        return fmu_error(comp, "fmi2GetDerivatives: nx = %zu, the model has %d states", nx,
+                         N_STATES);
+    CHECK_ARRAY("fmi2GetDerivatives", derivatives, nx);
+    double x[N_STATES > 0 ? N_STATES : 1];
+    gather_states(comp, x);
+    model_rhs(comp, comp->s.time, x, derivatives, NULL, NULL);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
+    CHECK("fmi2GetEventIndicators", ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS |
+                                        ST_TERMINATED | ST_ERROR, ME_ONLY);
+    (void)eventIndicators;
+    if (ni != 0)
+        return fmu_error(comp, "fmi2GetEventIndicators: ni = %zu, the model has none", ni);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
+    CHECK("fmi2GetContinuousStates", ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS |
+                                         ST_TERMINATED | ST_ERROR, ME_ONLY);
+    if (nx != N_STATES)
+        return fmu_error(comp, "fmi2GetContinuousStates: nx = %zu, the model has %d states", nx,
+                         N_STATES);
+    CHECK_ARRAY("fmi2GetContinuousStates", x, nx);
+    gather_states(comp, x);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
+    CHECK("fmi2GetNominalsOfContinuousStates", ST_INSTANTIATED | ST_INITIALIZATION | ST_EVENT |
+                                                   ST_CONTINUOUS | ST_TERMINATED | ST_ERROR,
+          ME_ONLY);
+    if (nx != N_STATES)
+        return fmu_error(comp, "fmi2GetNominalsOfContinuousStates: nx = %zu, the model has %d "
+                               "states", nx, N_STATES);
+    CHECK_ARRAY("fmi2GetNominalsOfContinuousStates", x_nominal, nx);
+    for (size_t i = 0; i < nx; i++) x_nominal[i] = 1.0;
+    return fmi2OK;
+}
+
+/* ---------- Co-Simulation ---------- */
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                       size_t nvr, const fmi2Integer order[],
+                                       const fmi2Real value[]) {
+    CHECK("fmi2SetRealInputDerivatives", ST_INSTANTIATED | ST_INITIALIZATION | ST_STEP_COMPLETE,
+          CS_ONLY);
+    CHECK_ARRAY("fmi2SetRealInputDerivatives", vr, nvr);
+    CHECK_ARRAY("fmi2SetRealInputDerivatives", order, nvr);
+    CHECK_ARRAY("fmi2SetRealInputDerivatives", value, nvr);
+    for (size_t i = 0; i < nvr; i++) {
+        int k = input_index(vr[i]);
+        if (k < 0)
+            return fmu_error(comp, "fmi2SetRealInputDerivatives: value reference %u is not a "
+                                   "Real input", (unsigned)vr[i]);
+        if (order[i] < 1 || order[i] > 2)
+            return fmu_error(comp, "fmi2SetRealInputDerivatives: order %d for %s (supported: 1, 2)",
+                             (int)order[i], VAR_INFO[vr[i]].name);
+        if (!isfinite(value[i]))
+            return fmu_error(comp, "fmi2SetRealInputDerivatives: derivative of %s is not finite",
+                             VAR_INFO[vr[i]].name);
+    }
+    for (size_t i = 0; i < nvr; i++) comp->s.input_der[input_index(vr[i])][order[i] - 1] = value[i];
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                        size_t nvr, const fmi2Integer order[], fmi2Real value[]) {
+    CHECK("fmi2GetRealOutputDerivatives", ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR, CS_ONLY);
+    (void)vr; (void)order; (void)value;
+    if (nvr > 0)
+        return fmu_error(comp, "fmi2GetRealOutputDerivatives: not supported "
+                               "(maxOutputDerivativeOrder = 0)");
+    return fmi2OK;
+}
+
+typedef struct { const ModelInstance *comp; } RhsCtx;
+
+static void cs_rhs(const void *ctx, double t, const double *y, double *f, double *J, double *ft) {
+    model_rhs(((const RhsCtx *)ctx)->comp, t, y, f, J, ft);
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
+                      fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    CHECK("fmi2DoStep", ST_STEP_COMPLETE, CS_ONLY);
+    (void)noSetFMUStatePriorToCurrentPoint;
+    const double t0 = currentCommunicationPoint, h = communicationStepSize;
+    if (!isfinite(h) || !(h > 0.0))
+        return fmu_error(comp, "fmi2DoStep: communicationStepSize %g must be > 0", h);
+    if (!isfinite(t0) || fabs(t0 - comp->s.time) > 1e-9 * fmax(1.0, fabs(comp->s.time)))
+        return fmu_error(comp, "fmi2DoStep: currentCommunicationPoint %.17g does not match the "
+                               "FMU time %.17g", t0, comp->s.time);
+    fmi2Status st = model_check_inputs(comp, 1);
+    if (st > fmi2Warning) return st;
+    comp->s.step_start = t0;
+    double x[N_STATES > 0 ? N_STATES : 1];
+    gather_states(comp, x);
+    RosOptions opt = {comp->s.v.solver_rtol, comp->s.v.solver_atol, 0.0, 10000000L, 0, 0};
+    if (comp->s.h_solver <= 0.0) comp->s.h_solver = fmin(h, 1e-4);
+    RhsCtx ctx = {comp};
+    int rc = N_STATES > 0 ? ros_integrate(cs_rhs, &ctx, N_STATES, x, t0, t0 + h,
+                                          &comp->s.h_solver, &opt) : 0;
+    comp->s.n_solver_steps += opt.n_steps;
+    comp->s.n_solver_rejected += opt.n_rejected;
+    if (rc != 0) {
+        static const char *why[] = {"", "step size underflow", "too many steps",
+                                    "singular iteration matrix", "non-finite state"};
+        comp->s.life = ST_ERROR;
+        return fmu_error(comp, "fmi2DoStep: solver failed at t in [%g, %g]: %s", t0, t0 + h,
+                         why[-rc]);
+    }
+    scatter_states(comp, x);
+    comp->s.time = t0 + h;
+    comp->s.v.time = comp->s.time;
+    /* input polynomials end with the step; inputs hold their last set value */
+    for (int k = 0; k < N_REAL_INPUTS; k++) comp->s.input_der[k][0] = comp->s.input_der[k][1] = 0.0;
+    comp->s.step_start = comp->s.time;
+    model_update(comp);
+    fmu_log(comp, fmi2OK, "logSolver", "doStep t=%g h=%g: %ld steps, %ld rejected", t0, h,
+            opt.n_steps, opt.n_rejected);
+    return st;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) {
+    CHECK("fmi2CancelStep", 0, CS_ONLY);
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
+    CHECK("fmi2GetStatus", ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR, CS_ONLY);
+    (void)s; (void)value;
+    return fmu_error(comp, "fmi2GetStatus: no asynchronous steps, status not available");
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
+    CHECK("fmi2GetRealStatus", ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR, CS_ONLY);
+    if (!value) return fmu_error(comp, "fmi2GetRealStatus: value is NULL");
+    if (s == fmi2LastSuccessfulTime) { *value = comp->s.time; return fmi2OK; }
+    return fmu_error(comp, "fmi2GetRealStatus: status kind %d not available", (int)s);
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
+    CHECK("fmi2GetIntegerStatus", ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR, CS_ONLY);
+    (void)s; (void)value;
+    return fmu_error(comp, "fmi2GetIntegerStatus: not available");
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
+    CHECK("fmi2GetBooleanStatus", ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR, CS_ONLY);
+    if (!value) return fmu_error(comp, "fmi2GetBooleanStatus: value is NULL");
+    if (s == fmi2Terminated) { *value = fmi2False; return fmi2OK; }
+    return fmu_error(comp, "fmi2GetBooleanStatus: status kind %d not available", (int)s);
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
+    CHECK("fmi2GetStringStatus", ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR, CS_ONLY);
+    (void)s; (void)value;
+    return fmu_error(comp, "fmi2GetStringStatus: not available");
+}

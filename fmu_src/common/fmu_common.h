@@ -1,0 +1,116 @@
+/* Shared FMI plumbing for every model in fmu_src/. A model provides a variables table
+ * (variables.toml -> generated model_vars.h/.c) and the hooks declared at the end of this
+ * file; it never sees the FMI API. No global mutable state: everything lives in the
+ * instance, and the serialized part (InstanceState) holds no pointers. */
+#ifndef FMU_COMMON_H
+#define FMU_COMMON_H
+
+#include <stddef.h>
+#include "fmi2Functions.h"
+#include "model_vars.h"
+
+typedef enum { VT_REAL, VT_INTEGER, VT_BOOLEAN } VarType;
+typedef enum {
+    CAUS_PARAMETER, CAUS_CALCULATED_PARAMETER, CAUS_INPUT, CAUS_OUTPUT, CAUS_LOCAL, CAUS_INDEPENDENT
+} Causality;
+typedef enum { VAR_CONSTANT, VAR_FIXED, VAR_TUNABLE, VAR_DISCRETE, VAR_CONTINUOUS } Variability;
+
+typedef struct {
+    const char *name;
+    VarType type;
+    Causality causality;
+    Variability variability;
+    int settable_before_init; /* initial = exact or approx (or an input) */
+    size_t offset;            /* into ModelVariables */
+    int has_min, has_max;
+    double min, max;
+} VarInfo;
+
+/* generated in model_vars.c */
+extern const VarInfo VAR_INFO[N_VARIABLES];
+extern const unsigned STATE_VRS[N_STATES > 0 ? N_STATES : 1];
+extern const unsigned DERIVATIVE_VRS[N_STATES > 0 ? N_STATES : 1];
+extern const unsigned INPUT_VRS[N_REAL_INPUTS > 0 ? N_REAL_INPUTS : 1];
+extern const int JAC_ROW_OF_VR[N_VARIABLES]; /* derivative or real output -> row, else -1 */
+extern const int JAC_COL_OF_VR[N_VARIABLES]; /* state or real input -> column, else -1 */
+void vars_set_start(ModelVariables *v);
+
+/* Instance life-cycle states (FMI 2.0 sec 3.2.3 / 4.2.4), as bits for the masks. */
+typedef enum {
+    ST_INSTANTIATED = 1 << 0,
+    ST_INITIALIZATION = 1 << 1,
+    ST_EVENT = 1 << 2,          /* ME */
+    ST_CONTINUOUS = 1 << 3,     /* ME */
+    ST_STEP_COMPLETE = 1 << 4,  /* CS */
+    ST_TERMINATED = 1 << 5,
+    ST_ERROR = 1 << 6
+} LifeState;
+
+#define MODEL_MEMORY 8
+#define STATE_MAGIC 0x544D4443u /* "TMDC" */
+
+/* Everything that defines where a simulation is. Plain data: copied by
+ * fmi2GetFMUstate and serialized byte-for-byte. */
+typedef struct {
+    unsigned magic;
+    unsigned size;
+    char guid[40];
+    int life;                  /* LifeState */
+    int is_cosim;
+    double time;
+    double step_start;         /* time the input derivatives refer to */
+    double h_solver;           /* internal step size carried between doSteps */
+    double input_der[N_REAL_INPUTS > 0 ? N_REAL_INPUTS : 1][2]; /* 1st, 2nd time derivative */
+    double memory[MODEL_MEMORY];   /* model-private scalars (no pointers) */
+    long long n_solver_steps;
+    long long n_solver_rejected;
+    ModelVariables v;
+} InstanceState;
+
+typedef struct {
+    InstanceState s;
+    /* not part of the FMU state */
+    const fmi2CallbackFunctions *cb;
+    char *instance_name;
+    int logging_on;
+} ModelInstance;
+
+void fmu_log(const ModelInstance *comp, fmi2Status status, const char *category,
+             const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 4, 5)))
+#endif
+    ;
+fmi2Status fmu_error(const ModelInstance *comp, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 2, 3)))
+#endif
+    ;
+fmi2Status fmu_warning(const ModelInstance *comp, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 2, 3)))
+#endif
+    ;
+
+/* Value of real input k (index into INPUT_VRS) at time t, extrapolated with the input
+ * derivatives set for the current communication step (FMI 2.0 canInterpolateInputs). */
+double input_value(const ModelInstance *comp, int k, double t);
+double input_rate(const ModelInstance *comp, int k, double t);
+
+/* ---- hooks each model implements in its model.c ---- */
+/* Check parameters at exitInitializationMode; log and return fmi2Error naming the bad one. */
+fmi2Status model_validate(ModelInstance *comp);
+/* Clamp/check inputs (called at exitInitializationMode, before every doStep and on ME input
+ * changes); cosim_step != 0 at the start of a CS step (may adjust states, e.g. momentum). */
+fmi2Status model_check_inputs(ModelInstance *comp, int cosim_step);
+/* State derivatives dx = f(t, x) with inputs from input_value(); J (N_STATES^2, row-major)
+ * and ft (df/dt) when not NULL. */
+void model_rhs(const ModelInstance *comp, double t, const double *x, double *dx,
+               double *J, double *ft);
+/* Fill calculated parameters, derivatives and outputs in comp->s.v from states/inputs. */
+void model_update(ModelInstance *comp);
+/* Full Jacobian, N_JAC_ROWS x N_JAC_COLS row-major: rows = derivatives then real outputs,
+ * columns = states then real inputs (layout in model_vars.h). */
+void model_jacobian(const ModelInstance *comp, double *J);
+
+#endif

@@ -1,0 +1,148 @@
+/* RODAS4 in the W-transformed form (stage increments K_i, no matrix products):
+ *   G = I/(h*gamma) - J(t0, y0)
+ *   Y_i = y0 + sum_j a_ij K_j,  G K_i = f(t0 + alpha_i h, Y_i) + sum_j (c_ij/h) K_j + h gamma_i f_t
+ *   y1 = y0 + sum_j m_j K_j,    err = sum_j e_j K_j
+ * Coefficients: Hairer & Wanner (1996), RODAS, in this transformed form. */
+#include "rosenbrock.h"
+
+#include <math.h>
+#include <string.h>
+
+#define S 6
+static const double GAMMA = 0.25;
+static const double ALPHA[S] = {0.0, 0.386, 0.210, 0.630, 1.0, 1.0};
+static const double GAMMA_I[S] = {0.25, -0.1043, 0.1035, -0.0362, 0.0, 0.0};
+/* strictly lower triangular, row-wise */
+static const double A[S][S] = {
+    {0, 0, 0, 0, 0, 0},
+    {1.544, 0, 0, 0, 0, 0},
+    {0.9466785280815826, 0.2557011698983284, 0, 0, 0, 0},
+    {3.314825187068521, 2.896124015972201, 0.9986419139977817, 0, 0, 0},
+    {1.221224509226641, 6.019134481288629, 12.53708332932087, -0.6878860361058950, 0, 0},
+    {1.221224509226641, 6.019134481288629, 12.53708332932087, -0.6878860361058950, 1.0, 0}};
+static const double C[S][S] = {
+    {0, 0, 0, 0, 0, 0},
+    {-5.6688, 0, 0, 0, 0, 0},
+    {-2.430093356833875, -0.2063599157091915, 0, 0, 0, 0},
+    {-0.1073529058151375, -9.594562251023355, -20.47028614809616, 0, 0, 0},
+    {7.496443313967647, -10.24680431464352, -33.99990352819905, 11.70890893206160, 0, 0},
+    {8.083246795921522, -7.981132988064893, -31.52159432874371, 16.31930543123136,
+     -6.058818238834054, 0}};
+static const double M[S] = {1.221224509226641, 6.019134481288629, 12.53708332932087,
+                            -0.6878860361058950, 1.0, 1.0};
+static const double E[S] = {0, 0, 0, 0, 0, 1.0};
+#define ELO 4.0
+
+/* LU with partial pivoting, in place; returns -1 if singular. */
+static int lu_factor(int n, double *a, int *piv) {
+    for (int k = 0; k < n; k++) {
+        int p = k;
+        double best = fabs(a[k * n + k]);
+        for (int i = k + 1; i < n; i++) {
+            if (fabs(a[i * n + k]) > best) { best = fabs(a[i * n + k]); p = i; }
+        }
+        if (best == 0.0 || !isfinite(best)) return -1;
+        piv[k] = p;
+        if (p != k) {
+            for (int j = 0; j < n; j++) {
+                double t = a[k * n + j]; a[k * n + j] = a[p * n + j]; a[p * n + j] = t;
+            }
+        }
+        for (int i = k + 1; i < n; i++) {
+            double l = a[i * n + k] / a[k * n + k];
+            a[i * n + k] = l;
+            for (int j = k + 1; j < n; j++) a[i * n + j] -= l * a[k * n + j];
+        }
+    }
+    return 0;
+}
+
+static void lu_solve(int n, const double *a, const int *piv, double *b) {
+    for (int k = 0; k < n; k++) {
+        if (piv[k] != k) { double t = b[k]; b[k] = b[piv[k]]; b[piv[k]] = t; }
+        for (int i = k + 1; i < n; i++) b[i] -= a[i * n + k] * b[k];
+    }
+    for (int k = n - 1; k >= 0; k--) {
+        for (int j = k + 1; j < n; j++) b[k] -= a[k * n + j] * b[j];
+        b[k] /= a[k * n + k];
+    }
+}
+
+int ros_integrate(RosRhs rhs, const void *ctx, int n, double *y, double t0, double t1,
+                  double *h_io, RosOptions *opt) {
+    double f[ROS_MAX_N], J[ROS_MAX_N * ROS_MAX_N], ft[ROS_MAX_N], G[ROS_MAX_N * ROS_MAX_N];
+    double K[S][ROS_MAX_N], Y[ROS_MAX_N], ynew[ROS_MAX_N];
+    int piv[ROS_MAX_N];
+    double t = t0;
+    const double span = t1 - t0;
+    double h = *h_io;
+    if (!(h > 0.0) || !isfinite(h)) h = span * 1e-3;
+    if (opt->h_max > 0.0 && h > opt->h_max) h = opt->h_max;
+    long steps = 0;
+    int reject_streak = 0;
+
+    while (t < t1) {
+        /* end exactly on t1; stretch by up to 10 % rather than leave a sliver */
+        double h_try = h;
+        int last = 0;
+        if (t + 1.1 * h_try >= t1) { h_try = t1 - t; last = 1; }
+        if (h_try <= 1e-14 * fmax(1.0, fabs(t))) return -1;
+        if (++steps > opt->max_steps) return -2;
+
+        rhs(ctx, t, y, f, J, ft);
+        for (int i = 0; i < n * n; i++) G[i] = -J[i];
+        for (int i = 0; i < n; i++) G[i * n + i] += 1.0 / (h_try * GAMMA);
+        if (lu_factor(n, G, piv) != 0) return -3;
+
+        for (int s = 0; s < S; s++) {
+            double fs[ROS_MAX_N];
+            if (s == 0) {
+                memcpy(fs, f, sizeof(double) * (size_t)n);
+            } else {
+                for (int i = 0; i < n; i++) {
+                    double acc = y[i];
+                    for (int j = 0; j < s; j++) acc += A[s][j] * K[j][i];
+                    Y[i] = acc;
+                }
+                rhs(ctx, t + ALPHA[s] * h_try, Y, fs, NULL, NULL);
+            }
+            for (int i = 0; i < n; i++) {
+                double acc = fs[i] + h_try * GAMMA_I[s] * ft[i];
+                for (int j = 0; j < s; j++) acc += (C[s][j] / h_try) * K[j][i];
+                K[s][i] = acc;
+            }
+            lu_solve(n, G, piv, K[s]);
+        }
+        double enorm = 0.0;
+        int finite = 1;
+        for (int i = 0; i < n; i++) {
+            double acc = y[i], e = 0.0;
+            for (int s = 0; s < S; s++) { acc += M[s] * K[s][i]; e += E[s] * K[s][i]; }
+            ynew[i] = acc;
+            if (!isfinite(acc)) finite = 0;
+            double sc = opt->atol + opt->rtol * fmax(fabs(y[i]), fabs(acc));
+            enorm += (e / sc) * (e / sc);
+        }
+        enorm = sqrt(enorm / n);
+        if (!finite || !isfinite(enorm)) enorm = 1e10;
+
+        double fac = 0.9 * pow(fmax(enorm, 1e-12), -1.0 / ELO);
+        if (enorm <= 1.0) {
+            memcpy(y, ynew, sizeof(double) * (size_t)n);
+            t = last ? t1 : t + h_try;
+            opt->n_steps++;
+            reject_streak = 0;
+            double grow = fmin(6.0, fmax(0.2, fac));
+            /* keep the unclipped step for the next call when the last step was clipped */
+            if (!(last && h_try < h)) h = h_try * grow;
+        } else {
+            opt->n_rejected++;
+            reject_streak++;
+            h = h_try * fmin(1.0, fmax(0.1, fac));
+            if (reject_streak > 50 && !finite) return -4;
+        }
+        if (opt->h_max > 0.0 && h > opt->h_max) h = opt->h_max;
+    }
+    *h_io = h;
+    return 0;
+}

@@ -1,0 +1,34 @@
+#include "structure_physics.h"
+
+#include <math.h>
+#include <stdio.h>
+
+const char *structure_invalid_parameter(const StructureParams *p, char *why, size_t n) {
+    struct { const char *name; double value; int strict; } pos[] = {
+        {"main_mass", p->M, 1}, {"main_stiffness", p->K, 1}, {"main_damping", p->C, 0},
+        {"crank_amplitude", p->A, 0}, {"speed_rpm", p->s_rpm, 0}};
+    for (size_t i = 0; i < sizeof pos / sizeof pos[0]; i++) {
+        double v = pos[i].value;
+        if (!isfinite(v) || v < 0.0 || (pos[i].strict && v == 0.0)) {
+            snprintf(why, n, "%s = %g must be %s", pos[i].name, v,
+                     pos[i].strict ? "> 0" : ">= 0");
+            return pos[i].name;
+        }
+    }
+    return NULL;
+}
+
+double structure_omega(const StructureParams *p) {
+    return p->s_rpm * 3.14159265358979323846 / 30.0;
+}
+
+void structure_eval(const StructureParams *p, double t, double x, double v, StructureEval *e) {
+    const double w = structure_omega(p);
+    const double c = cos(w * t), s = sin(w * t);
+    e->crank_position = p->A * c;
+    e->excitation = p->K * p->A * c;                 /* eq 14, force K A as printed */
+    e->R = e->excitation - 7.0 * p->K * x - p->C * v;
+    e->dR_dx = -7.0 * p->K;
+    e->dR_dv = -p->C;
+    e->dR_dt = -p->K * p->A * w * s;
+}

@@ -12,7 +12,8 @@ def markdown(t: ModelTable) -> str:
             "| name | causality | variability | unit | start | description |",
             "|---|---|---|---|---|---|"]
     for v in t.variables:
-        start = "" if v.start is None else str(v.start).lower() if v.type == "Boolean" else str(v.start)
+        start = "" if v.start is None else str(v.start)
+        start = start.lower() if v.type == "Boolean" else start
         desc = v.description.replace("|", "\\|")
         rows.append(f"| `{v.name}` | {v.causality} | {v.variability} | {v.unit or ''} | "
                     f"{start} | {desc} |")

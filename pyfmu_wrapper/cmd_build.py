@@ -1,0 +1,18 @@
+"""`build`: compile and package the FMUs (same as `python -m build_tools`)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("build", help="build the FMUs into build/fmus/")
+    p.add_argument("build_args", nargs=argparse.REMAINDER,
+                   help="arguments passed to build_tools (e.g. --sanitize)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from build_tools.__main__ import main as build_main
+
+    return build_main(args.build_args)

@@ -1,0 +1,42 @@
+"""`rig`: co-simulate MainStructure + TMDCVT for one setting, compare with CoupledRig,
+write time series (CSV) and a plot (PNG) into --out."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("rig", help="co-simulate the TMD with the main structure (one setting)")
+    p.add_argument("--speed-rpm", type=float, default=220.0, help="servo speed s [rpm]")
+    p.add_argument("--inertance", type=float, default=7.2, help="inertance I [kg] (eq 10)")
+    p.add_argument("--t-end", type=float, default=20.0, help="simulated time [s]")
+    p.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
+    p.add_argument("--out", type=Path, default=Path("out/rig"), help="output folder")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from . import fmus, master, plots
+
+    r = fmus.ratio_for_inertance(args.inertance)
+    args.out.mkdir(parents=True, exist_ok=True)
+    co = master.cosimulate(speed_rpm=args.speed_rpm, cvt_ratio=r, t_end=args.t_end, h=args.step)
+    ref = master.simulate_coupled(speed_rpm=args.speed_rpm, cvt_ratio=r, t_end=args.t_end,
+                                  h=args.step)
+    err = float(np.max(np.abs(co["x"] - ref["x"])))
+    header = "time,x_cosim,x_coupled,relative_force_cosim"
+    data = np.column_stack([co["time"], co["x"], ref["x"], co["relative_force"]])
+    np.savetxt(args.out / "rig.csv", data, delimiter=",", header=header, comments="")
+    plots.time_series(args.out / "rig.png", co["time"], {"co-simulation": co["x"],
+                      "CoupledRig": ref["x"]}, ylabel="main mass x [m]",
+                      title=f"s = {args.speed_rpm:g} rpm, I = {args.inertance:g} kg")
+    summary = {"speed_rpm": args.speed_rpm, "inertance_kg": args.inertance, "cvt_ratio": r,
+               "max_abs_error_m": err, "communication_step_s": args.step}
+    (args.out / "rig.json").write_text(json.dumps(summary, indent=2))
+    print(json.dumps(summary))
+    return 0

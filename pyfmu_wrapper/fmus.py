@@ -1,0 +1,233 @@
+"""Locate, build, load and instantiate the project's FMUs.
+
+The FMUs are built from ``fmu_src/`` by ``build_tools`` into ``build/fmus/`` (or the folder
+named by the environment variable ``PYFMU_BUILD_DIR``). Everything here is a thin layer
+over fmpy's ``FMU2Slave`` / ``FMU2Model``: value references are looked up by name once,
+start values are applied by name with a clear error for an unknown one, and FMU log
+messages are collected on the instance instead of being printed.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import tempfile
+import threading
+from collections.abc import Mapping
+from ctypes import byref
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import (
+    FMU2Model,
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+from fmpy.model_description import ModelDescription
+
+REPO = Path(__file__).resolve().parent.parent
+FMU_IDS = ("TMDCVT", "MainStructure", "CoupledRig")
+PAPER_INERTANCES_KG = (2.4, 4.2, 5.2, 7.2, 9.3, 12.0)
+STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+
+_lock = threading.Lock()
+_cache: dict[Path, FmuInfo] = {}
+
+
+class FmuError(RuntimeError):
+    """An FMU could not be found, built or driven; the message says which and why."""
+
+
+def build_dir() -> Path:
+    return Path(os.environ.get("PYFMU_BUILD_DIR", REPO / "build"))
+
+
+def fmu_path(identifier: str, fmi_version: int = 2) -> Path:
+    """Path of build/fmus/<identifier>.fmu (fmus/fmi3/ for FMI 3.0), building if missing."""
+    if identifier not in FMU_IDS and not identifier.endswith(".fmu"):
+        raise FmuError(f"unknown FMU {identifier!r}; known: {', '.join(FMU_IDS)}")
+    if identifier.endswith(".fmu"):
+        path = Path(identifier)
+    else:
+        sub = "fmus" if fmi_version == 2 else "fmus/fmi3"
+        path = build_dir() / sub / f"{identifier}.fmu"
+    if not path.exists():
+        ensure_built()
+    if not path.exists():
+        raise FmuError(f"{path} does not exist; run `python -m build_tools`")
+    return path
+
+
+def ensure_built() -> None:
+    """Build all FMUs into build_dir() unless they are there already."""
+    if all((build_dir() / "fmus" / f"{i}.fmu").exists() for i in FMU_IDS):
+        return
+    from build_tools.__main__ import main as build_main
+
+    with _lock:
+        if build_main(["--out", str(build_dir())]) != 0:
+            raise FmuError("building the FMUs failed (see the messages above)")
+
+
+@dataclass
+class FmuInfo:
+    """An FMU unpacked once per process: model description and name -> variable."""
+
+    path: Path
+    unzipdir: Path
+    md: ModelDescription
+    variables: dict = field(default_factory=dict)
+
+    def vr(self, name: str) -> int:
+        try:
+            return self.variables[name].valueReference
+        except KeyError:
+            raise KeyError(f"{self.md.modelName} has no variable {name!r}; known: "
+                           f"{', '.join(sorted(self.variables))}") from None
+
+    def start(self, name: str) -> float:
+        v = self.variables[name]
+        if v.start is None:
+            raise KeyError(f"{self.md.modelName}.{name} has no start value")
+        return float(v.start) if v.type == "Real" else int(v.start == "true" or v.start == "1"
+                                                         if v.type == "Boolean" else v.start)
+
+    def parameters(self) -> dict[str, float]:
+        """Default values of all parameters (the paper's, from the variable tables)."""
+        out: dict[str, float] = {}
+        for name, v in self.variables.items():
+            if v.causality == "parameter":
+                out[name] = float(v.start) if v.type == "Real" else (
+                    (v.start in ("true", "1", True)) if v.type == "Boolean" else int(v.start))
+        return out
+
+
+def info(identifier: str, fmi_version: int = 2) -> FmuInfo:
+    path = fmu_path(identifier, fmi_version).resolve()
+    with _lock:
+        key = path
+        cached = _cache.get(key)
+        if cached is not None and cached.unzipdir.exists():
+            return cached
+        unzipdir = Path(tempfile.mkdtemp(prefix=f"pyfmu_{path.stem}_"))
+        extract(str(path), unzipdir=str(unzipdir))
+        md = read_model_description(str(unzipdir))
+        fi = FmuInfo(path, unzipdir, md, {v.name: v for v in md.modelVariables})
+        _cache[key] = fi
+        return fi
+
+
+def clear_cache() -> None:
+    with _lock:
+        for fi in _cache.values():
+            shutil.rmtree(fi.unzipdir, ignore_errors=True)
+        _cache.clear()
+
+
+class Instance:
+    """One FMI 2.0 instance (CS or ME) with name-based access and collected log messages."""
+
+    def __init__(self, identifier: str, kind: Literal["CS", "ME"] = "CS",
+                 name: str | None = None, logging_on: bool = False) -> None:
+        self.info = info(identifier)
+        self.kind = kind
+        self.messages: list[tuple[str, str, str]] = []  # (status, category, message)
+        cls = FMU2Slave if kind == "CS" else FMU2Model
+        md = self.info.md
+        model_identifier = (md.coSimulation if kind == "CS" else md.modelExchange).modelIdentifier
+        self.fmu = cls(guid=md.guid, unzipDirectory=str(self.info.unzipdir),
+                       modelIdentifier=model_identifier,
+                       instanceName=name or f"{md.modelName}_{id(self):x}")
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        from fmpy import calloc, free
+
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        from fmpy.logging import addLoggerProxy
+
+        addLoggerProxy(byref(self._callbacks))
+        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
+        self.time = 0.0
+
+    def _log(self, env, instance_name, status, category, message) -> None:  # noqa: ANN001
+        label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
+        self.messages.append((label, (category or b"").decode(errors="replace"),
+                              (message or b"").decode(errors="replace")))
+
+    # -- values by name --------------------------------------------------------------
+    def vr(self, name: str) -> int:
+        return self.info.vr(name)
+
+    def set(self, values: Mapping[str, float | int | bool]) -> None:
+        """Set variables by name (Real, Integer or Boolean, from the model description)."""
+        for name, value in values.items():
+            var = self.info.variables.get(name)
+            if var is None:
+                raise KeyError(f"{self.info.md.modelName} has no variable {name!r}")
+            if var.type == "Real":
+                value = float(value)
+                if not math.isfinite(value):
+                    raise ValueError(f"{self.info.md.modelName}.{name}: value {value} is not "
+                                     "finite")
+                self.fmu.setReal([var.valueReference], [value])
+            elif var.type == "Integer":
+                self.fmu.setInteger([var.valueReference], [int(value)])
+            elif var.type == "Boolean":
+                self.fmu.setBoolean([var.valueReference], [bool(value)])
+            else:
+                raise KeyError(f"{name}: unsupported type {var.type}")
+
+    def get(self, *names: str) -> list[float]:
+        return self.fmu.getReal([self.vr(n) for n in names])
+
+    def initialize(self, values: Mapping[str, float | int | bool] | None = None,
+                   start_time: float = 0.0) -> None:
+        """setupExperiment, start values, enter + exit initialization mode."""
+        self.fmu.setupExperiment(startTime=start_time)
+        if values:
+            self.set(values)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+        self.time = start_time
+
+    def reset(self) -> None:
+        self.fmu.reset()
+        self.messages.clear()
+        self.time = 0.0
+
+    def free(self) -> None:
+        try:
+            self.fmu.terminate()
+        except Exception:  # noqa: BLE001 - terminate is not allowed in every state
+            pass
+        self.fmu.freeInstance()
+
+    def __enter__(self) -> Instance:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.free()
+
+
+def ratio_for_inertance(inertance_kg: float, params: Mapping[str, float] | None = None) -> float:
+    """CVT ratio r giving inertance I: the inverse of eq 10, I = (I_1 + r^2 I_2)/d_p^2.
+
+    Parameters default to the FMU's own start values (TMDCVT variable table)."""
+    p = dict(info("TMDCVT").parameters())
+    p.update(params or {})
+    radicand = (inertance_kg * p["pinion_diameter"] ** 2 - p["inertia_drive"]) / p["inertia_driven"]
+    if not math.isfinite(inertance_kg) or radicand < 0:
+        raise ValueError(f"inertance {inertance_kg} kg is below I(r=0) = "
+                         f"{p['inertia_drive'] / p['pinion_diameter'] ** 2:.4g} kg")
+    r = math.sqrt(radicand)
+    if not p["cvt_ratio_min"] - 1e-9 <= r <= p["cvt_ratio_max"] + 1e-9:
+        raise ValueError(f"inertance {inertance_kg} kg needs cvt_ratio {r:.4f}, outside "
+                         f"[{p['cvt_ratio_min']}, {p['cvt_ratio_max']}]")
+    return min(max(r, p["cvt_ratio_min"]), p["cvt_ratio_max"])

@@ -1,0 +1,17 @@
+"""Shared fixtures: the FMUs are built once per session into build/ (or PYFMU_BUILD_DIR)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+@pytest.fixture(scope="session", autouse=True)
+def built_fmus() -> None:
+    from pyfmu_wrapper import fmus
+
+    fmus.ensure_built()

@@ -1,0 +1,484 @@
+"""Steady-state (periodic) response of the rig: shooting on the period map of an FMU.
+
+The forcing K A cos(s pi t / 30) has period T = 60 / s seconds and its phase is fixed by the
+absolute time, so a steady state is a fixed point z* = P(z*) of the *period map* P: the state
+vector at t = 0 -> the state at t = T. P is evaluated with the FMU itself (Co-Simulation:
+fmi2Reset, initial states as start values, init, doStep over one period; a few microseconds
+of overhead), so any FMU with the CoupledRig interface works, whatever extra states it has —
+the states are read from the model description's derivatives.
+
+Method ``"newton"`` (default): start from the linear (d = 0) steady state (the analytic
+complex 2x2 solve, :func:`linear_steady_state`), then chord-Newton iterations on
+F(z) = P(z) - z with the Jacobian dP/dz from forward differences (one extra period per state),
+recomputed when an iteration fails to reduce the residual.
+
+Method ``"time-stepping"``: integrate period after period (the fallback when Newton fails).
+
+Convergence criterion (documented here and tested in tests/test_steady_state.py). All state
+components are scaled by their linear steady-state amplitudes (x by |X|, v by w|X|, ...) and
+``rtol`` bounds the scaled infinity norm of the *estimated distance to the periodic orbit*:
+
+- Newton: the estimate is the next Newton step, ||(I - P')^{-1} F(z)||. It includes the
+  amplification 1 / (1 - mu) of a slowly decaying mode (Floquet multiplier mu ~ 0.94 near
+  some settings, i.e. a factor ~17), so a small residual alone never stops the iteration.
+- Time-stepping: with delta_n = ||z_{n+1} - z_n||, the contraction per period is estimated
+  from the maxima of delta over two consecutive windows of ``window`` periods,
+  rho = (D_now / D_prev)^(1 / window); the remaining distance is bounded by the geometric tail
+  D_now rho / (1 - rho). Windows (not single periods) keep the beating of complex multiplier
+  pairs from faking a fast decay; rho >= 1 never stops.
+
+The amplitude is half the peak-to-peak x over one period of the converged orbit, sampled at
+``samples_per_period`` communication points with the extrema refined by the cubic Hermite
+interpolant of (x, v) (error ~ (2 pi / n)^4 / 384, 1e-6 relative at n = 48). Dry friction
+is odd and the forcing is harmonic, so the orbit is half-wave symmetric and this equals
+max |x| (both are returned).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from . import fmus
+
+CORE_STATES = ("x", "v", "relative_displacement", "relative_velocity")
+STRUCTURE_STATES = ("x", "v")
+
+
+class SteadyStateError(RuntimeError):
+    """The periodic orbit could not be computed (the message says why)."""
+
+
+@dataclass
+class SteadyState:
+    """Periodic response at one speed and CVT setting.
+
+    amplitude_m: main-mass amplitude, half peak-to-peak x over one period [m].
+    tmd_relative_amplitude_m: half peak-to-peak of u = y - x [m] (nan without TMD).
+    periods: forcing periods integrated in total (Newton: including the Jacobian) [-].
+    converged: the convergence criterion (module docstring) was met.
+    method: "newton", "time-stepping" or "newton->time-stepping" (fallback).
+    residual: scaled infinity norm of P(z) - z at the returned orbit [-].
+    """
+
+    amplitude_m: float
+    tmd_relative_amplitude_m: float
+    periods: float
+    converged: bool
+    method: str
+    residual: float
+    error_estimate: float = math.nan
+    max_abs_m: float = math.nan
+    floquet_max: float = math.nan
+    speed_rpm: float = math.nan
+    cvt_ratio: float | None = None
+    initial_state: dict[str, float] = field(default_factory=dict)
+
+
+# -- parameters and the linear guess -----------------------------------------------------
+
+def _defaults(identifier: str) -> dict[str, float]:
+    return dict(fmus.info(identifier).parameters())
+
+
+def forcing_period(speed_rpm: float) -> float:
+    """Forcing period T = 60 / s [s] for a servo speed s [rpm]."""
+    return 60.0 / speed_rpm
+
+
+def inertance_of(cvt_ratio: float, params: Mapping[str, float]) -> float:
+    """Inertance I(r) = (I_1 + r^2 I_2) / d_p^2 [kg] (eq 10)."""
+    return (params["inertia_drive"] + cvt_ratio ** 2 * params["inertia_driven"]) / \
+        params["pinion_diameter"] ** 2
+
+
+def damping_of(cvt_ratio: float, params: Mapping[str, float]) -> float:
+    """TMD viscous damping c(r) [N s/m] (eq 11): fitted c_const + c_I I, or detailed."""
+    if int(params.get("damping_model", 0)) == 1:
+        return params["c_m"] + (params["c_1"] + cvt_ratio ** 2 * params["c_2"]) / \
+            params["pinion_diameter"] ** 2
+    return params["c_const"] + params["c_I"] * inertance_of(cvt_ratio, params)
+
+
+def linear_steady_state(speed_rpm: float, cvt_ratio: float | None,
+                        params: Mapping[str, float]) -> dict[str, float]:
+    """States at t = 0 of the linear (friction d = 0) steady state, from the complex 2x2
+    solve of eqs 12-13 (eq 14 when ``cvt_ratio`` is None), forcing K A cos(w t).
+
+    Returns x [m], v [m/s] and, with a TMD, relative_displacement [m], relative_velocity
+    [m/s]; plus the complex amplitudes under the keys "X" and "U" (u = y - x)."""
+    M, K, C, A = (params[k] for k in ("main_mass", "main_stiffness", "main_damping",
+                                      "crank_amplitude"))
+    w = speed_rpm * math.pi / 30.0
+    if cvt_ratio is None:
+        X = K * A / (7.0 * K - M * w * w + 1j * C * w)
+        U = 0j
+    else:
+        m, k = params["tmd_mass"], params["tmd_stiffness"]
+        I, c = inertance_of(cvt_ratio, params), damping_of(cvt_ratio, params)
+        link = k - I * w * w + 1j * c * w                 # -(coupling impedance) of eqs 12-13
+        Z = np.array([[7.0 * K + k - (M + I) * w * w + 1j * (C + c) * w, -link],
+                      [-link, k - (m + I) * w * w + 1j * c * w]])
+        X, Y = np.linalg.solve(Z, np.array([K * A, 0.0], dtype=complex))
+        U = Y - X
+    out = {"x": X.real, "v": -w * X.imag, "X": X, "U": U}
+    if cvt_ratio is not None:
+        out.update(relative_displacement=U.real, relative_velocity=-w * U.imag)
+    return out
+
+
+def validate_point(speed_rpm: float, cvt_ratio: float | None,
+                   params: Mapping[str, float]) -> None:
+    """Raise ValueError naming the bad field: speed_rpm must be finite and > 0, cvt_ratio
+    within [cvt_ratio_min, cvt_ratio_max]."""
+    if not (isinstance(speed_rpm, int | float | np.floating | np.integer)
+            and math.isfinite(speed_rpm) and speed_rpm > 0):
+        raise ValueError(f"speed_rpm = {speed_rpm!r} must be a finite number > 0 [rpm]")
+    if cvt_ratio is not None:
+        lo, hi = params["cvt_ratio_min"], params["cvt_ratio_max"]
+        if not (math.isfinite(cvt_ratio) and lo - 1e-12 <= cvt_ratio <= hi + 1e-12):
+            raise ValueError(f"cvt_ratio = {cvt_ratio!r} is outside [cvt_ratio_min, "
+                             f"cvt_ratio_max] = [{lo}, {hi}]")
+
+
+# -- period maps -----------------------------------------------------------------------
+
+class FmuPeriodMap:
+    """Period map of one Co-Simulation FMU instance with a periodic forcing.
+
+    ``fixed`` holds parameters and (constant) inputs applied at every restart; ``states``
+    are the FMU's continuous states, set as start values before initialization."""
+
+    def __init__(self, instance: fmus.Instance, speed_rpm: float,
+                 fixed: Mapping[str, float], states: Sequence[str]) -> None:
+        self.instance = instance
+        self.T = forcing_period(speed_rpm)
+        self.states = list(states)
+        variables = instance.info.variables
+        groups: dict[str, tuple[list[int], list]] = {"Real": ([], []), "Integer": ([], []),
+                                                     "Boolean": ([], [])}
+        for name, value in {**fixed, "speed_rpm": speed_rpm}.items():
+            var = variables.get(name)
+            if var is None:
+                raise KeyError(f"{instance.info.md.modelName} has no variable {name!r}")
+            vrs, vals = groups[var.type]
+            vrs.append(var.valueReference)
+            vals.append(float(value) if var.type == "Real" else
+                        (bool(value) if var.type == "Boolean" else int(value)))
+        self._groups = groups
+        self._state_vrs = [instance.vr(n) for n in self.states]
+        self.evaluations = 0
+
+    def _restart(self, z: np.ndarray) -> None:
+        fmu = self.instance.fmu
+        fmu.reset()
+        fmu.setupExperiment(startTime=0.0)
+        real, integer, boolean = (self._groups[k] for k in ("Real", "Integer", "Boolean"))
+        if real[0]:
+            fmu.setReal(real[0], real[1])
+        if integer[0]:
+            fmu.setInteger(integer[0], integer[1])
+        if boolean[0]:
+            fmu.setBoolean(boolean[0], boolean[1])
+        fmu.setReal(self._state_vrs, [float(v) for v in z])
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        self.evaluations += 1
+
+    def __call__(self, z: np.ndarray) -> np.ndarray:
+        self._restart(z)
+        self.instance.fmu.doStep(0.0, self.T)
+        return np.array(self.instance.fmu.getReal(self._state_vrs))
+
+    def sample(self, z: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Times (n + 1,) [s] and states (n + 1, n_states) over one period from z."""
+        self._restart(z)
+        fmu = self.instance.fmu
+        t = self.T * np.arange(n + 1) / n          # communication points t0 + i h
+        out = np.empty((n + 1, len(self.states)))
+        out[0] = z
+        for i in range(n):
+            fmu.doStep(t[i], t[i + 1] - t[i])
+            out[i + 1] = fmu.getReal(self._state_vrs)
+        return t, out
+
+
+class CosimPeriodMap:
+    """Period map of the co-simulated pair (pyfmu_wrapper.master.CoSimPair)."""
+
+    def __init__(self, speed_rpm: float, cvt_ratio: float, params: Mapping[str, float],
+                 h: float, scheme: str | None) -> None:
+        from . import master
+
+        self.T = forcing_period(speed_rpm)
+        self.steps = max(1, round(self.T / h))      # whole number of macro steps per period
+        self.h = self.T / self.steps
+        structure = set(fmus.info("MainStructure").parameters())
+        tmd = set(fmus.info("TMDCVT").parameters())
+        sp = {k: v for k, v in params.items() if k in structure}
+        tp = {k: v for k, v in params.items() if k in tmd}
+        unknown = set(params) - structure - tmd
+        if unknown:
+            raise KeyError(f"co-simulation: unknown parameter(s) {sorted(unknown)}")
+        kw = {} if scheme is None else {"scheme": scheme}
+        self.pair = master.CoSimPair(h=self.h, structure_params=sp, tmd_params=tp, **kw)
+        self.speed_rpm, self.cvt_ratio = speed_rpm, cvt_ratio
+        self.states = list(CORE_STATES)
+        self.evaluations = 0
+
+    def _run(self, z: np.ndarray, record_every: int) -> dict:
+        self.pair.reset(self.speed_rpm, self.cvt_ratio,
+                        initial_state=dict(zip(self.states, map(float, z), strict=True)))
+        self.evaluations += 1
+        return self.pair.run(self.T, record_every=record_every)
+
+    def __call__(self, z: np.ndarray) -> np.ndarray:
+        rec = self._run(z, self.steps)
+        return np.array([rec[n][-1] for n in self.states])
+
+    def sample(self, z: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+        every = max(1, self.steps // max(n, 1))
+        while self.steps % every:
+            every -= 1
+        rec = self._run(z, every)
+        return np.asarray(rec["time"]), np.column_stack([rec[s] for s in self.states])
+
+    def free(self) -> None:
+        self.pair.free()
+
+
+# -- amplitude from samples --------------------------------------------------------------
+
+def hermite_extrema(t: np.ndarray, x: np.ndarray, v: np.ndarray) -> tuple[float, float]:
+    """(min, max) of the piecewise cubic Hermite interpolant of samples x(t) with slopes v."""
+    h = np.diff(t)
+    x0, x1, v0, v1 = x[:-1], x[1:], v[:-1] * h, v[1:] * h
+    # p(s) = h00 x0 + h10 v0 + h01 x1 + h11 v1 on s in [0, 1]; p'(s) = a s^2 + b s + c
+    a = 6 * x0 + 3 * v0 - 6 * x1 + 3 * v1
+    b = -6 * x0 - 4 * v0 + 6 * x1 - 2 * v1
+    c = v0
+    lo, hi = float(np.min(x)), float(np.max(x))
+    disc = b * b - 4 * a * c
+    ok = disc >= 0
+    sq = np.sqrt(np.where(ok, disc, 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        roots = [np.where(np.abs(a) > 1e-300, (-b + sg * sq) / (2 * a),
+                          np.where(np.abs(b) > 1e-300, -c / b, -1.0)) for sg in (1.0, -1.0)]
+    for s in roots:
+        sel = ok & (s > 0) & (s < 1)
+        if np.any(sel):
+            ss, a0, a1, b0, b1 = s[sel], x0[sel], x1[sel], v0[sel], v1[sel]
+            p = ((2 * ss ** 3 - 3 * ss ** 2 + 1) * a0 + (ss ** 3 - 2 * ss ** 2 + ss) * b0
+                 + (-2 * ss ** 3 + 3 * ss ** 2) * a1 + (ss ** 3 - ss ** 2) * b1)
+            lo, hi = min(lo, float(p.min())), max(hi, float(p.max()))
+    return lo, hi
+
+
+def _half_p2p(t: np.ndarray, x: np.ndarray, v: np.ndarray) -> tuple[float, float]:
+    lo, hi = hermite_extrema(t, x, v)
+    return 0.5 * (hi - lo), max(abs(lo), abs(hi))
+
+
+# -- solvers ---------------------------------------------------------------------------
+
+def _newton(pmap: Callable[[np.ndarray], np.ndarray], sample: Callable, z: np.ndarray,
+            scale: np.ndarray, rtol: float, max_iter: int, n_samples: int, fd_step: float
+            ) -> tuple[np.ndarray, tuple, bool, float, float, float]:
+    """Chord Newton on P(z) - z. Returns (z, samples at z, converged, residual, error
+    estimate, max |Floquet multiplier|)."""
+    n = len(z)
+    eye = np.eye(n)
+
+    def jacobian(z0: np.ndarray, p0: np.ndarray) -> np.ndarray:
+        J = np.empty((n, n))
+        for j in range(n):
+            dz = np.zeros(n)
+            dz[j] = fd_step * scale[j]
+            J[:, j] = (pmap(z0 + dz) - p0) / dz[j]
+        return J
+
+    t, Z = sample(z, n_samples)
+    F = Z[-1] - z
+    J = jacobian(z, Z[-1])
+    A = J - eye
+    floquet = float(np.max(np.abs(np.linalg.eigvals(J))))
+    res = float(np.max(np.abs(F / scale)))
+    for _ in range(max_iter):
+        try:
+            step = -np.linalg.solve(A, F)
+        except np.linalg.LinAlgError:
+            break
+        est = float(np.max(np.abs(step / scale)))
+        if est < rtol:
+            return z, (t, Z), True, res, est, floquet
+        z_new = z + step
+        t_new, Z_new = sample(z_new, n_samples)
+        F_new = Z_new[-1] - z_new
+        res_new = float(np.max(np.abs(F_new / scale)))
+        if not np.all(np.isfinite(F_new)):
+            break
+        if res_new > 0.5 * res:                       # slow: refresh the Jacobian
+            J = jacobian(z_new, Z_new[-1])
+            A = J - eye
+            floquet = float(np.max(np.abs(np.linalg.eigvals(J))))
+        z, t, Z, F, res = z_new, t_new, Z_new, F_new, res_new
+    try:
+        est = float(np.max(np.abs(np.linalg.solve(A, F) / scale)))
+    except np.linalg.LinAlgError:
+        est = math.inf
+    return z, (t, Z), est < rtol, res, est, floquet
+
+
+def _time_stepping(pmap: Callable[[np.ndarray], np.ndarray], sample: Callable,
+                   z: np.ndarray, scale: np.ndarray, rtol: float, max_periods: int,
+                   n_samples: int, window: int) -> tuple[np.ndarray, tuple, bool, float,
+                                                         float, int]:
+    """Period after period until the windowed contraction estimate (module docstring)
+    bounds the distance to the orbit by rtol. Returns (z, samples, converged, residual,
+    error estimate, periods)."""
+    deltas: list[float] = []
+    est = math.inf
+    converged = False
+    for _ in range(max_periods):
+        z_new = pmap(z)
+        deltas.append(float(np.max(np.abs((z_new - z) / scale))))
+        z = z_new
+        if len(deltas) >= 2 * window:
+            d_now = max(deltas[-window:])
+            d_prev = max(deltas[-2 * window:-window])
+            rho = (d_now / d_prev) ** (1.0 / window) if d_prev > 0 else 0.0
+            est = d_now * rho / (1.0 - rho) if rho < 1.0 else math.inf
+            if est < rtol:
+                converged = True
+                break
+    t, Z = sample(z, n_samples)
+    res = float(np.max(np.abs((Z[-1] - z) / scale)))
+    return z, (t, Z), converged, res, est, len(deltas) + 1
+
+
+# -- public API ------------------------------------------------------------------------
+
+def state_names(identifier: str) -> list[str]:
+    """Continuous states of an FMU, from its model description's derivatives."""
+    md = fmus.info(identifier).md
+    return [d.variable.derivative.name for d in md.derivatives]
+
+
+def steady_state(speed_rpm: float, cvt_ratio: float | None,
+                 params: Mapping[str, float] | None = None, *,
+                 identifier: str = "CoupledRig",
+                 path: Literal["coupled", "cosim"] = "coupled",
+                 rtol: float = 1e-6, instance: fmus.Instance | None = None,
+                 method: Literal["newton", "time-stepping"] = "newton",
+                 initial_state: Mapping[str, float] | None = None,
+                 samples_per_period: int = 48, max_newton: int = 12,
+                 max_periods: int = 3000, window: int = 10, fd_step: float = 1e-5,
+                 cosim_h: float = 1e-3, cosim_scheme: str | None = None) -> SteadyState:
+    """Periodic steady state of the main mass at servo speed ``speed_rpm`` [rpm] and CVT
+    ratio ``cvt_ratio`` [-] (None: no TMD — MainStructure with tmd_force = 0, eq 14).
+
+    params: FMU parameter values [SI] overriding the defaults (e.g. crank_amplitude [m],
+    friction_force [N]). path "coupled" integrates ``identifier`` (CoupledRig or an FMU with
+    its interface); "cosim" the co-simulated MainStructure + TMDCVT pair (pyfmu_wrapper.
+    master, macro step ``cosim_h`` [s], adjusted to a whole number of steps per period).
+    rtol: bound on the scaled distance to the periodic orbit (module docstring).
+    instance: a CS instance of the FMU to reuse (it is reset; not freed)."""
+    if path not in ("coupled", "cosim"):
+        raise ValueError(f"path = {path!r} must be 'coupled' or 'cosim'")
+    if method not in ("newton", "time-stepping"):
+        raise ValueError(f"method = {method!r} must be 'newton' or 'time-stepping'")
+    if not (rtol > 0):
+        raise ValueError(f"rtol = {rtol!r} must be > 0")
+    if cvt_ratio is None:
+        identifier = "MainStructure"
+    ident = identifier
+    p = _defaults(ident)
+    if cvt_ratio is None:
+        pool = {k: v for k, v in (params or {}).items() if k in p}   # TMD keys do not apply
+    else:
+        pool = dict(params or {})
+    unknown = set(pool) - set(p)
+    if unknown:
+        raise KeyError(f"{ident} has no parameter(s) {sorted(unknown)}")
+    p.update(pool)
+    validate_point(speed_rpm, cvt_ratio, p)
+    speed_rpm = float(speed_rpm)
+
+    lin = linear_steady_state(speed_rpm, cvt_ratio, p)
+    w = speed_rpm * math.pi / 30.0
+    X, U = abs(lin["X"]), abs(lin["U"])
+
+    own = None
+    if cvt_ratio is not None and path == "cosim":
+        pm = CosimPeriodMap(speed_rpm, float(cvt_ratio), pool, cosim_h, cosim_scheme)
+        states = pm.states
+    else:
+        states = state_names(ident)
+        if instance is None:
+            instance = own = fmus.Instance(ident)
+        elif instance.info.md.modelName != fmus.info(ident).md.modelName:
+            raise ValueError(f"instance is a {instance.info.md.modelName}, not {ident}")
+        fixed = dict(pool)
+        if cvt_ratio is None:
+            fixed["tmd_force"] = 0.0
+        else:
+            fixed["cvt_ratio"] = float(cvt_ratio)
+        pm = FmuPeriodMap(instance, speed_rpm, fixed, states)
+    try:
+        start_values = fmus.info(ident).variables if path == "coupled" or cvt_ratio is None \
+            else {}
+        z0 = np.empty(len(states))
+        scale = np.empty(len(states))
+        nominal = {"x": X, "v": w * X, "relative_displacement": U,
+                   "relative_velocity": w * U}
+        for i, name in enumerate(states):
+            if initial_state is not None and name in initial_state:
+                z0[i] = float(initial_state[name])
+            elif name in lin:
+                z0[i] = lin[name]
+            else:
+                var = start_values.get(name)
+                z0[i] = float(var.start) if var is not None and var.start is not None else 0.0
+            scale[i] = nominal.get(name, 0.0)
+        if np.any(scale <= 0):                        # extra states: scale from one period
+            z1 = pm(z0)
+            floor = 1e-6 * max(X, 1e-12)
+            scale = np.where(scale > 0, scale, np.maximum(np.maximum(np.abs(z1), np.abs(z0)),
+                                                          floor))
+        floquet = math.nan
+        if method == "newton":
+            z, (t, Z), ok, res, est, floquet = _newton(pm, pm.sample, z0, scale, rtol,
+                                                       max_newton, samples_per_period,
+                                                       fd_step)
+            used = "newton"
+            if not ok:
+                z, (t, Z), ok, res, est, _ = _time_stepping(
+                    pm, pm.sample, z, scale, rtol, max_periods, samples_per_period, window)
+                used = "newton->time-stepping"
+        else:
+            z, (t, Z), ok, res, est, _ = _time_stepping(pm, pm.sample, z0, scale, rtol,
+                                                        max_periods, samples_per_period,
+                                                        window)
+            used = "time-stepping"
+        periods = float(pm.evaluations)
+    finally:
+        if own is not None:
+            own.free()
+        if isinstance(pm, CosimPeriodMap):
+            pm.free()
+    ix, iv = states.index("x"), states.index("v")
+    amp, max_abs = _half_p2p(t, Z[:, ix], Z[:, iv])
+    if cvt_ratio is not None:
+        iu, iw = states.index("relative_displacement"), states.index("relative_velocity")
+        tmd_amp, _ = _half_p2p(t, Z[:, iu], Z[:, iw])
+    else:
+        tmd_amp = math.nan
+    return SteadyState(amplitude_m=amp, tmd_relative_amplitude_m=tmd_amp, periods=periods,
+                       converged=bool(ok), method=used, residual=res, error_estimate=est,
+                       max_abs_m=max_abs, floquet_max=floquet, speed_rpm=speed_rpm,
+                       cvt_ratio=None if cvt_ratio is None else float(cvt_ratio),
+                       initial_state=dict(zip(states, map(float, z), strict=True)))

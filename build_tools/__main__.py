@@ -23,7 +23,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="ASan+UBSan build into <out>/fmus-asan/ (for the compliance suite)")
     ap.add_argument("--only", nargs="*", default=None, help="model identifiers to build")
     ap.add_argument("--docs", action="store_true",
-                    help="also rewrite the generated variable tables in docs/variables.md")
+                    help="also rewrite the generated variable tables (docs/variables.md, README.md)")
     args = ap.parse_args(argv)
     try:
         models = tables.all_models()
@@ -34,8 +34,8 @@ def main(argv: list[str] | None = None) -> int:
             fmu = package.package(m, args.out, fmu_dir, VERSION, sanitize=args.sanitize)
             print(f"built {fmu}")
         if args.docs:
-            path = docs.write(tables.all_models())
-            print(f"wrote {path}")
+            print(f"wrote {docs.write(tables.all_models())}")
+            print(f"updated {docs.update_readme(tables.all_models())}")
     except (tables.TableError, package.BuildError) as exc:
         print(f"build_tools: error: {exc}", file=sys.stderr)
         return 1

@@ -29,3 +29,22 @@ def write(models: list[ModelTable], path: Path | None = None) -> Path:
     text += [markdown(m) for m in models]
     path.write_text("\n".join(text))
     return path
+
+
+BEGIN = "<!-- BEGIN GENERATED VARIABLES (python -m build_tools --docs) -->"
+END = "<!-- END GENERATED VARIABLES -->"
+
+
+def readme_block(models: list[ModelTable]) -> str:
+    return BEGIN + "\n" + "\n".join(markdown(m) for m in models) + END
+
+
+def update_readme(models: list[ModelTable], path: Path | None = None) -> Path:
+    """Replace the generated block of README.md with the current variable tables."""
+    path = path or ROOT / "README.md"
+    text = path.read_text()
+    start, end = text.find(BEGIN), text.find(END)
+    if start < 0 or end < 0:
+        raise ValueError(f"{path}: markers {BEGIN!r} ... {END!r} not found")
+    path.write_text(text[:start] + readme_block(models) + text[end + len(END):])
+    return path

@@ -369,3 +369,14 @@ def test_packaging_is_reproducible(tmp_path: Path) -> None:
         for n in za.namelist():
             if not n.startswith("binaries/"):  # paths of the build dir may enter binaries
                 assert za.read(n) == zb.read(n), n
+
+
+def test_generated_variable_tables_are_up_to_date() -> None:
+    """README.md and docs/variables.md hold the tables generated from variables.toml."""
+    from build_tools import docs, tables
+
+    models = tables.all_models()
+    readme = (tables.ROOT / "README.md").read_text()
+    assert docs.readme_block(models) in readme
+    for m in models:
+        assert f"### {m.identifier}" in readme

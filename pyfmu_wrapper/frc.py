@@ -1,0 +1,152 @@
+"""Frequency response curves (FRCs), the no-TMD FRC (eq 14) and the envelope (Fig 6).
+
+An FRC is the steady-state main-mass amplitude (pyfmu_wrapper.steady_state) over a grid of
+servo speeds s [rpm] at one CVT setting. The envelope is, at each speed, the minimum of the
+FRCs over a grid of inertances I (200 values over [2.4, 12] kg in Fig 6): the amplitude of the
+structure when the CVT is always set to the best ratio. Serial functions live here; the dask
+version of the grid is pyfmu_wrapper.sweep.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from . import fmus
+from .steady_state import SteadyState, steady_state
+
+PAPER_INERTANCE_RANGE_KG = (2.4, 12.0)
+PAPER_ENVELOPE_POINTS = 200
+WIDENED_CVT_RATIO_MAX = 2.48           # Fig 7: maximum ratio raised by 31 %
+WIDENED_INERTANCES_KG = (14.5, 17.0, 19.5)
+
+
+def _params_with_defaults(params: Mapping[str, float] | None,
+                          identifier: str = "CoupledRig") -> dict[str, float]:
+    p = dict(fmus.info(identifier).parameters())
+    p.update(params or {})
+    return p
+
+
+def validate_speeds(speeds_rpm: Iterable[float]) -> np.ndarray:
+    """Speeds as a float array; ValueError naming ``speeds_rpm`` if empty, non-finite or
+    not > 0."""
+    try:
+        s = np.atleast_1d(np.asarray(list(speeds_rpm), dtype=float))
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"speeds_rpm: not a list of numbers ({exc})") from None
+    if s.size == 0:
+        raise ValueError("speeds_rpm: empty grid (give at least one speed in rpm)")
+    bad = s[~np.isfinite(s) | (s <= 0)]
+    if bad.size:
+        raise ValueError(f"speeds_rpm: every speed must be finite and > 0 rpm; got {bad[:5]}")
+    return s
+
+
+def validate_ratios(cvt_ratios: Iterable[float], params: Mapping[str, float] | None = None
+                    ) -> np.ndarray:
+    """CVT ratios as a float array; ValueError naming ``cvt_ratios`` if empty or outside
+    [cvt_ratio_min, cvt_ratio_max]."""
+    p = _params_with_defaults(params)
+    r = np.atleast_1d(np.asarray(list(cvt_ratios), dtype=float))
+    if r.size == 0:
+        raise ValueError("cvt_ratios: empty grid")
+    lo, hi = p["cvt_ratio_min"], p["cvt_ratio_max"]
+    bad = r[~np.isfinite(r) | (r < lo - 1e-12) | (r > hi + 1e-12)]
+    if bad.size:
+        raise ValueError(f"cvt_ratios: {bad[:5]} outside [cvt_ratio_min, cvt_ratio_max] = "
+                         f"[{lo}, {hi}]")
+    return r
+
+
+def ratios_for_inertances(inertances_kg: Iterable[float],
+                          params: Mapping[str, float] | None = None) -> np.ndarray:
+    """CVT ratios for inertances I [kg] (inverse of eq 10); ValueError naming
+    ``inertances_kg`` if empty or not reachable within the CVT range."""
+    I = np.atleast_1d(np.asarray(list(inertances_kg), dtype=float))
+    if I.size == 0:
+        raise ValueError("inertances_kg: empty grid")
+    out = np.empty_like(I)
+    for i, value in enumerate(I):
+        try:
+            out[i] = fmus.ratio_for_inertance(float(value), params)
+        except ValueError as exc:
+            raise ValueError(f"inertances_kg: {exc}") from None
+    return out
+
+
+def inertance_grid(lo_kg: float = PAPER_INERTANCE_RANGE_KG[0],
+                   hi_kg: float = PAPER_INERTANCE_RANGE_KG[1],
+                   n: int = PAPER_ENVELOPE_POINTS) -> np.ndarray:
+    """n equally spaced inertances over [lo, hi] kg (Fig 6: 200 over [2.4, 12])."""
+    if n < 1:
+        raise ValueError(f"n = {n} must be >= 1")
+    return np.linspace(lo_kg, hi_kg, n)
+
+
+def frc_points(speeds_rpm: Iterable[float], cvt_ratio: float | None,
+               params: Mapping[str, float] | None = None, *,
+               identifier: str = "CoupledRig", instance: fmus.Instance | None = None,
+               progress: bool = False, **kw: Any) -> list[SteadyState]:
+    """Steady states along one FRC (one FMU instance, reset between speeds). ``kw`` go to
+    steady_state (path, rtol, ...). cvt_ratio None: the no-TMD FRC (eq 14)."""
+    speeds = validate_speeds(speeds_rpm)
+    if cvt_ratio is not None:
+        validate_ratios([cvt_ratio], params)
+    ident = "MainStructure" if cvt_ratio is None else identifier
+    own = None
+    needs_instance = cvt_ratio is None or kw.get("path", "coupled") == "coupled"
+    if needs_instance and (instance is None or instance.info.md.modelName != ident):
+        instance = own = fmus.Instance(ident)
+    it: Iterable[float] = speeds
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(speeds, desc=f"FRC r={cvt_ratio}", unit="pt")
+    try:
+        return [steady_state(float(s), cvt_ratio, params, identifier=ident,
+                             instance=instance, **kw) for s in it]
+    finally:
+        if own is not None:
+            own.free()
+
+
+def frc(speeds_rpm: Iterable[float], cvt_ratio: float | None,
+        params: Mapping[str, float] | None = None, **kw: Any) -> np.ndarray:
+    """Main-mass amplitudes [m] along one FRC (see frc_points)."""
+    return np.array([p.amplitude_m for p in frc_points(speeds_rpm, cvt_ratio, params, **kw)])
+
+
+def envelope(amplitudes: np.ndarray, inertances_kg: Sequence[float]
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Envelope of a grid of FRCs: amplitudes has shape (n_inertances, n_speeds) [m].
+    Returns (minimum amplitude per speed [m], the inertance achieving it [kg])."""
+    a = np.asarray(amplitudes, dtype=float)
+    I = np.asarray(inertances_kg, dtype=float)
+    if a.ndim != 2 or a.shape[0] != I.size:
+        raise ValueError(f"amplitudes: shape {a.shape} does not match {I.size} inertances")
+    k = np.nanargmin(a, axis=0)
+    return a[k, np.arange(a.shape[1])], I[k]
+
+
+def resonance(cvt_ratio: float | None = None, params: Mapping[str, float] | None = None, *,
+              bracket_rpm: tuple[float, float] = (215.0, 235.0), xatol_rpm: float = 1e-3,
+              **kw: Any) -> tuple[float, float]:
+    """Speed [rpm] and amplitude [m] of the FRC's maximum inside ``bracket_rpm`` (bounded
+    Brent search on steady-state amplitudes; the no-TMD peak when cvt_ratio is None)."""
+    ident = "MainStructure" if cvt_ratio is None else kw.pop("identifier", "CoupledRig")
+    inst = fmus.Instance(ident)
+    try:
+        res = minimize_scalar(
+            lambda s: -steady_state(s, cvt_ratio, params, identifier=ident, instance=inst,
+                                    **kw).amplitude_m,
+            bounds=bracket_rpm, method="bounded", options={"xatol": xatol_rpm})
+    finally:
+        inst.free()
+    if not math.isfinite(res.fun):
+        raise RuntimeError(f"resonance search failed: {res.message}")
+    return float(res.x), float(-res.fun)

@@ -14,6 +14,7 @@ import sys
 VERBS: dict[str, str] = {
     "build": "pyfmu_wrapper.cmd_build",
     "rig": "pyfmu_wrapper.cmd_rig",
+    "linearise": "pyfmu_wrapper.cmd_linearise",
 }
 
 

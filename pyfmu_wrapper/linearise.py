@@ -483,3 +483,63 @@ def friction_equivalent_damping_quad(friction_force_N: float, sharpness_s_m: flo
     # the integrand is even about pi/2 on [0, pi] and the second half mirrors the first
     val, _ = quad(integrand, 0.0, math.pi / 2, limit=200, epsabs=0.0, epsrel=1e-12)
     return 4.0 * val / (math.pi * V)
+
+
+@dataclass(frozen=True)
+class EquivalentLinear:
+    """Harmonic-balance estimate with the friction replaced by its describing-function damper."""
+
+    speed_rpm: float
+    cvt_ratio: float
+    amplitude_m: float                 # main mass |X| [m]
+    relative_amplitude_m: float        # TMD |U| = |Y - X| [m]
+    friction_damping_Ns_m: float       # c_eq(omega |U|) [N.s/m]
+    viscous_damping_Ns_m: float        # the FMU's c(r) [N.s/m]
+
+
+def equivalent_linear_response(speed_rpm: float, cvt_ratio: float,
+                               parameters: Mapping[str, float] | None = None, *,
+                               method: Method = "directional") -> EquivalentLinear:
+    """Main-mass and TMD amplitudes at ``speed_rpm`` [rpm] with the dry friction (eq 7) replaced
+    by the viscous damper c_eq(omega U) of :func:`friction_equivalent_damping`, U solving
+    U = |U_linear(c + c_eq(omega U))| (a scalar root, brentq). The linear models are the FMU's
+    (:func:`rig_linear_model`, friction_force = 0, damping_model 0 with c_const raised by
+    c_eq). ``parameters``: CoupledRig parameter names; friction from friction_force [N] and
+    friction_sharpness [s/m] (FMU defaults: the paper's 11 N, 1e5 s/m). Valid while the TMD
+    slides the whole cycle (no sticking): c_eq then is the first-harmonic gain."""
+    from scipy.optimize import brentq
+
+    if not (math.isfinite(speed_rpm) and speed_rpm > 0):
+        raise ValueError(f"speed_rpm = {speed_rpm} must be > 0")
+    p_ms, p_tmd = _split_parameters(parameters)
+    p = dict(fmus.info("TMDCVT").parameters())
+    p.update(p_tmd)
+    if p["damping_model"] != 0:
+        raise ValueError("equivalent_linear_response needs damping_model = 0 (it raises "
+                         "c_const by c_eq)")
+    d, sigma = p["friction_force"], p["friction_sharpness"]
+    lin = dict(parameters or {}, friction_force=0.0)
+    w = speed_rpm * math.pi / 30.0
+    KA = forcing_amplitude(lin)
+    c_visc = operating_values("TMDCVT", dict(p_tmd, friction_force=0.0),
+                              {"cvt_ratio": cvt_ratio})["damping"]
+
+    def amplitudes(c_eq: float) -> tuple[float, float]:
+        q = dict(lin, c_const=p["c_const"] + c_eq)
+        sys = rig_linear_model(cvt_ratio, q, method=method)
+        X = linear_amplitude(sys, [speed_rpm], KA, "x")[0]
+        U = linear_amplitude(sys, [speed_rpm], KA, "relative_displacement")[0]
+        return float(X), float(U)
+
+    U_free = amplitudes(0.0)[1]
+    if d == 0.0:
+        X, U = amplitudes(0.0)
+        return EquivalentLinear(speed_rpm, cvt_ratio, X, U, 0.0, c_visc)
+
+    def g(U: float) -> float:
+        return amplitudes(friction_equivalent_damping(d, sigma, w * U))[1] - U
+
+    U = brentq(g, 1e-9 * U_free, U_free, xtol=1e-12 * U_free, rtol=1e-12)
+    c_eq = friction_equivalent_damping(d, sigma, w * U)
+    X, U = amplitudes(c_eq)
+    return EquivalentLinear(speed_rpm, cvt_ratio, X, U, c_eq, c_visc)

@@ -28,6 +28,8 @@ UNITS: dict[str, tuple[float, dict[str, int]]] = {
 
 LOG_CATEGORIES = {
     "logStatusWarning": "Warnings (always reported)",
+    "logStatusDiscard": "Discarded calls, e.g. a status that is not available (always "
+                        "reported)",
     "logStatusError": "Errors (always reported)",
     "logSolver": "Internal solver statistics per doStep",
     "logAll": "Everything else",

@@ -14,7 +14,9 @@
 static void vlog(const ModelInstance *comp, fmi2Status status, const char *category,
                  const char *fmt, va_list ap) {
     if (!comp || !comp->cb || !comp->cb->logger) return;
-    int always = status == fmi2Error || status == fmi2Warning || status == fmi2Fatal;
+    /* errors, warnings and discards are always reported: the importer needs the reason */
+    int always = status == fmi2Error || status == fmi2Warning || status == fmi2Fatal ||
+                 status == fmi2Discard;
     if (!always && !comp->logging_on) return;
     char msg[1024];
     vsnprintf(msg, sizeof msg, fmt, ap);
@@ -197,7 +199,8 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
                                const fmi2String categories[]) {
     CHECK("fmi2SetDebugLogging", ALL_STATES, BOTH);
     CHECK_ARRAY("fmi2SetDebugLogging", categories, nCategories);
-    static const char *known[] = {"logAll", "logStatusWarning", "logStatusError", "logSolver"};
+    static const char *known[] = {"logAll", "logStatusWarning", "logStatusDiscard",
+                                  "logStatusError", "logSolver"};
     for (size_t i = 0; i < nCategories; i++) {
         int ok = 0;
         for (size_t j = 0; j < sizeof known / sizeof known[0]; j++)
@@ -249,7 +252,8 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
-    CHECK("fmi2Terminate", ST_EVENT | ST_CONTINUOUS | ST_STEP_COMPLETE | ST_ERROR, BOTH);
+    /* FMI 2.0 sec 3.2.3 / 4.2.4: not from the error state (only reset or free) */
+    CHECK("fmi2Terminate", ST_EVENT | ST_CONTINUOUS | ST_STEP_COMPLETE, BOTH);
     comp->s.life = ST_TERMINATED;
     return fmi2OK;
 }
@@ -533,8 +537,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                         size_t nUnknown, const fmi2ValueReference vKnown_ref[],
                                         size_t nKnown, const fmi2Real dvKnown[],
                                         fmi2Real dvUnknown[]) {
-    CHECK("fmi2GetDirectionalDerivative", ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS |
-                                              ST_STEP_COMPLETE | ST_TERMINATED, BOTH);
+    CHECK("fmi2GetDirectionalDerivative", AFTER_INIT, BOTH);
     CHECK_ARRAY("fmi2GetDirectionalDerivative", vUnknown_ref, nUnknown);
     CHECK_ARRAY("fmi2GetDirectionalDerivative", vKnown_ref, nKnown);
     CHECK_ARRAY("fmi2GetDirectionalDerivative", dvKnown, nKnown);
@@ -630,8 +633,7 @@ fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n
 }
 
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
-    CHECK("fmi2GetDerivatives", ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS | ST_TERMINATED |
-                                    ST_ERROR, ME_ONLY);
+    CHECK("fmi2GetDerivatives", ST_EVENT | ST_CONTINUOUS | ST_TERMINATED | ST_ERROR, ME_ONLY);
     if (nx != N_STATES)
         return fmu_error(comp, "fmi2GetDerivatives: nx = %zu, the model has %d states", nx,
                          N_STATES);
@@ -663,9 +665,8 @@ fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
 }
 
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
-    CHECK("fmi2GetNominalsOfContinuousStates", ST_INSTANTIATED | ST_INITIALIZATION | ST_EVENT |
-                                                   ST_CONTINUOUS | ST_TERMINATED | ST_ERROR,
-          ME_ONLY);
+    CHECK("fmi2GetNominalsOfContinuousStates", ST_INSTANTIATED | ST_EVENT | ST_CONTINUOUS |
+                                                   ST_TERMINATED | ST_ERROR, ME_ONLY);
     if (nx != N_STATES)
         return fmu_error(comp, "fmi2GetNominalsOfContinuousStates: nx = %zu, the model has %d "
                                "states", nx, N_STATES);
@@ -762,34 +763,44 @@ fmi2Status fmi2CancelStep(fmi2Component c) {
     return fmi2Error;
 }
 
+/* FMI 2.0 sec 4.2.3: a status the slave cannot provide is answered with fmi2Discard.
+ * Allowed in stepComplete, stepFailed and terminated (stepInProgress never happens). */
+#define STATUS_MASK (ST_STEP_COMPLETE | ST_TERMINATED)
+
+static fmi2Status not_available(const ModelInstance *comp, const char *fn, int kind) {
+    fmu_log(comp, fmi2Discard, "logStatusDiscard", "%s: status kind %d not available (no "
+            "asynchronous steps)", fn, kind);
+    return fmi2Discard;
+}
+
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
-    CHECK("fmi2GetStatus", ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR, CS_ONLY);
-    (void)s; (void)value;
-    return fmu_error(comp, "fmi2GetStatus: no asynchronous steps, status not available");
+    CHECK("fmi2GetStatus", STATUS_MASK, CS_ONLY);
+    (void)value;
+    return not_available(comp, "fmi2GetStatus", (int)s);
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
-    CHECK("fmi2GetRealStatus", ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR, CS_ONLY);
+    CHECK("fmi2GetRealStatus", STATUS_MASK, CS_ONLY);
     if (!value) return fmu_error(comp, "fmi2GetRealStatus: value is NULL");
     if (s == fmi2LastSuccessfulTime) { *value = comp->s.time; return fmi2OK; }
-    return fmu_error(comp, "fmi2GetRealStatus: status kind %d not available", (int)s);
+    return not_available(comp, "fmi2GetRealStatus", (int)s);
 }
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
-    CHECK("fmi2GetIntegerStatus", ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR, CS_ONLY);
-    (void)s; (void)value;
-    return fmu_error(comp, "fmi2GetIntegerStatus: not available");
+    CHECK("fmi2GetIntegerStatus", STATUS_MASK, CS_ONLY);
+    (void)value;
+    return not_available(comp, "fmi2GetIntegerStatus", (int)s);
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
-    CHECK("fmi2GetBooleanStatus", ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR, CS_ONLY);
+    CHECK("fmi2GetBooleanStatus", STATUS_MASK, CS_ONLY);
     if (!value) return fmu_error(comp, "fmi2GetBooleanStatus: value is NULL");
     if (s == fmi2Terminated) { *value = fmi2False; return fmi2OK; }
-    return fmu_error(comp, "fmi2GetBooleanStatus: status kind %d not available", (int)s);
+    return not_available(comp, "fmi2GetBooleanStatus", (int)s);
 }
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
-    CHECK("fmi2GetStringStatus", ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR, CS_ONLY);
-    (void)s; (void)value;
-    return fmu_error(comp, "fmi2GetStringStatus: not available");
+    CHECK("fmi2GetStringStatus", STATUS_MASK, CS_ONLY);
+    (void)value;
+    return not_available(comp, "fmi2GetStringStatus", (int)s);
 }

@@ -1,0 +1,27 @@
+"""Shared helpers of the compliance suite: the FMUs under test and the summary marker."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TypeVar
+
+import pytest
+
+from pyfmu_wrapper import fmus
+
+F = TypeVar("F", bound=Callable[..., object])
+
+
+def _fmus_in_build() -> tuple[str, ...]:
+    """Every FMI 2.0 FMU in build/fmus (built first if missing)."""
+    fmus.ensure_built()
+    found = sorted(p.stem for p in (fmus.build_dir() / "fmus").glob("*.fmu"))
+    return tuple(found) or fmus.FMU_IDS
+
+
+FMU_IDS = _fmus_in_build()
+
+
+def check(name: str) -> Callable[[F], F]:
+    """Mark a test as part of the named check in the summary table."""
+    return pytest.mark.compliance_check(name)

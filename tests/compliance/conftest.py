@@ -1,0 +1,59 @@
+"""Compliance suite: collects each check's outcome per FMU and prints a summary table at
+the end of the pytest run (check -> result per FMU)."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+
+import pytest
+
+_RESULTS: dict[tuple[str, str], list[str]] = defaultdict(list)
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line("markers", "compliance_check(name): row of the summary table")
+
+
+def _fmu_of(item: pytest.Item) -> str:
+    params = getattr(getattr(item, "callspec", None), "params", {})
+    for key in ("fmu", "ident", "pair"):
+        if key in params:
+            return str(params[key])
+    return "all"
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo):  # noqa: ANN201
+    outcome = yield
+    rep = outcome.get_result()
+    marker = item.get_closest_marker("compliance_check")
+    if marker is None:
+        return
+    if rep.when == "call" or (rep.when == "setup" and not rep.passed):
+        result = "skipped" if rep.skipped else ("passed" if rep.passed else "FAILED")
+        _RESULTS[(marker.args[0], _fmu_of(item))].append(result)
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus: int) -> None:  # noqa: ANN001
+    if not _RESULTS:
+        return
+    checks = sorted({c for c, _ in _RESULTS}, key=lambda c: list(_RESULTS).index(
+        next(k for k in _RESULTS if k[0] == c)))
+    columns = sorted({f for _, f in _RESULTS})
+    width = max(len(c) for c in checks) + 2
+    tr = terminalreporter
+    tr.section("FMU compliance summary")
+    tr.write_line("check".ljust(width) + "".join(f.ljust(16) for f in columns))
+    for c in checks:
+        cells = []
+        for f in columns:
+            res = _RESULTS.get((c, f))
+            if not res:
+                cells.append("-")
+            elif "FAILED" in res:
+                cells.append(f"FAIL {res.count('FAILED')}/{len(res)}")
+            elif "skipped" in res:
+                cells.append(f"SKIP {res.count('skipped')}/{len(res)}")
+            else:
+                cells.append(f"pass {len(res)}")
+        tr.write_line(c.ljust(width) + "".join(x.ljust(16) for x in cells))

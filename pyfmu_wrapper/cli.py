@@ -14,6 +14,8 @@ import sys
 VERBS: dict[str, str] = {
     "build": "pyfmu_wrapper.cmd_build",
     "rig": "pyfmu_wrapper.cmd_rig",
+    "paper": "pyfmu_wrapper.cmd_paper",
+    "frc": "pyfmu_wrapper.cmd_paper",
     "linearise": "pyfmu_wrapper.cmd_linearise",
 }
 

@@ -1,0 +1,216 @@
+"""Reproduction of the paper's numerical results (Figs 4-7 and the numbers of Sec 5.4).
+
+Two amplitude conventions are computed, each by real simulation (dry friction makes the
+response nonlinear in the excitation amplitude, so nothing is rescaled):
+
+- ``as_printed``: excitation force K A cos(w t) with A = 0.02955 m, as eqs 8, 12 and 14 read;
+- ``paper_scale``: an effective excitation amplitude A / 2 (crank_amplitude = 0.014775 m),
+  the convention whose no-TMD amplitudes match the paper's 0.044 / 0.256 / 0.051 m
+  (MODEL_NOTES: the printed equations give about twice those).
+
+For each: the no-TMD amplitude at 220 rpm, at the no-TMD resonance (the FRC's peak, found by
+a bounded search) and at 230 rpm; the envelope (minimum over 200 inertances in [2.4, 12] kg)
+there, the inertance achieving it, and the reduction factor no-TMD / envelope. The figures use
+the convention that matches the paper.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import fmus
+from . import frc as frc_mod
+from .sweep import SweepResult, run_sweep
+
+CRANK_AMPLITUDE_M = 0.02955
+CONVENTIONS: dict[str, float] = {"as_printed": 1.0, "paper_scale": 0.5}   # x A
+KEYS = ("220", "resonance", "230")
+PAPER: dict[str, dict[str, float]] = {
+    "no_tmd_m": {"220": 0.044, "resonance": 0.256, "230": 0.051},
+    "envelope_m": {"220": 0.0043, "resonance": 0.0036, "230": 0.0036},
+    "reduction": {"220": 10.0, "resonance": 71.0, "230": 14.0},
+}
+TOLERANCE = {"no_tmd_m": 0.03, "envelope_m": 0.20}   # the issue's done-when criteria
+
+
+@dataclass
+class Settings:
+    """What the reproduction computes. Speeds in rpm, inertances in kg."""
+
+    speeds_rpm: np.ndarray
+    frc_speeds_rpm: np.ndarray
+    n_inertances: int = frc_mod.PAPER_ENVELOPE_POINTS
+    n_workers: int = 2
+    scheduler: str | None = None
+    path: str = "coupled"
+    progress: bool = True
+    cosim_check: bool = True
+
+    @classmethod
+    def default(cls, **kw: Any) -> Settings:
+        return cls(speeds_rpm=np.arange(150.0, 250.0 + 1e-9, 1.0),
+                   frc_speeds_rpm=np.arange(150.0, 250.0 + 1e-9, 0.5), **kw)
+
+
+def _params(convention: str, extra: Mapping[str, float] | None = None) -> dict[str, float]:
+    p = {"crank_amplitude": CRANK_AMPLITUDE_M * CONVENTIONS[convention]}
+    p.update(extra or {})
+    return p
+
+
+def _rel(a: float, b: float) -> float:
+    return a / b - 1.0
+
+
+def summary_numbers(convention: str, inertances: np.ndarray, client: Any,
+                    settings: Settings) -> tuple[dict[str, dict[str, float]], dict[str, Any]]:
+    """The four dicts of one convention (keys 220 / resonance / 230) and details."""
+    p = _params(convention)
+    s_res, _ = frc_mod.resonance(None, p)
+    speeds = np.array([220.0, s_res, 230.0])
+    res = run_sweep(speeds, inertances_kg=inertances, no_tmd=True, params=p,
+                    path=settings.path, client=client, progress=settings.progress,
+                    n_workers=settings.n_workers, batch_speeds=3)
+    no_tmd = res.amplitude_m[0]
+    env, env_I = frc_mod.envelope(res.amplitude_m[1:], inertances)
+    out = {"no_tmd_m": dict(zip(KEYS, map(float, no_tmd), strict=True)),
+           "envelope_m": dict(zip(KEYS, map(float, env), strict=True)),
+           "envelope_inertance_kg": dict(zip(KEYS, map(float, env_I), strict=True)),
+           "reduction": dict(zip(KEYS, map(float, no_tmd / env), strict=True))}
+    details = {"crank_amplitude_m": p["crank_amplitude"], "resonance_rpm": s_res,
+               "all_converged": bool(res.converged.all()),
+               "relative_error_vs_paper": {
+                   q: {k: _rel(out[q][k], PAPER[q][k]) for k in KEYS}
+                   for q in ("no_tmd_m", "envelope_m", "reduction")}}
+    return out, details
+
+
+def matches(numbers: Mapping[str, Mapping[str, float]]) -> bool:
+    """The done-when test: no-TMD within 3 % and envelope within 20 % at all three keys."""
+    return all(abs(_rel(numbers[q][k], PAPER[q][k])) <= TOLERANCE[q]
+               for q in TOLERANCE for k in KEYS)
+
+
+def _cosim_check(convention: str, numbers: Mapping[str, Mapping[str, float]],
+                 resonance_rpm: float) -> dict[str, Any]:
+    """Envelope minima recomputed through the co-simulated pair (the main path)."""
+    from .steady_state import steady_state
+
+    p = _params(convention)
+    out: dict[str, Any] = {}
+    for key, s in zip(KEYS, (220.0, resonance_rpm, 230.0), strict=True):
+        I = numbers["envelope_inertance_kg"][key]
+        r = fmus.ratio_for_inertance(I)
+        t0 = time.perf_counter()
+        try:
+            st = steady_state(s, r, p, path="cosim")
+        except Exception as exc:  # noqa: BLE001 - reported, never hidden
+            out[key] = {"error": f"{type(exc).__name__}: {exc}"}
+            continue
+        out[key] = {"inertance_kg": I, "cosim_m": st.amplitude_m,
+                    "coupled_m": numbers["envelope_m"][key],
+                    "relative_difference": _rel(st.amplitude_m, numbers["envelope_m"][key]),
+                    "converged": st.converged, "seconds": time.perf_counter() - t0}
+    return out
+
+
+def reproduce(out_dir: Path | str, settings: Settings | None = None) -> dict[str, Any]:
+    """Compute everything, write figures (PNG), numbers (CSV, JSON) and DIR/summary.json.
+    Returns the summary dict."""
+    from . import paper_plots
+
+    st = settings or Settings.default()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    inertances = frc_mod.inertance_grid(n=st.n_inertances)
+    summary: dict[str, Any] = {}
+    details: dict[str, Any] = {"tolerance": TOLERANCE, "path": st.path,
+                               "n_inertances": st.n_inertances}
+    from dask.distributed import Client, LocalCluster
+
+    cluster = None
+    if st.scheduler:
+        client = Client(st.scheduler)
+    else:
+        cluster = LocalCluster(n_workers=st.n_workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+    try:
+        for conv in CONVENTIONS:
+            summary[conv], details[conv] = summary_numbers(conv, inertances, client, st)
+        ok = {c: matches(summary[c]) for c in CONVENTIONS}
+        matched = [c for c in CONVENTIONS if ok[c]]
+        summary["paper"] = PAPER
+        summary["matched_convention"] = matched[0] if matched else None
+        details["matches"] = ok
+        fig_conv = matched[0] if matched else "paper_scale"
+        details["figures_convention"] = fig_conv
+        p = _params(fig_conv)
+        kw = dict(params=p, path=st.path, client=client, progress=st.progress,
+                  n_workers=st.n_workers)
+
+        grid = run_sweep(st.speeds_rpm, inertances_kg=inertances, no_tmd=True, **kw)
+        grid.to_csv(out / "envelope_grid.csv")
+        grid.to_json(out / "envelope_grid.json")
+        no_tmd_other = {c: frc_mod.frc(st.frc_speeds_rpm, None, _params(c))
+                        for c in CONVENTIONS}
+        no_tmd = no_tmd_other[fig_conv]
+        six = run_sweep(st.frc_speeds_rpm, inertances_kg=fmus.PAPER_INERTANCES_KG, **kw)
+        env, env_I = frc_mod.envelope(grid.amplitude_m[1:], inertances)
+        wide_p = _params(fig_conv, {"cvt_ratio_max": frc_mod.WIDENED_CVT_RATIO_MAX})
+        wide = run_sweep(st.speeds_rpm, inertances_kg=frc_mod.WIDENED_INERTANCES_KG,
+                         **dict(kw, params=wide_p))
+        stacked = np.vstack([grid.amplitude_m[1:], wide.amplitude_m])
+        all_I = np.concatenate([inertances, frc_mod.WIDENED_INERTANCES_KG])
+        wenv, wenv_I = frc_mod.envelope(stacked, all_I)
+        details["grid_all_converged"] = bool(grid.converged.all() and six.converged.all()
+                                             and wide.converged.all())
+        details["grid_points"] = int(grid.amplitude_m.size + six.amplitude_m.size
+                                     + wide.amplitude_m.size)
+        details["grid_wall_s"] = grid.wall_s
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    if st.cosim_check:
+        details["cosim_check"] = {c: _cosim_check(c, summary[c], details[c]["resonance_rpm"])
+                                  for c in CONVENTIONS}
+
+    _write_csvs(out, st, no_tmd_other, six, grid, env, env_I, wide, wenv, wenv_I)
+    paper_plots.fig4(out / "fig4_no_tmd.png", st.frc_speeds_rpm, no_tmd_other, fig_conv)
+    paper_plots.fig5(out / "fig5_six_frcs.png", six)
+    paper_plots.fig6(out / "fig6_envelope.png", six, st.frc_speeds_rpm, no_tmd,
+                     st.speeds_rpm, env, summary[fig_conv], details[fig_conv]["resonance_rpm"])
+    paper_plots.fig7(out / "fig7_widened.png", six, wide, st.frc_speeds_rpm, no_tmd,
+                     st.speeds_rpm, env, wenv)
+    details["wall_s"] = time.perf_counter() - t_start
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    (out / "details.json").write_text(json.dumps(details, indent=2))
+    return summary
+
+
+def _write_csvs(out: Path, st: Settings, no_tmd_other: Mapping[str, np.ndarray],
+                six: SweepResult, grid: SweepResult, env: np.ndarray, env_I: np.ndarray,
+                wide: SweepResult, wenv: np.ndarray, wenv_I: np.ndarray) -> None:
+    def save(name: str, header: list[str], cols: list[np.ndarray]) -> None:
+        np.savetxt(out / name, np.column_stack(cols), delimiter=",",
+                   header=",".join(header), comments="", fmt="%.10g")
+
+    save("fig4_no_tmd.csv", ["speed_rpm"] + [f"no_tmd_{c}_m" for c in no_tmd_other],
+         [st.frc_speeds_rpm, *no_tmd_other.values()])
+    save("fig5_six_frcs.csv", ["speed_rpm"] + [f"I_{I:g}kg_m" for I in six.inertances_kg],
+         [six.speeds_rpm, *six.amplitude_m])
+    save("fig6_envelope.csv", ["speed_rpm", "no_tmd_m", "envelope_m", "envelope_inertance_kg"],
+         [grid.speeds_rpm, grid.amplitude_m[0], env, env_I])
+    save("fig7_widened.csv", ["speed_rpm", "envelope_m", "widened_envelope_m",
+                              "widened_inertance_kg"]
+         + [f"I_{I:g}kg_m" for I in wide.inertances_kg],
+         [grid.speeds_rpm, env, wenv, wenv_I, *wide.amplitude_m])

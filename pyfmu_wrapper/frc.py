@@ -21,8 +21,11 @@ from .steady_state import SteadyState, steady_state
 
 PAPER_INERTANCE_RANGE_KG = (2.4, 12.0)
 PAPER_ENVELOPE_POINTS = 200
-WIDENED_CVT_RATIO_MAX = 2.48           # Fig 7: maximum ratio raised by 31 %
 WIDENED_INERTANCES_KG = (14.5, 17.0, 19.5)
+# Fig 7: the maximum ratio raised by 31 % (1.893 -> 2.48) "to 19.5 kg"; I(2.48) is 19.46 kg
+# with the paper's I_1, I_2, d_p, so the widened range uses the ratio reaching 19.5 kg exactly
+# (r = 2.4828, +31.2 %).
+WIDENED_CVT_RATIO_MAX = math.sqrt((19.5 * 0.06 ** 2 - 0.00572) / 0.01046)
 
 
 def _params_with_defaults(params: Mapping[str, float] | None,

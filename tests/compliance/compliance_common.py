@@ -25,3 +25,9 @@ FMU_IDS = _fmus_in_build()
 def check(name: str) -> Callable[[F], F]:
     """Mark a test as part of the named check in the summary table."""
     return pytest.mark.compliance_check(name)
+
+
+def fmu_file(identifier: str, fmi_version: int = 2) -> str:
+    """Path of an FMU in build/fmus (fmus/fmi3 for FMI 3.0) as a string fmus.info accepts."""
+    sub = "fmus" if fmi_version == 2 else "fmus/fmi3"
+    return str(fmus.build_dir() / sub / f"{identifier}.fmu")

@@ -19,7 +19,7 @@ def _fmu_of(item: pytest.Item) -> str:
     for key in ("fmu", "ident", "pair"):
         if key in params:
             return str(params[key])
-    return "all"
+    return str(getattr(getattr(item, "cls", None), "fmu_id", "all"))
 
 
 @pytest.hookimpl(hookwrapper=True)

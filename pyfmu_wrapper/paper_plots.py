@@ -91,11 +91,9 @@ def fig7(path: Path, six: SweepResult, wide: SweepResult, frc_speeds: np.ndarray
     fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.5))
     for amp in six.amplitude_m:
         a.plot(six.speeds_rpm, amp, color="0.7", lw=1.0)
-    for I, amp in zip(wide.inertances_kg, wide.amplitude_m, strict=True):
-        a.plot(wide.speeds_rpm, amp, "k-", lw=1.0)
-        k = int(np.argmin(amp))
-        a.annotate(f"{I:g} kg", (wide.speeds_rpm[k], amp[k]), fontsize=7,
-                   textcoords="offset points", xytext=(0, -10))
+    label = "I = " + ", ".join(f"{I:g}" for I in wide.inertances_kg) + " kg"
+    for i, amp in enumerate(wide.amplitude_m):
+        a.plot(wide.speeds_rpm, amp, "k-", lw=1.0, label=label if i == 0 else None)
     a.plot(speeds, env, "r--", lw=1.8, label="envelope, I in [2.4, 12] kg")
     a.plot(speeds, wenv, "r:", lw=2.2, label="envelope, I up to 19.5 kg")
     a.fill_between(speeds, wenv, env, where=env > wenv, facecolor="none", hatch="///",

@@ -194,6 +194,10 @@ def linearise(identifier: str, parameters: Mapping[str, float] | None = None,
     (fmi2GetDirectionalDerivative) or "finite_difference" (central differences with step
     ``rel_step * max(|value|, nominal)``). Returns a ``control.StateSpace`` with x' = A x + B u,
     y = C x + D u and states/inputs/outputs named as in modelDescription.xml.
+
+    Limitation of "finite_difference": an input sitting exactly on a bound the FMU clamps to
+    (cvt_ratio at cvt_ratio_min/max) gets half its one-sided slope, since the central
+    difference steps outside; "directional" gives the inside slope there.
     """
     if method not in METHODS:
         raise ValueError(f"method = {method!r}; choose one of {', '.join(METHODS)}")

@@ -141,7 +141,7 @@ def reproduce(out_dir: Path | str, settings: Settings | None = None) -> dict[str
         client = Client(st.scheduler)
     else:
         cluster = LocalCluster(n_workers=st.n_workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
+                               dashboard_address=":0")
         client = Client(cluster)
     try:
         for conv in CONVENTIONS:

@@ -101,7 +101,7 @@ def _client(scheduler: str | None, n_workers: int):  # noqa: ANN202 - dask types
     if scheduler:
         return Client(scheduler), None
     cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None)
+                           dashboard_address=":0")
     return Client(cluster), cluster
 
 

@@ -1,0 +1,116 @@
+"""FRCs, the envelope, bad sweep requests and the dask sweep's determinism."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import numpy as np
+import oracle
+import pytest
+
+from pyfmu_wrapper import frc, sweep
+
+
+def test_no_tmd_resonance_matches_the_analytic_peak():
+    p = oracle.PAPER
+    M, K, C = p["M"], p["K"], p["C"]
+    wn = math.sqrt(7 * K / M)
+    zeta = C / (2 * math.sqrt(7 * K * M))
+    w_peak = wn * math.sqrt(1 - 2 * zeta ** 2)
+    s, amp = frc.resonance(None)
+    assert s == pytest.approx(w_peak * 30 / math.pi, abs=0.01)
+    assert amp == pytest.approx(abs(oracle.linear_response(s, None)[0]), rel=3e-3)
+
+
+def test_frc_linear_matches_analytic_curve():
+    r = oracle.ratio_for(5.2)
+    speeds = np.linspace(150, 250, 11)
+    amp = frc.frc(speeds, r, {"friction_force": 0.0})
+    ref = np.array([abs(oracle.linear_response(s, r)[0]) for s in speeds])
+    np.testing.assert_allclose(amp, ref, rtol=3e-3)
+
+
+def test_envelope_picks_the_minimum_and_its_inertance():
+    a = np.array([[3.0, 1.0, 5.0], [2.0, 4.0, 0.5], [9.0, 9.0, 9.0]])
+    env, I = frc.envelope(a, [2.4, 7.2, 12.0])
+    np.testing.assert_array_equal(env, [2.0, 1.0, 0.5])
+    np.testing.assert_array_equal(I, [7.2, 2.4, 7.2])
+    with pytest.raises(ValueError, match="amplitudes"):
+        frc.envelope(a, [1.0, 2.0])
+
+
+def test_envelope_is_below_every_frc_and_below_no_tmd_near_resonance():
+    I = frc.inertance_grid(n=5)
+    res = sweep.run_sweep([215.0, 225.5, 235.0], inertances_kg=I, no_tmd=True, n_workers=0,
+                          progress=False)
+    env, env_I = frc.envelope(res.amplitude_m[1:], I)
+    assert np.all(env[None, :] <= res.amplitude_m[1:])
+    assert np.all(env < res.amplitude_m[0])           # the TMD helps around the resonance
+    assert set(env_I) <= set(I)
+
+
+@pytest.mark.parametrize("kw,field", [
+    (dict(speeds_rpm=[], inertances_kg=[7.2]), "speeds_rpm"),
+    (dict(speeds_rpm=[220.0, 0.0], inertances_kg=[7.2]), "speeds_rpm"),
+    (dict(speeds_rpm=[-10.0], inertances_kg=[7.2]), "speeds_rpm"),
+    (dict(speeds_rpm=[220.0], cvt_ratios=[2.0]), "cvt_ratios"),
+    (dict(speeds_rpm=[220.0], cvt_ratios=[]), "cvt_ratios"),
+    (dict(speeds_rpm=[220.0], inertances_kg=[13.0]), "inertances_kg"),
+    (dict(speeds_rpm=[220.0], inertances_kg=[]), "inertances_kg"),
+    (dict(speeds_rpm=[220.0]), "cvt_ratios, inertances_kg"),
+])
+def test_bad_sweep_request_names_the_field(kw, field):
+    speeds = kw.pop("speeds_rpm")
+    with pytest.raises(ValueError, match=field):
+        sweep.run_sweep(speeds, n_workers=0, progress=False, **kw)
+
+
+@pytest.mark.parametrize("speeds,ratio,field", [
+    ([], 1.0, "speeds_rpm"), ([0.0], 1.0, "speeds_rpm"), ([220.0], 5.0, "cvt_ratios")])
+def test_bad_frc_request_names_the_field(speeds, ratio, field):
+    with pytest.raises(ValueError, match=field):
+        frc.frc(speeds, ratio)
+
+
+def test_widened_range_accepts_19_5_kg_only_when_widened():
+    with pytest.raises(ValueError, match="inertances_kg"):
+        frc.ratios_for_inertances([19.5])
+    r = frc.ratios_for_inertances([19.5], {"cvt_ratio_max": frc.WIDENED_CVT_RATIO_MAX})
+    assert oracle.inertance(float(r[0])) == pytest.approx(19.5, rel=1e-9)
+
+
+@pytest.fixture(scope="module")
+def client():
+    from dask.distributed import Client, LocalCluster
+
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                           dashboard_address=":0")
+    c = Client(cluster)
+    yield c
+    c.close()
+    cluster.close()
+
+
+def test_dask_sweep_is_deterministic(client, tmp_path):
+    speeds = [180.0, 200.0, 220.0, 240.0]
+    I = [2.4, 7.2, 12.0]
+    a = sweep.run_sweep(speeds, inertances_kg=I, no_tmd=True, client=client, batch_speeds=1,
+                        progress=True, out_dir=tmp_path, stem="a")
+    b = sweep.run_sweep(speeds, inertances_kg=I, no_tmd=True, client=client, batch_speeds=3,
+                        progress=False)
+    c = sweep.run_sweep(speeds, inertances_kg=I, no_tmd=True, n_workers=0, progress=False)
+    assert a.n_workers == 2
+    for f in sweep.FIELDS:
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
+    np.testing.assert_array_equal(a.amplitude_m, c.amplitude_m)
+    assert a.converged.all()
+    # the files hold the same numbers
+    rows = list(csv.DictReader((tmp_path / "a.csv").open()))
+    assert len(rows) == 4 * 4
+    got = {(int(r["setting"]), float(r["speed_rpm"])): float(r["amplitude_m"]) for r in rows}
+    assert got[(2, 220.0)] == a.amplitude_m[2, 2]
+    doc = json.loads((tmp_path / "a.json").read_text())
+    assert doc["amplitude_m"] == a.amplitude_m.tolist()
+    assert doc["inertances_kg"][0] is None and doc["inertances_kg"][2] == 7.2

@@ -15,7 +15,6 @@ import shutil
 import tempfile
 import threading
 from collections.abc import Mapping
-from ctypes import byref
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -150,16 +149,16 @@ class Instance:
 
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        from fmpy.logging import addLoggerProxy
-
-        addLoggerProxy(byref(self._callbacks))
+        # No fmpy.logging.addLoggerProxy: its native proxy keeps ONE process-wide logger, so
+        # it would redirect every other FMU's messages here and dangle once this instance is
+        # gone. Our FMUs send the complete message as the format string (no varargs).
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
         self.time = 0.0
 
     def _log(self, env, instance_name, status, category, message) -> None:  # noqa: ANN001
         label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
-        self.messages.append((label, (category or b"").decode(errors="replace"),
-                              (message or b"").decode(errors="replace")))
+        text = (message or b"").decode(errors="replace").replace("%%", "%").replace("##", "#")
+        self.messages.append((label, (category or b"").decode(errors="replace"), text))
 
     # -- values by name --------------------------------------------------------------
     def vr(self, name: str) -> int:

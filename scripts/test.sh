@@ -3,5 +3,5 @@
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 bash scripts/setup.sh
-.venv/bin/python -m ruff check pyfmu_wrapper build_tools tests benchmarks examples
+.venv/bin/python -m ruff check .
 .venv/bin/python -m pytest -q "$@"

@@ -380,3 +380,39 @@ def test_generated_variable_tables_are_up_to_date() -> None:
     assert docs.readme_block(models) in readme
     for m in models:
         assert f"### {m.identifier}" in readme
+
+
+def test_runup_speed_profile_integrates_the_crank_phase() -> None:
+    """MainStructure with a linear run-up 150 -> 250 rpm over 4 s starting at 0.5 s, against
+    eq 14 with phi(t) = integral of s(t) pi/30 dt evaluated by quadrature."""
+    from scipy.integrate import quad, solve_ivp
+
+    p = oracle.PAPER
+    s0, s1, t0, D = 150.0, 250.0, 0.5, 4.0
+
+    def speed(t: float) -> float:
+        return s0 if t <= t0 else s1 if t >= t0 + D else s0 + (s1 - s0) * (t - t0) / D
+
+    def phase(t: float) -> float:
+        return quad(lambda tau: speed(tau) * math.pi / 30, 0, t, points=[t0, t0 + D],
+                    limit=200)[0]
+
+    def f(t, z):
+        return [z[1], (p["K"] * p["A"] * math.cos(phase(t)) - 7 * p["K"] * z[0]
+                       - p["C"] * z[1]) / p["M"]]
+
+    h = 0.01
+    t = np.arange(0, 601) * h
+    sol = solve_ivp(f, (0, 6.0), [0, 0], t_eval=t, rtol=1e-10, atol=1e-12, max_step=0.01)
+    with fmus.Instance("MainStructure") as inst:
+        inst.initialize({"speed_rpm": s0, "speed_end_rpm": s1, "runup_start_time": t0,
+                         "runup_duration": D})
+        vr_x, vr_s = inst.vr("x"), inst.vr("current_speed_rpm")
+        x, s = [0.0], [inst.fmu.getReal([vr_s])[0]]
+        for i in range(600):
+            inst.fmu.doStep(i * h, h)
+            x.append(inst.fmu.getReal([vr_x])[0])
+            s.append(inst.fmu.getReal([vr_s])[0])
+    assert np.allclose(s, [speed(tt) for tt in t], rtol=0, atol=1e-9)
+    assert np.max(np.abs(sol.y[0])) > 0.01
+    assert np.max(np.abs(np.array(x) - sol.y[0])) < 1e-7

@@ -20,16 +20,18 @@ static void vlog(const ModelInstance *comp, fmi2Status status, const char *categ
     if (!always && !comp->logging_on) return;
     char msg[1024];
     vsnprintf(msg, sizeof msg, fmt, ap);
-    /* the logger treats '#' specially (value references): escape it */
+    /* The message goes out as the (argument-free) format string, '%' escaped as "%%" and
+     * '#' (value-reference syntax) as "##", so a logger that cannot handle varargs (e.g. a
+     * Python ctypes callback) still receives the whole text. */
     char out[2100];
     size_t o = 0;
     for (size_t i = 0; msg[i] && o + 2 < sizeof out; i++) {
-        if (msg[i] == '#') out[o++] = '#';
+        if (msg[i] == '#' || msg[i] == '%') out[o++] = msg[i];
         out[o++] = msg[i];
     }
     out[o] = '\0';
     comp->cb->logger(comp->cb->componentEnvironment, comp->instance_name, status, category,
-                     "%s", out);
+                     out);
 }
 
 void fmu_log(const ModelInstance *comp, fmi2Status status, const char *category,

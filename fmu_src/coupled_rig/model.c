@@ -103,6 +103,7 @@ void model_update(ModelInstance *comp) {
     v->inertance = c.te.rt.I;
     v->damping = c.te.rt.c;
     v->excitation_force = c.se.excitation;
+    v->current_speed_rpm = c.se.speed_rpm;
 }
 
 void model_jacobian(const ModelInstance *comp, double *J) {

@@ -47,6 +47,7 @@ void model_update(ModelInstance *comp) {
     v->der_v = v->a;
     v->excitation_force = e.excitation;
     v->crank_position = e.crank_position;
+    v->current_speed_rpm = e.speed_rpm;
 }
 
 void model_jacobian(const ModelInstance *comp, double *J) {

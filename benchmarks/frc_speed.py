@@ -1,0 +1,268 @@
+"""Steady-state FRC points per second, with dry friction, measured side by side in one run.
+
+    python benchmarks/frc_speed.py [--quick] [--json out/frc_speed.json]
+
+Curve: I = 7.2 kg, 150-250 rpm, paper parameters (d = 11 N), forcing K A cos(w t) as printed.
+Accuracy is measured against a tight reference computed here: CoupledRig shooting with its
+internal solver at solver_rtol = 1e-11, solver_atol = 1e-14, rtol = 1e-9 and 192 samples per
+period (tests/test_steady_state.py checks CoupledRig against the independent scipy Radau oracle).
+Every method must land within 1e-3 relative of it; the error each achieves is printed.
+
+(a) co-simulated pair: MainStructure + TMDCVT through pyfmu_wrapper.master (default scheme,
+    macro step 1e-3 s), shooting on the co-simulated period map;
+(b) CoupledRig: shooting (chord Newton on the FMU period map, default settings);
+(c) scipy baseline of eqs 12-13 written as a user would: solve_ivp LSODA, rtol 1e-8, from rest,
+    250 periods to settle (slowest Floquet multiplier ~0.94-0.96 per period), amplitude read
+    off the last period sampled at 400 points;
+(d) AUTO-07p continuation of the periodic orbit in s through bifpy (transpile=True), the
+    forcing made autonomous by the usual appended oscillator; reported as unavailable (with
+    the reason) when bifpy / gfortran cannot run it.
+
+Then the full Fig 6 envelope (200 inertances x 101 speeds, CoupledRig, dask LocalCluster
+with 2 workers) and the 1 -> 2 worker scaling on a 20 x 101 subset.
+
+Timings are wall-clock on a shared machine: other jobs on the same cores perturb them.
+The last line is exactly:
+speedup_coupledrig=<x> speedup_cosim=<y> ms_per_point_coupledrig=<a> ms_per_point_auto=<b>
+envelope_s=<z>
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pyfmu_wrapper import fmus, frc, sweep
+from pyfmu_wrapper.steady_state import steady_state
+
+INERTANCE_KG = 7.2
+TIGHT = {"solver_rtol": 1e-11, "solver_atol": 1e-14}
+
+
+def reference(speeds: np.ndarray, r: float) -> np.ndarray:
+    inst = fmus.Instance("CoupledRig")
+    try:
+        return np.array([steady_state(s, r, TIGHT, instance=inst, rtol=1e-9,
+                                      samples_per_period=192).amplitude_m for s in speeds])
+    finally:
+        inst.free()
+
+
+def timed(fn, *args, **kw):  # noqa: ANN001, ANN201 - tiny helper
+    t0 = time.perf_counter()
+    out = fn(*args, **kw)
+    return out, time.perf_counter() - t0
+
+
+def coupled_points(speeds: np.ndarray, r: float) -> np.ndarray:
+    inst = fmus.Instance("CoupledRig")
+    try:
+        pts = [steady_state(s, r, instance=inst) for s in speeds]
+    finally:
+        inst.free()
+    assert all(p.converged for p in pts)
+    return np.array([p.amplitude_m for p in pts])
+
+
+def cosim_points(speeds: np.ndarray, r: float) -> np.ndarray:
+    pts = [steady_state(s, r, path="cosim", cosim_h=1e-3) for s in speeds]
+    assert all(p.converged for p in pts)
+    return np.array([p.amplitude_m for p in pts])
+
+
+# -- (c) the scipy baseline, as a user would write it (eqs 12-13, absolute coordinates) --
+P = dict(M=102.66, K=8181.0, C=20.0, A=0.02955, m=11.26, k=10448.0, d=11.0, sigma=1e5,
+         c_const=16.15, c_I=0.3583)
+
+
+def scipy_point(s_rpm: float, I: float, periods: int = 250, n_last: int = 400) -> float:
+    from scipy.integrate import solve_ivp
+
+    M, K, C, A, m, k, d, sig = (P[q] for q in ("M", "K", "C", "A", "m", "k", "d", "sigma"))
+    c = P["c_const"] + P["c_I"] * I
+    w = s_rpm * math.pi / 30.0
+    minv = np.linalg.inv(np.array([[M + I, -I], [-I, m + I]]))
+
+    def rhs(t, z):
+        x, vx, y, vy = z
+        g = k * (x - y) + c * (vx - vy) + d * 2 / math.pi * math.atan(sig * (vx - vy))
+        f1 = K * A * math.cos(w * t) - 7 * K * x - C * vx - g
+        return [vx, minv[0, 0] * f1 + minv[0, 1] * g, vy, minv[1, 0] * f1 + minv[1, 1] * g]
+
+    T = 60.0 / s_rpm
+    t_last = np.linspace((periods - 1) * T, periods * T, n_last)
+    sol = solve_ivp(rhs, (0.0, periods * T), [0.0, 0.0, 0.0, 0.0], method="LSODA",
+                    rtol=1e-8, atol=1e-11, t_eval=t_last)
+    if not sol.success:
+        raise RuntimeError(sol.message)
+    x = sol.y[0]
+    return 0.5 * float(x.max() - x.min())
+
+
+def scipy_points(speeds: np.ndarray) -> np.ndarray:
+    return np.array([scipy_point(s, INERTANCE_KG) for s in speeds])
+
+
+# -- (d) AUTO-07p through bifpy --------------------------------------------------------
+def auto_frc(speeds: np.ndarray, I: float, ntst: int = 150) -> tuple[np.ndarray, float, int]:
+    """Continue the periodic orbit of eqs 12-13 in s [rpm] with AUTO-07p (bifpy, transpile=
+    True, exact Jacobian by AUTO_JACOBIAN). The forcing is made autonomous by appending the
+    oscillator p' = p + w q - p (p^2 + q^2), q' = -w p + q - q (p^2 + q^2), whose attracting
+    cycle is p = sin(w t), q = cos(w t); the force is K A q. Starts at 148 rpm from the linear
+    orbit; user points (UZR) at ``speeds`` give the amplitudes (max x over the mesh, = half
+    peak-to-peak by half-wave symmetry). Returns (amplitudes, wall s incl. the Fortran
+    compile, points on the branch)."""
+    from bifpy import auto
+
+    M, K, C, A, m, k, d, sig = (P[q] for q in ("M", "K", "C", "A", "m", "k", "d", "sigma"))
+    c = P["c_const"] + P["c_I"] * I
+    minv = np.linalg.inv(np.array([[M + I, -I], [-I, m + I]]))
+
+    def func(u, par):  # noqa: ANN001, ANN202 - bifpy callback, traced symbolically
+        x, vx, y, vy, p, q = (u[i] for i in range(6))
+        w = par[0] * math.pi / 30.0
+        g = k * (x - y) + c * (vx - vy) + d * 2 / math.pi * np.arctan(sig * (vx - vy))
+        f1 = K * A * q - 7 * K * x - C * vx - g
+        rr = p * p + q * q
+        return [vx, minv[0, 0] * f1 + minv[0, 1] * g, vy, minv[1, 0] * f1 + minv[1, 1] * g,
+                p + w * q - p * rr, -w * p + q - q * rr]
+
+    s0 = float(speeds.min()) - 2.0
+    w0 = s0 * math.pi / 30.0
+    link = k - I * w0 ** 2 + 1j * c * w0
+    Z = np.array([[7 * K + k - (M + I) * w0 ** 2 + 1j * (C + c) * w0, -link],
+                  [-link, k - (m + I) * w0 ** 2 + 1j * c * w0]])
+    X, Y = np.linalg.solve(Z, np.array([K * A, 0.0], dtype=complex))
+
+    def stpnt(u, par, t):  # noqa: ANN001, ANN202
+        cs, sn = np.cos(2 * math.pi * t), np.sin(2 * math.pi * t)
+        u[0] = X.real * cs - X.imag * sn
+        u[1] = -w0 * (X.real * sn + X.imag * cs)
+        u[2] = Y.real * cs - Y.imag * sn
+        u[3] = -w0 * (Y.real * sn + Y.imag * cs)
+        u[4] = sn
+        u[5] = cs
+        par[0] = s0
+        par[10] = 2 * math.pi / w0
+
+    settings = dict(ips=auto.IPS_PERIODIC_ORBIT, ndim=6, npar=11, ntst=ntst, ncol=4, iad=3,
+                    isp=0, ilp=0, nmx=2000, npr=100000, ds=0.05, dsmin=1e-6, dsmax=2.0,
+                    rl0=s0 - 1.0, rl1=float(speeds.max()) + 1.0, a0=0.0, a1=1e9,
+                    epsl=1e-7, epsu=1e-7, epss=1e-5, itmx=8, nwtn=3, itnw=7, jac=1, iplt=0)
+    t0 = time.perf_counter()
+    res = auto.run(func, stpnt, settings, icu=[1, 11], jac=auto.AUTO_JACOBIAN,
+                   transpile=True, uzr={1: [float(v) for v in speeds]})
+    wall = time.perf_counter() - t0
+    pts = [pt for br in res.branches for pt in br.points]
+    user = [(float(pt.parameters[0]), float(pt.state[0])) for pt in pts
+            if pt.point_type == auto.PointType.USER_SPECIFIED_VALUE]
+    amps = np.array([next((a for s, a in user if abs(s - v) < 1e-3), math.nan)
+                     for v in speeds])
+    if np.isnan(amps).any():
+        missing = speeds[np.isnan(amps)]
+        raise RuntimeError(f"AUTO-07p branch did not reach s = {missing[:5]} rpm "
+                           f"({len(pts)} points; last type {pts[-1].point_type})")
+    return amps, wall, len(pts)
+
+
+def auto_curve(speeds: np.ndarray, r: float) -> tuple[np.ndarray, float, int] | str:
+    """auto_frc at the benchmark's inertance, or the reason it could not run."""
+    try:
+        import bifpy  # noqa: F401
+    except ImportError as exc:
+        return f"bifpy not installed ({exc}); pip install bifpy==0.3.0 (needs gfortran)"
+    try:
+        return auto_frc(speeds, INERTANCE_KG)
+    except Exception as exc:  # noqa: BLE001 - reported as unavailable, never hidden
+        return f"{type(exc).__name__}: {exc}"
+
+
+def rel_err(a: np.ndarray, ref: np.ndarray) -> float:
+    return float(np.max(np.abs(a / ref - 1.0)))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="small grids (smoke test)")
+    ap.add_argument("--json", type=Path, default=None, help="also write the figures as JSON")
+    ap.add_argument("--no-auto", action="store_true", help="skip (d) AUTO-07p")
+    args = ap.parse_args(argv)
+    r = fmus.ratio_for_inertance(INERTANCE_KG)
+    n_curve = 11 if args.quick else 41
+    speeds = np.linspace(150.0, 250.0, n_curve)
+    sub_scipy = speeds[[n_curve // 4, n_curve // 2, (3 * n_curve) // 4]] if args.quick else \
+        speeds[::8]
+    sub_cosim = speeds[::5] if args.quick else speeds[::2]
+    print(f"FRC at I = {INERTANCE_KG} kg, {n_curve} speeds 150-250 rpm, dry friction 11 N; "
+          "timings on a shared machine may be perturbed by concurrent load", flush=True)
+
+    ref = reference(speeds, r)
+    fmus.Instance("CoupledRig").free()       # warm the FMU cache outside the timings
+    amp_b, t_b = timed(coupled_points, speeds, r)
+    amp_a, t_a = timed(cosim_points, sub_cosim, r)
+    amp_c, t_c = timed(scipy_points, sub_scipy)
+    ref_a = ref[np.searchsorted(speeds, sub_cosim)]
+    ref_c = ref[np.searchsorted(speeds, sub_scipy)]
+    rows = {
+        "cosim": (t_a / sub_cosim.size * 1e3, rel_err(amp_a, ref_a), sub_cosim.size),
+        "coupledrig": (t_b / speeds.size * 1e3, rel_err(amp_b, ref), speeds.size),
+        "scipy_lsoda": (t_c / sub_scipy.size * 1e3, rel_err(amp_c, ref_c), sub_scipy.size),
+    }
+    auto_res = "skipped (--no-auto)" if args.no_auto else auto_curve(speeds, r)
+    if isinstance(auto_res, str):
+        ms_auto = math.nan
+        print(f"(d) AUTO-07p via bifpy: unavailable: {auto_res}")
+    else:
+        amp_d, t_d, n_branch = auto_res
+        ms_auto = t_d / n_branch * 1e3
+        rows["auto07p"] = (ms_auto, rel_err(amp_d, ref), n_branch)
+    base = rows["scipy_lsoda"][0]
+    print(f"{'method':<14}{'ms/point':>10}{'points/s':>10}{'max rel err':>13}{'points':>8}"
+          f"{'x scipy':>9}")
+    for name, (ms, err, n) in rows.items():
+        print(f"{name:<14}{ms:>10.2f}{1e3 / ms:>10.1f}{err:>13.2e}{n:>8d}{base / ms:>9.1f}")
+        if err > 1e-3:
+            print(f"  WARNING: {name} misses the 1e-3 accuracy target ({err:.2e})")
+
+    n_I = 20 if args.quick else 200
+    env_speeds = np.arange(150.0, 250.0 + 1e-9, 5.0 if args.quick else 1.0)
+    grid = frc.inertance_grid(n=n_I)
+    res = sweep.run_sweep(env_speeds, inertances_kg=grid, n_workers=2, progress=True,
+                          batch_speeds=env_speeds.size)
+    envelope_s = res.wall_s
+    assert res.converged.all()
+    print(f"envelope {n_I} x {env_speeds.size} = {res.amplitude_m.size} steady states on 2 "
+          f"workers: {envelope_s:.1f} s ({envelope_s / res.amplitude_m.size * 2e3:.2f} "
+          "ms per point per core, incl. cluster start)")
+    sub = frc.inertance_grid(n=4 if args.quick else 20)
+    scaling = {}
+    for nw in (1, 2):
+        rs = sweep.run_sweep(env_speeds, inertances_kg=sub, n_workers=nw, progress=False,
+                             batch_speeds=env_speeds.size)
+        scaling[nw] = rs.wall_s
+    print(f"scaling on {sub.size} x {env_speeds.size}: 1 worker {scaling[1]:.2f} s, 2 workers "
+          f"{scaling[2]:.2f} s, speed-up {scaling[1] / scaling[2]:.2f} (each incl. ~2-4 s "
+          "cluster start)")
+    out = {"rows": {k: dict(zip(("ms_per_point", "max_rel_err", "points"), v, strict=True))
+                    for k, v in rows.items()},
+           "auto": auto_res if isinstance(auto_res, str) else "ok",
+           "envelope_s": envelope_s, "envelope_points": int(res.amplitude_m.size),
+           "scaling_s": scaling, "quick": args.quick}
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(out, indent=2))
+    print(f"speedup_coupledrig={base / rows['coupledrig'][0]:.1f} "
+          f"speedup_cosim={base / rows['cosim'][0]:.1f} "
+          f"ms_per_point_coupledrig={rows['coupledrig'][0]:.2f} "
+          f"ms_per_point_auto={ms_auto:.2f} envelope_s={envelope_s:.1f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -8,9 +8,11 @@ of overhead), so any FMU with the CoupledRig interface works, whatever extra sta
 the states are read from the model description's derivatives.
 
 Method ``"newton"`` (default): start from the linear (d = 0) steady state (the analytic
-complex 2x2 solve, :func:`linear_steady_state`), then chord-Newton iterations on
-F(z) = P(z) - z with the Jacobian dP/dz from forward differences (one extra period per state),
-recomputed when an iteration fails to reduce the residual.
+complex 2x2 solve, :func:`linear_steady_state`), then quasi-Newton iterations on
+F(z) = P(z) - z: the Jacobian dP/dz from forward differences (one extra period per state) at
+the start, improved by Broyden rank-1 updates after each iteration (free), and recomputed
+when an iteration fails to halve the residual. (Where dry friction makes the linear start
+poor, e.g. sticking phases at 150 rpm, the start Jacobian alone converges only linearly.)
 
 Method ``"time-stepping"``: integrate period after period (the fallback when Newton fails).
 
@@ -105,9 +107,14 @@ def damping_of(cvt_ratio: float, params: Mapping[str, float]) -> float:
 
 
 def linear_steady_state(speed_rpm: float, cvt_ratio: float | None,
-                        params: Mapping[str, float]) -> dict[str, float]:
+                        params: Mapping[str, float], *,
+                        describing_function: bool = False) -> dict[str, float]:
     """States at t = 0 of the linear (friction d = 0) steady state, from the complex 2x2
     solve of eqs 12-13 (eq 14 when ``cvt_ratio`` is None), forcing K A cos(w t).
+
+    describing_function: replace the dry friction d (2/pi) atan(sigma u') by its harmonic
+    equivalent viscous damping 4 d / (pi w |U|) (fixed point in |U|, a few complex solves):
+    a better start where friction matters (small relative motion, low speeds).
 
     Returns x [m], v [m/s] and, with a TMD, relative_displacement [m], relative_velocity
     [m/s]; plus the complex amplitudes under the keys "X" and "U" (u = y - x)."""
@@ -119,12 +126,25 @@ def linear_steady_state(speed_rpm: float, cvt_ratio: float | None,
         U = 0j
     else:
         m, k = params["tmd_mass"], params["tmd_stiffness"]
-        I, c = inertance_of(cvt_ratio, params), damping_of(cvt_ratio, params)
-        link = k - I * w * w + 1j * c * w                 # -(coupling impedance) of eqs 12-13
-        Z = np.array([[7.0 * K + k - (M + I) * w * w + 1j * (C + c) * w, -link],
-                      [-link, k - (m + I) * w * w + 1j * c * w]])
-        X, Y = np.linalg.solve(Z, np.array([K * A, 0.0], dtype=complex))
-        U = Y - X
+        I, c0 = inertance_of(cvt_ratio, params), damping_of(cvt_ratio, params)
+
+        def solve(c: float) -> tuple[complex, complex]:
+            link = k - I * w * w + 1j * c * w             # -(coupling impedance), eqs 12-13
+            Z = np.array([[7.0 * K + k - (M + I) * w * w + 1j * (C + c) * w, -link],
+                          [-link, k - (m + I) * w * w + 1j * c * w]])
+            X, Y = np.linalg.solve(Z, np.array([K * A, 0.0], dtype=complex))
+            return X, Y - X
+
+        X, U = solve(c0)
+        d = float(params.get("friction_force", 0.0))
+        if describing_function and d > 0 and abs(U) > 0:
+            u_amp = abs(U)
+            for _ in range(30):
+                X, U = solve(c0 + 4.0 * d / (math.pi * w * u_amp))
+                new = math.sqrt(u_amp * abs(U))           # geometric mean: no ping-pong
+                if abs(new / u_amp - 1.0) < 1e-6:
+                    break
+                u_amp = new
     out = {"x": X.real, "v": -w * X.imag, "X": X, "U": U}
     if cvt_ratio is not None:
         out.update(relative_displacement=U.real, relative_velocity=-w * U.imag)
@@ -325,6 +345,9 @@ def _newton(pmap: Callable[[np.ndarray], np.ndarray], sample: Callable, z: np.nd
             J = jacobian(z_new, Z_new[-1])
             A = J - eye
             floquet = float(np.max(np.abs(np.linalg.eigvals(J))))
+        else:                                         # Broyden rank-1 update, no cost
+            dF = F_new - F
+            A = A + np.outer(dF - A @ step, step) / float(step @ step)
         z, t, Z, F, res = z_new, t_new, Z_new, F_new, res_new
     try:
         est = float(np.max(np.abs(np.linalg.solve(A, F) / scale)))
@@ -377,7 +400,8 @@ def steady_state(speed_rpm: float, cvt_ratio: float | None,
                  initial_state: Mapping[str, float] | None = None,
                  samples_per_period: int = 48, max_newton: int = 12,
                  max_periods: int = 3000, window: int = 10, fd_step: float = 1e-5,
-                 cosim_h: float = 1e-3, cosim_scheme: str | None = None) -> SteadyState:
+                 cosim_h: float = 1e-3, cosim_scheme: str | None = None,
+                 describing_function: bool = True) -> SteadyState:
     """Periodic steady state of the main mass at servo speed ``speed_rpm`` [rpm] and CVT
     ratio ``cvt_ratio`` [-] (None: no TMD — MainStructure with tmd_force = 0, eq 14).
 
@@ -386,6 +410,8 @@ def steady_state(speed_rpm: float, cvt_ratio: float | None,
     its interface); "cosim" the co-simulated MainStructure + TMDCVT pair (pyfmu_wrapper.
     master, macro step ``cosim_h`` [s], adjusted to a whole number of steps per period).
     rtol: bound on the scaled distance to the periodic orbit (module docstring).
+    describing_function: start from the linear steady state with the dry friction replaced
+    by its describing-function damping (default) instead of friction 0.
     instance: a CS instance of the FMU to reuse (it is reset; not freed)."""
     if path not in ("coupled", "cosim"):
         raise ValueError(f"path = {path!r} must be 'coupled' or 'cosim'")
@@ -410,7 +436,9 @@ def steady_state(speed_rpm: float, cvt_ratio: float | None,
 
     lin = linear_steady_state(speed_rpm, cvt_ratio, p)
     w = speed_rpm * math.pi / 30.0
-    X, U = abs(lin["X"]), abs(lin["U"])
+    X, U = abs(lin["X"]), abs(lin["U"])            # the scales stay the linear ones
+    if describing_function and cvt_ratio is not None:
+        lin = linear_steady_state(speed_rpm, cvt_ratio, p, describing_function=True)
 
     own = None
     if cvt_ratio is not None and path == "cosim":

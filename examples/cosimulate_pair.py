@@ -1,0 +1,54 @@
+"""Co-simulate the TMD (TMDCVT FMU) with the main structure (MainStructure FMU) and plot x(t).
+
+    python examples/cosimulate_pair.py --out out/example_pair [--speed-rpm 220]
+        [--inertance 7.2] [--t-end 10] [--scheme iterative]
+
+Writes pair.png (main-mass displacement, co-simulation vs the exact CoupledRig) and pair.csv.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from pyfmu_wrapper import fmus, master, plots  # noqa: E402
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description="co-simulate MainStructure + TMDCVT")
+    ap.add_argument("--out", type=Path, default=Path("out/example_pair"))
+    ap.add_argument("--speed-rpm", type=float, default=220.0, help="servo speed s [rpm]")
+    ap.add_argument("--inertance", type=float, default=7.2, help="inertance I [kg]")
+    ap.add_argument("--t-end", type=float, default=10.0, help="simulated time [s]")
+    ap.add_argument("--scheme", default=master.DEFAULT_SCHEME, choices=master.SCHEMES)
+    args = ap.parse_args(argv)
+
+    r = fmus.ratio_for_inertance(args.inertance)          # eq 10 inverted
+    h = master.DEFAULT_STEP[args.scheme]
+    with master.CoSimPair(scheme=args.scheme, h=h) as pair:
+        pair.reset(args.speed_rpm, r)                       # from rest, t0 = 0
+        co = pair.run(args.t_end)
+    ref = master.simulate_coupled(args.speed_rpm, r, args.t_end, h)
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    np.savetxt(args.out / "pair.csv",
+               np.column_stack([co["time"], co["x"], ref["x"], co["relative_force"]]),
+               delimiter=",", header="time_s,x_cosim_m,x_coupledrig_m,relative_force_N",
+               comments="")
+    plots.time_series(args.out / "pair.png", co["time"],
+                      {f"co-simulation ({args.scheme}, h = {h:g} s)": co["x"],
+                       "CoupledRig": ref["x"]},
+                      ylabel="main mass x [m]",
+                      title=f"s = {args.speed_rpm:g} rpm, I = {args.inertance:g} kg")
+    err = float(np.max(np.abs(co["x"] - ref["x"])))
+    print(f"max |x_cosim - x_CoupledRig| = {err:.3e} m; wrote {args.out}/pair.png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

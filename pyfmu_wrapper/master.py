@@ -1,0 +1,646 @@
+"""Co-simulation master: MainStructure + TMDCVT coupled through fmpy's FMU2Slave.
+
+Connections (paper eqs 12-13 split at the TMD's attachment point):
+
+    MainStructure.a              -> TMDCVT.base_acceleration   (m/s^2)
+    TMDCVT.relative_force        -> MainStructure.tmd_force    (N)
+    cvt_ratio (constant or r(t)) -> TMDCVT.cvt_ratio           (1)
+
+Both connections have direct feed-through (a depends on tmd_force with gain 1/M; the force
+depends on a with gain F1 = -m I/(m + I) through the inerter), so the pair is an algebraic loop
+at every communication point. Both outputs are affine in the inputs, and the two gains are read
+from the FMUs' analytic directional derivatives, so one Newton step (a closed-form 2x2 solve)
+makes the coupling values consistent: ``a* = (a_s + J_s (F_t - J_t a_in - F_in))/(1 - J_s J_t)``,
+``F* = F_t + J_t (a* - a_in)``. This "loop solve" is done at the initialisation exchange and
+at every communication point of every scheme; the schemes differ in what the FMUs see *inside*
+a macro step:
+
+``jacobi``
+    Both FMUs step in parallel; each input follows the polynomial extrapolated from the
+    consistent coupling values at the last ``extrapolation + 1`` communication points
+    (order 0, 1 or 2, passed with fmi2SetRealInputDerivatives).
+``gauss_seidel``
+    MainStructure steps first with the extrapolated force (its a at t+h, corrected to the
+    predicted force, is the end point), then TMDCVT steps with base_acceleration
+    interpolated through that end point (order ``extrapolation``).
+``iterative``
+    Both FMU states are saved (fmi2GetFMUstate into reused buffers); the step is repeated
+    from the saved states with input polynomials interpolating the current end-point guess,
+    the end point is re-solved (Newton with the feed-through Jacobian), and the iteration
+    stops when the end-point update is below ``tol`` (force units: |dF| + M |da| <= tol N),
+    with optional relaxation. This is a waveform iteration of the whole macro step; it
+    converges fast because the direct feed-through is removed by the Newton loop solve and
+    only the O((h omega)^2) dynamic coupling over one step remains.
+
+What the input derivatives buy: with held inputs (order 0) every scheme is first order in h;
+order-1 (slopes) and order-2 (curvatures) polynomials raise the observed order of the smooth
+part of the error (see ``benchmarks/cosim_convergence.py``); the dry-friction force jumps by
+2 d m/(m + I) at each relative-velocity reversal, which no polynomial resolves, so the
+error of all schemes eventually becomes first order with a small constant.
+
+Communication points are t0 + n h with integer n (never accumulated). A cvt_ratio schedule is
+sampled at the communication points and held over each step (as the FMUs do); when the ratio
+changes, TMDCVT keeps its generalized momentum (m + I) u' with the base held, which creates
+linear momentum m du'; with ``momentum_transfer=True`` (default) the master applies the
+opposite impulse to the structure as a force over the step, so the total momentum
+(M + m) x' + m u' is conserved as in CoupledRig.
+
+Defaults and their cost: see ``DEFAULT_SCHEME`` / ``DEFAULT_H`` below and the measured table
+in the docstring section "Defaults" (filled from ``benchmarks/cosim_convergence.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from ctypes import byref, c_double, c_int, c_uint, c_void_p
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import fmus
+
+Schedule = float | Callable[[float], float]
+
+SCHEMES = ("jacobi", "gauss_seidel", "iterative")
+STATE_KEYS = ("x", "v", "relative_displacement", "relative_velocity")
+OUTPUT_KEYS = ("time", "x", "v", "a", "relative_displacement", "relative_velocity",
+               "relative_force", "cvt_ratio")
+DEFAULT_SCHEME = "iterative"
+# macro step [s] per scheme chosen so that steady-state amplitudes are within 0.5 % of
+# CoupledRig for the six paper settings over 150-250 rpm (benchmarks/cosim_convergence.py)
+DEFAULT_STEP = {"jacobi": 2e-3, "gauss_seidel": 4e-3, "iterative": 5e-3}
+DEFAULT_H = DEFAULT_STEP[DEFAULT_SCHEME]
+SCHEME_OPTIONS = {"extrapolation", "tol", "max_iter", "relaxation", "momentum_transfer",
+                  "refine", "restart_at_reversal"}
+
+
+class CouplingError(RuntimeError):
+    """An FMU call failed or the coupling iteration did not converge."""
+
+
+@dataclass
+class CoSimStats:
+    """Counters of the last reset: macro steps, FMU steps, loop residuals."""
+
+    macro_steps: int = 0
+    fmu_steps: int = 0
+    iterations: list[int] = field(default_factory=list)
+    max_step_residual_N: float = 0.0
+    not_converged: int = 0
+    refined_steps: int = 0
+    init_residual_N: float = 0.0
+
+
+class _Raw:
+    """Raw ctypes access to one FMI 2.0 CS instance: prebuilt value-reference arrays."""
+
+    def __init__(self, inst: fmus.Instance, outputs: tuple[str, ...], inp: str) -> None:
+        self.inst = inst
+        dll = inst.fmu.dll
+        self.c = inst.fmu.component
+        self.do_step = dll.fmi2DoStep
+        self.set_real = dll.fmi2SetReal
+        self.get_real = dll.fmi2GetReal
+        self.set_der = dll.fmi2SetRealInputDerivatives
+        self.get_state = dll.fmi2GetFMUstate
+        self.set_state = dll.fmi2SetFMUstate
+        self.free_state = dll.fmi2FreeFMUstate
+        self.dd = dll.fmi2GetDirectionalDerivative
+        self.out_vr = (c_uint * len(outputs))(*[inst.vr(n) for n in outputs])
+        self.out = (c_double * len(outputs))()
+        self.n_out = len(outputs)
+        vin = inst.vr(inp)
+        self.in_vr = (c_uint * 1)(vin)
+        self.in_val = (c_double * 1)()
+        self.der_vr = (c_uint * 2)(vin, vin)
+        self.der_order = (c_int * 2)(1, 2)
+        self.der_val = (c_double * 2)()
+        self.state = c_void_p()
+        self.name = inst.info.md.modelName
+
+    def check(self, rc: int, what: str) -> None:
+        if rc > 1:  # fmi2Warning
+            msgs = "; ".join(m for _, _, m in self.inst.messages[-3:])
+            raise CouplingError(f"{self.name}: {what} failed (status {rc}): {msgs}")
+
+    def read(self) -> None:
+        self.check(self.get_real(self.c, self.out_vr, self.n_out, self.out), "fmi2GetReal")
+
+    def set_input(self, value: float) -> None:
+        self.in_val[0] = value
+        self.check(self.set_real(self.c, self.in_vr, 1, self.in_val), "fmi2SetReal")
+
+    def set_derivatives(self, d1: float, d2: float) -> None:
+        if d1 == 0.0 and d2 == 0.0:
+            return  # setting the input value already cleared them
+        self.der_val[0] = d1
+        self.der_val[1] = d2
+        self.check(self.set_der(self.c, self.der_vr, 2, self.der_order, self.der_val),
+                   "fmi2SetRealInputDerivatives")
+
+    def step(self, t: float, h: float) -> None:
+        self.check(self.do_step(self.c, t, h, 0), f"fmi2DoStep(t={t:.9g}, h={h:g})")
+
+    def save(self) -> None:
+        self.check(self.get_state(self.c, byref(self.state)), "fmi2GetFMUstate")
+
+    def restore(self) -> None:
+        self.check(self.set_state(self.c, self.state), "fmi2SetFMUstate")
+
+    def gain(self, output: str, inp: str) -> float:
+        """Directional derivative d output / d input at the current point (analytic)."""
+        u = (c_uint * 1)(self.inst.vr(output))
+        k = (c_uint * 1)(self.inst.vr(inp))
+        one = (c_double * 1)(1.0)
+        res = (c_double * 1)()
+        self.check(self.dd(self.c, u, 1, k, 1, one, res), "fmi2GetDirectionalDerivative")
+        return float(res[0])
+
+    def free(self) -> None:
+        if self.state:
+            self.free_state(self.c, byref(self.state))
+            self.state = c_void_p()
+        self.inst.free()
+
+
+def _check_params(identifier: str, params: Mapping[str, float] | None,
+                  field_name: str) -> dict[str, float]:
+    known = fmus.info(identifier).parameters()
+    out: dict[str, float] = {}
+    for name, value in (params or {}).items():
+        if name not in known:
+            raise KeyError(f"{field_name}: {identifier} has no parameter {name!r}; known: "
+                           f"{', '.join(sorted(known))}")
+        if not isinstance(value, bool) and not math.isfinite(float(value)):
+            raise ValueError(f"{field_name}[{name!r}] = {value} is not finite")
+        out[name] = value
+    return out
+
+
+def _check_step(h: float) -> float:
+    h = float(h)
+    if not math.isfinite(h) or h <= 0.0:
+        raise ValueError(f"h = {h} s: the communication step must be finite and > 0")
+    return h
+
+
+def _check_speed(speed_rpm: float) -> float:
+    s = float(speed_rpm)
+    if not math.isfinite(s) or s <= 0.0:
+        raise ValueError(f"speed_rpm = {speed_rpm}: must be finite and > 0")
+    return s
+
+
+def _check_initial_state(initial_state: Mapping[str, float] | None) -> dict[str, float]:
+    out = {}
+    for k, val in (initial_state or {}).items():
+        if k not in STATE_KEYS:
+            raise KeyError(f"initial_state: unknown state {k!r}; known: {', '.join(STATE_KEYS)}")
+        val = float(val)
+        if not math.isfinite(val):
+            raise ValueError(f"initial_state[{k!r}] = {val} is not finite")
+        out[k] = val
+    return out
+
+
+def _ratio_function(cvt_ratio: Schedule, r_min: float, r_max: float) -> Callable[[float], float]:
+    """Validated r(t): a constant must lie in [r_min, r_max]; a schedule is checked per use."""
+    if callable(cvt_ratio):
+        def r_of_t(t: float) -> float:
+            r = float(cvt_ratio(t))
+            if not math.isfinite(r) or not r_min - 1e-12 <= r <= r_max + 1e-12:
+                raise ValueError(f"cvt_ratio({t:.9g}) = {r} is outside [{r_min}, {r_max}]")
+            return r
+        return r_of_t
+    r = float(cvt_ratio)
+    if not math.isfinite(r) or not r_min - 1e-12 <= r <= r_max + 1e-12:
+        raise ValueError(f"cvt_ratio = {cvt_ratio} is outside [{r_min}, {r_max}]")
+    return lambda t: r
+
+
+def _grid_count(t_end: float, t_now: float, t0: float, h: float) -> int:
+    """Index of the last communication point t0 + n h not after t_end (within 1e-9 h)."""
+    if not math.isfinite(t_end) or t_end < t_now - 1e-9 * h:
+        raise ValueError(f"t_end = {t_end} s is before the current time {t_now} s")
+    return int(math.floor((t_end - t0) / h + 1e-9))
+
+
+def _extrapolate(hist: list[float], p: int, h: float) -> tuple[float, float]:
+    """Slope and curvature at t_n of the polynomial through the last p + 1 points."""
+    if p <= 0:
+        return 0.0, 0.0
+    v2, v1, v0 = hist
+    if p == 1:
+        return (v0 - v1) / h, 0.0
+    return (3.0 * v0 - 4.0 * v1 + v2) / (2.0 * h), (v0 - 2.0 * v1 + v2) / (h * h)
+
+
+def _interpolate(hist: list[float], end: float, p: int, h: float) -> tuple[float, float]:
+    """Slope and curvature at t_n of the polynomial through (t_{n-1},) t_n and t_{n+1}."""
+    v1, v0 = hist[1], hist[2]
+    if p <= 1:
+        return (end - v0) / h, 0.0
+    return (end - v1) / (2.0 * h), (end - 2.0 * v0 + v1) / (h * h)
+
+
+class CoSimPair:
+    """MainStructure and TMDCVT coupled by a fixed-step co-simulation master.
+
+    Parameters
+    ----------
+    scheme: "jacobi", "gauss_seidel" or "iterative" (see the module docstring).
+    h: communication (macro) step [s]; None = DEFAULT_STEP[scheme].
+    structure_params, tmd_params: parameter start values by name (variables.toml).
+    extrapolation: polynomial order (0, 1, 2) of the inputs inside a step.
+    tol: iterative scheme, end-point tolerance [N] on |dF| + M |da|.
+    max_iter: iterative scheme, iterations per step before giving up (counted in stats).
+    relaxation: iterative scheme, under-relaxation factor in (0, 1] of the end-point update.
+    momentum_transfer: apply the reaction of a TMD momentum jump (ratio change) to the structure.
+    """
+
+    def __init__(self, *, scheme: str = DEFAULT_SCHEME, h: float | None = None,
+                 structure_params: Mapping[str, float] | None = None,
+                 tmd_params: Mapping[str, float] | None = None, **scheme_options: object) -> None:
+        if scheme not in SCHEMES:
+            raise ValueError(f"scheme = {scheme!r}: unknown; known: {', '.join(SCHEMES)}")
+        unknown = set(scheme_options) - SCHEME_OPTIONS
+        if unknown:
+            raise KeyError(f"scheme_options: unknown option(s) {sorted(unknown)}; known: "
+                           f"{sorted(SCHEME_OPTIONS)}")
+        self.scheme = scheme
+        self.h = _check_step(DEFAULT_STEP[scheme] if h is None else h)
+        self.structure_params = _check_params("MainStructure", structure_params,
+                                              "structure_params")
+        self.tmd_params = _check_params("TMDCVT", tmd_params, "tmd_params")
+        default_p = 2
+        self.extrapolation = int(scheme_options.get("extrapolation", default_p))  # type: ignore
+        if self.extrapolation not in (0, 1, 2):
+            raise ValueError(f"extrapolation = {self.extrapolation}: must be 0, 1 or 2")
+        self.tol = float(scheme_options.get("tol", 1e-6))  # type: ignore[arg-type]
+        if not self.tol > 0.0:
+            raise ValueError(f"tol = {self.tol}: must be > 0")
+        self.max_iter = int(scheme_options.get("max_iter", 20))  # type: ignore[call-overload]
+        if self.max_iter < 1:
+            raise ValueError(f"max_iter = {self.max_iter}: must be >= 1")
+        self.relaxation = float(scheme_options.get("relaxation", 1.0))  # type: ignore
+        if not 0.0 < self.relaxation <= 1.0:
+            raise ValueError(f"relaxation = {self.relaxation}: must be in (0, 1]")
+        self.momentum_transfer = bool(scheme_options.get("momentum_transfer", True))
+        self.refine = int(scheme_options.get("refine", 8))  # type: ignore[call-overload]
+        if self.refine < 1:
+            raise ValueError(f"refine = {self.refine}: must be an integer >= 1")
+        self.restart_at_reversal = bool(scheme_options.get("restart_at_reversal", True))
+        tp = fmus.info("TMDCVT").parameters()
+        tp.update(self.tmd_params)
+        self._m = float(tp["tmd_mass"])
+        self._r_min, self._r_max = float(tp["cvt_ratio_min"]), float(tp["cvt_ratio_max"])
+        if not bool(tp["momentum_consistent"]):
+            self.momentum_transfer = False
+        self._s = _Raw(fmus.Instance("MainStructure", "CS"), ("x", "v", "a"), "tmd_force")
+        self._t = _Raw(fmus.Instance("TMDCVT", "CS"),
+                       ("relative_displacement", "relative_velocity", "relative_force",
+                        "inertance", "applied_cvt_ratio"), "base_acceleration")
+        self._ratio_vr = (c_uint * 1)(self._t.inst.vr("cvt_ratio"))
+        self._ratio_val = (c_double * 1)()
+        self._scheme_step = {"jacobi": self._step_jacobi, "gauss_seidel": self._step_gs,
+                             "iterative": self._step_iterative}[scheme]
+        self._ready = False
+        self.stats = CoSimStats()
+
+    # -- set-up ----------------------------------------------------------------------
+    def reset(self, speed_rpm: float, cvt_ratio: Schedule,
+              initial_state: Mapping[str, float] | None = None, *, t0: float = 0.0) -> None:
+        """fmi2Reset both FMUs, set parameters, initial state and ratio, initialise at t0 [s],
+        and solve the coupling loop at t0 (initialisation exchange)."""
+        speed = _check_speed(speed_rpm)
+        init = _check_initial_state(initial_state)
+        self._r = _ratio_function(cvt_ratio, self._r_min, self._r_max)
+        self._constant_ratio = not callable(cvt_ratio)
+        t0 = float(t0)
+        if not math.isfinite(t0):
+            raise ValueError(f"t0 = {t0} s is not finite")
+        s, t = self._s, self._t
+        for raw in (s, t):
+            raw.inst.reset()
+        sp = dict(self.structure_params, speed_rpm=speed)
+        sp.update({k: init[k] for k in ("x", "v") if k in init})
+        tp = dict(self.tmd_params)
+        tp.update({k: init[k] for k in ("relative_displacement", "relative_velocity")
+                   if k in init})
+        r0 = self._r(t0)
+        tp["cvt_ratio"] = r0
+        s.inst.initialize(sp, start_time=t0)
+        t.inst.initialize(tp, start_time=t0)
+        self._t0, self._n, self._r_now = t0, 0, r0
+        self._M = 1.0 / s.gain("a", "tmd_force")
+        self._Js = 1.0 / self._M
+        self._Jt = t.gain("relative_force", "base_acceleration")
+        self.stats = CoSimStats()
+        # initialisation exchange: Newton on the loop (exact in one step, checked by read-back)
+        a_in, F_in = 0.0, 0.0
+        s.set_input(a_in)  # tmd_force = 0
+        t.set_input(F_in)  # base_acceleration = 0
+        res = math.inf
+        for _ in range(5):
+            s.read()
+            t.read()
+            a, F = self._loop_solve(s.out[2], t.out[2], a_in, F_in)
+            res = abs(F - F_in) + self._M * abs(a - a_in)
+            s.set_input(F)
+            t.set_input(a)
+            a_in, F_in = a, F
+            if res <= 1e-9 * (1.0 + abs(F)):
+                break
+        s.read()
+        t.read()
+        self.stats.init_residual_N = abs(t.out[2] - F_in) + self._M * abs(s.out[2] - a_in)
+        self._a, self._F = a_in, F_in
+        self._ha = [a_in, a_in, a_in]
+        self._hF = [F_in, F_in, F_in]
+        self._nhist = 0  # number of past points beyond the current one
+        self._I_now = t.out[3]
+        self._w = t.out[1]
+        self._pending_jump_I = None
+        self._first_run = True
+        self._ready = True
+
+    def _loop_solve(self, a_s: float, F_t: float, a_in: float, F_in: float) -> tuple[float, float]:
+        """Consistent (a, F) from outputs a_s(F_in), F_t(a_in) and the feed-through gains."""
+        Js, Jt = self._Js, self._Jt
+        a = (a_s + Js * (F_t - Jt * a_in - F_in)) / (1.0 - Js * Jt)
+        return a, F_t + Jt * (a - a_in)
+
+    @property
+    def time(self) -> float:
+        """Current communication point t0 + n h [s]."""
+        return self._t0 + self._n * self.h
+
+    def coupling_residual(self) -> dict[str, float]:
+        """Coupling equations at the current communication point, read back from the FMUs:
+        tmd_force - relative_force [N] and base_acceleration - a [m/s^2]."""
+        self._require()
+        s, t = self._s, self._t
+        s.read()
+        t.read()
+        return {"force_N": s.in_val[0] - t.out[2], "acceleration_m_s2": t.in_val[0] - s.out[2]}
+
+    def _require(self) -> None:
+        if not self._ready:
+            raise RuntimeError("CoSimPair.reset(...) must be called before run()")
+
+    # -- stepping --------------------------------------------------------------------
+    def run(self, t_end: float, record_every: int = 1) -> dict[str, np.ndarray]:
+        """Advance to the last communication point t0 + n h not after t_end [s] and return the
+        recorded points (every ``record_every``-th grid point n, counted from reset; the start
+        point is included on the first run after reset) as arrays keyed ``OUTPUT_KEYS``."""
+        self._require()
+        if isinstance(record_every, bool) or int(record_every) != record_every \
+                or record_every < 1:
+            raise ValueError(f"record_every = {record_every}: must be an integer >= 1")
+        record_every = int(record_every)
+        h, t0 = self.h, self._t0
+        n_end = _grid_count(float(t_end), self.time, t0, h)
+        n_start = self._n
+        first = n_start if self._first_run else n_start + 1
+        first_rec = -(-first // record_every) * record_every
+        n_rec = max(0, (n_end - first_rec) // record_every + 1) if n_end >= first_rec else 0
+        rec = np.empty((n_rec, len(OUTPUT_KEYS)))
+        k = 0
+        s, t = self._s, self._t
+        if self._first_run:
+            if n_start % record_every == 0 and n_rec:
+                self._record(rec, k)
+                k += 1
+            self._first_run = False
+        const, m = self._constant_ratio, self.refine
+        ha, hF = self._ha, self._hF
+        for n in range(n_start, n_end):
+            tn = t0 + n * h
+            f_extra = self._jump_force() if self._pending_jump_I is not None else 0.0
+            w_n = self._w
+            if m > 1:
+                s.save()
+                t.save()
+            a, F = self._advance(tn, h, ha, hF, min(self.extrapolation, self._nhist), f_extra)
+            if m > 1 and w_n * t.out[1] <= 0.0:
+                # a relative-velocity reversal inside the step: the friction force jumps by
+                # 2 d m/(m + I), which no input polynomial resolves; redo the step as m
+                # sub-steps on the grid t0 + (n m + j) h/m (integers, never accumulated)
+                s.restore()
+                t.restore()
+                hs = h / m
+                sa, sF = [ha[2]] * 3, [hF[2]] * 3
+                for j in range(m):
+                    a, F = self._advance(t0 + (n * m + j) * hs, hs, sa, sF, min(1, j), f_extra)
+                    sa[1], sa[2] = sa[2], a
+                    sF[1], sF[2] = sF[2], F
+                self.stats.refined_steps += 1
+            self._n = n + 1
+            if not const and self._set_ratio(self._r(t0 + (n + 1) * h)):
+                s.read()
+                a, F = self._loop_solve(s.out[2], t.out[2], t.in_val[0], s.in_val[0])
+                s.set_input(F)
+                t.set_input(a)
+            self._a, self._F = a, F
+            ha[0], ha[1], ha[2] = ha[1], ha[2], a
+            hF[0], hF[1], hF[2] = hF[1], hF[2], F
+            w = t.out[1]
+            if self.restart_at_reversal and w * self._w <= 0.0:
+                self._nhist = 0  # friction jump: polynomials through it would ring
+            else:
+                self._nhist = min(self._nhist + 1, 2)
+            self._w = w
+            if (n + 1) % record_every == 0:
+                self._record(rec, k)
+                k += 1
+        self.stats.macro_steps += n_end - n_start
+        return {key: rec[:k, i].copy() for i, key in enumerate(OUTPUT_KEYS)}
+
+    _pending_jump_I: tuple[float, float] | None = None
+
+    def _set_ratio(self, r: float) -> bool:
+        """Set cvt_ratio at the current point (outputs re-read); True if the inertance
+        changed, which makes TMDCVT's next step jump u' (momentum-consistent)."""
+        if r == self._r_now:
+            return False
+        t = self._t
+        self._ratio_val[0] = r
+        t.check(t.set_real(t.c, self._ratio_vr, 1, self._ratio_val), "fmi2SetReal(cvt_ratio)")
+        self._r_now = r
+        I_old = self._I_now
+        t.read()
+        self._I_now = t.out[3]
+        if self._I_now == I_old:
+            return True
+        self._Jt = t.gain("relative_force", "base_acceleration")
+        if self.momentum_transfer:
+            self._pending_jump_I = (I_old, self._I_now)
+        return True
+
+    def _jump_force(self) -> float:
+        """Force [N] over the coming step that gives the structure the reaction -m du' of the
+        TMD's momentum-consistent velocity jump (m + I_old) u' = (m + I_new) u'_new."""
+        I_old, I_new = self._pending_jump_I  # type: ignore[misc]
+        self._pending_jump_I = None
+        w = self._w
+        m = self._m
+        dw = w * ((m + I_old) / (m + I_new) - 1.0)
+        return -m * dw / self.h
+
+    def _advance(self, tn: float, hs: float, ha: list[float], hF: list[float], p: int,
+                 f_extra: float) -> tuple[float, float]:
+        """One (sub-)step of the scheme from tn [s] over hs [s], history ha/hF (consistent
+        values at tn - 2 hs, tn - hs, tn; p = usable polynomial order), plus the
+        momentum-transfer force f_extra [N]; ends with the loop solve at tn + hs and the
+        consistent inputs set. Returns (a, F)."""
+        s, t = self._s, self._t
+        if f_extra != 0.0:
+            s.set_input(hF[2] + f_extra)
+            t.set_input(ha[2] + self._Js * f_extra)
+        self._scheme_step(tn, hs, ha, hF, p)
+        s.read()
+        t.read()
+        a, F = self._loop_solve(s.out[2], t.out[2], t.in_val[0], s.in_val[0])
+        s.set_input(F)
+        t.set_input(a)
+        return a, F
+
+    def _step_jacobi(self, tn: float, hs: float, ha: list[float], hF: list[float],
+                     p: int) -> None:
+        s, t = self._s, self._t
+        s.set_derivatives(*_extrapolate(hF, p, hs))
+        t.set_derivatives(*_extrapolate(ha, p, hs))
+        s.step(tn, hs)
+        t.step(tn, hs)
+        self.stats.fmu_steps += 2
+
+    def _step_gs(self, tn: float, hs: float, ha: list[float], hF: list[float], p: int) -> None:
+        s, t = self._s, self._t
+        d1, d2 = _extrapolate(hF, p, hs)
+        s.set_derivatives(d1, d2)
+        s.step(tn, hs)
+        s.read()
+        F_pred = hF[2] + d1 * hs + 0.5 * d2 * hs * hs
+        a_end = s.out[2] + self._Js * (F_pred - s.in_val[0])  # a at t+h with the predicted F
+        t.set_derivatives(*_interpolate(ha, a_end, max(p, 1), hs))
+        t.step(tn, hs)
+        self.stats.fmu_steps += 2
+
+    def _step_iterative(self, tn: float, hs: float, ha: list[float], hF: list[float],
+                        p: int) -> None:
+        """Waveform iteration of one step from saved states (see the module docstring)."""
+        s, t = self._s, self._t
+        s.save()
+        t.save()
+        da1, da2 = _extrapolate(ha, p, hs)
+        dF1, dF2 = _extrapolate(hF, p, hs)
+        a_g = ha[2] + da1 * hs + 0.5 * da2 * hs * hs
+        F_g = hF[2] + dF1 * hs + 0.5 * dF2 * hs * hs
+        pi = max(p, 1)
+        M, tol, w = self._M, self.tol, self.relaxation
+        a_in, F_in = t.in_val[0], s.in_val[0]
+        res = math.inf
+        for it in range(1, self.max_iter + 1):
+            if it > 1:
+                s.restore()
+                t.restore()
+            s.set_derivatives(*_interpolate(hF, F_g, pi, hs))
+            t.set_derivatives(*_interpolate(ha, a_g, pi, hs))
+            s.step(tn, hs)
+            t.step(tn, hs)
+            s.read()
+            t.read()
+            a, F = self._loop_solve(s.out[2], t.out[2], a_in, F_in)
+            res = abs(F - F_g) + M * abs(a - a_g)
+            if res <= tol:
+                break
+            a_g += w * (a - a_g)
+            F_g += w * (F - F_g)
+        else:
+            self.stats.not_converged += 1
+        self.stats.iterations.append(it)
+        self.stats.fmu_steps += 2 * it
+        if res > self.stats.max_step_residual_N:
+            self.stats.max_step_residual_N = res
+
+    def _record(self, rec: np.ndarray, k: int) -> None:
+        s, t = self._s, self._t
+        s.read()
+        t.read()
+        rec[k] = (self.time, s.out[0], s.out[1], self._a, t.out[0], t.out[1], self._F, t.out[4])
+
+    def free(self) -> None:
+        """Free both FMU instances (and their saved states)."""
+        for raw in (self._s, self._t):
+            raw.free()
+        self._ready = False
+
+    def __enter__(self) -> CoSimPair:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.free()
+
+
+def cosimulate(speed_rpm: float, cvt_ratio: Schedule, t_end: float, h: float | None = None,
+               scheme: str = DEFAULT_SCHEME, *, initial_state: Mapping[str, float] | None = None,
+               structure_params: Mapping[str, float] | None = None,
+               tmd_params: Mapping[str, float] | None = None, t0: float = 0.0,
+               record_every: int = 1, **scheme_options: object) -> dict[str, np.ndarray]:
+    """One co-simulation of the pair from t0 to t_end [s] with step h [s]; see CoSimPair."""
+    with CoSimPair(scheme=scheme, h=h, structure_params=structure_params,
+                   tmd_params=tmd_params, **scheme_options) as pair:
+        pair.reset(speed_rpm, cvt_ratio, initial_state, t0=t0)
+        return pair.run(t_end, record_every)
+
+
+def simulate_coupled(speed_rpm: float, cvt_ratio: Schedule, t_end: float, h: float,
+                     initial_state: Mapping[str, float] | None = None,
+                     params: Mapping[str, float] | None = None, *, t0: float = 0.0,
+                     record_every: int = 1) -> dict[str, np.ndarray]:
+    """The exact coupled reference: CoupledRig (eqs 12-13 in one FMU) on the same grid
+    t0 + n h [s], the ratio sampled and held per step as in the co-simulation. Returns
+    ``OUTPUT_KEYS`` plus "y" (absolute TMD displacement [m])."""
+    h = _check_step(h)
+    speed = _check_speed(speed_rpm)
+    init = _check_initial_state(initial_state)
+    p = _check_params("CoupledRig", params, "params")
+    allp = fmus.info("CoupledRig").parameters()
+    allp.update(p)
+    r_of_t = _ratio_function(cvt_ratio, float(allp["cvt_ratio_min"]),
+                             float(allp["cvt_ratio_max"]))
+    if isinstance(record_every, bool) or int(record_every) != record_every or record_every < 1:
+        raise ValueError(f"record_every = {record_every}: must be an integer >= 1")
+    constant = not callable(cvt_ratio)
+    n_end = _grid_count(float(t_end), t0, t0, h)
+    names = ("x", "v", "a", "relative_displacement", "relative_velocity", "relative_force",
+             "applied_cvt_ratio", "y")
+    inst = fmus.Instance("CoupledRig", "CS")
+    try:
+        values = dict(p, speed_rpm=speed, cvt_ratio=r_of_t(t0), **init)
+        inst.initialize(values, start_time=t0)
+        raw = _Raw(inst, names, "cvt_ratio")
+        rec = np.empty((n_end // record_every + 1, len(names) + 1))
+        k = 0
+        r_now = raw.in_val[0] = r_of_t(t0)
+        for n in range(n_end + 1):
+            tn = t0 + n * h
+            if not constant and n > 0:
+                r = r_of_t(tn)
+                if r != r_now:
+                    raw.set_input(r)
+                    r_now = r
+            if n % record_every == 0:
+                raw.read()
+                rec[k, 0] = tn
+                rec[k, 1:] = raw.out
+                k += 1
+            if n < n_end:
+                raw.step(tn, h)
+    finally:
+        inst.free()
+    out = {"time": rec[:k, 0]}
+    for i, name in enumerate(names):
+        out["cvt_ratio" if name == "applied_cvt_ratio" else name] = rec[:k, i + 1].copy()
+    return out

@@ -1,0 +1,200 @@
+/* CVTController sampled logic. Why a zero-crossing period estimate (and not a PLL or an
+ * adaptive notch): the forcing is a single slowly varying harmonic, the time between zero
+ * crossings measures its period directly with a lag of about one period and no loop
+ * dynamics to tune or lose lock; the Schmitt trigger (threshold trigger_fraction of the
+ * tracked amplitude) makes it insensitive to noise below the threshold, and the median of
+ * the last period_window periods rejects the odd spurious crossing. See docs/controller.md. */
+#include <math.h>
+#include <stdio.h>
+
+#include "fmu_common.h"
+#include "controller_logic.h"
+
+static double real_at(const ModelVariables *v, unsigned vr) {
+    return *(const double *)((const char *)v + VAR_INFO[vr].offset);
+}
+
+/* table nodes are generated interleaved: speed_00, ratio_00, speed_01, ... */
+static double node_speed(const ModelVariables *v, int i) {
+    return real_at(v, VR_ratio_table_speed_00 + 2u * (unsigned)i);
+}
+
+static double node_ratio(const ModelVariables *v, int i) {
+    return real_at(v, VR_ratio_table_ratio_00 + 2u * (unsigned)i);
+}
+
+static double clampd(double x, double lo, double hi) {
+    return x < lo ? lo : (x > hi ? hi : x);
+}
+
+const char *ctl_invalid_parameter(const ModelVariables *v, char *why, size_t n) {
+#define BAD(name, ...) do { snprintf(why, n, __VA_ARGS__); return name; } while (0)
+    if (!(v->cvt_ratio_min > 0.0 && v->cvt_ratio_min < v->cvt_ratio_max))
+        BAD("cvt_ratio_min", "cvt_ratio_min = %g must be > 0 and below cvt_ratio_max = %g",
+            v->cvt_ratio_min, v->cvt_ratio_max);
+    if (v->initial_cvt_ratio < v->cvt_ratio_min || v->initial_cvt_ratio > v->cvt_ratio_max)
+        BAD("initial_cvt_ratio", "initial_cvt_ratio = %g is outside [%g, %g]",
+            v->initial_cvt_ratio, v->cvt_ratio_min, v->cvt_ratio_max);
+    if (!(v->actuator_rate > 0.0))
+        BAD("actuator_rate", "actuator_rate = %g must be > 0", v->actuator_rate);
+    if (!(v->ratio_deadband >= 0.0))
+        BAD("ratio_deadband", "ratio_deadband = %g must be >= 0", v->ratio_deadband);
+    if (!(v->speed_hysteresis_rpm >= 0.0))
+        BAD("speed_hysteresis_rpm", "speed_hysteresis_rpm = %g must be >= 0",
+            v->speed_hysteresis_rpm);
+    if (!(v->highpass_cutoff > 0.0 && v->highpass_cutoff < v->lowpass_cutoff))
+        BAD("highpass_cutoff", "highpass_cutoff = %g must be > 0 and below lowpass_cutoff = %g",
+            v->highpass_cutoff, v->lowpass_cutoff);
+    if (!(v->trigger_fraction >= 0.0 && v->trigger_fraction < 1.0))
+        BAD("trigger_fraction", "trigger_fraction = %g must be in [0, 1)", v->trigger_fraction);
+    if (!(v->trigger_min > 0.0))
+        BAD("trigger_min", "trigger_min = %g must be > 0", v->trigger_min);
+    if (!(v->amplitude_decay_time > 0.0))
+        BAD("amplitude_decay_time", "amplitude_decay_time = %g must be > 0",
+            v->amplitude_decay_time);
+    if (!(v->speed_min_rpm > 0.0 && v->speed_min_rpm < v->speed_max_rpm))
+        BAD("speed_min_rpm", "speed_min_rpm = %g must be > 0 and below speed_max_rpm = %g",
+            v->speed_min_rpm, v->speed_max_rpm);
+    if (v->period_window < 1 || v->period_window > CTL_MAX_PERIODS)
+        BAD("period_window", "period_window = %d must be in [1, %d]", (int)v->period_window,
+            CTL_MAX_PERIODS);
+    const int np = (int)v->ratio_table_points;
+    if (np < 2 || np > CTL_MAX_TABLE)
+        BAD("ratio_table_points", "ratio_table_points = %d must be in [2, %d]", np,
+            CTL_MAX_TABLE);
+    for (int i = 0; i < np; i++) {
+        const double r = node_ratio(v, i);
+        if (r < v->cvt_ratio_min || r > v->cvt_ratio_max)
+            BAD("ratio_table_ratio", "ratio_table_ratio_%02d = %g is outside [%g, %g]", i, r,
+                v->cvt_ratio_min, v->cvt_ratio_max);
+        if (i > 0 && !(node_speed(v, i) > node_speed(v, i - 1)))
+            BAD("ratio_table_speed", "ratio_table_speed_%02d = %g is not above "
+                "ratio_table_speed_%02d = %g", i, node_speed(v, i), i - 1, node_speed(v, i - 1));
+    }
+#undef BAD
+    return NULL;
+}
+
+double ctl_table_ratio(const ModelVariables *v, double s) {
+    const int np = (int)v->ratio_table_points;
+    if (s <= node_speed(v, 0)) return node_ratio(v, 0);
+    for (int i = 1; i < np; i++) {
+        const double s1 = node_speed(v, i);
+        if (s <= s1) {
+            const double s0 = node_speed(v, i - 1);
+            const double w = (s - s0) / (s1 - s0);
+            return (1.0 - w) * node_ratio(v, i - 1) + w * node_ratio(v, i);
+        }
+    }
+    return node_ratio(v, np - 1);
+}
+
+double ctl_median(const double *x, int n) {
+    double a[CTL_MAX_PERIODS];
+    for (int i = 0; i < n; i++) {
+        int j = i;
+        while (j > 0 && a[j - 1] > x[i]) { a[j] = a[j - 1]; j--; }
+        a[j] = x[i];
+    }
+    return n % 2 ? a[n / 2] : 0.5 * (a[n / 2 - 1] + a[n / 2]);
+}
+
+static double *period_slot(ModelVariables *v, int i) {
+    return (double *)((char *)v + VAR_INFO[VR_ctl_period_0 + (unsigned)i].offset);
+}
+
+void ctl_start(ModelVariables *v) {
+    v->ctl_started = 0.0;
+    v->ctl_trigger_side = 0.0;
+    v->ctl_up_candidate = v->ctl_down_candidate = NAN;
+    v->ctl_last_up = v->ctl_last_down = NAN;
+    v->ctl_period_count = v->ctl_period_next = 0.0;
+    for (int i = 0; i < CTL_MAX_PERIODS; i++) *period_slot(v, i) = 0.0;
+    v->ctl_lookup_speed = NAN;
+    v->ctl_moving = 0.0;
+    v->ctl_amplitude = 0.0;
+    v->cvt_ratio = clampd(v->initial_cvt_ratio, v->cvt_ratio_min, v->cvt_ratio_max);
+    v->target_cvt_ratio = v->cvt_ratio;
+    v->estimated_speed_rpm = 0.0;
+    v->locked = fmi2False;
+}
+
+static void push_period(ModelVariables *v, double T) {
+    if (!(T >= 60.0 / v->speed_max_rpm && T <= 60.0 / v->speed_min_rpm)) return;
+    const int w = (int)v->period_window;
+    int next = (int)v->ctl_period_next;
+    if (next >= w) next = 0;
+    *period_slot(v, next) = T;
+    v->ctl_period_next = (double)((next + 1) % w);
+    v->ctl_period_count = fmin(v->ctl_period_count + 1.0, (double)w);
+}
+
+void ctl_sample(ModelVariables *v, double t, double y) {
+    if (v->ctl_started == 0.0) {
+        v->ctl_started = 1.0;
+        v->ctl_prev_time = t;
+        v->ctl_prev_signal = y;
+        v->ctl_amplitude = fabs(y);
+        return;
+    }
+    const double t0 = v->ctl_prev_time, y0 = v->ctl_prev_signal;
+    const double dt = t - t0;
+    if (!(dt > 0.0)) return;
+    v->ctl_amplitude = fmax(fabs(y), v->ctl_amplitude * exp(-dt / v->amplitude_decay_time));
+    const double thr = fmax(v->trigger_min, v->trigger_fraction * v->ctl_amplitude);
+    /* zero crossings, timed by linear interpolation between the samples */
+    if (y0 <= 0.0 && y > 0.0) v->ctl_up_candidate = t0 + dt * (-y0) / (y - y0);
+    if (y0 >= 0.0 && y < 0.0) v->ctl_down_candidate = t0 + dt * y0 / (y0 - y);
+    /* Schmitt trigger: a crossing counts once the signal has gone beyond the threshold */
+    if (v->ctl_trigger_side <= 0.0 && y > thr && isfinite(v->ctl_up_candidate)) {
+        v->ctl_trigger_side = 1.0;
+        if (isfinite(v->ctl_last_up)) push_period(v, v->ctl_up_candidate - v->ctl_last_up);
+        v->ctl_last_up = v->ctl_up_candidate;
+        v->ctl_up_candidate = NAN;
+    } else if (v->ctl_trigger_side >= 0.0 && y < -thr && isfinite(v->ctl_down_candidate)) {
+        v->ctl_trigger_side = -1.0;
+        if (isfinite(v->ctl_last_down))
+            push_period(v, v->ctl_down_candidate - v->ctl_last_down);
+        v->ctl_last_down = v->ctl_down_candidate;
+        v->ctl_down_candidate = NAN;
+    }
+    v->ctl_prev_time = t;
+    v->ctl_prev_signal = y;
+    /* no confirmed crossing for two of the longest plausible periods: signal lost */
+    const double last = fmax(isfinite(v->ctl_last_up) ? v->ctl_last_up : -INFINITY,
+                             isfinite(v->ctl_last_down) ? v->ctl_last_down : -INFINITY);
+    if (v->locked && t - last > 2.0 * 60.0 / v->speed_min_rpm) {
+        v->locked = fmi2False;
+        v->ctl_period_count = v->ctl_period_next = 0.0;
+        v->ctl_last_up = v->ctl_last_down = NAN;
+    }
+    const int n = (int)v->ctl_period_count;
+    if (n >= (int)v->period_window) {
+        double buf[CTL_MAX_PERIODS];
+        for (int i = 0; i < n; i++) buf[i] = *period_slot(v, i);
+        v->estimated_speed_rpm = 60.0 / ctl_median(buf, n);
+        v->locked = fmi2True;
+        /* play (backlash) between the estimate and the looked-up speed */
+        const double b = v->speed_hysteresis_rpm, s = v->estimated_speed_rpm;
+        if (!isfinite(v->ctl_lookup_speed)) v->ctl_lookup_speed = s;
+        else if (s > v->ctl_lookup_speed + b) v->ctl_lookup_speed = s - b;
+        else if (s < v->ctl_lookup_speed - b) v->ctl_lookup_speed = s + b;
+        v->target_cvt_ratio = clampd(ctl_table_ratio(v, v->ctl_lookup_speed), v->cvt_ratio_min,
+                                     v->cvt_ratio_max);
+    } else if (!v->locked) {
+        v->target_cvt_ratio = v->cvt_ratio; /* hold until locked */
+    }
+    /* deadband hysteresis and actuator rate limit */
+    const double err = v->target_cvt_ratio - v->cvt_ratio;
+    if (v->ctl_moving == 0.0 && fabs(err) > v->ratio_deadband) v->ctl_moving = 1.0;
+    if (v->ctl_moving != 0.0) {
+        const double step = v->actuator_rate * dt;
+        if (fabs(err) <= step) {
+            v->cvt_ratio = v->target_cvt_ratio;
+            v->ctl_moving = 0.0;
+        } else {
+            v->cvt_ratio += copysign(step, err);
+        }
+    }
+    v->cvt_ratio = clampd(v->cvt_ratio, v->cvt_ratio_min, v->cvt_ratio_max);
+}

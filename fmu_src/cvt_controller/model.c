@@ -1,0 +1,73 @@
+/* CVTController: automatic CVT ratio control from the measured main-mass displacement.
+ * Continuous part: the band-pass (two first-order states), integrated by the shared solver.
+ * Sampled part (controller_logic.c): at the start of every Co-Simulation step the band-passed
+ * signal is sampled and the command updated; the command is the output for the next step
+ * (a sampled controller: no direct feed-through, ModelStructure dependencies are empty).
+ * In Model Exchange only the filter runs and cvt_ratio stays at initial_cvt_ratio. */
+#include <math.h>
+
+#include "fmu_common.h"
+#include "controller_logic.h"
+
+fmi2Status model_validate(ModelInstance *comp) {
+    char why[200];
+    if (ctl_invalid_parameter(&comp->s.v, why, sizeof why))
+        return fmu_error(comp, "fmi2ExitInitializationMode: invalid parameter %s", why);
+    return fmi2OK;
+}
+
+fmi2Status model_check_inputs(ModelInstance *comp, int cosim_step) {
+    ModelVariables *v = &comp->s.v;
+    if (v->ctl_started == 0.0 && !cosim_step) {
+        ctl_start(v);
+        return fmi2OK;
+    }
+    if (cosim_step) {
+        if (v->ctl_started == 0.0) ctl_start(v);
+        ctl_sample(v, comp->s.time, v->signal_lowpass - v->signal_baseline);
+    }
+    return fmi2OK;
+}
+
+void model_rhs(const ModelInstance *comp, double t, const double *x, double *dx, double *J,
+               double *ft) {
+    const ModelVariables *v = &comp->s.v;
+    const double wl = v->lowpass_cutoff, wh = v->highpass_cutoff;
+    const double in = input_value(comp, IN_main_displacement, t);
+    dx[SX_signal_lowpass] = wl * (in - x[SX_signal_lowpass]);
+    dx[SX_signal_baseline] = wh * (x[SX_signal_lowpass] - x[SX_signal_baseline]);
+    if (J) {
+        J[SX_signal_lowpass * N_STATES + SX_signal_lowpass] = -wl;
+        J[SX_signal_lowpass * N_STATES + SX_signal_baseline] = 0.0;
+        J[SX_signal_baseline * N_STATES + SX_signal_lowpass] = wh;
+        J[SX_signal_baseline * N_STATES + SX_signal_baseline] = -wh;
+    }
+    if (ft) {
+        ft[SX_signal_lowpass] = wl * input_rate(comp, IN_main_displacement, t);
+        ft[SX_signal_baseline] = 0.0;
+    }
+}
+
+void model_update(ModelInstance *comp) {
+    ModelVariables *v = &comp->s.v;
+    const double in = input_value(comp, IN_main_displacement, comp->s.time);
+    v->der_signal_lowpass = v->lowpass_cutoff * (in - v->signal_lowpass);
+    v->der_signal_baseline = v->highpass_cutoff * (v->signal_lowpass - v->signal_baseline);
+    v->filtered_displacement = v->signal_lowpass - v->signal_baseline;
+}
+
+void model_jacobian(const ModelInstance *comp, double *J) {
+    const ModelVariables *v = &comp->s.v;
+    for (int i = 0; i < N_JAC_ROWS * N_JAC_COLS; i++) J[i] = 0.0;
+#define SETJ(row, col, val) J[JROW_##row * N_JAC_COLS + JCOL_##col] = (val)
+    SETJ(der_signal_lowpass, signal_lowpass, -v->lowpass_cutoff);
+    SETJ(der_signal_lowpass, main_displacement, v->lowpass_cutoff);
+    SETJ(der_signal_baseline, signal_lowpass, v->highpass_cutoff);
+    SETJ(der_signal_baseline, signal_baseline, -v->highpass_cutoff);
+    SETJ(signal_lowpass, signal_lowpass, 1.0);
+    SETJ(signal_baseline, signal_baseline, 1.0);
+    SETJ(filtered_displacement, signal_lowpass, 1.0);
+    SETJ(filtered_displacement, signal_baseline, -1.0);
+#undef SETJ
+    /* cvt_ratio, target_cvt_ratio, estimated_speed_rpm: sampled, no dependencies */
+}

@@ -31,7 +31,7 @@ from fmpy.fmi2 import (
 from fmpy.model_description import ModelDescription
 
 REPO = Path(__file__).resolve().parent.parent
-FMU_IDS = ("TMDCVT", "MainStructure", "CoupledRig", "RigEffects")
+FMU_IDS = ("TMDCVT", "MainStructure", "CoupledRig", "RigEffects", "CVTController")
 PAPER_INERTANCES_KG = (2.4, 4.2, 5.2, 7.2, 9.3, 12.0)
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 

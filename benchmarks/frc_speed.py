@@ -8,8 +8,9 @@ internal solver at solver_rtol = 1e-11, solver_atol = 1e-14, rtol = 1e-9 and 192
 period (tests/test_steady_state.py checks CoupledRig against the independent scipy Radau oracle).
 Every method must land within 1e-3 relative of it; the error each achieves is printed.
 
-(a) co-simulated pair: MainStructure + TMDCVT through pyfmu_wrapper.master (default scheme,
-    macro step 1e-3 s), shooting on the co-simulated period map;
+(a) co-simulated pair: MainStructure + TMDCVT through pyfmu_wrapper.master (Gauss-Seidel,
+    macro step 1e-3 s), shooting on the co-simulated period map, warm-started from the
+    CoupledRig orbit and Jacobian (its cost included);
 (b) CoupledRig: shooting (chord Newton on the FMU period map, default settings);
 (c) scipy baseline of eqs 12-13 written as a user would: solve_ivp LSODA, rtol 1e-8, from rest,
     250 periods to settle (slowest Floquet multiplier ~0.94-0.96 per period), amplitude read
@@ -71,7 +72,8 @@ def coupled_points(speeds: np.ndarray, r: float) -> np.ndarray:
 
 
 def cosim_points(speeds: np.ndarray, r: float) -> np.ndarray:
-    pts = [steady_state(s, r, path="cosim", cosim_h=1e-3) for s in speeds]
+    pts = [steady_state(s, r, path="cosim", cosim_h=1e-3, cosim_scheme="gauss_seidel")
+           for s in speeds]
     assert all(p.converged for p in pts)
     return np.array([p.amplitude_m for p in pts])
 
@@ -110,12 +112,15 @@ def scipy_points(speeds: np.ndarray) -> np.ndarray:
 
 
 # -- (d) AUTO-07p through bifpy --------------------------------------------------------
-def auto_frc(speeds: np.ndarray, I: float, ntst: int = 150) -> tuple[np.ndarray, float, int]:
+def auto_frc(speeds: np.ndarray, I: float, ntst: int = 150, downward: bool = True
+             ) -> tuple[np.ndarray, float, int]:
     """Continue the periodic orbit of eqs 12-13 in s [rpm] with AUTO-07p (bifpy, transpile=
     True, exact Jacobian by AUTO_JACOBIAN). The forcing is made autonomous by appending the
     oscillator p' = p + w q - p (p^2 + q^2), q' = -w p + q - q (p^2 + q^2), whose attracting
-    cycle is p = sin(w t), q = cos(w t); the force is K A q. Starts at 148 rpm from the linear
-    orbit; user points (UZR) at ``speeds`` give the amplitudes (max x over the mesh, = half
+    cycle is p = sin(w t), q = cos(w t); the force is K A q. Starts 2 rpm above the top speed
+    from the linear orbit and continues downward (from below, at 148 rpm, where dry friction
+    makes the linear orbit a poor start, AUTO-07p terminates abnormally at the first step);
+    user points (UZR) at ``speeds`` give the amplitudes (max x over the mesh, = half
     peak-to-peak by half-wave symmetry). Returns (amplitudes, wall s incl. the Fortran
     compile, points on the branch)."""
     from bifpy import auto
@@ -133,7 +138,7 @@ def auto_frc(speeds: np.ndarray, I: float, ntst: int = 150) -> tuple[np.ndarray,
         return [vx, minv[0, 0] * f1 + minv[0, 1] * g, vy, minv[1, 0] * f1 + minv[1, 1] * g,
                 p + w * q - p * rr, -w * p + q - q * rr]
 
-    s0 = float(speeds.min()) - 2.0
+    s0 = float(speeds.max()) + 2.0 if downward else float(speeds.min()) - 2.0
     w0 = s0 * math.pi / 30.0
     link = k - I * w0 ** 2 + 1j * c * w0
     Z = np.array([[7 * K + k - (M + I) * w0 ** 2 + 1j * (C + c) * w0, -link],
@@ -152,8 +157,9 @@ def auto_frc(speeds: np.ndarray, I: float, ntst: int = 150) -> tuple[np.ndarray,
         par[10] = 2 * math.pi / w0
 
     settings = dict(ips=auto.IPS_PERIODIC_ORBIT, ndim=6, npar=11, ntst=ntst, ncol=4, iad=3,
-                    isp=0, ilp=0, nmx=2000, npr=100000, ds=0.05, dsmin=1e-6, dsmax=2.0,
-                    rl0=s0 - 1.0, rl1=float(speeds.max()) + 1.0, a0=0.0, a1=1e9,
+                    isp=0, ilp=0, nmx=2000, npr=100000, ds=-0.05 if downward else 0.05,
+                    dsmin=1e-6, dsmax=2.0,
+                    rl0=float(speeds.min()) - 1.0, rl1=float(speeds.max()) + 3.0, a0=0.0, a1=1e9,
                     epsl=1e-7, epsu=1e-7, epss=1e-5, itmx=8, nwtn=3, itnw=7, jac=1, iplt=0)
     t0 = time.perf_counter()
     res = auto.run(func, stpnt, settings, icu=[1, 11], jac=auto.AUTO_JACOBIAN,
@@ -181,6 +187,14 @@ def auto_curve(speeds: np.ndarray, r: float) -> tuple[np.ndarray, float, int] | 
         return auto_frc(speeds, INERTANCE_KG)
     except Exception as exc:  # noqa: BLE001 - reported as unavailable, never hidden
         return f"{type(exc).__name__}: {exc}"
+
+
+def cluster_client(n_workers: int):  # noqa: ANN201 - dask types
+    from dask.distributed import Client, LocalCluster
+
+    cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                           dashboard_address=":0")
+    return Client(cluster), cluster
 
 
 def rel_err(a: np.ndarray, ref: np.ndarray) -> float:
@@ -233,22 +247,35 @@ def main(argv: list[str] | None = None) -> int:
     n_I = 20 if args.quick else 200
     env_speeds = np.arange(150.0, 250.0 + 1e-9, 5.0 if args.quick else 1.0)
     grid = frc.inertance_grid(n=n_I)
-    res = sweep.run_sweep(env_speeds, inertances_kg=grid, n_workers=2, progress=True,
-                          batch_speeds=env_speeds.size)
-    envelope_s = res.wall_s
-    assert res.converged.all()
-    print(f"envelope {n_I} x {env_speeds.size} = {res.amplitude_m.size} steady states on 2 "
-          f"workers: {envelope_s:.1f} s ({envelope_s / res.amplitude_m.size * 2e3:.2f} "
-          "ms per point per core, incl. cluster start)")
     sub = frc.inertance_grid(n=4 if args.quick else 20)
-    scaling = {}
-    for nw in (1, 2):
-        rs = sweep.run_sweep(env_speeds, inertances_kg=sub, n_workers=nw, progress=False,
-                             batch_speeds=env_speeds.size)
-        scaling[nw] = rs.wall_s
-    print(f"scaling on {sub.size} x {env_speeds.size}: 1 worker {scaling[1]:.2f} s, 2 workers "
-          f"{scaling[2]:.2f} s, speed-up {scaling[1] / scaling[2]:.2f} (each incl. ~2-4 s "
-          "cluster start)")
+    scaling: dict[int, float] = {}
+    envelope_s = math.nan
+    for nw in (2, 1):
+        t0 = time.perf_counter()
+        client, cluster = cluster_client(nw)
+        start_s = time.perf_counter() - t0
+        try:
+            warm = sweep.run_sweep([220.0], inertances_kg=[7.2] * nw, client=client,
+                                   progress=False, batch_speeds=1)
+            assert warm.converged.all()
+            if nw == 2:
+                res = sweep.run_sweep(env_speeds, inertances_kg=grid, client=client,
+                                      progress=True, batch_speeds=env_speeds.size)
+                assert res.converged.all()
+                envelope_s = res.wall_s + start_s
+                print(f"envelope {n_I} x {env_speeds.size} = {res.amplitude_m.size} steady "
+                      f"states on 2 workers: {res.wall_s:.1f} s + {start_s:.1f} s cluster "
+                      f"start = {envelope_s:.1f} s ({res.wall_s / res.amplitude_m.size * 2e3:.2f}"
+                      " ms per point per core)")
+            rs = sweep.run_sweep(env_speeds, inertances_kg=sub, client=client, progress=False,
+                                 batch_speeds=env_speeds.size)
+            scaling[nw] = rs.wall_s
+        finally:
+            client.close()
+            cluster.close()
+    print(f"scaling on {sub.size} x {env_speeds.size} (running cluster): 1 worker "
+          f"{scaling[1]:.2f} s, 2 workers {scaling[2]:.2f} s, speed-up "
+          f"{scaling[1] / scaling[2]:.2f}")
     out = {"rows": {k: dict(zip(("ms_per_point", "max_rel_err", "points"), v, strict=True))
                     for k, v in rows.items()},
            "auto": auto_res if isinstance(auto_res, str) else "ok",

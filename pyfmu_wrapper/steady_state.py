@@ -65,6 +65,8 @@ class SteadyState:
     converged: the convergence criterion (module docstring) was met.
     method: "newton", "time-stepping" or "newton->time-stepping" (fallback).
     residual: scaled infinity norm of P(z) - z at the returned orbit [-].
+    floquet_max: largest |eigenvalue| of the forward-difference period-map Jacobian [-].
+    monodromy: the final period-map Jacobian estimate dP/dz (Newton only).
     """
 
     amplitude_m: float
@@ -76,6 +78,7 @@ class SteadyState:
     error_estimate: float = math.nan
     max_abs_m: float = math.nan
     floquet_max: float = math.nan
+    monodromy: np.ndarray | None = field(default=None, repr=False)
     speed_rpm: float = math.nan
     cvt_ratio: float | None = None
     initial_state: dict[str, float] = field(default_factory=dict)
@@ -306,10 +309,12 @@ def _half_p2p(t: np.ndarray, x: np.ndarray, v: np.ndarray) -> tuple[float, float
 # -- solvers ---------------------------------------------------------------------------
 
 def _newton(pmap: Callable[[np.ndarray], np.ndarray], sample: Callable, z: np.ndarray,
-            scale: np.ndarray, rtol: float, max_iter: int, n_samples: int, fd_step: float
-            ) -> tuple[np.ndarray, tuple, bool, float, float, float]:
-    """Chord Newton on P(z) - z. Returns (z, samples at z, converged, residual, error
-    estimate, max |Floquet multiplier|)."""
+            scale: np.ndarray, rtol: float, max_iter: int, n_samples: int, fd_step: float,
+            J0: np.ndarray | None = None
+            ) -> tuple[np.ndarray, tuple, bool, float, float, float, np.ndarray]:
+    """Quasi-Newton on P(z) - z (module docstring); J0: a Jacobian estimate to start with
+    instead of forward differences. Returns (z, samples at z, converged, residual, error
+    estimate, max |Floquet multiplier|, final Jacobian estimate)."""
     n = len(z)
     eye = np.eye(n)
 
@@ -323,7 +328,7 @@ def _newton(pmap: Callable[[np.ndarray], np.ndarray], sample: Callable, z: np.nd
 
     t, Z = sample(z, n_samples)
     F = Z[-1] - z
-    J = jacobian(z, Z[-1])
+    J = jacobian(z, Z[-1]) if J0 is None else np.array(J0, dtype=float)
     A = J - eye
     floquet = float(np.max(np.abs(np.linalg.eigvals(J))))
     res = float(np.max(np.abs(F / scale)))
@@ -334,7 +339,7 @@ def _newton(pmap: Callable[[np.ndarray], np.ndarray], sample: Callable, z: np.nd
             break
         est = float(np.max(np.abs(step / scale)))
         if est < rtol:
-            return z, (t, Z), True, res, est, floquet
+            return z, (t, Z), True, res, est, floquet, A + eye
         z_new = z + step
         t_new, Z_new = sample(z_new, n_samples)
         F_new = Z_new[-1] - z_new
@@ -353,7 +358,7 @@ def _newton(pmap: Callable[[np.ndarray], np.ndarray], sample: Callable, z: np.nd
         est = float(np.max(np.abs(np.linalg.solve(A, F) / scale)))
     except np.linalg.LinAlgError:
         est = math.inf
-    return z, (t, Z), est < rtol, res, est, floquet
+    return z, (t, Z), est < rtol, res, est, floquet, A + eye
 
 
 def _time_stepping(pmap: Callable[[np.ndarray], np.ndarray], sample: Callable,
@@ -400,18 +405,25 @@ def steady_state(speed_rpm: float, cvt_ratio: float | None,
                  initial_state: Mapping[str, float] | None = None,
                  samples_per_period: int = 48, max_newton: int = 12,
                  max_periods: int = 3000, window: int = 10, fd_step: float = 1e-5,
-                 cosim_h: float = 1e-3, cosim_scheme: str | None = None,
-                 describing_function: bool = True) -> SteadyState:
+                 cosim_h: float = 1e-3, cosim_scheme: str | None = "gauss_seidel",
+                 describing_function: bool = True,
+                 cosim_warm_start: bool = True) -> SteadyState:
     """Periodic steady state of the main mass at servo speed ``speed_rpm`` [rpm] and CVT
     ratio ``cvt_ratio`` [-] (None: no TMD — MainStructure with tmd_force = 0, eq 14).
 
     params: FMU parameter values [SI] overriding the defaults (e.g. crank_amplitude [m],
     friction_force [N]). path "coupled" integrates ``identifier`` (CoupledRig or an FMU with
     its interface); "cosim" the co-simulated MainStructure + TMDCVT pair (pyfmu_wrapper.
-    master, macro step ``cosim_h`` [s], adjusted to a whole number of steps per period).
+    master, macro step ``cosim_h`` [s], adjusted to a whole number of steps per period;
+    scheme ``cosim_scheme``, None = the master's default. Default Gauss-Seidel at 1e-3 s:
+    measured within 1e-4 of CoupledRig at 150-250 rpm, I = 2.4-12 kg, ~4 ms per period).
     rtol: bound on the scaled distance to the periodic orbit (module docstring).
     describing_function: start from the linear steady state with the dry friction replaced
     by its describing-function damping (default) instead of friction 0.
+    cosim_warm_start: on the co-simulated path, start Newton from the CoupledRig orbit with
+    its period-map Jacobian (the co-simulation's own map then only corrects the coupling
+    error: 2-3 co-simulated periods instead of ~8); the criterion is checked on the
+    co-simulated map itself.
     instance: a CS instance of the FMU to reuse (it is reset; not freed)."""
     if path not in ("coupled", "cosim"):
         raise ValueError(f"path = {path!r} must be 'coupled' or 'cosim'")
@@ -441,7 +453,17 @@ def steady_state(speed_rpm: float, cvt_ratio: float | None,
         lin = linear_steady_state(speed_rpm, cvt_ratio, p, describing_function=True)
 
     own = None
+    J0 = None
+    jac = None
     if cvt_ratio is not None and path == "cosim":
+        if cosim_warm_start and initial_state is None and method == "newton":
+            # the monolithic CoupledRig (same physics, no coupling error) gives the start
+            # orbit and the start Jacobian; the fixed point solved is the co-simulation's
+            warm = steady_state(speed_rpm, cvt_ratio, pool, rtol=rtol, fd_step=fd_step,
+                                samples_per_period=samples_per_period,
+                                describing_function=describing_function)
+            initial_state = {k: warm.initial_state[k] for k in CORE_STATES}
+            J0 = warm.monodromy
         pm = CosimPeriodMap(speed_rpm, float(cvt_ratio), pool, cosim_h, cosim_scheme)
         states = pm.states
     else:
@@ -479,9 +501,8 @@ def steady_state(speed_rpm: float, cvt_ratio: float | None,
                                                           floor))
         floquet = math.nan
         if method == "newton":
-            z, (t, Z), ok, res, est, floquet = _newton(pm, pm.sample, z0, scale, rtol,
-                                                       max_newton, samples_per_period,
-                                                       fd_step)
+            z, (t, Z), ok, res, est, floquet, jac = _newton(
+                pm, pm.sample, z0, scale, rtol, max_newton, samples_per_period, fd_step, J0)
             used = "newton"
             if not ok:
                 z, (t, Z), ok, res, est, _ = _time_stepping(
@@ -507,6 +528,7 @@ def steady_state(speed_rpm: float, cvt_ratio: float | None,
         tmd_amp = math.nan
     return SteadyState(amplitude_m=amp, tmd_relative_amplitude_m=tmd_amp, periods=periods,
                        converged=bool(ok), method=used, residual=res, error_estimate=est,
-                       max_abs_m=max_abs, floquet_max=floquet, speed_rpm=speed_rpm,
+                       max_abs_m=max_abs, floquet_max=floquet, monodromy=jac,
+                       speed_rpm=speed_rpm,
                        cvt_ratio=None if cvt_ratio is None else float(cvt_ratio),
                        initial_state=dict(zip(states, map(float, z), strict=True)))

@@ -52,6 +52,13 @@ const char *ctl_invalid_parameter(const ModelVariables *v, char *why, size_t n) 
     if (!(v->amplitude_decay_time > 0.0))
         BAD("amplitude_decay_time", "amplitude_decay_time = %g must be > 0",
             v->amplitude_decay_time);
+    if (!(v->gate_rpm > 0.0))
+        BAD("gate_rpm", "gate_rpm = %g must be > 0", v->gate_rpm);
+    if (!(v->max_speed_rate >= 0.0))
+        BAD("max_speed_rate", "max_speed_rate = %g must be >= 0 (0: no slew limit)",
+            v->max_speed_rate);
+    if (v->reacquire_count < 1)
+        BAD("reacquire_count", "reacquire_count = %d must be >= 1", (int)v->reacquire_count);
     if (!(v->speed_min_rpm > 0.0 && v->speed_min_rpm < v->speed_max_rpm))
         BAD("speed_min_rpm", "speed_min_rpm = %g must be > 0 and below speed_max_rpm = %g",
             v->speed_min_rpm, v->speed_max_rpm);
@@ -112,6 +119,7 @@ void ctl_start(ModelVariables *v) {
     for (int i = 0; i < CTL_MAX_PERIODS; i++) *period_slot(v, i) = 0.0;
     v->ctl_lookup_speed = NAN;
     v->ctl_moving = 0.0;
+    v->ctl_rejected = 0.0;
     v->ctl_amplitude = 0.0;
     v->cvt_ratio = clampd(v->initial_cvt_ratio, v->cvt_ratio_min, v->cvt_ratio_max);
     v->target_cvt_ratio = v->cvt_ratio;
@@ -121,6 +129,17 @@ void ctl_start(ModelVariables *v) {
 
 static void push_period(ModelVariables *v, double T) {
     if (!(T >= 60.0 / v->speed_max_rpm && T <= 60.0 / v->speed_min_rpm)) return;
+    if (v->locked && fabs(60.0 / T - v->estimated_speed_rpm) > v->gate_rpm) {
+        /* gate: not the forcing (a free vibration or a beat); re-acquire if it persists */
+        v->ctl_rejected += 1.0;
+        if (v->ctl_rejected >= (double)v->reacquire_count) {
+            v->locked = fmi2False;
+            v->ctl_period_count = v->ctl_period_next = 0.0;
+            v->ctl_rejected = 0.0;
+        }
+        return;
+    }
+    v->ctl_rejected = 0.0;
     const int w = (int)v->period_window;
     int next = (int)v->ctl_period_next;
     if (next >= w) next = 0;
@@ -168,11 +187,18 @@ void ctl_sample(ModelVariables *v, double t, double y) {
         v->ctl_period_count = v->ctl_period_next = 0.0;
         v->ctl_last_up = v->ctl_last_down = NAN;
     }
-    const int n = (int)v->ctl_period_count;
+    const int n = (int)fmin(v->ctl_period_count, (double)CTL_MAX_PERIODS);
     if (n >= (int)v->period_window) {
-        double buf[CTL_MAX_PERIODS];
+        double buf[CTL_MAX_PERIODS] = {0.0};
         for (int i = 0; i < n; i++) buf[i] = *period_slot(v, i);
-        v->estimated_speed_rpm = 60.0 / ctl_median(buf, n);
+        const double measured = 60.0 / ctl_median(buf, n);
+        if (v->locked && v->max_speed_rate > 0.0) {
+            /* the servo cannot change speed faster than max_speed_rate: slew-limit */
+            const double ds = v->max_speed_rate * dt;
+            v->estimated_speed_rpm += fmax(-ds, fmin(ds, measured - v->estimated_speed_rpm));
+        } else {
+            v->estimated_speed_rpm = measured;
+        }
         v->locked = fmi2True;
         /* play (backlash) between the estimate and the looked-up speed */
         const double b = v->speed_hysteresis_rpm, s = v->estimated_speed_rpm;

@@ -1,0 +1,51 @@
+"""``python -m pyfmu_wrapper runup --out DIR``: run-up and run-down with the CVTController."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "runup", help="run-up/run-down 150 <-> 250 rpm: no TMD vs best fixed ratio vs the "
+                      "CVTController (plots + runup.json)",
+        description="Co-simulates MainStructure + TMDCVT + CVTController through a run-up and "
+                    "a run-down of the servo speed and compares no TMD, the best fixed CVT "
+                    "ratio and the automatic controller (pyfmu_wrapper.runup).")
+    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument("--duration", type=float, default=60.0,
+                   help="ramp duration [s] of each direction (default 60)")
+    p.add_argument("--lo", type=float, default=150.0, help="low speed [rpm] (default 150)")
+    p.add_argument("--hi", type=float, default=250.0, help="high speed [rpm] (default 250)")
+    p.add_argument("--hold", type=float, default=5.0,
+                   help="constant speed before the ramp [s] (default 5)")
+    p.add_argument("--tail", type=float, default=5.0,
+                   help="constant speed after the ramp [s] (default 5)")
+    p.add_argument("--h", type=float, default=5e-3,
+                   help="communication step [s] (default 5e-3; see docs/controller.md)")
+    p.add_argument("--actuator-rate", type=float, default=None,
+                   help="CVTController actuator_rate [1/s] (default: the FMU's)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from . import runup
+
+    ctrl = {} if args.actuator_rate is None else {"actuator_rate": args.actuator_rate}
+    scenarios = runup.scenario_pair(args.duration, args.h, ctrl, args.lo, args.hi,
+                                    args.hold, args.tail)
+    results, runs = runup.run_all(scenarios, progress=not args.no_progress)
+    paths = runup.write_outputs(args.out, results, runs, scenarios["up"])
+    for d in results:
+        r = results[d]
+        print(f"run-{d}: peak no TMD {r['no_tmd']['peak_m'] * 1e3:.2f} mm, best fixed "
+              f"(r = {r['best_fixed']['cvt_ratio']:.4f}) {r['best_fixed']['peak_m'] * 1e3:.2f} "
+              f"mm, controller {r['adaptive']['peak_m'] * 1e3:.2f} mm "
+              f"(x{r['peak_reduction_vs_best_fixed']:.3f} lower than best fixed)")
+    print(json.dumps({d: results[d]["adaptive"] for d in results}))
+    for p in paths:
+        print(f"wrote {p}")
+    return 0

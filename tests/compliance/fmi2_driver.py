@@ -28,11 +28,13 @@ from fmpy.fmi2 import (
     fmi2EventInfo,
     fmi2ModelExchange,
 )
-from fmpy.logging import addLoggerProxy
 
 from pyfmu_wrapper import fmus
 
 OK, WARNING, DISCARD, ERROR, FATAL, PENDING = range(6)
+
+_LOGGER6 = ctypes.CFUNCTYPE(None, c_void_p, c_char_p, c_int, c_char_p, c_char_p, c_char_p)
+_KEEP_ALIVE: list = []
 
 # life states (names as in the standard)
 INSTANTIATED = "instantiated"
@@ -150,10 +152,16 @@ class Raw:
         self.f = lib.functions
         self.messages: list[tuple[int, str, str]] = []
         self.cb = fmi2CallbackFunctions()
-        self.cb.logger = fmi2CallbackLoggerTYPE(self._log)
+        # Not fmpy's addLoggerProxy: it keeps ONE global logger (s_logger in fmpy's
+        # logging.so) for all instances, so messages go to the most recently registered
+        # Python logger and crash once that one is garbage collected. Our FMUs always call
+        # logger(env, name, status, category, "%s", message): on x86-64 the variadic
+        # argument arrives like a sixth named one.
+        self._logger = _LOGGER6(self._log6)
+        self.cb.logger = ctypes.cast(self._logger, fmi2CallbackLoggerTYPE)
         self.cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self.cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(byref(self.cb))
+        _KEEP_ALIVE.append((self._logger, self.cb))  # the FMU may log until it is freed
         self.time = 0.0
         self.states = lib.variables(causality="output", initial="exact")
         self.nx = len(lib.md.derivatives)
@@ -164,7 +172,8 @@ class Raw:
             1 if logging_on else 0)
         self.freed = self.c is None
 
-    def _log(self, env, instance_name, status, category, message) -> None:  # noqa: ANN001
+    def _log6(self, env, instance_name, status, category, fmt, arg) -> None:  # noqa: ANN001
+        message = arg if fmt == b"%s" else fmt
         self.messages.append((status, (category or b"").decode(errors="replace"),
                               (message or b"").decode(errors="replace")))
 

@@ -13,6 +13,9 @@ from compliance_common import FMU_IDS, check, fmu_file
 from pyfmu_wrapper import fmus
 
 H = 1e-3
+# fmpy's logger proxy keeps one global pointer to the last registered Python logger:
+# keep every instance's callbacks alive so that pointer never dangles
+_KEEP_ALIVE: list = []
 
 
 def input_value(name: str, start: float, t: float) -> float:
@@ -26,6 +29,7 @@ class Run:
 
     def __init__(self, fmu: str, x0: float = 0.0) -> None:
         self.inst = fmus.Instance(fmu_file(fmu), "CS")
+        _KEEP_ALIVE.append(self.inst._callbacks)
         md = self.inst.info.md
         self.inputs = [(v.valueReference, v.name, float(v.start)) for v in md.modelVariables
                        if v.causality == "input" and v.type == "Real"]

@@ -48,6 +48,8 @@ import numpy as np
 from . import fmus
 
 CORE_STATES = ("x", "v", "relative_displacement", "relative_velocity")
+DEFAULT_RTOL = 1e-6
+COSIM_RTOL = 1e-4
 STRUCTURE_STATES = ("x", "v")
 
 
@@ -400,7 +402,7 @@ def steady_state(speed_rpm: float, cvt_ratio: float | None,
                  params: Mapping[str, float] | None = None, *,
                  identifier: str = "CoupledRig",
                  path: Literal["coupled", "cosim"] = "coupled",
-                 rtol: float = 1e-6, instance: fmus.Instance | None = None,
+                 rtol: float | None = None, instance: fmus.Instance | None = None,
                  method: Literal["newton", "time-stepping"] = "newton",
                  initial_state: Mapping[str, float] | None = None,
                  samples_per_period: int = 48, max_newton: int = 12,
@@ -417,7 +419,10 @@ def steady_state(speed_rpm: float, cvt_ratio: float | None,
     master, macro step ``cosim_h`` [s], adjusted to a whole number of steps per period;
     scheme ``cosim_scheme``, None = the master's default. Default Gauss-Seidel at 1e-3 s:
     measured within 1e-4 of CoupledRig at 150-250 rpm, I = 2.4-12 kg, ~4 ms per period).
-    rtol: bound on the scaled distance to the periodic orbit (module docstring).
+    rtol: bound on the scaled distance to the periodic orbit (module docstring); default
+    DEFAULT_RTOL = 1e-6 for an FMU, COSIM_RTOL = 1e-4 for the co-simulated pair, whose
+    period map is only piecewise smooth (friction reversals fall between macro steps) and
+    has a noise floor of ~1e-5..1e-4 near some settings (e.g. 175 rpm, I = 7.2 kg).
     describing_function: start from the linear steady state with the dry friction replaced
     by its describing-function damping (default) instead of friction 0.
     cosim_warm_start: on the co-simulated path, start Newton from the CoupledRig orbit with
@@ -429,6 +434,8 @@ def steady_state(speed_rpm: float, cvt_ratio: float | None,
         raise ValueError(f"path = {path!r} must be 'coupled' or 'cosim'")
     if method not in ("newton", "time-stepping"):
         raise ValueError(f"method = {method!r} must be 'newton' or 'time-stepping'")
+    if rtol is None:
+        rtol = COSIM_RTOL if path == "cosim" and cvt_ratio is not None else DEFAULT_RTOL
     if not (rtol > 0):
         raise ValueError(f"rtol = {rtol!r} must be > 0")
     if cvt_ratio is None:
@@ -459,7 +466,7 @@ def steady_state(speed_rpm: float, cvt_ratio: float | None,
         if cosim_warm_start and initial_state is None and method == "newton":
             # the monolithic CoupledRig (same physics, no coupling error) gives the start
             # orbit and the start Jacobian; the fixed point solved is the co-simulation's
-            warm = steady_state(speed_rpm, cvt_ratio, pool, rtol=rtol, fd_step=fd_step,
+            warm = steady_state(speed_rpm, cvt_ratio, pool, fd_step=fd_step,
                                 samples_per_period=samples_per_period,
                                 describing_function=describing_function)
             initial_state = {k: warm.initial_state[k] for k in CORE_STATES}

@@ -13,7 +13,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--speed-rpm", type=float, default=220.0, help="servo speed s [rpm]")
     p.add_argument("--inertance", type=float, default=7.2, help="inertance I [kg] (eq 10)")
     p.add_argument("--t-end", type=float, default=20.0, help="simulated time [s]")
-    p.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
+    p.add_argument("--step", type=float, default=None,
+                   help="communication step [s] (default: the scheme's, master.DEFAULT_STEP)")
+    p.add_argument("--scheme", default=None, help="coupling scheme: jacobi, gauss_seidel or "
+                   "iterative (default: master.DEFAULT_SCHEME)")
     p.add_argument("--out", type=Path, default=Path("out/rig"), help="output folder")
     p.set_defaults(func=run)
 
@@ -24,10 +27,14 @@ def run(args: argparse.Namespace) -> int:
     from . import fmus, master, plots
 
     r = fmus.ratio_for_inertance(args.inertance)
+    scheme = args.scheme or master.DEFAULT_SCHEME
+    if scheme not in master.SCHEMES:
+        raise ValueError(f"--scheme {scheme!r}: unknown; known: {', '.join(master.SCHEMES)}")
+    h = args.step if args.step is not None else master.DEFAULT_STEP[scheme]
     args.out.mkdir(parents=True, exist_ok=True)
-    co = master.cosimulate(speed_rpm=args.speed_rpm, cvt_ratio=r, t_end=args.t_end, h=args.step)
-    ref = master.simulate_coupled(speed_rpm=args.speed_rpm, cvt_ratio=r, t_end=args.t_end,
-                                  h=args.step)
+    co = master.cosimulate(speed_rpm=args.speed_rpm, cvt_ratio=r, t_end=args.t_end, h=h,
+                           scheme=scheme)
+    ref = master.simulate_coupled(speed_rpm=args.speed_rpm, cvt_ratio=r, t_end=args.t_end, h=h)
     err = float(np.max(np.abs(co["x"] - ref["x"])))
     header = "time,x_cosim,x_coupled,relative_force_cosim"
     data = np.column_stack([co["time"], co["x"], ref["x"], co["relative_force"]])
@@ -36,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
                       "CoupledRig": ref["x"]}, ylabel="main mass x [m]",
                       title=f"s = {args.speed_rpm:g} rpm, I = {args.inertance:g} kg")
     summary = {"speed_rpm": args.speed_rpm, "inertance_kg": args.inertance, "cvt_ratio": r,
-               "max_abs_error_m": err, "communication_step_s": args.step}
+               "scheme": scheme, "max_abs_error_m": err, "communication_step_s": h}
     (args.out / "rig.json").write_text(json.dumps(summary, indent=2))
     print(json.dumps(summary))
     return 0

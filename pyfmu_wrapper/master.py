@@ -277,7 +277,7 @@ class CoSimPair:
         self.extrapolation = int(scheme_options.get("extrapolation", default_p))  # type: ignore
         if self.extrapolation not in (0, 1, 2):
             raise ValueError(f"extrapolation = {self.extrapolation}: must be 0, 1 or 2")
-        self.tol = float(scheme_options.get("tol", 1e-6))  # type: ignore[arg-type]
+        self.tol = float(scheme_options.get("tol", 1e-2))  # type: ignore[arg-type]
         if not self.tol > 0.0:
             raise ValueError(f"tol = {self.tol}: must be > 0")
         self.max_iter = int(scheme_options.get("max_iter", 20))  # type: ignore[call-overload]
@@ -452,7 +452,7 @@ class CoSimPair:
                 self._nhist = min(self._nhist + 1, 2)
             self._w = w
             if (n + 1) % record_every == 0:
-                self._record(rec, k)
+                self._record(rec, k, fresh=True)
                 k += 1
         self.stats.macro_steps += n_end - n_start
         return {key: rec[:k, i].copy() for i, key in enumerate(OUTPUT_KEYS)}
@@ -564,10 +564,12 @@ class CoSimPair:
         if res > self.stats.max_step_residual_N:
             self.stats.max_step_residual_N = res
 
-    def _record(self, rec: np.ndarray, k: int) -> None:
+    def _record(self, rec: np.ndarray, k: int, fresh: bool = False) -> None:
+        """Row k: time, states (read at this point unless fresh) and the loop-solved a, F."""
         s, t = self._s, self._t
-        s.read()
-        t.read()
+        if not fresh:
+            s.read()
+            t.read()
         rec[k] = (self.time, s.out[0], s.out[1], self._a, t.out[0], t.out[1], self._F, t.out[4])
 
     def free(self) -> None:

@@ -28,10 +28,10 @@ def ratio72() -> float:
 
 
 # Tolerance on max |x_cosim - x_CoupledRig| over 4 s from rest at 220 rpm, I = 7.2 kg, at each
-# scheme's default step, relative to the reference amplitude max |x| (~7e-3 m). Measured
-# errors (benchmarks/cosim_convergence.py) are 0.1-0.8 % of the amplitude; 2 % would still be
-# caught by a wrong sign, a one-step delay in the loop or a missing initialisation exchange.
-REL_TOL_X = 0.02
+# scheme's default step, relative to the reference amplitude max |x| (~7e-3 m). Measured:
+# 0.07-0.11 % of the amplitude (jacobi 8.3e-4, gauss_seidel 1.05e-3, iterative 6.6e-4);
+# the tolerance leaves a margin of ~5 for other platforms' rounding.
+REL_TOL_X = 0.005
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +51,7 @@ def test_scheme_default_matches_coupledrig(scheme: str, reference: dict) -> None
     # the force and acceleration are the loop-solved coupling values, consistent with CoupledRig
     f_amp = np.max(np.abs(reference["relative_force"]))
     f_err = np.max(np.abs(co["relative_force"] - reference["relative_force"][::stride]))
-    assert f_err <= 0.05 * f_amp
+    assert f_err <= 0.01 * f_amp
 
 
 def test_no_coupling_iteration_is_worse(reference: dict) -> None:
@@ -132,7 +132,7 @@ def test_time_varying_ratio_schedule() -> None:
     # momentum-consistent jumps, and the total momentum drifts away from CoupledRig's
     co_nt = master.cosimulate(220.0, schedule, 3.0, h, "iterative", momentum_transfer=False)
     err_nt = np.max(np.abs(co_nt["x"] - ref["x"]))
-    assert err < err_nt
+    assert 5 * err < err_nt  # measured 1.3e-3 vs 2.3e-2 of the amplitude
 
 
 def test_communication_points_are_t0_plus_n_h() -> None:

@@ -9,9 +9,11 @@ import argparse
 import sys
 from pathlib import Path
 
-from . import docs, package, tables
+from . import docs, package, ssp, tables
 
 VERSION = "0.1.0"
+# FMI 3.0 Co-Simulation variants (issue 4): the three FMUs of the paper rig
+FMI3_MODELS = ("TMDCVT", "MainStructure", "CoupledRig")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -22,6 +24,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sanitize", action="store_true",
                     help="ASan+UBSan build into <out>/fmus-asan/ (for the compliance suite)")
     ap.add_argument("--only", nargs="*", default=None, help="model identifiers to build")
+    ap.add_argument("--no-fmi3", action="store_true",
+                    help="skip the FMI 3.0 variants (<out>/fmus/fmi3/) and <out>/CoupledRig.ssp")
     ap.add_argument("--docs", action="store_true",
                     help="also rewrite the generated variable tables (docs/variables.md, README.md)")
     args = ap.parse_args(argv)
@@ -33,6 +37,13 @@ def main(argv: list[str] | None = None) -> int:
         for m in models:
             fmu = package.package(m, args.out, fmu_dir, VERSION, sanitize=args.sanitize)
             print(f"built {fmu}")
+        if not args.sanitize and not args.no_fmi3:
+            for m in models:
+                if m.identifier in FMI3_MODELS:
+                    fmu = package.package_fmi3(m, args.out, fmu_dir / "fmi3", VERSION)
+                    print(f"built {fmu}")
+            if {"MainStructure", "TMDCVT"} <= {m.identifier for m in models}:
+                print(f"wrote {ssp.write(models, fmu_dir, args.out / 'CoupledRig.ssp')}")
         if args.docs:
             print(f"wrote {docs.write(tables.all_models())}")
             print(f"updated {docs.update_readme(tables.all_models())}")

@@ -12,9 +12,10 @@ from pathlib import Path
 from . import codegen, xmlgen
 from .tables import COMMON, FMU_SRC, ModelTable
 
-COMMON_SOURCES = ["fmi2_plumbing.c", "rosenbrock.c"]
+COMMON_SOURCES = ["fmi2_plumbing.c", "fmu_core.c", "rosenbrock.c"]
 COMMON_HEADERS = ["fmu_common.h", "rosenbrock.h"]
 FMI2_HEADERS = ["fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"]
+FMI3_HEADERS = ["fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"]
 CFLAGS = ["-std=c99", "-O2", "-fPIC", "-fvisibility=hidden",
           "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
 SANITIZE_FLAGS = ["-O1", "-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined",
@@ -59,9 +60,11 @@ def _find_source(name: str) -> Path:
     raise BuildError(f"source file {name} not found under {FMU_SRC}")
 
 
-def model_files(t: ModelTable) -> list[Path]:
+def model_files(t: ModelTable, fmi_version: int = 2) -> list[Path]:
     """Every hand-written C source and header a model needs (flat names, no clashes)."""
-    files = [COMMON / f for f in COMMON_SOURCES + COMMON_HEADERS]
+    common = COMMON_SOURCES if fmi_version == 2 else [
+        "fmi3_plumbing.c", *[c for c in COMMON_SOURCES if c != "fmi2_plumbing.c"]]
+    files = [COMMON / f for f in common + COMMON_HEADERS]
     for s in t.sources:
         src = t.directory / s if (t.directory / s).exists() else _find_source(s)
         files.append(src)
@@ -79,9 +82,9 @@ def generate(t: ModelTable, gen_dir: Path) -> list[Path]:
 
 
 def compile_model(t: ModelTable, gen_dir: Path, out: Path, sanitize: bool = False,
-                  cc: str | None = None) -> None:
+                  cc: str | None = None, fmi_version: int = 2) -> None:
     cc = cc or os.environ.get("CC", "gcc")
-    files = model_files(t)
+    files = model_files(t, fmi_version)
     include_dirs = sorted({str(f.parent) for f in files} | {str(gen_dir), str(fmi_header_dir())})
     sources = [str(f) for f in files if f.suffix == ".c"] + [str(gen_dir / "model_vars.c")]
     cmd = [cc, *CFLAGS, *(SANITIZE_FLAGS if sanitize else []), "-shared",
@@ -115,6 +118,33 @@ def package(t: ModelTable, build_dir: Path, fmu_dir: Path, version: str,
     for f in [*model_files(t), *generated]:
         entries[f"sources/{f.name}"] = f.read_bytes()
     for h in FMI2_HEADERS:
+        entries[f"sources/{h}"] = (fmi_header_dir() / h).read_bytes()
+    with zipfile.ZipFile(tmp, "w") as z:
+        for name in sorted(entries):
+            _zip_write(z, name, entries[name])
+    shutil.move(tmp, fmu)
+    return fmu
+
+
+def package_fmi3(t: ModelTable, build_dir: Path, fmu_dir: Path, version: str) -> Path:
+    """The FMI 3.0 Co-Simulation FMU of a model: same model sources and generated variable
+    code, fmi3_plumbing.c instead of fmi2_plumbing.c (into fmu_dir/<identifier>.fmu)."""
+    from . import xmlgen3
+
+    gen_dir = build_dir / "gen" / t.identifier
+    generated = generate(t, gen_dir)
+    lib = build_dir / "lib3" / (t.identifier + shared_lib_suffix())
+    compile_model(t, gen_dir, lib, fmi_version=3)
+    fmu_dir.mkdir(parents=True, exist_ok=True)
+    fmu = fmu_dir / f"{t.identifier}.fmu"
+    tmp = fmu.with_suffix(".fmu.tmp")
+    plat = {"linux64": "x86_64-linux", "darwin64": "x86_64-darwin",
+            "win64": "x86_64-windows", "win32": "x86-windows"}[platform_dir()]
+    entries: dict[str, bytes] = {"modelDescription.xml": xmlgen3.model_description(t, version)}
+    entries[f"binaries/{plat}/{t.identifier}{shared_lib_suffix()}"] = lib.read_bytes()
+    for f in [*model_files(t, 3), *generated]:
+        entries[f"sources/{f.name}"] = f.read_bytes()
+    for h in FMI2_HEADERS + FMI3_HEADERS:
         entries[f"sources/{h}"] = (fmi_header_dir() / h).read_bytes()
     with zipfile.ZipFile(tmp, "w") as z:
         for name in sorted(entries):

@@ -7,7 +7,6 @@
 #include <string.h>
 
 #include "fmu_common.h"
-#include "rosenbrock.h"
 
 /* ---------- logging ---------- */
 
@@ -58,19 +57,6 @@ fmi2Status fmu_warning(const ModelInstance *comp, const char *fmt, ...) {
     return fmi2Warning;
 }
 
-static const char *life_name(int life) {
-    switch (life) {
-        case ST_INSTANTIATED: return "Instantiated";
-        case ST_INITIALIZATION: return "InitializationMode";
-        case ST_EVENT: return "EventMode";
-        case ST_CONTINUOUS: return "ContinuousTimeMode";
-        case ST_STEP_COMPLETE: return "StepComplete";
-        case ST_TERMINATED: return "Terminated";
-        case ST_ERROR: return "Error";
-        default: return "unknown";
-    }
-}
-
 #define ALL_STATES (ST_INSTANTIATED | ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS | \
                     ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR)
 #define AFTER_INIT (ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS | ST_STEP_COMPLETE | \
@@ -91,7 +77,7 @@ static int allowed(const ModelInstance *comp, const char *fn, int mask, int kind
         return 0;
     }
     if (!(comp->s.life & mask)) {
-        fmu_error(comp, "%s: illegal call in state %s", fn, life_name(comp->s.life));
+        fmu_error(comp, "%s: illegal call in state %s", fn, core_life_name(comp->s.life));
         return 0;
     }
     return 1;
@@ -104,45 +90,13 @@ static int allowed(const ModelInstance *comp, const char *fn, int mask, int kind
 #define CHECK_ARRAY(fn, ptr, n)                                             \
     if ((n) > 0 && !(ptr)) return fmu_error(comp, "%s: NULL array", fn)
 
-static void *field(ModelInstance *comp, const VarInfo *vi) {
-    return (char *)&comp->s.v + vi->offset;
-}
-
-/* ---------- inputs ---------- */
-
-double input_value(const ModelInstance *comp, int k, double t) {
-    double base = *(const double *)((const char *)&comp->s.v + VAR_INFO[INPUT_VRS[k]].offset);
-    double tau = t - comp->s.step_start;
-    return base + comp->s.input_der[k][0] * tau + 0.5 * comp->s.input_der[k][1] * tau * tau;
-}
-
-double input_rate(const ModelInstance *comp, int k, double t) {
-    double tau = t - comp->s.step_start;
-    return comp->s.input_der[k][0] + comp->s.input_der[k][1] * tau;
-}
-
-static int input_index(fmi2ValueReference vr) {
-    for (int k = 0; k < N_REAL_INPUTS; k++)
-        if (INPUT_VRS[k] == vr) return k;
-    return -1;
-}
+#define field core_field
+#define input_index(vr) core_input_index(vr)
 
 /* ---------- life cycle ---------- */
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
-
-static void reset_instance(ModelInstance *comp) {
-    int is_cosim = comp->s.is_cosim;
-    memset(&comp->s, 0, sizeof comp->s);
-    comp->s.magic = STATE_MAGIC;
-    comp->s.size = (unsigned)sizeof(InstanceState);
-    strncpy(comp->s.guid, MODEL_GUID, sizeof comp->s.guid - 1);
-    comp->s.is_cosim = is_cosim;
-    comp->s.life = ST_INSTANTIATED;
-    vars_set_start(&comp->s.v);
-    for (int i = 0; i < MODEL_MEMORY; i++) comp->s.memory[i] = NAN;
-}
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
                               fmi2String fmuGUID, fmi2String fmuResourceLocation,
@@ -182,7 +136,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
     comp->cb = functions;
     comp->logging_on = loggingOn ? 1 : 0;
     comp->s.is_cosim = fmuType == fmi2CoSimulation;
-    reset_instance(comp);
+    core_reset(comp);
     fmu_log(comp, fmi2OK, "logAll", "instantiated %s for %s", MODEL_NAME,
             comp->s.is_cosim ? "Co-Simulation" : "Model Exchange");
     return comp;
@@ -262,50 +216,11 @@ fmi2Status fmi2Terminate(fmi2Component c) {
 
 fmi2Status fmi2Reset(fmi2Component c) {
     CHECK("fmi2Reset", ALL_STATES, BOTH);
-    reset_instance(comp);
+    core_reset(comp);
     return fmi2OK;
 }
 
 /* ---------- get / set ---------- */
-
-static const VarInfo *lookup(ModelInstance *comp, const char *fn, fmi2ValueReference vr,
-                             VarType type) {
-    static const char *type_names[] = {"Real", "Integer", "Boolean"};
-    if (vr >= N_VARIABLES) {
-        fmu_error(comp, "%s: unknown value reference %u", fn, (unsigned)vr);
-        return NULL;
-    }
-    const VarInfo *vi = &VAR_INFO[vr];
-    if (vi->type != type) {
-        fmu_error(comp, "%s: variable %s (value reference %u) is of type %s", fn, vi->name,
-                  (unsigned)vr, type_names[vi->type]);
-        return NULL;
-    }
-    return vi;
-}
-
-/* May this variable be set in the current life state? (FMI 2.0 sec 2.2.7) */
-static int settable(ModelInstance *comp, const VarInfo *vi) {
-    if (vi->causality == CAUS_INDEPENDENT || vi->causality == CAUS_CALCULATED_PARAMETER ||
-        vi->variability == VAR_CONSTANT)
-        return 0;
-    switch (comp->s.life) {
-        case ST_INSTANTIATED:
-            return vi->settable_before_init;
-        case ST_INITIALIZATION:
-            return vi->settable_before_init;
-        case ST_EVENT:
-            return vi->causality == CAUS_INPUT ||
-                   (vi->causality == CAUS_PARAMETER && vi->variability == VAR_TUNABLE);
-        case ST_CONTINUOUS:
-            return vi->causality == CAUS_INPUT && vi->variability == VAR_CONTINUOUS;
-        case ST_STEP_COMPLETE:
-            return vi->causality == CAUS_INPUT ||
-                   (vi->causality == CAUS_PARAMETER && vi->variability == VAR_TUNABLE);
-        default:
-            return 0;
-    }
-}
 
 static int values_dirty(const ModelInstance *comp) {
     return comp->s.life & (ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS | ST_STEP_COMPLETE);
@@ -318,7 +233,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     CHECK_ARRAY("fmi2GetReal", value, nvr);
     if (values_dirty(comp)) model_update(comp);
     for (size_t i = 0; i < nvr; i++) {
-        const VarInfo *vi = lookup(comp, "fmi2GetReal", vr[i], VT_REAL);
+        const VarInfo *vi = core_lookup(comp, "fmi2GetReal", vr[i], VT_REAL);
         if (!vi) return fmi2Error;
         value[i] = *(double *)field(comp, vi);
     }
@@ -331,7 +246,7 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
     CHECK_ARRAY("fmi2GetInteger", vr, nvr);
     CHECK_ARRAY("fmi2GetInteger", value, nvr);
     for (size_t i = 0; i < nvr; i++) {
-        const VarInfo *vi = lookup(comp, "fmi2GetInteger", vr[i], VT_INTEGER);
+        const VarInfo *vi = core_lookup(comp, "fmi2GetInteger", vr[i], VT_INTEGER);
         if (!vi) return fmi2Error;
         value[i] = *(fmi2Integer *)field(comp, vi);
     }
@@ -344,7 +259,7 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     CHECK_ARRAY("fmi2GetBoolean", vr, nvr);
     CHECK_ARRAY("fmi2GetBoolean", value, nvr);
     for (size_t i = 0; i < nvr; i++) {
-        const VarInfo *vi = lookup(comp, "fmi2GetBoolean", vr[i], VT_BOOLEAN);
+        const VarInfo *vi = core_lookup(comp, "fmi2GetBoolean", vr[i], VT_BOOLEAN);
         if (!vi) return fmi2Error;
         value[i] = *(fmi2Boolean *)field(comp, vi);
     }
@@ -361,44 +276,19 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 }
 
 /* All values are checked before any is written: a rejected call changes nothing. */
+static double value_at(VarType type, const void *values, size_t i) {
+    return type == VT_REAL      ? ((const fmi2Real *)values)[i]
+           : type == VT_INTEGER ? ((const fmi2Integer *)values)[i]
+                                : ((const fmi2Boolean *)values)[i];
+}
+
 static fmi2Status set_values(ModelInstance *comp, const char *fn, VarType type,
                              const fmi2ValueReference vr[], size_t nvr, const void *values) {
+    for (size_t i = 0; i < nvr; i++)
+        if (!core_check_set(comp, fn, vr[i], type, value_at(type, values, i))) return fmi2Error;
     int input_changed = 0;
-    for (size_t i = 0; i < nvr; i++) {
-        const VarInfo *vi = lookup(comp, fn, vr[i], type);
-        if (!vi) return fmi2Error;
-        if (!settable(comp, vi))
-            return fmu_error(comp, "%s: variable %s cannot be set in state %s", fn, vi->name,
-                             life_name(comp->s.life));
-        double x = type == VT_REAL      ? ((const fmi2Real *)values)[i]
-                   : type == VT_INTEGER ? ((const fmi2Integer *)values)[i]
-                                        : ((const fmi2Boolean *)values)[i];
-        if (type == VT_REAL && !isfinite(x))
-            return fmu_error(comp, "%s: variable %s: value %g is not finite", fn, vi->name, x);
-        if (vi->has_min && x < vi->min)
-            return fmu_error(comp, "%s: variable %s: value %g is below its minimum %g", fn,
-                             vi->name, x, vi->min);
-        if (vi->has_max && x > vi->max)
-            return fmu_error(comp, "%s: variable %s: value %g is above its maximum %g", fn,
-                             vi->name, x, vi->max);
-    }
-    for (size_t i = 0; i < nvr; i++) {
-        const VarInfo *vi = &VAR_INFO[vr[i]];
-        void *p = field(comp, vi);
-        if (type == VT_REAL) {
-            *(double *)p = ((const fmi2Real *)values)[i];
-            int k = input_index(vr[i]);
-            if (k >= 0) {
-                /* a new input value starts a new extrapolation polynomial */
-                comp->s.input_der[k][0] = comp->s.input_der[k][1] = 0.0;
-                input_changed = 1;
-            }
-        } else if (type == VT_INTEGER) {
-            *(fmi2Integer *)p = ((const fmi2Integer *)values)[i];
-        } else {
-            *(fmi2Boolean *)p = ((const fmi2Boolean *)values)[i] ? fmi2True : fmi2False;
-        }
-    }
+    for (size_t i = 0; i < nvr; i++)
+        input_changed |= core_store(comp, vr[i], value_at(type, values, i));
     if (input_changed && (comp->s.life & (ST_EVENT | ST_CONTINUOUS | ST_STEP_COMPLETE)))
         return model_check_inputs(comp, 0);
     return fmi2OK;
@@ -465,6 +355,7 @@ static fmi2Status restore(ModelInstance *comp, const char *fn, const InstanceSta
     if (st->magic != STATE_MAGIC || st->size != sizeof(InstanceState) ||
         strncmp(st->guid, MODEL_GUID, sizeof st->guid) != 0)
         return fmu_error(comp, "%s: state does not belong to this FMU", fn);
+    /* core_state_belongs() also checks the interface kind, reported separately here */
     if (st->is_cosim != comp->s.is_cosim)
         return fmu_error(comp, "%s: state was taken from a %s instance", fn,
                          st->is_cosim ? "Co-Simulation" : "Model Exchange");
@@ -544,37 +435,11 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
     CHECK_ARRAY("fmi2GetDirectionalDerivative", vKnown_ref, nKnown);
     CHECK_ARRAY("fmi2GetDirectionalDerivative", dvKnown, nKnown);
     CHECK_ARRAY("fmi2GetDirectionalDerivative", dvUnknown, nUnknown);
-    for (size_t i = 0; i < nUnknown; i++)
-        if (vUnknown_ref[i] >= N_VARIABLES || JAC_ROW_OF_VR[vUnknown_ref[i]] < 0)
-            return fmu_error(comp, "fmi2GetDirectionalDerivative: value reference %u is not "
-                                   "a state derivative or a Real output", (unsigned)vUnknown_ref[i]);
-    for (size_t j = 0; j < nKnown; j++)
-        if (vKnown_ref[j] >= N_VARIABLES || JAC_COL_OF_VR[vKnown_ref[j]] < 0)
-            return fmu_error(comp, "fmi2GetDirectionalDerivative: value reference %u is not "
-                                   "a state or a Real input", (unsigned)vKnown_ref[j]);
-    double J[N_JAC_ROWS * N_JAC_COLS];
-    model_update(comp);
-    model_jacobian(comp, J);
-    for (size_t i = 0; i < nUnknown; i++) {
-        int r = JAC_ROW_OF_VR[vUnknown_ref[i]];
-        double acc = 0.0;
-        for (size_t j = 0; j < nKnown; j++) acc += J[r * N_JAC_COLS + JAC_COL_OF_VR[vKnown_ref[j]]] * dvKnown[j];
-        dvUnknown[i] = acc;
-    }
-    return fmi2OK;
+    return core_directional_derivative(comp, "fmi2GetDirectionalDerivative", vUnknown_ref,
+                                       nUnknown, vKnown_ref, nKnown, dvKnown, dvUnknown);
 }
 
 /* ---------- Model Exchange ---------- */
-
-static void gather_states(const ModelInstance *comp, double *x) {
-    for (int i = 0; i < N_STATES; i++)
-        x[i] = *(const double *)((const char *)&comp->s.v + VAR_INFO[STATE_VRS[i]].offset);
-}
-
-static void scatter_states(ModelInstance *comp, const double *x) {
-    for (int i = 0; i < N_STATES; i++)
-        *(double *)((char *)&comp->s.v + VAR_INFO[STATE_VRS[i]].offset) = x[i];
-}
 
 fmi2Status fmi2EnterEventMode(fmi2Component c) {
     CHECK("fmi2EnterEventMode", ST_EVENT | ST_CONTINUOUS, ME_ONLY);
@@ -630,7 +495,7 @@ fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n
         if (!isfinite(x[i]))
             return fmu_error(comp, "fmi2SetContinuousStates: state %s = %g is not finite",
                              VAR_INFO[STATE_VRS[i]].name, x[i]);
-    scatter_states(comp, x);
+    core_scatter_states(comp, x);
     return fmi2OK;
 }
 
@@ -641,7 +506,7 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx
                          N_STATES);
     CHECK_ARRAY("fmi2GetDerivatives", derivatives, nx);
     double x[N_STATES > 0 ? N_STATES : 1];
-    gather_states(comp, x);
+    core_gather_states(comp, x);
     model_rhs(comp, comp->s.time, x, derivatives, NULL, NULL);
     return fmi2OK;
 }
@@ -662,7 +527,7 @@ fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
         return fmu_error(comp, "fmi2GetContinuousStates: nx = %zu, the model has %d states", nx,
                          N_STATES);
     CHECK_ARRAY("fmi2GetContinuousStates", x, nx);
-    gather_states(comp, x);
+    core_gather_states(comp, x);
     return fmi2OK;
 }
 
@@ -713,51 +578,11 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
     return fmi2OK;
 }
 
-typedef struct { const ModelInstance *comp; } RhsCtx;
-
-static void cs_rhs(const void *ctx, double t, const double *y, double *f, double *J, double *ft) {
-    model_rhs(((const RhsCtx *)ctx)->comp, t, y, f, J, ft);
-}
-
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     CHECK("fmi2DoStep", ST_STEP_COMPLETE, CS_ONLY);
     (void)noSetFMUStatePriorToCurrentPoint;
-    const double t0 = currentCommunicationPoint, h = communicationStepSize;
-    if (!isfinite(h) || !(h > 0.0))
-        return fmu_error(comp, "fmi2DoStep: communicationStepSize %g must be > 0", h);
-    if (!isfinite(t0) || fabs(t0 - comp->s.time) > 1e-9 * fmax(1.0, fabs(comp->s.time)))
-        return fmu_error(comp, "fmi2DoStep: currentCommunicationPoint %.17g does not match the "
-                               "FMU time %.17g", t0, comp->s.time);
-    fmi2Status st = model_check_inputs(comp, 1);
-    if (st > fmi2Warning) return st;
-    comp->s.step_start = t0;
-    double x[N_STATES > 0 ? N_STATES : 1];
-    gather_states(comp, x);
-    RosOptions opt = {comp->s.v.solver_rtol, comp->s.v.solver_atol, 0.0, 10000000L, 0, 0};
-    if (comp->s.h_solver <= 0.0) comp->s.h_solver = fmin(h, 1e-4);
-    RhsCtx ctx = {comp};
-    int rc = N_STATES > 0 ? ros_integrate(cs_rhs, &ctx, N_STATES, x, t0, t0 + h,
-                                          &comp->s.h_solver, &opt) : 0;
-    comp->s.n_solver_steps += opt.n_steps;
-    comp->s.n_solver_rejected += opt.n_rejected;
-    if (rc != 0) {
-        static const char *why[] = {"", "step size underflow", "too many steps",
-                                    "singular iteration matrix", "non-finite state"};
-        comp->s.life = ST_ERROR;
-        return fmu_error(comp, "fmi2DoStep: solver failed at t in [%g, %g]: %s", t0, t0 + h,
-                         why[-rc]);
-    }
-    scatter_states(comp, x);
-    comp->s.time = t0 + h;
-    comp->s.v.time = comp->s.time;
-    /* input polynomials end with the step; inputs hold their last set value */
-    for (int k = 0; k < N_REAL_INPUTS; k++) comp->s.input_der[k][0] = comp->s.input_der[k][1] = 0.0;
-    comp->s.step_start = comp->s.time;
-    model_update(comp);
-    fmu_log(comp, fmi2OK, "logSolver", "doStep t=%g h=%g: %ld steps, %ld rejected", t0, h,
-            opt.n_steps, opt.n_rejected);
-    return st;
+    return core_do_step(comp, "fmi2DoStep", currentCommunicationPoint, communicationStepSize);
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c) {

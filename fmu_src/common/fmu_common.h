@@ -70,7 +70,9 @@ typedef struct {
 typedef struct {
     InstanceState s;
     /* not part of the FMU state */
-    const fmi2CallbackFunctions *cb;
+    const fmi2CallbackFunctions *cb; /* FMI 2.0 */
+    void *env3;                      /* FMI 3.0: instanceEnvironment */
+    void (*logger3)(void);           /* FMI 3.0: fmi3LogMessageCallback, cast back on use */
     char *instance_name;
     int logging_on;
 } ModelInstance;
@@ -96,6 +98,26 @@ fmi2Status fmu_warning(const ModelInstance *comp, const char *fmt, ...)
  * derivatives set for the current communication step (FMI 2.0 canInterpolateInputs). */
 double input_value(const ModelInstance *comp, int k, double t);
 double input_rate(const ModelInstance *comp, int k, double t);
+
+/* ---- fmu_core.c: the interface-independent plumbing (FMI 2.0 and 3.0) ---- */
+int core_input_index(unsigned vr);
+const char *core_life_name(int life);
+void core_reset(ModelInstance *comp);               /* back to Instantiated, start values */
+void *core_field(ModelInstance *comp, const VarInfo *vi);
+const VarInfo *core_lookup(const ModelInstance *comp, const char *fn, unsigned vr,
+                           VarType type);           /* NULL (logged) if unknown/wrong type */
+/* 1 if vr may be set to x now (type, life state, finite, min/max), else 0 (logged) */
+int core_check_set(const ModelInstance *comp, const char *fn, unsigned vr, VarType type,
+                   double x);
+int core_store(ModelInstance *comp, unsigned vr, double x); /* 1 if an input changed */
+void core_gather_states(const ModelInstance *comp, double *x);
+void core_scatter_states(ModelInstance *comp, const double *x);
+int core_state_belongs(const ModelInstance *comp, const InstanceState *st);
+fmi2Status core_do_step(ModelInstance *comp, const char *fn, double t0, double h);
+fmi2Status core_directional_derivative(ModelInstance *comp, const char *fn,
+                                       const unsigned unknown[], size_t n_unknown,
+                                       const unsigned known[], size_t n_known,
+                                       const double seed[], double out[]);
 
 /* ---- hooks each model implements in its model.c ---- */
 /* Check parameters at exitInitializationMode; log and return fmi2Error naming the bad one. */

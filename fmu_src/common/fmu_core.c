@@ -1,0 +1,221 @@
+/* Interface-independent part of the FMI plumbing, shared by fmi2_plumbing.c and
+ * fmi3_plumbing.c: inputs, life-state names, reset, settability and range checks of
+ * variables, the Co-Simulation step through the internal solver, directional derivatives.
+ * Logging (fmu_log/fmu_error/fmu_warning) is defined by each plumbing file, because the
+ * logger callbacks of FMI 2.0 and 3.0 differ. */
+#include <math.h>
+#include <string.h>
+
+#include "fmu_common.h"
+#include "rosenbrock.h"
+
+double input_value(const ModelInstance *comp, int k, double t) {
+    double base = *(const double *)((const char *)&comp->s.v + VAR_INFO[INPUT_VRS[k]].offset);
+    double tau = t - comp->s.step_start;
+    return base + comp->s.input_der[k][0] * tau + 0.5 * comp->s.input_der[k][1] * tau * tau;
+}
+
+double input_rate(const ModelInstance *comp, int k, double t) {
+    double tau = t - comp->s.step_start;
+    return comp->s.input_der[k][0] + comp->s.input_der[k][1] * tau;
+}
+
+int core_input_index(unsigned vr) {
+    for (int k = 0; k < N_REAL_INPUTS; k++)
+        if (INPUT_VRS[k] == vr) return k;
+    return -1;
+}
+
+const char *core_life_name(int life) {
+    switch (life) {
+        case ST_INSTANTIATED: return "Instantiated";
+        case ST_INITIALIZATION: return "InitializationMode";
+        case ST_EVENT: return "EventMode";
+        case ST_CONTINUOUS: return "ContinuousTimeMode";
+        case ST_STEP_COMPLETE: return "StepComplete";
+        case ST_TERMINATED: return "Terminated";
+        case ST_ERROR: return "Error";
+        default: return "unknown";
+    }
+}
+
+void core_reset(ModelInstance *comp) {
+    int is_cosim = comp->s.is_cosim;
+    memset(&comp->s, 0, sizeof comp->s);
+    comp->s.magic = STATE_MAGIC;
+    comp->s.size = (unsigned)sizeof(InstanceState);
+    strncpy(comp->s.guid, MODEL_GUID, sizeof comp->s.guid - 1);
+    comp->s.is_cosim = is_cosim;
+    comp->s.life = ST_INSTANTIATED;
+    vars_set_start(&comp->s.v);
+    for (int i = 0; i < MODEL_MEMORY; i++) comp->s.memory[i] = NAN;
+}
+
+void *core_field(ModelInstance *comp, const VarInfo *vi) {
+    return (char *)&comp->s.v + vi->offset;
+}
+
+/* May this variable be set in the current life state? (FMI 2.0 sec 2.2.7; FMI 3.0
+ * sec 2.2.4 has the same rules for our variables; StepComplete = Step Mode) */
+static int settable(const ModelInstance *comp, const VarInfo *vi) {
+    if (vi->causality == CAUS_INDEPENDENT || vi->causality == CAUS_CALCULATED_PARAMETER ||
+        vi->variability == VAR_CONSTANT)
+        return 0;
+    switch (comp->s.life) {
+        case ST_INSTANTIATED:
+        case ST_INITIALIZATION:
+            return vi->settable_before_init;
+        case ST_EVENT:
+        case ST_STEP_COMPLETE:
+            return vi->causality == CAUS_INPUT ||
+                   (vi->causality == CAUS_PARAMETER && vi->variability == VAR_TUNABLE);
+        case ST_CONTINUOUS:
+            return vi->causality == CAUS_INPUT && vi->variability == VAR_CONTINUOUS;
+        default:
+            return 0;
+    }
+}
+
+const VarInfo *core_lookup(const ModelInstance *comp, const char *fn, unsigned vr,
+                           VarType type) {
+    static const char *type_names[] = {"Real", "Integer", "Boolean"};
+    if (vr >= N_VARIABLES) {
+        fmu_error(comp, "%s: unknown value reference %u", fn, vr);
+        return NULL;
+    }
+    const VarInfo *vi = &VAR_INFO[vr];
+    if (vi->type != type) {
+        fmu_error(comp, "%s: variable %s (value reference %u) is of type %s", fn, vi->name, vr,
+                  type_names[vi->type]);
+        return NULL;
+    }
+    return vi;
+}
+
+int core_check_set(const ModelInstance *comp, const char *fn, unsigned vr, VarType type,
+                   double x) {
+    const VarInfo *vi = core_lookup(comp, fn, vr, type);
+    if (!vi) return 0;
+    if (!settable(comp, vi)) {
+        fmu_error(comp, "%s: variable %s cannot be set in state %s", fn, vi->name,
+                  core_life_name(comp->s.life));
+        return 0;
+    }
+    if (type == VT_REAL && !isfinite(x)) {
+        fmu_error(comp, "%s: variable %s: value %g is not finite", fn, vi->name, x);
+        return 0;
+    }
+    if (vi->has_min && x < vi->min) {
+        fmu_error(comp, "%s: variable %s: value %g is below its minimum %g", fn, vi->name, x,
+                  vi->min);
+        return 0;
+    }
+    if (vi->has_max && x > vi->max) {
+        fmu_error(comp, "%s: variable %s: value %g is above its maximum %g", fn, vi->name, x,
+                  vi->max);
+        return 0;
+    }
+    return 1;
+}
+
+int core_store(ModelInstance *comp, unsigned vr, double x) {
+    const VarInfo *vi = &VAR_INFO[vr];
+    void *p = core_field(comp, vi);
+    if (vi->type == VT_REAL) {
+        *(double *)p = x;
+        int k = core_input_index(vr);
+        if (k >= 0) {
+            /* a new input value starts a new extrapolation polynomial */
+            comp->s.input_der[k][0] = comp->s.input_der[k][1] = 0.0;
+            return 1;
+        }
+    } else if (vi->type == VT_INTEGER) {
+        *(fmi2Integer *)p = (fmi2Integer)x;
+    } else {
+        *(fmi2Boolean *)p = x != 0.0 ? fmi2True : fmi2False;
+    }
+    return 0;
+}
+
+void core_gather_states(const ModelInstance *comp, double *x) {
+    for (int i = 0; i < N_STATES; i++)
+        x[i] = *(const double *)((const char *)&comp->s.v + VAR_INFO[STATE_VRS[i]].offset);
+}
+
+void core_scatter_states(ModelInstance *comp, const double *x) {
+    for (int i = 0; i < N_STATES; i++)
+        *(double *)((char *)&comp->s.v + VAR_INFO[STATE_VRS[i]].offset) = x[i];
+}
+
+int core_state_belongs(const ModelInstance *comp, const InstanceState *st) {
+    return st->magic == STATE_MAGIC && st->size == sizeof(InstanceState) &&
+           strncmp(st->guid, MODEL_GUID, sizeof st->guid) == 0 &&
+           st->is_cosim == comp->s.is_cosim;
+}
+
+typedef struct { const ModelInstance *comp; } RhsCtx;
+
+static void cs_rhs(const void *ctx, double t, const double *y, double *f, double *J, double *ft) {
+    model_rhs(((const RhsCtx *)ctx)->comp, t, y, f, J, ft);
+}
+
+fmi2Status core_do_step(ModelInstance *comp, const char *fn, double t0, double h) {
+    if (!isfinite(h) || !(h > 0.0))
+        return fmu_error(comp, "%s: communicationStepSize %g must be > 0", fn, h);
+    if (!isfinite(t0) || fabs(t0 - comp->s.time) > 1e-9 * fmax(1.0, fabs(comp->s.time)))
+        return fmu_error(comp, "%s: currentCommunicationPoint %.17g does not match the "
+                               "FMU time %.17g", fn, t0, comp->s.time);
+    fmi2Status st = model_check_inputs(comp, 1);
+    if (st > fmi2Warning) return st;
+    comp->s.step_start = t0;
+    double x[N_STATES > 0 ? N_STATES : 1];
+    core_gather_states(comp, x);
+    RosOptions opt = {comp->s.v.solver_rtol, comp->s.v.solver_atol, 0.0, 10000000L, 0, 0};
+    if (comp->s.h_solver <= 0.0) comp->s.h_solver = fmin(h, 1e-4);
+    RhsCtx ctx = {comp};
+    int rc = N_STATES > 0 ? ros_integrate(cs_rhs, &ctx, N_STATES, x, t0, t0 + h,
+                                          &comp->s.h_solver, &opt) : 0;
+    comp->s.n_solver_steps += opt.n_steps;
+    comp->s.n_solver_rejected += opt.n_rejected;
+    if (rc != 0) {
+        static const char *why[] = {"", "step size underflow", "too many steps",
+                                    "singular iteration matrix", "non-finite state"};
+        comp->s.life = ST_ERROR;
+        return fmu_error(comp, "%s: solver failed at t in [%g, %g]: %s", fn, t0, t0 + h,
+                         why[-rc]);
+    }
+    core_scatter_states(comp, x);
+    comp->s.time = t0 + h;
+    comp->s.v.time = comp->s.time;
+    /* input polynomials end with the step; inputs hold their last set value */
+    for (int k = 0; k < N_REAL_INPUTS; k++) comp->s.input_der[k][0] = comp->s.input_der[k][1] = 0.0;
+    comp->s.step_start = comp->s.time;
+    model_update(comp);
+    fmu_log(comp, fmi2OK, "logSolver", "doStep t=%g h=%g: %ld steps, %ld rejected", t0, h,
+            opt.n_steps, opt.n_rejected);
+    return st;
+}
+
+fmi2Status core_directional_derivative(ModelInstance *comp, const char *fn,
+                                       const unsigned unknown[], size_t n_unknown,
+                                       const unsigned known[], size_t n_known,
+                                       const double seed[], double out[]) {
+    for (size_t i = 0; i < n_unknown; i++)
+        if (unknown[i] >= N_VARIABLES || JAC_ROW_OF_VR[unknown[i]] < 0)
+            return fmu_error(comp, "%s: value reference %u is not a state derivative or a "
+                                   "Real output", fn, unknown[i]);
+    for (size_t j = 0; j < n_known; j++)
+        if (known[j] >= N_VARIABLES || JAC_COL_OF_VR[known[j]] < 0)
+            return fmu_error(comp, "%s: value reference %u is not a state or a Real input", fn,
+                             known[j]);
+    double J[N_JAC_ROWS * N_JAC_COLS];
+    model_update(comp);
+    model_jacobian(comp, J);
+    for (size_t i = 0; i < n_unknown; i++) {
+        int r = JAC_ROW_OF_VR[unknown[i]];
+        double acc = 0.0;
+        for (size_t j = 0; j < n_known; j++) acc += J[r * N_JAC_COLS + JAC_COL_OF_VR[known[j]]] * seed[j];
+        out[i] = acc;
+    }
+    return fmi2OK;
+}

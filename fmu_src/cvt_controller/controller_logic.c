@@ -120,6 +120,7 @@ void ctl_start(ModelVariables *v) {
     v->ctl_lookup_speed = NAN;
     v->ctl_moving = 0.0;
     v->ctl_rejected = 0.0;
+    v->ctl_trend = 0.0;
     v->ctl_amplitude = 0.0;
     v->cvt_ratio = clampd(v->initial_cvt_ratio, v->cvt_ratio_min, v->cvt_ratio_max);
     v->target_cvt_ratio = v->cvt_ratio;
@@ -192,7 +193,9 @@ void ctl_sample(ModelVariables *v, double t, double y) {
         double buf[CTL_MAX_PERIODS] = {0.0};
         for (int i = 0; i < n; i++) buf[i] = *period_slot(v, i);
         const double measured = 60.0 / ctl_median(buf, n);
-        if (v->locked && v->max_speed_rate > 0.0) {
+        const double s_old = v->estimated_speed_rpm;
+        const int was_locked = v->locked != fmi2False;
+        if (was_locked && v->max_speed_rate > 0.0) {
             /* the servo cannot change speed faster than max_speed_rate: slew-limit */
             const double ds = v->max_speed_rate * dt;
             v->estimated_speed_rpm += fmax(-ds, fmin(ds, measured - v->estimated_speed_rpm));
@@ -200,8 +203,15 @@ void ctl_sample(ModelVariables *v, double t, double y) {
             v->estimated_speed_rpm = measured;
         }
         v->locked = fmi2True;
-        /* play (backlash) between the estimate and the looked-up speed */
-        const double b = v->speed_hysteresis_rpm, s = v->estimated_speed_rpm;
+        if (was_locked) {
+            const double a = dt / fmax(v->trend_time, dt);
+            v->ctl_trend += a * ((v->estimated_speed_rpm - s_old) / dt - v->ctl_trend);
+        } else {
+            v->ctl_trend = 0.0;
+        }
+        /* play (backlash) between the look-ahead estimate and the looked-up speed */
+        const double b = v->speed_hysteresis_rpm;
+        const double s = v->estimated_speed_rpm + v->ctl_trend * v->lag_compensation;
         if (!isfinite(v->ctl_lookup_speed)) v->ctl_lookup_speed = s;
         else if (s > v->ctl_lookup_speed + b) v->ctl_lookup_speed = s - b;
         else if (s < v->ctl_lookup_speed - b) v->ctl_lookup_speed = s + b;

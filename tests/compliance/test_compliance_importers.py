@@ -1,0 +1,163 @@
+"""Third-party importers: libcosim (libcosimpy), fmpy's simulate_ssp, `fmpy simulate`, and
+the FMI 3.0 variants against the FMI 2.0 build (fmpy validate, fmutool, identical results)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from compliance_common import FMU_IDS, check, fmu_file
+from fmpy import simulate_fmu
+from fmpy.ssp.simulation import simulate_ssp
+from fmpy.ssp.ssd import read_ssd, read_ssv
+from fmpy.validation import validate_fmu
+from importers import coupled_rig_amplitude, libcosim_pair, libcosim_ssp
+from test_compliance_validate import fmutool_check
+
+from pyfmu_wrapper import fmus
+
+PAPER3 = ("TMDCVT", "MainStructure", "CoupledRig")
+SPEEDS = (210.0, 220.0, 235.0)
+INERTANCE = 7.2           # the SSP's setting
+H_JACOBI = 5e-4           # libcosim macro step: Jacobi delay error < 0.4 % here (1e-3: 0.7 %)
+T_END, WINDOW = 40.0, 5.0
+
+
+def ssp_path() -> Path:
+    p = fmus.build_dir() / "CoupledRig.ssp"
+    assert p.exists(), f"{p} missing: python -m build_tools writes it"
+    return p
+
+
+@pytest.fixture(scope="module")
+def reference() -> dict[float, float]:
+    r = fmus.ratio_for_inertance(INERTANCE)
+    return {s: coupled_rig_amplitude(s, r, T_END, WINDOW) for s in SPEEDS}
+
+
+@check("libcosim loads + simulates")
+@pytest.mark.parametrize("fmu", FMU_IDS)
+def test_libcosim_loads_and_simulates(fmu: str) -> None:
+    from importers import libcosim_quiet
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    libcosim_quiet()
+    ex = CosimExecution.from_step_size(step_size=1_000_000)
+    idx = ex.add_local_slave(CosimLocalSlave(fmu_path=fmu_file(fmu), instance_name="x"))
+    assert idx == 0
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(obs)
+    assert ex.simulate_until(int(0.5e9))
+    from fmpy import read_model_description
+
+    md = read_model_description(fmu_file(fmu), validate=False)
+    outs = [v.valueReference for v in md.modelVariables
+            if v.causality == "output" and v.type == "Real"]
+    vals = obs.last_real_values(idx, outs)
+    assert outs and all(np.isfinite(vals)), vals
+
+
+@check("libcosim pair (API)")
+@pytest.mark.parametrize("speed", SPEEDS)
+def test_libcosim_pair_matches_coupled_rig(reference: dict[float, float], speed: float) -> None:
+    r = fmus.ratio_for_inertance(INERTANCE)
+    amp = libcosim_pair(fmu_file("MainStructure"), fmu_file("TMDCVT"), speed, r, T_END,
+                        H_JACOBI, WINDOW)
+    assert amp == pytest.approx(reference[speed], rel=0.01), (amp, reference[speed])
+
+
+@check("libcosim pair (SSP)")
+@pytest.mark.parametrize("speed", SPEEDS)
+def test_libcosim_ssp_matches_coupled_rig(reference: dict[float, float], tmp_path: Path,
+                                          speed: float) -> None:
+    with zipfile.ZipFile(ssp_path()) as z:
+        z.extractall(tmp_path)
+    amp = libcosim_ssp(str(tmp_path / "SystemStructure.ssd"),
+                       None if speed == 220.0 else speed, T_END, H_JACOBI, WINDOW)
+    assert amp == pytest.approx(reference[speed], rel=0.01), (amp, reference[speed])
+
+
+@check("SSP schema + fmpy simulate_ssp")
+def test_ssp_valid_and_fmpy_simulate_ssp(reference: dict[float, float], tmp_path: Path) -> None:
+    read_ssd(str(ssp_path()), validate=True)  # raises on a schema violation
+    with zipfile.ZipFile(ssp_path()) as z:
+        z.extract("resources/CoupledRig.ssv", tmp_path)
+    pset = read_ssv(str(tmp_path / "resources" / "CoupledRig.ssv"), validate=True)
+    res = simulate_ssp(str(ssp_path()), stop_time=T_END, step_size=H_JACOBI,
+                       parameter_set=pset)
+    t, x = res["time"], res["rig.structure.x"] if "rig.structure.x" in res.dtype.names \
+        else res["structure.x"]
+    sel = t >= t[-1] - WINDOW
+    amp = 0.5 * (x[sel].max() - x[sel].min())
+    assert amp == pytest.approx(reference[220.0], rel=0.01), (amp, reference[220.0])
+
+
+@check("fmpy simulate CLI")
+@pytest.mark.parametrize("fmu", FMU_IDS)
+def test_fmpy_simulate_cli_with_start_values(fmu: str, tmp_path: Path) -> None:
+    out = tmp_path / "out.csv"
+    start = {"TMDCVT": ["cvt_ratio", "1.5"], "CoupledRig": ["cvt_ratio", "1.5"],
+             "MainStructure": ["speed_rpm", "220"]}.get(fmu, [])
+    cmd = [sys.executable, "-m", "fmpy.cli", "simulate", fmu_file(fmu),
+           "--stop-time", "1", "--output-file", str(out)]
+    if start:
+        cmd += ["--start-values", *start]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    data = np.genfromtxt(out, delimiter=",", names=True, dtype=None, encoding="utf-8")
+    assert len(data) > 10
+    numeric = [n for n in data.dtype.names if data.dtype[n].kind in "fi"]
+    assert numeric and all(np.all(np.isfinite(data[n])) for n in numeric), numeric
+    # the start value reached the model: an output echoes it
+    echo = {"TMDCVT": "applied_cvt_ratio", "CoupledRig": "applied_cvt_ratio",
+            "MainStructure": "current_speed_rpm"}.get(fmu)
+    if echo and echo in data.dtype.names:
+        assert data[echo][0] == pytest.approx(float(start[1])), data[echo][:3]
+
+
+@check("FMI 3.0 validate + fmutool")
+@pytest.mark.parametrize("fmu", PAPER3)
+def test_fmi3_validates(fmu: str) -> None:
+    assert validate_fmu(fmu_file(fmu, 3)) == []
+    assert "compliant with FMI-3.0" in fmutool_check(fmu_file(fmu, 3))
+
+
+@check("FMI 3.0 == FMI 2.0")
+@pytest.mark.parametrize("fmu", PAPER3)
+def test_fmi3_results_identical_to_fmi2(fmu: str) -> None:
+    start = {"TMDCVT": {"cvt_ratio": 1.2, "base_acceleration": 0.7},
+             "CoupledRig": {"cvt_ratio": 1.2}, "MainStructure": {"tmd_force": 3.0}}[fmu]
+    kw = dict(stop_time=2.0, output_interval=1e-3, start_values=start)
+    a = simulate_fmu(fmu_file(fmu), fmi_type="CoSimulation", **kw)
+    b = simulate_fmu(fmu_file(fmu, 3), **kw)
+    assert a.dtype.names == b.dtype.names and len(a) == len(b) == 2001
+    moving = 0
+    for n in a.dtype.names:
+        assert np.all(np.abs(a[n] - b[n]) <= 1e-12 * np.abs(a[n])), n
+        moving += np.ptp(a[n]) > 0
+    assert moving >= 3, "too few outputs move for the comparison to mean anything"
+
+
+@check("libcosim refuses FMI 3.0")
+def test_libcosim_fmi3_guard() -> None:
+    """libcosim cannot run FMI 3.0 (null slave, then a crash): our helpers refuse it before
+    libcosim sees it, and a probe in a subprocess shows libcosim itself never simulates it."""
+    with pytest.raises(ValueError, match="FMI 3.0"):
+        libcosim_pair(fmu_file("MainStructure", 3), fmu_file("TMDCVT", 3), 220.0, 1.0, 0.01,
+                      1e-3, 0.005)
+    code = ("from libcosimpy.CosimExecution import CosimExecution\n"
+            "from libcosimpy.CosimSlave import CosimLocalSlave\n"
+            "ex = CosimExecution.from_step_size(step_size=1000000)\n"
+            f"s = CosimLocalSlave(fmu_path={fmu_file('TMDCVT', 3)!r}, instance_name='x')\n"
+            "i = ex.add_local_slave(s)\n"
+            "ok = i >= 0 and ex.simulate_until(10000000)\n"
+            "print('SIMULATED' if ok else 'REFUSED')\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60)
+    assert "SIMULATED" not in proc.stdout, proc.stdout[-2000:]

@@ -161,3 +161,40 @@ def test_libcosim_fmi3_guard() -> None:
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=60)
     assert "SIMULATED" not in proc.stdout, proc.stdout[-2000:]
+
+
+@check("fmucontainer pair")
+def test_fmucontainer_pair_matches_coupled_rig(reference: dict[float, float],
+                                                tmp_path: Path) -> None:
+    """MainStructure + TMDCVT packed into one container FMU by fmu-manipulation-toolbox,
+    run by fmpy; cvt_ratio and speed_rpm are container inputs (set as start values)."""
+    import json
+    import shutil
+
+    from test_compliance_validate import fmutool
+
+    for ident in ("MainStructure", "TMDCVT"):
+        shutil.copy(fmu_file(ident), tmp_path / f"{ident}.fmu")
+    desc = {"name": "RigContainer.fmu", "step_size": H_JACOBI, "auto_link": False,
+            "auto_input": False, "auto_output": False,
+            "fmu": ["MainStructure.fmu", "TMDCVT.fmu"],
+            "link": [["MainStructure.fmu", "a", "TMDCVT.fmu", "base_acceleration"],
+                     ["TMDCVT.fmu", "relative_force", "MainStructure.fmu", "tmd_force"]],
+            "input": [["cvt_ratio", "TMDCVT.fmu", "cvt_ratio"],
+                      ["speed_rpm", "MainStructure.fmu", "speed_rpm"]],
+            "output": [["MainStructure.fmu", "x", "x"]]}
+    (tmp_path / "rig.json").write_text(json.dumps(desc))
+    exe = str(Path(fmutool()).with_name("fmucontainer"))
+    proc = subprocess.run([exe, "-container", "rig.json", "-fmu-directory", str(tmp_path)],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    container = tmp_path / "RigContainer.fmu"
+    assert proc.returncode == 0 and container.exists(), proc.stdout + proc.stderr
+    r = fmus.ratio_for_inertance(INERTANCE)
+    for speed in SPEEDS:
+        res = simulate_fmu(str(container), stop_time=T_END, step_size=1e-3,
+                           output_interval=1e-3, output=["x"],
+                           start_values={"cvt_ratio": r, "speed_rpm": speed})
+        t, x = res["time"], res["x"]
+        sel = t >= t[-1] - WINDOW
+        amp = 0.5 * (x[sel].max() - x[sel].min())
+        assert amp == pytest.approx(reference[speed], rel=0.01), (speed, amp, reference[speed])

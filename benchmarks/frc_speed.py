@@ -33,6 +33,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -112,7 +113,7 @@ def scipy_points(speeds: np.ndarray) -> np.ndarray:
 
 
 # -- (d) AUTO-07p through bifpy --------------------------------------------------------
-def auto_frc(speeds: np.ndarray, I: float, ntst: int = 150, downward: bool = True
+def auto_frc(speeds: np.ndarray, I: float, ntst: int = 200, downward: bool = True
              ) -> tuple[np.ndarray, float, int]:
     """Continue the periodic orbit of eqs 12-13 in s [rpm] with AUTO-07p (bifpy, transpile=
     True, exact Jacobian by AUTO_JACOBIAN). The forcing is made autonomous by appending the
@@ -197,6 +198,11 @@ def cluster_client(n_workers: int):  # noqa: ANN201 - dask types
     return Client(cluster), cluster
 
 
+def load() -> str:
+    """1/5/15-minute load averages (2 cores here: above 2 means shared, slower timings)."""
+    return " ".join(f"{v:.2f}" for v in os.getloadavg())
+
+
 def rel_err(a: np.ndarray, ref: np.ndarray) -> float:
     return float(np.max(np.abs(a / ref - 1.0)))
 
@@ -215,6 +221,7 @@ def main(argv: list[str] | None = None) -> int:
     sub_cosim = speeds[::5] if args.quick else speeds[::2]
     print(f"FRC at I = {INERTANCE_KG} kg, {n_curve} speeds 150-250 rpm, dry friction 11 N; "
           "timings on a shared machine may be perturbed by concurrent load", flush=True)
+    print(f"load average at start: {load()}", flush=True)
 
     ref = reference(speeds, r)
     fmus.Instance("CoupledRig").free()       # warm the FMU cache outside the timings
@@ -236,6 +243,7 @@ def main(argv: list[str] | None = None) -> int:
         amp_d, t_d, n_branch = auto_res
         ms_auto = t_d / n_branch * 1e3
         rows["auto07p"] = (ms_auto, rel_err(amp_d, ref), n_branch)
+    print(f"load average after the per-point timings: {load()}", flush=True)
     base = rows["scipy_lsoda"][0]
     print(f"{'method':<14}{'ms/point':>10}{'points/s':>10}{'max rel err':>13}{'points':>8}"
           f"{'x scipy':>9}")
@@ -273,6 +281,7 @@ def main(argv: list[str] | None = None) -> int:
         finally:
             client.close()
             cluster.close()
+    print(f"load average after the envelope and scaling runs: {load()}")
     print(f"scaling on {sub.size} x {env_speeds.size} (running cluster): 1 worker "
           f"{scaling[1]:.2f} s, 2 workers {scaling[2]:.2f} s, speed-up "
           f"{scaling[1] / scaling[2]:.2f}")

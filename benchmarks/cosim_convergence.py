@@ -79,14 +79,17 @@ def steady(scheme: str, h: float, periods: int, speeds: list[float],
         c0 = time.perf_counter()
         co = master.cosimulate(s, r, t_e, h, scheme, initial_state=init, t0=t_s, **options)
         cost = time.perf_counter() - c0
+        c0 = time.perf_counter()
         ref = master.simulate_coupled(s, r, t_e, h, initial_state=init, t0=t_s)
+        cost_ref = time.perf_counter() - c0
         win_co = co["time"] >= t_e - 2 * T - 1e-9
         win_ref = ref["time"] >= t_e - 2 * T - 1e-9
         a_co = float(np.max(np.abs(co["x"][win_co])))
         a_ref = float(np.max(np.abs(ref["x"][win_ref])))
         rows.append({"inertance_kg": inertance, "speed_rpm": s, "amplitude_cosim_m": a_co,
                      "amplitude_coupled_m": a_ref, "relative_difference": a_co / a_ref - 1.0,
-                     "ms_per_simulated_s": 1e3 * cost / (t_e - t_s)})
+                     "ms_per_simulated_s": 1e3 * cost / (t_e - t_s),
+                     "cost_vs_coupledrig_same_grid": cost / cost_ref})
     return rows
 
 
@@ -122,6 +125,7 @@ def main(argv: list[str] | None = None) -> int:
         write(rows, args.out, stem)
         worst = max(rows, key=lambda r: abs(r["relative_difference"]))
         cost = float(np.mean([r["ms_per_simulated_s"] for r in rows]))
+        ratio = float(np.mean([r["cost_vs_coupledrig_same_grid"] for r in rows]))
         for r in rows:
             print(f"I={r['inertance_kg']:5.1f} kg s={r['speed_rpm']:5.0f} rpm  "
                   f"A_cosim={r['amplitude_cosim_m']:.6f}  A_ref={r['amplitude_coupled_m']:.6f}"
@@ -129,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"scheme={args.scheme} h={h:g} options={options} "
               f"worst_rel={worst['relative_difference']:+.3e}"
               f" at I={worst['inertance_kg']} kg s={worst['speed_rpm']} rpm "
-              f"ms_per_simulated_s={cost:.2f}")
+              f"ms_per_simulated_s={cost:.2f} cost_vs_coupledrig_same_grid={ratio:.2f}")
         return 0
     rows = convergence()
     write(rows, args.out, "convergence")

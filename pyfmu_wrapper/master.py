@@ -32,21 +32,44 @@ a macro step:
     converges fast because the direct feed-through is removed by the Newton loop solve and
     only the O((h omega)^2) dynamic coupling over one step remains.
 
-What the input derivatives buy: with held inputs (order 0) every scheme is first order in h;
-order-1 (slopes) and order-2 (curvatures) polynomials raise the observed order of the smooth
-part of the error (see ``benchmarks/cosim_convergence.py``); the dry-friction force jumps by
-2 d m/(m + I) at each relative-velocity reversal, which no polynomial resolves, so the
-error of all schemes eventually becomes first order with a small constant.
+Friction reversals: the dry-friction force (eq 7) jumps by 2 d m/(m + I) whenever the relative
+velocity u' changes sign, which no input polynomial resolves. When d > 0 every scheme therefore
+(option ``refine``, default 8) saves both FMU states before each macro step (fmi2GetFMUstate into
+one reused buffer per FMU) and, if u' changed sign over the step, rolls back and redoes the step as
+``refine`` sub-steps on the grid t0 + (n refine + j) h/refine; the input history is restarted
+after a reversal (``restart_at_reversal``) so no polynomial is fitted through the jump.
+
+What the input derivatives buy (benchmarks/cosim_convergence.py, 220 rpm, I = 7.2 kg, 4 s from
+rest, max |x - x_CoupledRig|): without friction (d = 0) the observed orders are 1, 2, 3 for
+input polynomials of order 0, 1, 2 (fmi2SetRealInputDerivatives orders 1 and 2) for jacobi and
+gauss_seidel, 2 and 3 for iterative; at h = 4 ms order 2 is 160x (jacobi) more accurate than
+held inputs. With the paper's friction the reversals cap the orders at ~2, and order 2 is still
+49x (jacobi), 74x (gauss_seidel) better than held inputs at h = 4 ms.
 
 Communication points are t0 + n h with integer n (never accumulated). A cvt_ratio schedule is
 sampled at the communication points and held over each step (as the FMUs do); when the ratio
 changes, TMDCVT keeps its generalized momentum (m + I) u' with the base held, which creates
 linear momentum m du'; with ``momentum_transfer=True`` (default) the master applies the
 opposite impulse to the structure as a force over the step, so the total momentum
-(M + m) x' + m u' is conserved as in CoupledRig.
+(M + m) x' + m u' is conserved as in CoupledRig (for a 1.2 +- 0.6 ratio sweep: x error 0.13 %
+of the amplitude instead of 2.3 % without it).
 
-Defaults and their cost: see ``DEFAULT_SCHEME`` / ``DEFAULT_H`` below and the measured table
-in the docstring section "Defaults" (filled from ``benchmarks/cosim_convergence.py``).
+Defaults (``DEFAULT_STEP``, each scheme's step): the steady-state amplitude max|x| of the
+co-simulation vs CoupledRig, started from the same CoupledRig state after 150 periods and run
+60 periods, for the six paper settings x 21 speeds 150:5:250 rpm (``python
+benchmarks/cosim_convergence.py --steady --scheme S --h H --speeds ...``), worst case:
+
+    scheme        h [ms]  worst |dA/A|               cost vs CoupledRig on the same grid
+    iterative       5     1.7e-3 (2.4 kg, 245 rpm)   ~6x  (tol 1e-2 N: ~2 passes per step)
+    gauss_seidel    4     2.5e-3 (4.2 kg, 200 rpm)   ~2.5x
+    jacobi          3     2.7e-3 (4.2 kg, 200 rpm)   ~3x
+    (10 speeds only: jacobi 2 ms 0.9e-3; gauss_seidel 5 ms 6.7e-3 and iterative 8 ms
+    5.3e-3 exceed 0.5 %)
+
+Absolute cost on this 2-core machine (shared, lightly loaded): iterative 5 ms ~11 ms, gauss_seidel
+4 ms ~6.5 ms, jacobi 3 ms ~8 ms per simulated second; CoupledRig ~2-3 ms. gauss_seidel at 4 ms is
+the cheapest setting inside 0.5 %; the default scheme is ``iterative`` at 5 ms, the one that
+solves the loop over every macro step, with the largest margin.
 """
 
 from __future__ import annotations
@@ -54,7 +77,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from ctypes import byref, c_double, c_int, c_uint, c_void_p
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -69,7 +92,7 @@ OUTPUT_KEYS = ("time", "x", "v", "a", "relative_displacement", "relative_velocit
 DEFAULT_SCHEME = "iterative"
 # macro step [s] per scheme chosen so that steady-state amplitudes are within 0.5 % of
 # CoupledRig for the six paper settings over 150-250 rpm (benchmarks/cosim_convergence.py)
-DEFAULT_STEP = {"jacobi": 2e-3, "gauss_seidel": 4e-3, "iterative": 5e-3}
+DEFAULT_STEP = {"jacobi": 3e-3, "gauss_seidel": 4e-3, "iterative": 5e-3}
 DEFAULT_H = DEFAULT_STEP[DEFAULT_SCHEME]
 SCHEME_OPTIONS = {"extrapolation", "tol", "max_iter", "relaxation", "momentum_transfer",
                   "refine", "restart_at_reversal"}
@@ -85,7 +108,8 @@ class CoSimStats:
 
     macro_steps: int = 0
     fmu_steps: int = 0
-    iterations: list[int] = field(default_factory=list)
+    iterations: int = 0  # iterative scheme: total passes over (sub-)steps
+    max_iterations: int = 0
     max_step_residual_N: float = 0.0
     not_converged: int = 0
     refined_steps: int = 0
@@ -295,6 +319,8 @@ class CoSimPair:
         tp.update(self.tmd_params)
         self._m = float(tp["tmd_mass"])
         self._r_min, self._r_max = float(tp["cvt_ratio_min"]), float(tp["cvt_ratio_max"])
+        # reversal handling only matters when there is a friction jump (d > 0)
+        self._friction = float(tp["friction_force"]) > 0.0
         if not bool(tp["momentum_consistent"]):
             self.momentum_transfer = False
         self._s = _Raw(fmus.Instance("MainStructure", "CS"), ("x", "v", "a"), "tmd_force")
@@ -413,7 +439,9 @@ class CoSimPair:
                 self._record(rec, k)
                 k += 1
             self._first_run = False
-        const, m = self._constant_ratio, self.refine
+        const = self._constant_ratio
+        m = self.refine if self._friction else 1
+        restart = self.restart_at_reversal and self._friction
         ha, hF = self._ha, self._hF
         for n in range(n_start, n_end):
             tn = t0 + n * h
@@ -446,7 +474,7 @@ class CoSimPair:
             ha[0], ha[1], ha[2] = ha[1], ha[2], a
             hF[0], hF[1], hF[2] = hF[1], hF[2], F
             w = t.out[1]
-            if self.restart_at_reversal and w * self._w <= 0.0:
+            if restart and w * self._w <= 0.0:
                 self._nhist = 0  # friction jump: polynomials through it would ring
             else:
                 self._nhist = min(self._nhist + 1, 2)
@@ -559,7 +587,10 @@ class CoSimPair:
             F_g += w * (F - F_g)
         else:
             self.stats.not_converged += 1
-        self.stats.iterations.append(it)
+        st = self.stats
+        st.iterations += it
+        if it > st.max_iterations:
+            st.max_iterations = it
         self.stats.fmu_steps += 2 * it
         if res > self.stats.max_step_residual_N:
             self.stats.max_step_residual_N = res

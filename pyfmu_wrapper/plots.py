@@ -57,11 +57,13 @@ def convergence(path: Path, rows: Sequence[Mapping[str, float | str]]) -> None:
                           label=f"{scheme}, p={p}")
             hh = np.array([min(float(r["h_s"]) for r in rows),
                            max(float(r["h_s"]) for r in rows)])
-            e0 = min(float(r["max_abs_error_m"]) for r in rows if float(r["friction_N"]) == d)
-            for order in (1, 2, 3):
-                ax.loglog(hh, e0 * 3 * (hh / hh[0]) ** order, color="0.7", lw=0.7)
-                ax.text(hh[1], e0 * 3 * (hh[1] / hh[0]) ** order, f" h^{order}",
-                        color="0.5", fontsize=8)
+            top = [float(r["max_abs_error_m"]) for r in rows
+                   if float(r["friction_N"]) == d and float(r["h_s"]) == hh[1]]
+            e_top = float(np.exp(np.mean(np.log(top)))) / 3
+            for order in (1, 2, 3):  # reference slopes through the coarsest step
+                ax.loglog(hh, e_top * (hh / hh[1]) ** order, color="0.7", lw=0.7)
+                ax.text(hh[0], e_top * (hh[0] / hh[1]) ** order, f"h^{order} ",
+                        color="0.5", fontsize=8, ha="right")
             ax.set_xlabel("macro step h [s]")
             ax.set_ylabel("max |x_cosim - x_CoupledRig| [m]")
             ax.set_title(f"dry friction d = {d:g} N")

@@ -97,7 +97,7 @@ def test_iterative_converges_the_loop() -> None:
         assert worst <= 1e-9
         assert pair.stats.not_converged == 0
         assert 0.0 < pair.stats.max_step_residual_N <= tol
-        assert max(pair.stats.iterations) > 1  # it did iterate
+        assert pair.stats.max_iterations > 1  # it did iterate
     # and a loose tolerance changes the result by little: the iteration converges to a limit
     a = master.cosimulate(220.0, ratio72(), 2.0, 5e-3, "iterative", tol=1e-8)
     b = master.cosimulate(220.0, ratio72(), 2.0, 5e-3, "iterative", tol=1e-3)

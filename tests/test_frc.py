@@ -114,3 +114,16 @@ def test_dask_sweep_is_deterministic(client, tmp_path):
     doc = json.loads((tmp_path / "a.json").read_text())
     assert doc["amplitude_m"] == a.amplitude_m.tolist()
     assert doc["inertances_kg"][0] is None and doc["inertances_kg"][2] == 7.2
+
+
+def test_frc_verb_writes_csv_and_json(tmp_path, capsys):
+    from pyfmu_wrapper import cli
+
+    assert cli.main(["frc", "--inertance", "7.2", "--speeds", "210", "230", "10", "--out",
+                     str(tmp_path)]) == 0
+    doc = json.loads((tmp_path / "frc.json").read_text())
+    assert doc["speeds_rpm"] == [210.0, 220.0, 230.0] and doc["all_converged"]
+    data = np.loadtxt(tmp_path / "frc.csv", delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(data[:, 1], doc["amplitude_m"])
+    assert cli.main(["frc", "--inertance", "30", "--out", str(tmp_path)]) == 2
+    assert "inertance 30" in capsys.readouterr().err

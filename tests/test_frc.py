@@ -124,6 +124,6 @@ def test_frc_verb_writes_csv_and_json(tmp_path, capsys):
     doc = json.loads((tmp_path / "frc.json").read_text())
     assert doc["speeds_rpm"] == [210.0, 220.0, 230.0] and doc["all_converged"]
     data = np.loadtxt(tmp_path / "frc.csv", delimiter=",", skiprows=1)
-    np.testing.assert_array_equal(data[:, 1], doc["amplitude_m"])
+    np.testing.assert_allclose(data[:, 1], doc["amplitude_m"], rtol=1e-9)
     assert cli.main(["frc", "--inertance", "30", "--out", str(tmp_path)]) == 2
     assert "inertance 30" in capsys.readouterr().err

@@ -211,8 +211,8 @@ def _check_step(h: float) -> float:
 
 def _check_speed(speed_rpm: float) -> float:
     s = float(speed_rpm)
-    if not math.isfinite(s) or s <= 0.0:
-        raise ValueError(f"speed_rpm = {speed_rpm}: must be finite and > 0")
+    if not math.isfinite(s) or s < 0.0:
+        raise ValueError(f"speed_rpm = {speed_rpm}: must be finite and >= 0 (0 = no forcing)")
     return s
 
 
@@ -365,8 +365,8 @@ class CoSimPair:
         self.stats = CoSimStats()
         # initialisation exchange: Newton on the loop (exact in one step, checked by read-back)
         a_in, F_in = 0.0, 0.0
-        s.set_input(a_in)  # tmd_force = 0
-        t.set_input(F_in)  # base_acceleration = 0
+        s.set_input(F_in)  # tmd_force = 0
+        t.set_input(a_in)  # base_acceleration = 0
         res = math.inf
         for _ in range(5):
             s.read()
@@ -604,7 +604,10 @@ class CoSimPair:
         rec[k] = (self.time, s.out[0], s.out[1], self._a, t.out[0], t.out[1], self._F, t.out[4])
 
     def free(self) -> None:
-        """Free both FMU instances (and their saved states)."""
+        """Free both FMU instances (and their saved states); a second call does nothing."""
+        if getattr(self, "_freed", False):
+            return
+        self._freed = True
         for raw in (self._s, self._t):
             raw.free()
         self._ready = False

@@ -63,7 +63,8 @@ class SteadyState:
 
     amplitude_m: main-mass amplitude, half peak-to-peak x over one period [m].
     tmd_relative_amplitude_m: half peak-to-peak of u = y - x [m] (nan without TMD).
-    periods: forcing periods integrated in total (Newton: including the Jacobian) [-].
+    periods: forcing periods integrated in total (Newton: including the Jacobian; the
+        co-simulated path: including the CoupledRig warm start) [-].
     converged: the convergence criterion (module docstring) was met.
     method: "newton", "time-stepping" or "newton->time-stepping" (fallback).
     residual: scaled infinity norm of P(z) - z at the returned orbit [-].
@@ -462,6 +463,7 @@ def steady_state(speed_rpm: float, cvt_ratio: float | None,
     own = None
     J0 = None
     jac = None
+    warm_periods = 0.0
     if cvt_ratio is not None and path == "cosim":
         if cosim_warm_start and initial_state is None and method == "newton":
             # the monolithic CoupledRig (same physics, no coupling error) gives the start
@@ -471,6 +473,7 @@ def steady_state(speed_rpm: float, cvt_ratio: float | None,
                                 describing_function=describing_function)
             initial_state = {k: warm.initial_state[k] for k in CORE_STATES}
             J0 = warm.monodromy
+            warm_periods = warm.periods
         pm = CosimPeriodMap(speed_rpm, float(cvt_ratio), pool, cosim_h, cosim_scheme)
         states = pm.states
     else:
@@ -520,7 +523,7 @@ def steady_state(speed_rpm: float, cvt_ratio: float | None,
                                                         max_periods, samples_per_period,
                                                         window)
             used = "time-stepping"
-        periods = float(pm.evaluations)
+        periods = float(pm.evaluations) + warm_periods
     finally:
         if own is not None:
             own.free()

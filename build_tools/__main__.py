@@ -27,7 +27,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-fmi3", action="store_true",
                     help="skip the FMI 3.0 variants (<out>/fmus/fmi3/) and <out>/CoupledRig.ssp")
     ap.add_argument("--docs", action="store_true",
-                    help="also rewrite the generated variable tables (docs/variables.md, README.md)")
+                    help="also rewrite the generated variable tables "
+                         "(docs/variables.md, README.md)")
     args = ap.parse_args(argv)
     try:
         models = tables.all_models()
@@ -37,12 +38,14 @@ def main(argv: list[str] | None = None) -> int:
         for m in models:
             fmu = package.package(m, args.out, fmu_dir, VERSION, sanitize=args.sanitize)
             print(f"built {fmu}")
-        if not args.sanitize and not args.no_fmi3:
+        if not args.no_fmi3:
             for m in models:
                 if m.identifier in FMI3_MODELS:
-                    fmu = package.package_fmi3(m, args.out, fmu_dir / "fmi3", VERSION)
+                    fmu = package.package_fmi3(m, args.out, fmu_dir / "fmi3", VERSION,
+                                               sanitize=args.sanitize)
                     print(f"built {fmu}")
-            if {"MainStructure", "TMDCVT"} <= {m.identifier for m in models}:
+            if not args.sanitize and {"MainStructure", "TMDCVT"} <= {m.identifier
+                                                                     for m in models}:
                 print(f"wrote {ssp.write(models, fmu_dir, args.out / 'CoupledRig.ssp')}")
         if args.docs:
             print(f"wrote {docs.write(tables.all_models())}")

@@ -126,15 +126,16 @@ def package(t: ModelTable, build_dir: Path, fmu_dir: Path, version: str,
     return fmu
 
 
-def package_fmi3(t: ModelTable, build_dir: Path, fmu_dir: Path, version: str) -> Path:
+def package_fmi3(t: ModelTable, build_dir: Path, fmu_dir: Path, version: str,
+                 sanitize: bool = False) -> Path:
     """The FMI 3.0 Co-Simulation FMU of a model: same model sources and generated variable
     code, fmi3_plumbing.c instead of fmi2_plumbing.c (into fmu_dir/<identifier>.fmu)."""
     from . import xmlgen3
 
     gen_dir = build_dir / "gen" / t.identifier
     generated = generate(t, gen_dir)
-    lib = build_dir / "lib3" / (t.identifier + shared_lib_suffix())
-    compile_model(t, gen_dir, lib, fmi_version=3)
+    lib = build_dir / ("lib3-asan" if sanitize else "lib3") / (t.identifier + shared_lib_suffix())
+    compile_model(t, gen_dir, lib, sanitize=sanitize, fmi_version=3)
     fmu_dir.mkdir(parents=True, exist_ok=True)
     fmu = fmu_dir / f"{t.identifier}.fmu"
     tmp = fmu.with_suffix(".fmu.tmp")

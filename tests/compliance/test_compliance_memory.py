@@ -95,7 +95,7 @@ def test_sanitizers_c_harness(asan_build: Path, tmp_path: Path, fmu: str) -> Non
 
 @check("ASan+UBSan call sequence")
 def test_sanitizers_python_call_sequence(asan_build: Path, tmp_path: Path) -> None:
-    """The call-sequence conformance tests, run in a subprocess against the ASan FMUs."""
+    """The FMI 2.0 and FMI 3.0 call-sequence tests, in a subprocess against the ASan FMUs."""
     libasan = subprocess.run([_tool("gcc"), "-print-file-name=libasan.so"],
                              capture_output=True, text=True).stdout.strip()
     libubsan = subprocess.run([_tool("gcc"), "-print-file-name=libubsan.so"],
@@ -109,7 +109,8 @@ def test_sanitizers_python_call_sequence(asan_build: Path, tmp_path: Path) -> No
            # CPython itself is not leak-clean; memory errors still abort the run
            "ASAN_OPTIONS": "detect_leaks=0:halt_on_error=1:exitcode=97"}
     proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                           str(Path(__file__).parent / "test_compliance_calls.py")],
+                           str(Path(__file__).parent / "test_compliance_calls.py"),
+                           str(Path(__file__).parent / "test_compliance_fmi3.py")],
                           capture_output=True, text=True, timeout=300, env=env, cwd=REPO)
     out = proc.stdout[-4000:] + proc.stderr[-4000:]
     assert proc.returncode == 0, out

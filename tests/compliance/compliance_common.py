@@ -15,6 +15,12 @@ F = TypeVar("F", bound=Callable[..., object])
 def _fmus_in_build() -> tuple[str, ...]:
     """Every FMI 2.0 FMU in build/fmus (built first if missing)."""
     fmus.ensure_built()
+    extras = [fmus.build_dir() / "fmus" / "fmi3" / f"{i}.fmu" for i in fmus.FMU_IDS]
+    if not all(p.exists() for p in [*extras, fmus.build_dir() / "CoupledRig.ssp"]):
+        # FMI 3.0 variants and the SSP come from the same build (python -m build_tools)
+        from build_tools.__main__ import main as build_main
+
+        assert build_main(["--out", str(fmus.build_dir())]) == 0, "python -m build_tools failed"
     found = sorted(p.stem for p in (fmus.build_dir() / "fmus").glob("*.fmu"))
     return tuple(found) or fmus.FMU_IDS
 

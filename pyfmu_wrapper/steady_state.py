@@ -410,7 +410,8 @@ def steady_state(speed_rpm: float, cvt_ratio: float | None,
                  max_periods: int = 3000, window: int = 10, fd_step: float = 1e-5,
                  cosim_h: float = 1e-3, cosim_scheme: str | None = "gauss_seidel",
                  describing_function: bool = True,
-                 cosim_warm_start: bool = True) -> SteadyState:
+                 cosim_warm_start: bool = True,
+                 start_jacobian: np.ndarray | None = None) -> SteadyState:
     """Periodic steady state of the main mass at servo speed ``speed_rpm`` [rpm] and CVT
     ratio ``cvt_ratio`` [-] (None: no TMD — MainStructure with tmd_force = 0, eq 14).
 
@@ -430,6 +431,9 @@ def steady_state(speed_rpm: float, cvt_ratio: float | None,
     its period-map Jacobian (the co-simulation's own map then only corrects the coupling
     error: 2-3 co-simulated periods instead of ~8); the criterion is checked on the
     co-simulated map itself.
+    start_jacobian: a period-map Jacobian estimate (e.g. ``monodromy`` of a neighbouring
+    speed) used instead of the forward differences at the start (saves one period per
+    state; recomputed anyway if the iteration stalls).
     instance: a CS instance of the FMU to reuse (it is reset; not freed)."""
     if path not in ("coupled", "cosim"):
         raise ValueError(f"path = {path!r} must be 'coupled' or 'cosim'")
@@ -461,7 +465,7 @@ def steady_state(speed_rpm: float, cvt_ratio: float | None,
         lin = linear_steady_state(speed_rpm, cvt_ratio, p, describing_function=True)
 
     own = None
-    J0 = None
+    J0 = start_jacobian
     jac = None
     warm_periods = 0.0
     if cvt_ratio is not None and path == "cosim":

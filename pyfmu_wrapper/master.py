@@ -59,17 +59,18 @@ co-simulation vs CoupledRig, started from the same CoupledRig state after 150 pe
 60 periods, for the six paper settings x 21 speeds 150:5:250 rpm (``python
 benchmarks/cosim_convergence.py --steady --scheme S --h H --speeds ...``), worst case:
 
-    scheme        h [ms]  worst |dA/A|               cost vs CoupledRig on the same grid
-    iterative       5     1.7e-3 (2.4 kg, 245 rpm)   ~6x  (tol 1e-2 N: ~2 passes per step)
-    gauss_seidel    4     2.5e-3 (4.2 kg, 200 rpm)   ~2.5x
-    jacobi          3     2.7e-3 (4.2 kg, 200 rpm)   ~3x
+    scheme        h [ms]  worst |dA/A|               cost / CoupledRig on the same grid
+    iterative       5     1.7e-3 (2.4 kg, 245 rpm)   5.7x  (tol 1e-2 N: ~2 passes per step)
+    gauss_seidel    4     2.5e-3 (4.2 kg, 200 rpm)   2.9x
+    jacobi          3     2.7e-3 (4.2 kg, 200 rpm)   3.1x
     (10 speeds only: jacobi 2 ms 0.9e-3; gauss_seidel 5 ms 6.7e-3 and iterative 8 ms
     5.3e-3 exceed 0.5 %)
 
-Absolute cost on this 2-core machine (shared, lightly loaded): iterative 5 ms ~11 ms, gauss_seidel
-4 ms ~6.5 ms, jacobi 3 ms ~8 ms per simulated second; CoupledRig ~2-3 ms. gauss_seidel at 4 ms is
-the cheapest setting inside 0.5 %; the default scheme is ``iterative`` at 5 ms, the one that
-solves the loop over every macro step, with the largest margin.
+Absolute cost per simulated second on this shared 2-core machine, lightly loaded: iterative
+~11 ms, gauss_seidel ~6.5 ms, jacobi ~8 ms (CoupledRig ~2-3 ms); under a load of ~10 these
+become 30, 10 and 16 ms. gauss_seidel at 4 ms is the cheapest setting inside 0.5 %; the default
+scheme is ``iterative`` at 5 ms, which solves the loop over every macro step and has the
+largest margin.
 """
 
 from __future__ import annotations

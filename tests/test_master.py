@@ -65,6 +65,39 @@ def test_no_coupling_iteration_is_worse(reference: dict) -> None:
     assert errs[2] * 10 < errs[0], errs
 
 
+@pytest.mark.parametrize("scheme", master.SCHEMES)
+def test_observed_order_three_without_friction(scheme: str) -> None:
+    """d = 0 (no friction jumps): quadratic input polynomials (fmi2SetRealInputDerivatives
+    orders 1 and 2) give third order in h for every scheme (measured 3.00)."""
+    r = ratio72()
+    ref = master.simulate_coupled(220.0, r, 2.0, 1e-3, params={"friction_force": 0.0})
+    errs = []
+    for h in (4e-3, 2e-3):
+        co = master.cosimulate(220.0, r, 2.0, h, scheme, tmd_params={"friction_force": 0.0},
+                               tol=1e-8)
+        errs.append(np.max(np.abs(co["x"] - ref["x"][::int(round(h / 1e-3))])))
+    assert 2.7 <= math.log2(errs[0] / errs[1]) <= 3.3, errs
+
+
+def test_substeps_at_friction_reversals_help(reference: dict) -> None:
+    """Redoing the steps that contain a relative-velocity reversal as sub-steps must reduce
+    the error of the iterative scheme (measured 2.5x at h = 4 ms)."""
+    errs = {m: np.max(np.abs(master.cosimulate(220.0, ratio72(), 4.0, 4e-3, "iterative",
+                                               refine=m)["x"] - reference["x"][::4]))
+            for m in (1, 8)}
+    assert 1.5 * errs[8] < errs[1], errs
+
+
+def test_widened_cvt_range() -> None:
+    """Fig 7's widened ratio range (r_max = 2.48, I = 19.5 kg): loop gain 0.067, still
+    within the default tolerance of CoupledRig."""
+    p = {"cvt_ratio_max": 2.48}
+    ref = master.simulate_coupled(200.0, 2.48, 3.0, 1e-3, params=p)
+    co = master.cosimulate(200.0, 2.48, 3.0, None, tmd_params=p)
+    stride = int(round(master.DEFAULT_H / 1e-3))
+    assert np.max(np.abs(co["x"] - ref["x"][::stride])) <= REL_TOL_X * np.max(np.abs(ref["x"]))
+
+
 def test_linear_case_stays_on_analytic_steady_state() -> None:
     """d = 0: started on the analytic steady state (oracle's complex 2x2 solve), the
     co-simulated pair must stay on it: an independent check of both FMUs and the coupling."""
@@ -150,6 +183,7 @@ def test_communication_points_are_t0_plus_n_h() -> None:
         a = pair.run(0.5)
         pair.reset(230.0, ratio72())
         b = pair.run(0.5)
+        pair.free()  # a second free (by the context manager) must be harmless
     assert np.array_equal(a["x"], b["x"])
 
 

@@ -142,36 +142,50 @@ class _Raw:
         self.der_order = (c_int * 2)(1, 2)
         self.der_val = (c_double * 2)()
         self.state = c_void_p()
+        self.state_ref = byref(self.state)
         self.name = inst.info.md.modelName
 
     def check(self, rc: int, what: str) -> None:
-        if rc > 1:  # fmi2Warning
+        if rc > 1:  # worse than fmi2Warning
             msgs = "; ".join(m for _, _, m in self.inst.messages[-3:])
             raise CouplingError(f"{self.name}: {what} failed (status {rc}): {msgs}")
 
+    # the hot path: one ctypes call each, status checked inline (no extra Python call on OK)
     def read(self) -> None:
-        self.check(self.get_real(self.c, self.out_vr, self.n_out, self.out), "fmi2GetReal")
+        rc = self.get_real(self.c, self.out_vr, self.n_out, self.out)
+        if rc > 1:
+            self.check(rc, "fmi2GetReal")
 
     def set_input(self, value: float) -> None:
         self.in_val[0] = value
-        self.check(self.set_real(self.c, self.in_vr, 1, self.in_val), "fmi2SetReal")
+        rc = self.set_real(self.c, self.in_vr, 1, self.in_val)
+        if rc > 1:
+            self.check(rc, "fmi2SetReal")
 
     def set_derivatives(self, d1: float, d2: float) -> None:
         if d1 == 0.0 and d2 == 0.0:
             return  # setting the input value already cleared them
-        self.der_val[0] = d1
-        self.der_val[1] = d2
-        self.check(self.set_der(self.c, self.der_vr, 2, self.der_order, self.der_val),
-                   "fmi2SetRealInputDerivatives")
+        dv = self.der_val
+        dv[0] = d1
+        dv[1] = d2
+        rc = self.set_der(self.c, self.der_vr, 2, self.der_order, dv)
+        if rc > 1:
+            self.check(rc, "fmi2SetRealInputDerivatives")
 
     def step(self, t: float, h: float) -> None:
-        self.check(self.do_step(self.c, t, h, 0), f"fmi2DoStep(t={t:.9g}, h={h:g})")
+        rc = self.do_step(self.c, t, h, 0)
+        if rc > 1:
+            self.check(rc, f"fmi2DoStep(t={t:.9g}, h={h:g})")
 
     def save(self) -> None:
-        self.check(self.get_state(self.c, byref(self.state)), "fmi2GetFMUstate")
+        rc = self.get_state(self.c, self.state_ref)
+        if rc > 1:
+            self.check(rc, "fmi2GetFMUstate")
 
     def restore(self) -> None:
-        self.check(self.set_state(self.c, self.state), "fmi2SetFMUstate")
+        rc = self.set_state(self.c, self.state)
+        if rc > 1:
+            self.check(rc, "fmi2SetFMUstate")
 
     def gain(self, output: str, inp: str) -> float:
         """Directional derivative d output / d input at the current point (analytic)."""

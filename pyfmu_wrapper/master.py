@@ -457,12 +457,13 @@ class CoSimPair:
         const = self._constant_ratio
         m = self.refine if self._friction else 1
         restart = self.restart_at_reversal and self._friction
+        iterative = self.scheme == "iterative"
         ha, hF = self._ha, self._hF
         for n in range(n_start, n_end):
             tn = t0 + n * h
             f_extra = self._jump_force() if self._pending_jump_I is not None else 0.0
             w_n = self._w
-            if m > 1:
+            if m > 1 and not iterative:  # the iterative step saves the same point itself
                 s.save()
                 t.save()
             a, F = self._advance(tn, h, ha, hF, min(self.extrapolation, self._nhist), f_extra)

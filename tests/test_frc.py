@@ -127,3 +127,12 @@ def test_frc_verb_writes_csv_and_json(tmp_path, capsys):
     np.testing.assert_allclose(data[:, 1], doc["amplitude_m"], rtol=1e-9)
     assert cli.main(["frc", "--inertance", "30", "--out", str(tmp_path)]) == 2
     assert "inertance 30" in capsys.readouterr().err
+
+
+def test_sweep_through_the_cosimulated_pair_matches_coupledrig():
+    kw = dict(inertances_kg=[4.2, 9.3], no_tmd=True, n_workers=0, progress=False)
+    co = sweep.run_sweep([200.0, 230.0], path="cosim", **kw)
+    ref = sweep.run_sweep([200.0, 230.0], **kw)
+    assert co.path == "cosim" and co.converged.all()
+    np.testing.assert_allclose(co.amplitude_m, ref.amplitude_m, rtol=1e-3)
+    np.testing.assert_array_equal(co.amplitude_m[0], ref.amplitude_m[0])   # no TMD: same FMU

@@ -113,8 +113,8 @@ def scipy_points(speeds: np.ndarray) -> np.ndarray:
 
 
 # -- (d) AUTO-07p through bifpy --------------------------------------------------------
-def auto_frc(speeds: np.ndarray, I: float, ntst: int = 200, downward: bool = True
-             ) -> tuple[np.ndarray, float, int]:
+def auto_frc(speeds: np.ndarray, I: float, ntst: int = 200, downward: bool = True,
+             nmx: int = 2000) -> tuple[np.ndarray, float, int]:
     """Continue the periodic orbit of eqs 12-13 in s [rpm] with AUTO-07p (bifpy, transpile=
     True, exact Jacobian by AUTO_JACOBIAN). The forcing is made autonomous by appending the
     oscillator p' = p + w q - p (p^2 + q^2), q' = -w p + q - q (p^2 + q^2), whose attracting
@@ -158,7 +158,7 @@ def auto_frc(speeds: np.ndarray, I: float, ntst: int = 200, downward: bool = Tru
         par[10] = 2 * math.pi / w0
 
     settings = dict(ips=auto.IPS_PERIODIC_ORBIT, ndim=6, npar=11, ntst=ntst, ncol=4, iad=3,
-                    isp=0, ilp=0, nmx=2000, npr=100000, ds=-0.05 if downward else 0.05,
+                    isp=0, ilp=0, nmx=nmx, npr=100000, ds=-0.05 if downward else 0.05,
                     dsmin=1e-6, dsmax=2.0,
                     rl0=float(speeds.min()) - 1.0, rl1=float(speeds.max()) + 3.0, a0=0.0, a1=1e9,
                     epsl=1e-7, epsu=1e-7, epss=1e-5, itmx=8, nwtn=3, itnw=7, jac=1, iplt=0)
@@ -171,6 +171,8 @@ def auto_frc(speeds: np.ndarray, I: float, ntst: int = 200, downward: bool = Tru
             if pt.point_type == auto.PointType.USER_SPECIFIED_VALUE]
     amps = np.array([next((a for s, a in user if abs(s - v) < 1e-3), math.nan)
                      for v in speeds])
+    if nmx < 10:
+        return amps, wall, len(pts)                   # overhead probe: no branch wanted
     if np.isnan(amps).any():
         missing = speeds[np.isnan(amps)]
         raise RuntimeError(f"AUTO-07p branch did not reach s = {missing[:5]} rpm "
@@ -185,7 +187,12 @@ def auto_curve(speeds: np.ndarray, r: float) -> tuple[np.ndarray, float, int] | 
     except ImportError as exc:
         return f"bifpy not installed ({exc}); pip install bifpy==0.3.0 (needs gfortran)"
     try:
-        return auto_frc(speeds, INERTANCE_KG)
+        _, overhead_s, _ = auto_frc(speeds, INERTANCE_KG, nmx=2)   # compile + start, 2 steps
+        amps, wall, n = auto_frc(speeds, INERTANCE_KG)
+        print(f"(d) AUTO-07p: {n} branch points in {wall:.2f} s, of which ~{overhead_s:.2f} s "
+              f"tracing + Fortran compile + start: {(wall - overhead_s) / n * 1e3:.1f} ms per "
+              "point without it", flush=True)
+        return amps, wall, n
     except Exception as exc:  # noqa: BLE001 - reported as unavailable, never hidden
         return f"{type(exc).__name__}: {exc}"
 

@@ -3,6 +3,7 @@
 Three FMUs are co-simulated on one communication grid t_n = n h:
 
     MainStructure.x                 -> CVTController.main_displacement   (m, the laser sensor)
+    TMDCVT.relative_velocity        -> CVTController.tmd_relative_velocity (m/s, vibrometers)
     CVTController.cvt_ratio         -> TMDCVT.cvt_ratio                  (1)
     MainStructure <-> TMDCVT        through pyfmu_wrapper.master.CoSimPair (loop-solved)
 
@@ -191,10 +192,12 @@ def table_ratio(speed_rpm: float | np.ndarray,
     return np.interp(speed_rpm, s, r)
 
 
-def run_adaptive(sc: Scenario, progress: bool = False) -> Run:
+def run_adaptive(sc: Scenario, progress: bool = False,
+                 measure_tmd_velocity: bool = True) -> Run:
     """The CVTController in the loop (module docstring), from the steady state at the start
     speed with the table's ratio there; the controller starts unlocked and locks during the
-    hold."""
+    hold. measure_tmd_velocity: connect TMDCVT.relative_velocity to the controller's
+    tmd_relative_velocity (its energy gate); False leaves it unconnected (0)."""
     r0 = float(table_ratio(sc.speed_start_rpm, sc.controller))
     init = _initial_state(sc, r0)
     n_end = _steps(sc)
@@ -206,12 +209,13 @@ def run_adaptive(sc: Scenario, progress: bool = False) -> Run:
         cp.setdefault("initial_cvt_ratio", r0)
         cp.setdefault("signal_lowpass", init["x"])
         ctrl.initialize(cp)
-        c_in = [ctrl.vr("main_displacement")]
+        c_in = [ctrl.vr("main_displacement"), ctrl.vr("tmd_relative_velocity")]
         c_out = [ctrl.vr(n) for n in ("cvt_ratio", "target_cvt_ratio", "estimated_speed_rpm")]
         with _pair(sc) as pair:
             pair.reset(sc.speed_start_rpm, lambda t: held[0], init)
             out = pair.run(0.0)
             x, v, r = out["x"][-1], out["v"][-1], out["cvt_ratio"][-1]
+            w = out["relative_velocity"][-1]
             it = range(n_end + 1)
             if progress:
                 from tqdm import tqdm
@@ -220,7 +224,7 @@ def run_adaptive(sc: Scenario, progress: bool = False) -> Run:
                           unit="step", mininterval=1.0)
             for n in it:
                 t = n * sc.h
-                ctrl.fmu.setReal(c_in, [x])
+                ctrl.fmu.setReal(c_in, [x, w if measure_tmd_velocity else 0.0])
                 ctrl.fmu.doStep(t, sc.h)  # fmpy raises on an error status
                 cmd, target, s_est = ctrl.fmu.getReal(c_out)
                 rec[n] = (t, x, v, r, cmd, target, s_est)
@@ -229,6 +233,7 @@ def run_adaptive(sc: Scenario, progress: bool = False) -> Run:
                 held[0] = cmd  # applied from t_{n+1}
                 out = pair.run((n + 1) * sc.h)
                 x, v, r = out["x"][-1], out["v"][-1], out["cvt_ratio"][-1]
+                w = out["relative_velocity"][-1]
     finally:
         ctrl.free()
     t = rec[:, 0]

@@ -151,3 +151,29 @@ def test_generated_table_matches_json_and_minimises_amplitude(ctrl: fmus.Instanc
                     assert steady_state(speed, rr, instance=inst).amplitude_m > a0
     finally:
         inst.free()
+
+
+@pytest.mark.parametrize("gate", [0.0, 0.1])
+def test_energy_gate_lowers_the_ratio_only_near_tmd_turning_points(ctrl: fmus.Instance,
+                                                                    gate: float) -> None:
+    ctrl.initialize({"initial_cvt_ratio": 1.8, "energy_gate_fraction": gate})
+    w = 240 * math.pi / 30
+    vin = [ctrl.vr("main_displacement"), ctrl.vr("tmd_relative_velocity")]
+    vout = [ctrl.vr("cvt_ratio")]
+    r_prev, vel_at_decrease, n_dec = 1.8, [], 0
+    for n in range(int(20.0 / H)):  # with the gate: open ~6 % of the time
+        t = n * H
+        vel = 0.5 * math.sin(w * t + 0.3)
+        ctrl.fmu.setReal(vin, [0.01 * math.cos(w * t), vel])
+        ctrl.fmu.doStep(t, H)
+        r = ctrl.fmu.getReal(vout)[0]
+        if r < r_prev:
+            vel_at_decrease.append(abs(vel))
+            n_dec += 1
+        r_prev = r
+    s, rr = table(ctrl)
+    assert r_prev == pytest.approx(np.interp(240, s, rr), abs=0.011)  # it still got there
+    if gate:
+        assert max(vel_at_decrease) < gate * 0.5
+    else:
+        assert max(vel_at_decrease) > 0.4  # without the gate it moves at any velocity

@@ -77,10 +77,10 @@ def default_results() -> dict:
 
 @pytest.mark.parametrize("direction", ["up", "down"])
 def test_controller_beats_best_fixed_ratio(default_results: dict, direction: str) -> None:
-    """Default scenario (150 <-> 250 rpm in 60 s, h = 5 ms). Measured: peak lower than the
-    best fixed ratio's by x1.24 (up) and x1.01 (down); both far below no TMD (x4-5)."""
+    """Default scenario (150 <-> 250 rpm in 60 s, h = 5 ms). Measured: the controller's peak
+    is lower than the best fixed ratio's by x1.65 (up) and x1.18 (down); asserted: > x1.1."""
     r = default_results[direction]
-    assert r["adaptive"]["peak_m"] < r["best_fixed"]["peak_m"]
+    assert r["best_fixed"]["peak_m"] > 1.1 * r["adaptive"]["peak_m"]
     assert r["best_fixed"]["peak_m"] < 0.5 * r["no_tmd"]["peak_m"]
     assert r["adaptive"]["rms_m"] < r["best_fixed"]["rms_m"]
     rate = fmus.info("CVTController").parameters()["actuator_rate"]

@@ -52,6 +52,10 @@ const char *ctl_invalid_parameter(const ModelVariables *v, char *why, size_t n) 
     if (!(v->amplitude_decay_time > 0.0))
         BAD("amplitude_decay_time", "amplitude_decay_time = %g must be > 0",
             v->amplitude_decay_time);
+    if (!(v->jump_threshold > 0.0))
+        BAD("jump_threshold", "jump_threshold = %g must be > 0", v->jump_threshold);
+    if (!(v->jump_hold_time >= 0.0))
+        BAD("jump_hold_time", "jump_hold_time = %g must be >= 0", v->jump_hold_time);
     if (!(v->gate_rpm > 0.0))
         BAD("gate_rpm", "gate_rpm = %g must be > 0", v->gate_rpm);
     if (!(v->max_speed_rate >= 0.0))
@@ -121,7 +125,10 @@ void ctl_start(ModelVariables *v) {
     v->ctl_moving = 0.0;
     v->ctl_rejected = 0.0;
     v->ctl_trend = 0.0;
+    v->ctl_jump_side = 0.0;
+    v->ctl_jump_time = NAN;
     v->ctl_amplitude = 0.0;
+    v->ctl_velocity_amplitude = 0.0;
     v->cvt_ratio = clampd(v->initial_cvt_ratio, v->cvt_ratio_min, v->cvt_ratio_max);
     v->target_cvt_ratio = v->cvt_ratio;
     v->estimated_speed_rpm = 0.0;
@@ -149,7 +156,31 @@ static void push_period(ModelVariables *v, double T) {
     v->ctl_period_count = fmin(v->ctl_period_count + 1.0, (double)w);
 }
 
-void ctl_sample(ModelVariables *v, double t, double y) {
+/* The first jump of the table (nodes i, i+1 with |r_{i+1} - r_i| > jump_threshold), or -1. */
+static int table_jump(const ModelVariables *v) {
+    for (int i = 0; i + 1 < (int)v->ratio_table_points; i++)
+        if (fabs(node_ratio(v, i + 1) - node_ratio(v, i)) > v->jump_threshold) return i;
+    return -1;
+}
+
+/* Speed to look up so that the command stays on its side of the jump for jump_hold_time
+ * after crossing it. */
+static double guard_jump(ModelVariables *v, double t, double s) {
+    const int i = table_jump(v);
+    if (i < 0) return s;
+    const double s_lo = node_speed(v, i), s_hi = node_speed(v, i + 1);
+    const double side_now = s > 0.5 * (s_lo + s_hi) ? 1.0 : -1.0;
+    if (v->ctl_jump_side == 0.0) {
+        v->ctl_jump_side = side_now;
+    } else if (side_now != v->ctl_jump_side &&
+               !(t - v->ctl_jump_time < v->jump_hold_time)) {  /* NaN time: allowed */
+        v->ctl_jump_side = side_now;
+        v->ctl_jump_time = t;
+    }
+    return v->ctl_jump_side > 0.0 ? fmax(s, s_hi) : fmin(s, s_lo);
+}
+
+void ctl_sample(ModelVariables *v, double t, double y, double w) {
     if (v->ctl_started == 0.0) {
         v->ctl_started = 1.0;
         v->ctl_prev_time = t;
@@ -160,7 +191,9 @@ void ctl_sample(ModelVariables *v, double t, double y) {
     const double t0 = v->ctl_prev_time, y0 = v->ctl_prev_signal;
     const double dt = t - t0;
     if (!(dt > 0.0)) return;
-    v->ctl_amplitude = fmax(fabs(y), v->ctl_amplitude * exp(-dt / v->amplitude_decay_time));
+    const double decay = exp(-dt / v->amplitude_decay_time);
+    v->ctl_amplitude = fmax(fabs(y), v->ctl_amplitude * decay);
+    v->ctl_velocity_amplitude = fmax(fabs(w), v->ctl_velocity_amplitude * decay);
     const double thr = fmax(v->trigger_min, v->trigger_fraction * v->ctl_amplitude);
     /* zero crossings, timed by linear interpolation between the samples */
     if (y0 <= 0.0 && y > 0.0) v->ctl_up_candidate = t0 + dt * (-y0) / (y - y0);
@@ -215,15 +248,19 @@ void ctl_sample(ModelVariables *v, double t, double y) {
         if (!isfinite(v->ctl_lookup_speed)) v->ctl_lookup_speed = s;
         else if (s > v->ctl_lookup_speed + b) v->ctl_lookup_speed = s - b;
         else if (s < v->ctl_lookup_speed - b) v->ctl_lookup_speed = s + b;
-        v->target_cvt_ratio = clampd(ctl_table_ratio(v, v->ctl_lookup_speed), v->cvt_ratio_min,
-                                     v->cvt_ratio_max);
+        v->target_cvt_ratio = clampd(ctl_table_ratio(v, guard_jump(v, t, v->ctl_lookup_speed)),
+                                     v->cvt_ratio_min, v->cvt_ratio_max);
     } else if (!v->locked) {
         v->target_cvt_ratio = v->cvt_ratio; /* hold until locked */
     }
     /* deadband hysteresis and actuator rate limit */
     const double err = v->target_cvt_ratio - v->cvt_ratio;
     if (v->ctl_moving == 0.0 && fabs(err) > v->ratio_deadband) v->ctl_moving = 1.0;
-    if (v->ctl_moving != 0.0) {
+    /* energy gate: lower the ratio (and I) only near the TMD's turning points */
+    const int gate_closed = err < 0.0 && v->energy_gate_fraction > 0.0 &&
+                            v->ctl_velocity_amplitude > 0.0 &&
+                            fabs(w) >= v->energy_gate_fraction * v->ctl_velocity_amplitude;
+    if (v->ctl_moving != 0.0 && !gate_closed) {
         const double step = v->actuator_rate * dt;
         if (fabs(err) <= step) {
             v->cvt_ratio = v->target_cvt_ratio;

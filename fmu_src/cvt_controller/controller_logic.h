@@ -19,8 +19,8 @@ double ctl_table_ratio(const ModelVariables *v, double s);
 double ctl_median(const double *x, int n);
 /* Initial discrete state (before the first sample). */
 void ctl_start(ModelVariables *v);
-/* Process one sample y [m] of the band-passed displacement at time t [s] and update the
- * command (cvt_ratio), target, speed estimate and lock flag. */
-void ctl_sample(ModelVariables *v, double t, double y);
+/* Process one sample y [m] of the band-passed displacement and w [m/s] of the TMD relative
+ * velocity at time t [s]; update the command (cvt_ratio), target, speed estimate, lock. */
+void ctl_sample(ModelVariables *v, double t, double y, double w);
 
 #endif

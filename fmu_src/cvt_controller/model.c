@@ -24,7 +24,8 @@ fmi2Status model_check_inputs(ModelInstance *comp, int cosim_step) {
     }
     if (cosim_step) {
         if (v->ctl_started == 0.0) ctl_start(v);
-        ctl_sample(v, comp->s.time, v->signal_lowpass - v->signal_baseline);
+        ctl_sample(v, comp->s.time, v->signal_lowpass - v->signal_baseline,
+                   v->tmd_relative_velocity);
     }
     return fmi2OK;
 }

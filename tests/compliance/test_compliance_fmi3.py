@@ -160,3 +160,90 @@ def test_fmi3_serialized_state_replays_bit_identically(fmu: str) -> None:
     assert np.array_equal(ref.view(np.uint64), replay.view(np.uint64))
     a.free()
     b.free()
+
+
+def _fmi3_machine(fmu: str):  # noqa: ANN202 - a hypothesis state machine class
+    from hypothesis import strategies as st
+    from hypothesis.stateful import RuleBasedStateMachine, precondition, rule
+
+    reals = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
+                      st.sampled_from([0.0, 1e-3, -1e-3, 1e300, float("nan")]))
+
+    class Fmi3Calls(RuleBasedStateMachine):
+        def __init__(self) -> None:
+            super().__init__()
+            self.inst: Fmu3 | None = None
+            self.seen = 0
+
+        def _check(self, status: int) -> None:
+            assert self.inst is not None
+            assert 0 <= status <= ERROR, f"illegal status {status}"
+            new = self.inst.messages[self.seen:]
+            self.seen = len(self.inst.messages)
+            if status == ERROR:
+                assert any(m[0] == ERROR for m in new), f"fmi3Error without a message: {new}"
+
+        @precondition(lambda self: self.inst is None)
+        @rule()
+        def instantiate(self) -> None:
+            self.inst = Fmu3(fmu)
+            self.inst.instantiate()
+            self.seen = 0
+
+        @precondition(lambda self: self.inst is not None)
+        @rule(name=st.sampled_from(sorted(SPEC3)))
+        def call(self, name: str) -> None:
+            assert self.inst is not None
+            self._check(self.inst.call(name))
+
+        @precondition(lambda self: self.inst is not None)
+        @rule(vr=st.integers(0, 100), value=reals)
+        def set_float64(self, vr: int, value: float) -> None:
+            assert self.inst is not None
+            f = self.inst.f["fmi3SetFloat64"]
+            self._check(f(self.inst.slave.component, (c_uint * 1)(vr), 1,
+                          (c_double * 1)(value), 1))
+
+        @precondition(lambda self: self.inst is not None)
+        @rule(vr=st.integers(0, 100), n_values=st.integers(0, 2))
+        def get_float64(self, vr: int, n_values: int) -> None:
+            assert self.inst is not None
+            f = self.inst.f["fmi3GetFloat64"]
+            self._check(f(self.inst.slave.component, (c_uint * 1)(vr), 1, (c_double * 2)(),
+                          n_values))
+
+        @precondition(lambda self: self.inst is not None)
+        @rule(t=reals, h=reals)
+        def do_step(self, t: float, h: float) -> None:
+            assert self.inst is not None
+            b1, b2, b3, last = c_bool(), c_bool(), c_bool(), c_double()
+            self._check(self.inst.f["fmi3DoStep"](self.inst.slave.component, t, h, False,
+                                                  byref(b1), byref(b2), byref(b3),
+                                                  byref(last)))
+
+        @precondition(lambda self: self.inst is not None)
+        @rule()
+        def free(self) -> None:
+            assert self.inst is not None
+            self.inst.free()
+            self.inst = None
+
+        def teardown(self) -> None:
+            if self.inst is not None:
+                assert self.inst.call("fmi3Reset") == OK
+                self.inst.time = 0.0
+                self.inst.drive("stepMode")
+                self.inst.free()
+
+    return Fmi3Calls
+
+
+@check("FMI 3.0 random call sequences")
+@pytest.mark.parametrize("fmu", PAPER3)
+def test_fmi3_random_call_sequences(fmu: str) -> None:
+    from hypothesis import HealthCheck, settings
+    from hypothesis.stateful import run_state_machine_as_test
+
+    run_state_machine_as_test(_fmi3_machine(fmu), settings=settings(
+        max_examples=15, stateful_step_count=30, deadline=None, derandomize=True,
+        database=None, suppress_health_check=[HealthCheck.too_slow]))

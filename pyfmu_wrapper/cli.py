@@ -12,6 +12,7 @@ import sys
 
 # verb -> module providing register(subparsers) that sets defaults(func=...)
 VERBS: dict[str, str] = {
+    "diagnose": "pyfmu_wrapper.cmd_diagnose",
     "build": "pyfmu_wrapper.cmd_build",
     "rig": "pyfmu_wrapper.cmd_rig",
     "paper": "pyfmu_wrapper.cmd_paper",

@@ -1,0 +1,32 @@
+"""``python -m pyfmu_wrapper diagnose DATA.csv --out DIR``: the sim-to-real gap diagnosis."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    ap = sub.add_parser("diagnose", help="diagnose the sim-to-real gap of rig data",
+                        description="Where the nominal model misses the data, which "
+                        "unmodelled effect explains it (held-out), and how far the gap "
+                        "shrinks. Writes DIR/diagnosis.json and DIR/report.md (+ PNG).")
+    ap.add_argument("data", type=Path, help="CSV: config,ratio,speed_rpm,amplitude_m")
+    ap.add_argument("--out", type=Path, required=True, help="output directory")
+    ap.add_argument("--workers", type=int, default=2,
+                    help="dask worker processes (0 = serial; default 2)")
+    ap.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from .diagnosis import report
+
+    t0 = time.perf_counter()
+    js = report.run(args.data, args.out, workers=args.workers)
+    v = js["verdict"]
+    print(f"verdict: {v['effect']}  held-out RMS log {js['gap']['rms_log']:.4f} -> "
+          f"{v['heldout_rms_log_after']:.4f} (noise floor {js['noise_floor_rms_log']:.4f})")
+    print(f"wrote {args.out / 'diagnosis.json'} and {args.out / 'report.md'} "
+          f"in {time.perf_counter() - t0:.1f} s")
+    return 0

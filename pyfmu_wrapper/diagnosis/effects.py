@@ -1,0 +1,69 @@
+"""The effect library on the Python side: for each candidate effect its RigEffects
+parameter, the magnitude grid the surrogate is built on, and the map magnitude -> FMU
+parameters. Equations: docs/diagnosis.md. A magnitude of 0 is always the nominal model."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+#: reference frequency of the belt flexibility magnitude phi = (OMEGA_REF / omega_b)^2 [rad/s]
+OMEGA_REF = 25.0
+
+
+@dataclass(frozen=True)
+class Effect:
+    """One candidate effect with a single fitted magnitude.
+
+    name: effect name (diagnosis.json); parameter: the RigEffects parameter reported;
+    unit: its unit; grid: magnitudes of the surrogate (fit coordinate, includes 0);
+    to_fmu: magnitude -> {FMU parameter: value}; to_reported: magnitude -> reported value;
+    affects_no_tmd: whether the no-TMD configuration sees the effect; speed_stride: evaluate
+    every n-th speed of a setting and interpolate the log change in speed (costly DOFs)."""
+
+    name: str
+    parameter: str
+    unit: str
+    grid: tuple[float, ...]
+    to_fmu: Callable[[float], dict[str, float]]
+    to_reported: Callable[[float], float]
+    affects_no_tmd: bool = False
+    speed_stride: int = 1
+    description: str = ""
+
+
+def _belt_fmu(phi: float) -> dict[str, float]:
+    return {"belt_mode_frequency": OMEGA_REF / math.sqrt(phi) if phi > 0 else 0.0}
+
+
+EFFECTS: dict[str, Effect] = {e.name: e for e in (
+    Effect("backlash", "backlash_half_gap", "m", (0.0, 0.75e-3, 2e-3),
+           lambda b: {"backlash_half_gap": b}, lambda b: b, speed_stride=2,
+           description="play 2b in the rack-and-pinion; the inerter is its own DOF, engaged "
+                       "through a smooth stiff contact only across the gap"),
+    Effect("belt_elasticity", "belt_mode_frequency", "rad/s", (0.0, 0.04, 0.1, 0.2),
+           _belt_fmu, lambda phi: OMEGA_REF / math.sqrt(phi) if phi > 0 else math.inf,
+           description="torsional belt spring between drive shaft and driven shaft + "
+                       "flywheel; fitted as flexibility phi = (25 rad/s / omega_b)^2"),
+    Effect("support_friction", "support_friction_force", "N", (0.0, 3.0, 8.0, 16.0),
+           lambda f: {"support_friction_force": f}, lambda f: f, affects_no_tmd=True,
+           description="dry friction F_s (2/pi) atan(v / v_s) in the main mass's bearings"),
+    Effect("spring_nonlinearity", "tmd_spring_hardening", "1",
+           (0.0, 0.0003, 0.0008, 0.0015),
+           lambda h: {"tmd_spring_hardening": h}, lambda h: h,
+           description="TMD spring k u (1 + h (u / 0.01 m)^2)"),
+    Effect("ratio_offset", "ratio_offset", "1", (-0.06, -0.03, 0.0, 0.03, 0.06),
+           lambda d: {"ratio_offset": d}, lambda d: d,
+           description="CVT read-out mis-calibration: true r = r_set (1 + delta)"),
+)}
+
+#: fixed solver/contact settings for the diagnosis' evaluations
+EVAL_PARAMS = {"solver_rtol": 1e-6}
+
+
+def fine_grid(effect: Effect, n: int = 241) -> np.ndarray:
+    """Dense magnitudes over the surrogate range for the 1-D fits."""
+    return np.linspace(min(effect.grid), max(effect.grid), n)

@@ -1,0 +1,329 @@
+"""Model evaluation, surrogates over effect magnitude, noise floor, leave-one-setting-out
+cross-validation and the verdict.
+
+Cost plan (issue item 5): every candidate has one magnitude. The RigEffects FMU's steady
+state (pyfmu_wrapper.steady_state, Newton shooting) is computed once per data point and
+grid magnitude (effects.EFFECTS[...].grid), in parallel on a dask LocalCluster, warm-started
+from the nominal orbit; all fits and all folds then use a monotone (PCHIP) interpolant of
+ln(amplitude) over the magnitude, so cross-validation costs no further simulations.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.interpolate import PchipInterpolator
+
+from .. import steady_state as ss
+from .data import Dataset
+from .effects import EFFECTS, EVAL_PARAMS, Effect, fine_grid
+
+#: servo speed resolution of the rig (paper Sec 4: 1.0 rpm); the true speed is uniform
+#: within +-0.5 rpm of the commanded one, std 1/sqrt(12) rpm
+SPEED_RESOLUTION_RPM = 1.0
+#: verdict thresholds, in units of the noise floor
+EXPLAINED_FACTOR = 1.5
+
+
+# -- steady states on the FMU ------------------------------------------------------------
+
+Task = tuple[float, float | None, dict, dict | None]   # speed, ratio, params, initial state
+
+
+def _eval_chunk(chunk: Sequence[Task]) -> list[tuple[float, dict]]:
+    """Steady states of one chunk of tasks on one RigEffects instance (a dask task)."""
+    from .. import fmus
+
+    inst = fmus.Instance("RigEffects")
+    out = []
+    try:
+        for speed, ratio, params, init in chunk:
+            p = {**EVAL_PARAMS, **params}
+            if ratio is None:
+                p["tmd_attached"] = False
+                ratio = 1.0
+            st = ss.steady_state(speed, ratio, p, identifier="RigEffects", rtol=1e-4,
+                                 instance=inst, initial_state=init, samples_per_period=24,
+                                 max_periods=150)
+            out.append((st.amplitude_m, st.initial_state))
+    finally:
+        inst.free()
+    return out
+
+
+def run_tasks(tasks: Sequence[Task], client=None, chunks_per_worker: int = 6,  # noqa: ANN001
+              progress: bool = False) -> list[tuple[float, dict]]:
+    """Evaluate tasks, on ``client`` (dask.distributed) when given, else serially."""
+    if not tasks:
+        return []
+    if client is None:
+        return _eval_chunk(tasks)
+    n_workers = max(1, len(client.scheduler_info()["workers"]))
+    n = min(len(tasks), n_workers * chunks_per_worker)
+    # round-robin chunks so that costly and cheap tasks mix
+    idx = [list(range(i, len(tasks), n)) for i in range(n)]
+    futures = client.map(_eval_chunk, [[tasks[j] for j in ii] for ii in idx], pure=False)
+    if progress:
+        from distributed import as_completed
+        from tqdm import tqdm
+
+        for _ in tqdm(as_completed(futures), total=len(futures), desc="steady states",
+                      unit="chunk"):
+            pass
+    results = client.gather(futures)
+    out: list = [None] * len(tasks)
+    for ii, res in zip(idx, results, strict=True):
+        for j, r in zip(ii, res, strict=True):
+            out[j] = r
+    return out
+
+
+def linear_log_amplitude(speed: float, ratio: float | None, params: dict) -> float:
+    """ln |X| of the linear (d = 0) model, eq 14 / eqs 12-13 [ln m]."""
+    return math.log(abs(ss.linear_steady_state(speed, ratio, params)["X"]))
+
+
+# -- surrogates ----------------------------------------------------------------------------
+
+@dataclass
+class Surrogates:
+    """ln(amplitude) of the model at every data point: nominal (N,), and per effect the
+    table (len(grid), N) with its PCHIP interpolant over the magnitude."""
+
+    nominal: np.ndarray
+    tables: dict[str, np.ndarray] = field(default_factory=dict)
+    simulations: int = 0
+
+    def interpolant(self, name: str) -> PchipInterpolator:
+        return PchipInterpolator(np.array(EFFECTS[name].grid), self.tables[name], axis=0)
+
+
+def _nominal_params(ds: Dataset) -> dict:
+    from .. import fmus
+
+    return {**fmus.info("RigEffects").parameters(), **ds.params}
+
+
+def build_surrogates(ds: Dataset, effects: Sequence[str] = tuple(EFFECTS), client=None,  # noqa: ANN001
+                     progress: bool = False) -> Surrogates:
+    """Nominal and per-effect grid predictions at the dataset's (commanded) speeds."""
+    pts = ds.points
+    N = len(pts)
+    pnom = _nominal_params(ds)
+    over = dict(ds.params)
+    nominal = np.empty(N)
+    tmd_idx = [i for i, p in enumerate(pts) if p.config == "tmd"]
+    no_idx = [i for i, p in enumerate(pts) if p.config == "no_tmd"]
+    for i in no_idx:                        # eq 14 is linear: exact steady state
+        nominal[i] = linear_log_amplitude(pts[i].speed_rpm, None, pnom)
+    res = run_tasks([(pts[i].speed_rpm, pts[i].ratio, over, None) for i in tmd_idx], client,
+                    progress=progress)
+    init = {}
+    for i, (a, z) in zip(tmd_idx, res, strict=True):
+        nominal[i] = math.log(a)
+        init[i] = z
+    sur = Surrogates(nominal, simulations=len(tmd_idx))
+    tasks, where = [], []
+    for name in effects:
+        eff = EFFECTS[name]
+        table = np.tile(nominal, (len(eff.grid), 1))
+        sur.tables[name] = table
+        chosen = _strided(pts, tmd_idx, eff.speed_stride)
+        if eff.affects_no_tmd:
+            chosen = no_idx + chosen
+        for g, mag in enumerate(eff.grid):
+            if mag == 0.0:
+                continue
+            for i in chosen:
+                z0 = None
+                if i in init:
+                    z0 = dict(init[i])
+                    u, w = z0["relative_displacement"], z0["relative_velocity"]
+                    z0.update(inerter_displacement=u, inerter_velocity=w,
+                              flywheel_displacement=u, flywheel_velocity=w)
+                tasks.append((pts[i].speed_rpm, pts[i].ratio, {**over, **eff.to_fmu(mag)},
+                              z0))
+                where.append((name, g, i))
+    # costly effects first inside each chunk is irrelevant; round-robin balances the load
+    results = run_tasks(tasks, client, progress=progress)
+    sur.simulations += len(tasks)
+    filled: dict[tuple[str, int], list[int]] = {}
+    for (name, g, i), (a, _) in zip(where, results, strict=True):
+        sur.tables[name][g, i] = math.log(a)
+        filled.setdefault((name, g), []).append(i)
+    # strided effects: interpolate the log change in speed within each setting
+    for (name, g), done in filled.items():
+        eff = EFFECTS[name]
+        if eff.speed_stride == 1:
+            continue
+        done_set = set(done)
+        for setting in {pts[i].setting for i in tmd_idx}:
+            ii = sorted((i for i in tmd_idx if pts[i].setting == setting),
+                        key=lambda i: pts[i].speed_rpm)
+            have = [i for i in ii if i in done_set]
+            s_have = np.array([pts[i].speed_rpm for i in have])
+            d_have = np.array([sur.tables[name][g, i] - nominal[i] for i in have])
+            for i in ii:
+                if i not in done_set:
+                    sur.tables[name][g, i] = nominal[i] + np.interp(pts[i].speed_rpm, s_have,
+                                                                   d_have)
+    return sur
+
+
+def _strided(pts, idx: list[int], stride: int) -> list[int]:  # noqa: ANN001
+    if stride == 1:
+        return list(idx)
+    out = []
+    for setting in {pts[i].setting for i in idx}:
+        ii = sorted((i for i in idx if pts[i].setting == setting),
+                    key=lambda i: pts[i].speed_rpm)
+        keep = ii[::stride]
+        if ii[-1] not in keep:
+            keep.append(ii[-1])
+        out += keep
+    return sorted(out)
+
+
+# -- noise floor ---------------------------------------------------------------------------
+
+@dataclass
+class NoiseModel:
+    """Per-point noise of ln(amplitude): sigma_i^2 = sigma_amp^2 + (S_i sigma_speed)^2,
+    S_i = d ln A / d s of the model [1/rpm], sigma_speed from the servo resolution."""
+
+    sigma_amp: float
+    sigma_speed_rpm: float
+    sigma: np.ndarray
+    method: str
+
+    @property
+    def floor_rms_log(self) -> float:
+        return float(np.sqrt(np.mean(self.sigma ** 2)))
+
+
+def estimate_noise(ds: Dataset, residual: np.ndarray,
+                   speed_resolution_rpm: float = SPEED_RESOLUTION_RPM) -> NoiseModel:
+    """Noise floor from the data: repeats when present (pooled variance of ln A over
+    repeats), else second differences of the nominal log residual along speed within each
+    setting (a gap smooth in speed cancels, white noise does not), robust (median) and
+    corrected for the known speed-jitter part."""
+    pts = ds.points
+    p = _nominal_params(ds)
+    sig_s = speed_resolution_rpm / math.sqrt(12.0)
+    S = np.array([(linear_log_amplitude(q.speed_rpm + 0.25, q.ratio, p)
+                   - linear_log_amplitude(q.speed_rpm - 0.25, q.ratio, p)) / 0.5 for q in pts])
+    jit = (S * sig_s) ** 2
+    y = np.log([q.amplitude_m for q in pts])
+    groups: dict[tuple, list[int]] = {}
+    for i, q in enumerate(pts):
+        groups.setdefault((q.config, q.ratio, q.speed_rpm, q.direction), []).append(i)
+    reps = [g for g in groups.values() if len(g) > 1]
+    if reps:
+        ss_, dof = 0.0, 0
+        for g in reps:
+            ss_ += float(np.sum((y[g] - y[g].mean()) ** 2))
+            dof += len(g) - 1
+        var_a = max(ss_ / dof - float(np.mean(jit)), 1e-8)
+        method = (f"pooled variance of ln(amplitude) over {len(reps)} repeated points "
+                  f"({dof} degrees of freedom), minus the speed-jitter part")
+    else:
+        vals = []
+        for setting in ds.settings():
+            ii = sorted((i for i, q in enumerate(pts) if q.setting == setting),
+                        key=lambda i: pts[i].speed_rpm)
+            for a, b, c in zip(ii, ii[1:], ii[2:], strict=False):
+                s0, s1, s2 = pts[a].speed_rpm, pts[b].speed_rpm, pts[c].speed_rpm
+                w0, w2 = (s2 - s1) / (s2 - s0), (s1 - s0) / (s2 - s0)
+                e = residual[b] - w0 * residual[a] - w2 * residual[c]
+                gain = 1.0 + w0 ** 2 + w2 ** 2
+                jpart = jit[b] + w0 ** 2 * jit[a] + w2 ** 2 * jit[c]
+                if jpart < 0.25 * 0.01 ** 2 * gain:      # jitter-dominated points skipped
+                    vals.append((e * e - jpart) / gain)
+        if not vals:
+            raise ValueError("noise floor: too few points per setting (need 3 speeds)")
+        # median of a chi^2_1 variable is 0.4549 times its mean
+        var_a = max(float(np.median(vals)) / 0.4549, 1e-8)
+        method = (f"second differences of the nominal log residual along speed within each "
+                  f"setting ({len(vals)} triples, median / 0.455), minus the speed-jitter "
+                  f"part; speed jitter from the servo resolution {speed_resolution_rpm} rpm "
+                  "(uniform, std res/sqrt(12)) times the model's d ln A / d s")
+    sigma = np.sqrt(var_a + jit)
+    return NoiseModel(math.sqrt(var_a), sig_s, sigma, method)
+
+
+# -- cross-validation ------------------------------------------------------------------------
+
+@dataclass
+class CandidateResult:
+    """Fit and held-out score of one effect."""
+
+    effect: str
+    magnitude: float
+    magnitude_stderr: float
+    fold_magnitudes: list[float]
+    heldout_residual: np.ndarray
+    fitted_log: np.ndarray
+    heldout_rms_log_before: float
+    heldout_rms_log_after: float
+
+    @property
+    def shrink(self) -> float:
+        return 1.0 - self.heldout_rms_log_after / self.heldout_rms_log_before
+
+
+def _fit(y: np.ndarray, sigma: np.ndarray, P: np.ndarray, mask: np.ndarray, f: np.ndarray
+         ) -> float:
+    """Magnitude minimising the weighted squared log residual on ``mask``; P (n_f, N)."""
+    chi = np.sum(((y[mask] - P[:, mask]) / sigma[mask]) ** 2, axis=1)
+    k = int(np.argmin(chi))
+    if 0 < k < len(f) - 1:                              # parabolic refinement
+        c0, c1, c2 = chi[k - 1], chi[k], chi[k + 1]
+        den = c0 - 2 * c1 + c2
+        if den > 0:
+            return float(f[k] + 0.5 * (c0 - c2) / den * (f[1] - f[0]))
+    return float(f[k])
+
+
+def cross_validate(ds: Dataset, sur: Surrogates, noise: NoiseModel, name: str
+                   ) -> CandidateResult:
+    """Leave-one-setting-out: fit the magnitude without setting k, predict setting k."""
+    eff: Effect = EFFECTS[name]
+    y = np.log([q.amplitude_m for q in ds.points])
+    f = fine_grid(eff)
+    interp = sur.interpolant(name)
+    P = interp(f)
+    held = np.empty(len(y))
+    folds = []
+    settings = [q.setting for q in ds.points]
+    for s in ds.settings():
+        test = np.array([t == s for t in settings])
+        theta = _fit(y, noise.sigma, P, ~test, f)
+        folds.append(theta)
+        held[test] = y[test] - interp(theta)[test]
+    theta = _fit(y, noise.sigma, P, np.ones(len(y), bool), f)
+    n = len(folds)
+    se = math.sqrt((n - 1) / n * sum((t - np.mean(folds)) ** 2 for t in folds))
+    before = float(np.sqrt(np.mean((y - sur.nominal) ** 2)))
+    return CandidateResult(name, theta, se, folds, held, interp(theta), before,
+                           float(np.sqrt(np.mean(held ** 2))))
+
+
+def none_threshold(n_points: int) -> float:
+    """Nominal RMS / noise floor below which the nominal model 'fits within the noise':
+    the mean square of n standard normal residuals exceeds 1 + 3 sqrt(2/n) with
+    probability ~0.1 %."""
+    return math.sqrt(1.0 + 3.0 * math.sqrt(2.0 / n_points))
+
+
+def verdict(candidates: Sequence[CandidateResult], floor: float, rms_before: float,
+            n_points: int) -> tuple[str, float, float]:
+    """(effect | "none" | "unexplained", held-out RMS after, shrink)."""
+    if rms_before <= none_threshold(n_points) * floor:
+        return "none", rms_before, 0.0
+    best = candidates[0]
+    if best.heldout_rms_log_after <= EXPLAINED_FACTOR * floor:
+        return best.effect, best.heldout_rms_log_after, best.shrink
+    return "unexplained", best.heldout_rms_log_after, best.shrink

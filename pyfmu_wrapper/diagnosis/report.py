@@ -1,0 +1,215 @@
+"""Run the diagnosis and write DIR/diagnosis.json + DIR/report.md with PNG figures."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import fitting
+from .data import Dataset, read_dataset
+from .effects import EFFECTS
+
+BANDS_PER_SETTING = 3
+
+
+def _regions(ds: Dataset, residual: np.ndarray) -> list[dict]:
+    """Speed bands per setting ranked by their share of the squared nominal residual."""
+    total = float(np.sum(residual ** 2)) or 1.0
+    out = []
+    for s in ds.settings():
+        ii = sorted((i for i, q in enumerate(ds.points) if q.setting == s),
+                    key=lambda i: ds.points[i].speed_rpm)
+        for band in np.array_split(np.array(ii), min(BANDS_PER_SETTING, len(ii))):
+            sp = [ds.points[i].speed_rpm for i in band]
+            out.append({"config": s[0], "ratio": s[1], "speed_rpm_min": min(sp),
+                        "speed_rpm_max": max(sp),
+                        "share": float(np.sum(residual[band] ** 2) / total),
+                        "_idx": [int(i) for i in band]})
+    return sorted(out, key=lambda r: -r["share"])
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(x ** 2))) if len(x) else math.nan
+
+
+def diagnose(ds: Dataset, client=None, progress: bool = False) -> dict:  # noqa: ANN001
+    """Full diagnosis of a dataset; returns the internal result (see write_outputs)."""
+    t0 = time.perf_counter()
+    sur = fitting.build_surrogates(ds, client=client, progress=progress)
+    y = np.log([q.amplitude_m for q in ds.points])
+    resid = y - sur.nominal
+    noise = fitting.estimate_noise(ds, resid)
+    cands = sorted((fitting.cross_validate(ds, sur, noise, n) for n in EFFECTS),
+                   key=lambda c: c.heldout_rms_log_after)
+    floor = noise.floor_rms_log
+    rms_before = _rms(resid)
+    effect, after, shrink = fitting.verdict(cands, floor, rms_before, len(y))
+    return {"dataset": ds, "surrogates": sur, "noise": noise, "residual": resid,
+            "candidates": cands, "regions": _regions(ds, resid), "verdict": effect,
+            "after": after, "shrink": shrink, "rms_before": rms_before,
+            "seconds": time.perf_counter() - t0}
+
+
+def to_json(res: dict) -> dict:
+    """diagnosis.json with exactly the keys of issue 5."""
+    cands = []
+    for c in res["candidates"]:
+        eff = EFFECTS[c.effect]
+        val = eff.to_reported(c.magnitude)
+        if c.effect == "belt_elasticity" and c.magnitude > 0:   # delta method for omega_b
+            se = 0.5 * val / c.magnitude * c.magnitude_stderr
+        else:
+            se = c.magnitude_stderr
+        cands.append({"effect": c.effect,
+                      "parameters": {eff.parameter: {"value": val, "stderr": se,
+                                                     "unit": eff.unit}},
+                      "heldout_rms_log_before": c.heldout_rms_log_before,
+                      "heldout_rms_log_after": c.heldout_rms_log_after,
+                      "shrink": c.shrink})
+    where = [{k: r[k] for k in ("config", "ratio", "speed_rpm_min", "speed_rpm_max", "share")}
+             for r in res["regions"]]
+    return {"noise_floor_rms_log": res["noise"].floor_rms_log,
+            "gap": {"rms_log": res["rms_before"], "where": where},
+            "candidates": cands,
+            "verdict": {"effect": res["verdict"], "heldout_rms_log_after": res["after"],
+                        "shrink": res["shrink"]}}
+
+
+def _label(s: tuple) -> str:
+    return "no TMD" if s[0] == "no_tmd" else f"TMD, r = {s[1]:g}"
+
+
+def _plots(res: dict, out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ds: Dataset = res["dataset"]
+    best = res["candidates"][0]
+    settings = ds.settings()
+    fig, axes = plt.subplots(2, math.ceil(len(settings) / 2), figsize=(16, 7.5), squeeze=False)
+    for ax, s in zip(axes.flat, settings, strict=False):
+        ii = sorted((i for i, q in enumerate(ds.points) if q.setting == s),
+                    key=lambda i: ds.points[i].speed_rpm)
+        sp = [ds.points[i].speed_rpm for i in ii]
+        ax.semilogy(sp, [ds.points[i].amplitude_m for i in ii], "ko", ms=4, label="data")
+        ax.semilogy(sp, np.exp(res["surrogates"].nominal[ii]), "b-", label="nominal model")
+        ax.semilogy(sp, np.exp(best.fitted_log[ii]), "r--", label=f"+ {best.effect}")
+        ax.set_title(_label(s))
+        ax.set_xlabel("servo speed [rpm]")
+        ax.set_ylabel("main-mass amplitude [m]")
+        ax.grid(True, which="both", alpha=0.3)
+    for ax in list(axes.flat)[len(settings):]:
+        ax.axis("off")
+    axes.flat[0].legend(fontsize=8)
+    fig.suptitle("Frequency response: data vs nominal vs best augmented model")
+    fig.tight_layout()
+    fig.savefig(out / "frc_overlays.png", dpi=90)
+    plt.close(fig)
+
+    z = res["residual"] / res["noise"].sigma
+    fig, ax = plt.subplots(figsize=(11, 4))
+    for row, s in enumerate(settings):
+        ii = [i for i, q in enumerate(ds.points) if q.setting == s]
+        sc = ax.scatter([ds.points[i].speed_rpm for i in ii], [row] * len(ii), c=z[ii],
+                        cmap="coolwarm", vmin=-5, vmax=5, s=90, marker="s")
+    ax.set_yticks(range(len(settings)), [_label(s) for s in settings])
+    ax.set_xlabel("servo speed [rpm]")
+    ax.set_title("Residual map: ln(data / nominal) in units of the per-point noise floor")
+    fig.colorbar(sc, ax=ax, label="residual / noise")
+    fig.tight_layout()
+    fig.savefig(out / "residual_map.png", dpi=90)
+    plt.close(fig)
+
+
+def _markdown(res: dict, js: dict) -> str:
+    n = res["noise"]
+    v = js["verdict"]
+    floor = js["noise_floor_rms_log"]
+    L = ["# Sim-to-real gap diagnosis", "",
+         f"Data: `{res['dataset'].path}` ({len(res['dataset'].points)} points, "
+         f"{len(res['dataset'].settings())} settings). Residuals are natural-log amplitude "
+         "ratios ln(data / model); 0.01 is about a 1 % amplitude error.", "",
+         "## Verdict", ""]
+    if v["effect"] == "none":
+        L.append(f"**none** — the nominal model fits within the noise floor "
+                 f"(RMS {js['gap']['rms_log']:.4f} vs noise floor {floor:.4f}).")
+    elif v["effect"] == "unexplained":
+        c = js["candidates"][0]
+        L.append(f"**unexplained** — no candidate brings the held-out residual within "
+                 f"{fitting.EXPLAINED_FACTOR}x the noise floor ({floor:.4f}). Best partial "
+                 f"candidate: **{c['effect']}** (held-out {c['heldout_rms_log_after']:.4f}, "
+                 f"shrink {c['shrink']:.0%}).")
+    else:
+        L.append(f"**{v['effect']}** — held-out RMS log residual "
+                 f"{js['gap']['rms_log']:.4f} -> {v['heldout_rms_log_after']:.4f} "
+                 f"(noise floor {floor:.4f}), shrink {v['shrink']:.0%}.")
+    L += ["", "## Where the gap is", "",
+          f"Noise floor (RMS of the per-point noise): **{floor:.4f}**; amplitude noise "
+          f"{n.sigma_amp:.4f}, speed jitter std {n.sigma_speed_rpm:.3f} rpm. Obtained by: "
+          f"{n.method}.", "",
+          f"Gap (RMS of ln(data/nominal)): **{js['gap']['rms_log']:.4f}** = "
+          f"{js['gap']['rms_log'] / floor:.2f} x the noise floor.", "",
+          "![residual map](residual_map.png)", "",
+          "| rank | setting | speeds [rpm] | share of squared residual | held-out RMS before "
+          "| after (best candidate) | shrink |", "|---|---|---|---|---|---|---|"]
+    best = res["candidates"][0]
+    y = np.log([q.amplitude_m for q in res["dataset"].points])
+    for k, r in enumerate(res["regions"][:10]):
+        idx = r["_idx"]
+        b = _rms(y[idx] - res["surrogates"].nominal[idx])
+        a = _rms(best.heldout_residual[idx])
+        L.append(f"| {k + 1} | {_label((r['config'], r['ratio']))} | {r['speed_rpm_min']:g}-"
+                 f"{r['speed_rpm_max']:g} | {r['share']:.1%} | {b:.4f} | {a:.4f} | "
+                 f"{1 - a / b:.0%} |")
+    L += ["", "## Which effect", "",
+          "Each candidate's magnitude is fitted with the nominal parameters fixed and scored "
+          "on the setting left out (leave-one-setting-out cross-validation; a setting = "
+          "configuration + CVT ratio). Ranked by held-out RMS log residual.", "",
+          "| rank | effect | fitted parameter | held-out before | held-out after | shrink |",
+          "|---|---|---|---|---|---|"]
+    for k, c in enumerate(js["candidates"]):
+        (pn, pv), = c["parameters"].items()
+        L.append(f"| {k + 1} | {c['effect']} | {pn} = {pv['value']:.4g} +- {pv['stderr']:.2g} "
+                 f"{pv['unit']} | {c['heldout_rms_log_before']:.4f} | "
+                 f"{c['heldout_rms_log_after']:.4f} | {c['shrink']:.0%} |")
+    L += ["", "## How far it shrinks", "", "![FRC overlays](frc_overlays.png)", "",
+          f"Diagnosis took {res['seconds']:.1f} s ({res['surrogates'].simulations} steady "
+          "states). Effect equations: docs/diagnosis.md.", ""]
+    return "\n".join(L)
+
+
+def write_outputs(res: dict, out: Path) -> dict:
+    """Write diagnosis.json, report.md, frc_overlays.png, residual_map.png into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    js = to_json(res)
+    _plots(res, out)
+    (out / "report.md").write_text(_markdown(res, js))
+    (out / "diagnosis.json").write_text(json.dumps(js, indent=2))
+    return js
+
+
+def run(csv_path: str | Path, out: str | Path, workers: int = 2,
+        progress: bool = True) -> dict:
+    """Validate, diagnose (dask LocalCluster with ``workers`` processes; 0 = serial) and
+    write the outputs. A malformed file raises before anything is written."""
+    ds = read_dataset(csv_path)
+    client = cluster = None
+    if workers > 0:
+        from distributed import Client, LocalCluster
+
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+    try:
+        res = diagnose(ds, client, progress=progress)
+    finally:
+        if client is not None:
+            client.close()
+            cluster.close()
+    return write_outputs(res, Path(out))

@@ -13,7 +13,8 @@ Two studies, numbers as CSV + JSON and a PNG in --out, tables printed:
    amplitude max |x| over the last two periods is compared. Reports the worst relative
    difference and the cost of the co-simulation per simulated second (same run).
 
-    python benchmarks/cosim_convergence.py --out DIR [--steady] [--scheme S --h H]
+    python benchmarks/cosim_convergence.py --out DIR             # convergence, ~30 s
+    python benchmarks/cosim_convergence.py --out DIR --steady --scheme all   # ~3 x 2 min
 """
 
 from __future__ import annotations
@@ -105,35 +106,46 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, default=Path("out/cosim_convergence"))
     ap.add_argument("--steady", action="store_true", help="run the steady-amplitude check")
-    ap.add_argument("--scheme", default=master.DEFAULT_SCHEME, choices=master.SCHEMES)
+    ap.add_argument("--scheme", default=master.DEFAULT_SCHEME, choices=(*master.SCHEMES, "all"))
     ap.add_argument("--h", type=float, default=None, help="macro step [s] (default: scheme's)")
     ap.add_argument("--periods", type=int, default=60)
     ap.add_argument("--speeds", type=float, nargs="+",
-                    default=[150, 170, 190, 200, 210, 220, 225, 230, 240, 250])
+                    default=list(range(150, 251, 5)))
     ap.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                     help="scheme option, e.g. refine=16 (repeatable)")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     if args.steady:
-        h = args.h or master.DEFAULT_STEP[args.scheme]
         options = {}
         for item in args.option:
             name, _, value = item.partition("=")
             options[name] = float(value) if "." in value or "e" in value else int(value)
-        rows = steady(args.scheme, h, args.periods, args.speeds, options)
-        stem = f"steady_{args.scheme}"
-        write(rows, args.out, stem)
-        worst = max(rows, key=lambda r: abs(r["relative_difference"]))
-        cost = float(np.mean([r["ms_per_simulated_s"] for r in rows]))
-        ratio = float(np.mean([r["cost_vs_coupledrig_same_grid"] for r in rows]))
-        for r in rows:
-            print(f"I={r['inertance_kg']:5.1f} kg s={r['speed_rpm']:5.0f} rpm  "
-                  f"A_cosim={r['amplitude_cosim_m']:.6f}  A_ref={r['amplitude_coupled_m']:.6f}"
-                  f"  rel={r['relative_difference']:+.2e}")
-        print(f"scheme={args.scheme} h={h:g} options={options} "
-              f"worst_rel={worst['relative_difference']:+.3e}"
-              f" at I={worst['inertance_kg']} kg s={worst['speed_rpm']} rpm "
-              f"ms_per_simulated_s={cost:.2f} cost_vs_coupledrig_same_grid={ratio:.2f}")
+        schemes = master.SCHEMES if args.scheme == "all" else (args.scheme,)
+        summary = {}
+        for scheme in schemes:
+            h = args.h or master.DEFAULT_STEP[scheme]
+            rows = steady(scheme, h, args.periods, args.speeds, options)
+            write(rows, args.out, f"steady_{scheme}")
+            worst = max(rows, key=lambda r: abs(r["relative_difference"]))
+            cost = float(np.mean([r["ms_per_simulated_s"] for r in rows]))
+            ratio = float(np.mean([r["cost_vs_coupledrig_same_grid"] for r in rows]))
+            for r in rows:
+                print(f"{scheme} I={r['inertance_kg']:5.1f} kg s={r['speed_rpm']:5.0f} rpm  "
+                      f"A_cosim={r['amplitude_cosim_m']:.6f}  "
+                      f"A_ref={r['amplitude_coupled_m']:.6f}  "
+                      f"rel={r['relative_difference']:+.2e}")
+            summary[scheme] = {"h_s": h, "options": options,
+                               "worst_relative_difference": worst["relative_difference"],
+                               "worst_at": [worst["inertance_kg"], worst["speed_rpm"]],
+                               "ms_per_simulated_s": cost,
+                               "cost_vs_coupledrig_same_grid": ratio,
+                               "within_0.5_percent": abs(worst["relative_difference"]) <= 5e-3}
+        (args.out / "steady_summary.json").write_text(json.dumps(summary, indent=1))
+        for scheme, r in summary.items():
+            print(f"scheme={scheme} h={r['h_s']:g} options={r['options']} "
+                  f"worst_rel={r['worst_relative_difference']:+.3e} at I={r['worst_at'][0]} kg "
+                  f"s={r['worst_at'][1]} rpm ms_per_simulated_s={r['ms_per_simulated_s']:.2f} "
+                  f"cost_vs_coupledrig_same_grid={r['cost_vs_coupledrig_same_grid']:.2f}")
         return 0
     rows = convergence()
     write(rows, args.out, "convergence")

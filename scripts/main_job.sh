@@ -6,3 +6,4 @@ cd "$(dirname "${BASH_SOURCE[0]}")/.."
 OUT=${1:-out}
 bash scripts/setup.sh
 .venv/bin/python -m pyfmu_wrapper rig --out "$OUT/rig"
+.venv/bin/python -m pyfmu_wrapper paper --out "$OUT/paper"

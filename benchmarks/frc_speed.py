@@ -197,6 +197,13 @@ def auto_curve(speeds: np.ndarray, r: float) -> tuple[np.ndarray, float, int] | 
         return f"{type(exc).__name__}: {exc}"
 
 
+def cpu_timed_batch(cvt_ratio: float, speeds: list[float]) -> float:
+    """One sweep task (sweep.run_batch) on a worker; returns its process CPU time [s]."""
+    t0 = time.process_time()
+    sweep.run_batch(cvt_ratio, speeds, None, {"path": "coupled", "identifier": "CoupledRig"})
+    return time.process_time() - t0
+
+
 def cluster_client(n_workers: int):  # noqa: ANN201 - dask types
     from dask.distributed import Client, LocalCluster
 
@@ -264,6 +271,7 @@ def main(argv: list[str] | None = None) -> int:
     grid = frc.inertance_grid(n=n_I)
     sub = frc.inertance_grid(n=4 if args.quick else 20)
     scaling: dict[int, float] = {}
+    cpu_ms: dict[int, float] = {}
     envelope_s = math.nan
     for nw in (2, 1):
         t0 = time.perf_counter()
@@ -282,21 +290,28 @@ def main(argv: list[str] | None = None) -> int:
                       f"states on 2 workers: {res.wall_s:.1f} s + {start_s:.1f} s cluster "
                       f"start = {envelope_s:.1f} s ({res.wall_s / res.amplitude_m.size * 2e3:.2f}"
                       " ms per point per core)")
-            rs = sweep.run_sweep(env_speeds, inertances_kg=sub, client=client, progress=False,
-                                 batch_speeds=env_speeds.size)
-            scaling[nw] = rs.wall_s
+            ratios = frc.ratios_for_inertances(sub)
+            t0 = time.perf_counter()
+            futs = [client.submit(cpu_timed_batch, float(r), env_speeds.tolist(), pure=False)
+                    for r in ratios]
+            cpu = sum(f.result() for f in futs)
+            scaling[nw] = time.perf_counter() - t0
+            cpu_ms[nw] = cpu / (ratios.size * env_speeds.size) * 1e3
         finally:
             client.close()
             cluster.close()
     print(f"load average after the envelope and scaling runs: {load()}")
     print(f"scaling on {sub.size} x {env_speeds.size} (running cluster): 1 worker "
           f"{scaling[1]:.2f} s, 2 workers {scaling[2]:.2f} s, speed-up "
-          f"{scaling[1] / scaling[2]:.2f}")
+          f"{scaling[1] / scaling[2]:.2f}; CPU time per point in the workers {cpu_ms[1]:.2f} "
+          f"ms (1 worker) vs {cpu_ms[2]:.2f} ms (2 workers): the wall speed-up is bounded by the "
+          "CPU share the other jobs leave")
     out = {"rows": {k: dict(zip(("ms_per_point", "max_rel_err", "points"), v, strict=True))
                     for k, v in rows.items()},
            "auto": auto_res if isinstance(auto_res, str) else "ok",
            "envelope_s": envelope_s, "envelope_points": int(res.amplitude_m.size),
-           "scaling_s": scaling, "quick": args.quick}
+           "scaling_s": scaling, "scaling_cpu_ms_per_point": cpu_ms, "quick": args.quick,
+           "load_average_end": load()}
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(out, indent=2))

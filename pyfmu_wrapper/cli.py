@@ -17,6 +17,7 @@ VERBS: dict[str, str] = {
     "rig": "pyfmu_wrapper.cmd_rig",
     "paper": "pyfmu_wrapper.cmd_paper",
     "frc": "pyfmu_wrapper.cmd_paper",
+    "sweep": "pyfmu_wrapper.cmd_paper",
     "linearise": "pyfmu_wrapper.cmd_linearise",
     "runup": "pyfmu_wrapper.cmd_runup",
 }

@@ -1,5 +1,6 @@
 """`paper`: reproduce the paper's Figs 4-7 and its numbers (summary.json) into --out;
-`frc`: one FRC (CSV + JSON) for a CVT setting or without TMD."""
+`frc`: one FRC (CSV + JSON) for a CVT setting or without TMD;
+`sweep`: steady states over speeds x settings on dask (CSV + JSON)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from pathlib import Path
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    if "paper" in sub.choices:        # listed twice in cli.VERBS (paper, frc): register once
+    if "paper" in sub.choices:        # listed 3 times in cli.VERBS (paper, frc, sweep)
         return
     p = sub.add_parser("paper", help="reproduce the paper's figures 4-7 and numbers")
     p.add_argument("--out", type=Path, default=Path("out/paper"), help="output folder")
@@ -37,6 +38,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--path", choices=("coupled", "cosim"), default="coupled")
     q.add_argument("--out", type=Path, default=Path("out/frc"), help="output folder")
     q.set_defaults(func=run_frc)
+
+    w = sub.add_parser("sweep", help="steady states over speeds x CVT settings on dask")
+    w.add_argument("--speeds", type=float, nargs=3, default=(150.0, 250.0, 1.0),
+                   metavar=("FIRST", "LAST", "STEP"), help="speed grid [rpm]")
+    g = w.add_mutually_exclusive_group()
+    g.add_argument("--inertances", type=float, nargs="+", default=None,
+                   help="CVT settings as inertances I [kg] (default: the paper's six)")
+    g.add_argument("--ratios", type=float, nargs="+", default=None, help="CVT ratios r [-]")
+    w.add_argument("--no-tmd", action="store_true", help="add the structure without TMD")
+    w.add_argument("--crank-amplitude", type=float, default=None, help="A [m]")
+    w.add_argument("--path", choices=("coupled", "cosim"), default="coupled")
+    w.add_argument("--workers", type=int, default=2,
+                   help="LocalCluster workers (0: serial, no dask)")
+    w.add_argument("--scheduler", default=None, help="address of an existing dask scheduler")
+    w.add_argument("--out", type=Path, default=Path("out/sweep"), help="output folder")
+    w.set_defaults(func=run_sweep_verb)
 
 
 def run_paper(args: argparse.Namespace) -> int:
@@ -81,3 +98,25 @@ def run_frc(args: argparse.Namespace) -> int:
     k = int(np.argmax(amp))
     print(f"max amplitude {amp[k]:.6g} m at {speeds[k]:g} rpm; wrote {args.out}")
     return 0
+
+
+def run_sweep_verb(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from . import fmus
+    from .sweep import run_sweep
+
+    first, last, step = args.speeds
+    if step <= 0:
+        raise ValueError(f"--speeds STEP {step} must be > 0")
+    speeds = np.arange(first, last + 1e-9 * abs(step), step)
+    params = {} if args.crank_amplitude is None else {"crank_amplitude": args.crank_amplitude}
+    settings = {"cvt_ratios": args.ratios} if args.ratios is not None else {
+        "inertances_kg": args.inertances or list(fmus.PAPER_INERTANCES_KG)}
+    res = run_sweep(speeds, no_tmd=args.no_tmd, params=params, path=args.path,
+                    n_workers=args.workers, scheduler=args.scheduler, out_dir=args.out,
+                    **settings)
+    print(f"{res.amplitude_m.size} steady states in {res.wall_s:.1f} s on {res.n_workers} "
+          f"workers; all converged: {bool(res.converged.all())}; wrote {args.out}/sweep.csv, "
+          "sweep.json")
+    return 0 if res.converged.all() else 1

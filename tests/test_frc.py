@@ -136,3 +136,17 @@ def test_sweep_through_the_cosimulated_pair_matches_coupledrig():
     assert co.path == "cosim" and co.converged.all()
     np.testing.assert_allclose(co.amplitude_m, ref.amplitude_m, rtol=1e-3)
     np.testing.assert_array_equal(co.amplitude_m[0], ref.amplitude_m[0])   # no TMD: same FMU
+
+
+def test_sweep_verb_and_its_bad_requests(tmp_path, capsys):
+    from pyfmu_wrapper import cli
+
+    assert cli.main(["sweep", "--speeds", "210", "230", "20", "--inertances", "7.2",
+                     "--no-tmd", "--workers", "0", "--out", str(tmp_path)]) == 0
+    doc = json.loads((tmp_path / "sweep.json").read_text())
+    assert doc["inertances_kg"] == [None, 7.2] and len(doc["amplitude_m"][1]) == 2
+    assert cli.main(["sweep", "--ratios", "9", "--workers", "0", "--out", str(tmp_path)]) == 2
+    assert "cvt_ratios" in capsys.readouterr().err
+    assert cli.main(["sweep", "--speeds", "-5", "5", "5", "--workers", "0",
+                     "--out", str(tmp_path)]) == 2
+    assert "speeds_rpm" in capsys.readouterr().err

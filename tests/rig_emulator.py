@@ -8,8 +8,8 @@ period map (monodromy by forward differences, the perturbed copies integrated in
 batch). Only tests and benchmarks use it.
 
 Effect laws (deliberately not the FMU's):
-- backlash: non-smooth dead zone, force k_c (|s| - b) sign(s) only while |s| > b, no
-  contact damping, k_c = 1.5e5 N/m, gap s = (y - x) - d_p theta (rack minus pinion);
+- backlash: non-smooth dead zone, force k_c (|s| - b) sign(s) + c_c s' only while |s| > b,
+  k_c = 1.5e5 N/m, c_c = 150 N s/m, gap s = (y - x) - d_p theta (rack minus pinion);
 - belt_elasticity: torsional belt spring k_t = I_2 omega_b^2 plus a little belt damping
   (2 % of critical) between r theta_1 and theta_2;
 - support_friction: F_s tanh(x'/1e-4 m/s) on the main mass;
@@ -36,7 +36,7 @@ PAPER = {
 INERTANCES_KG = (2.4, 4.2, 5.2, 7.2, 9.3, 12.0)
 EFFECTS = ("none", "backlash", "belt_elasticity", "support_friction", "spring_nonlinearity",
            "ratio_offset", "main_stiffness_error")
-STEPS_PER_PERIOD = 240
+STEPS_PER_PERIOD = 480   # 240 under-resolves the TMD's stick-slip at 150 rpm (2 %)
 RADAU_A = np.array([[5.0 / 12.0, -1.0 / 12.0], [3.0 / 4.0, 1.0 / 4.0]])
 RADAU_C = np.array([1.0 / 3.0, 1.0])
 TWO_PI = 2.0 / math.pi
@@ -85,7 +85,8 @@ def _forces(b: _Batch, effect: str, mag: float, t: np.ndarray, q: np.ndarray,
     if effect == "backlash":
         th, thd = q[:, 2], qd[:, 2]
         s = u - p["dp"] * th
-        fc = 1.5e5 * np.where(np.abs(s) > mag, s - np.sign(s) * mag, 0.0)
+        sd = ud - p["dp"] * thd
+        fc = np.where(np.abs(s) > mag, 1.5e5 * (s - np.sign(s) * mag) + 150.0 * sd, 0.0)
         f[:, 0] += fc
         f[:, 1] -= fc
         f[:, 2] = p["dp"] * fc - p["c_th"] * thd
@@ -94,7 +95,7 @@ def _forces(b: _Batch, effect: str, mag: float, t: np.ndarray, q: np.ndarray,
         r = p["r"]
         th1, th1d = u / p["dp"], ud / p["dp"]
         kt = p["I2"] * mag ** 2
-        ct = 0.04 * math.sqrt(kt * p["I2"][0]) if np.ndim(p["I2"]) else 0.0
+        ct = 0.04 * np.sqrt(kt * p["I2"])         # 2 % of critical
         torque = kt * (r * th1 - th2) + ct * (r * th1d - th2d)
         # drive shaft damping c_1' theta_1' acts on u through theta_1 = u / d_p
         tq1 = -p["c1"] * th1d - r * torque

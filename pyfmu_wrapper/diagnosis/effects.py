@@ -41,7 +41,7 @@ def _belt_fmu(phi: float) -> dict[str, float]:
 
 EFFECTS: dict[str, Effect] = {e.name: e for e in (
     Effect("backlash", "backlash_half_gap", "m", (0.0, 0.75e-3, 2e-3),
-           lambda b: {"backlash_half_gap": b}, lambda b: b, speed_stride=2,
+           lambda b: {"backlash_half_gap": b}, lambda b: b, speed_stride=3,
            description="play 2b in the rack-and-pinion; the inerter is its own DOF, engaged "
                        "through a smooth stiff contact only across the gap"),
     Effect("belt_elasticity", "belt_mode_frequency", "rad/s", (0.0, 0.04, 0.1, 0.2),

@@ -230,26 +230,37 @@ def estimate_noise(ds: Dataset, residual: np.ndarray,
         method = (f"pooled variance of ln(amplitude) over {len(reps)} repeated points "
                   f"({dof} degrees of freedom), minus the speed-jitter part")
     else:
-        vals = []
+        e2, gains, jparts = [], [], []
         for setting in ds.settings():
             ii = sorted((i for i, q in enumerate(pts) if q.setting == setting),
                         key=lambda i: pts[i].speed_rpm)
             for a, b, c in zip(ii, ii[1:], ii[2:], strict=False):
                 s0, s1, s2 = pts[a].speed_rpm, pts[b].speed_rpm, pts[c].speed_rpm
                 w0, w2 = (s2 - s1) / (s2 - s0), (s1 - s0) / (s2 - s0)
-                e = residual[b] - w0 * residual[a] - w2 * residual[c]
-                gain = 1.0 + w0 ** 2 + w2 ** 2
-                jpart = jit[b] + w0 ** 2 * jit[a] + w2 ** 2 * jit[c]
-                if jpart < 0.25 * 0.01 ** 2 * gain:      # jitter-dominated points skipped
-                    vals.append((e * e - jpart) / gain)
-        if not vals:
+                e2.append((residual[b] - w0 * residual[a] - w2 * residual[c]) ** 2)
+                gains.append(1.0 + w0 ** 2 + w2 ** 2)
+                jparts.append(jit[b] + w0 ** 2 * jit[a] + w2 ** 2 * jit[c])
+        if not e2:
             raise ValueError("noise floor: too few points per setting (need 3 speeds)")
-        # median of a chi^2_1 variable is 0.4549 times its mean
-        var_a = max(float(np.median(vals)) / 0.4549, 1e-8)
+        e2_, g_, j_ = np.array(e2), np.array(gains), np.array(jparts)
+
+        def excess(var: float) -> float:
+            # e ~ N(0, gain var + jitter): the median of e^2 / (gain var + jitter) is 0.4549
+            return float(np.median(e2_ / (g_ * var + j_))) - 0.4549
+
+        lo, hi = 1e-10, 1.0
+        if excess(lo) <= 0:
+            var_a = lo
+        else:
+            for _ in range(60):                     # bisection in log space
+                mid = math.sqrt(lo * hi)
+                lo, hi = (mid, hi) if excess(mid) > 0 else (lo, mid)
+            var_a = math.sqrt(lo * hi)
         method = (f"second differences of the nominal log residual along speed within each "
-                  f"setting ({len(vals)} triples, median / 0.455), minus the speed-jitter "
-                  f"part; speed jitter from the servo resolution {speed_resolution_rpm} rpm "
-                  "(uniform, std res/sqrt(12)) times the model's d ln A / d s")
+                  f"setting ({len(e2)} triples; a gap smooth in speed cancels), robust median "
+                  f"fit of e^2 ~ (1 + w0^2 + w2^2) sigma_amp^2 + speed-jitter part; speed "
+                  f"jitter from the servo resolution {speed_resolution_rpm} rpm (uniform, std "
+                  "res/sqrt(12)) times the linear model's d ln A / d s")
     sigma = np.sqrt(var_a + jit)
     return NoiseModel(math.sqrt(var_a), sig_s, sigma, method)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -36,14 +37,20 @@ def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(x ** 2))) if len(x) else math.nan
 
 
-def diagnose(ds: Dataset, client=None, progress: bool = False) -> dict:  # noqa: ANN001
-    """Full diagnosis of a dataset; returns the internal result (see write_outputs)."""
+def diagnose(ds: Dataset, client=None, progress: bool = False,  # noqa: ANN001
+             effects: Sequence[str] | None = None) -> dict:
+    """Full diagnosis of a dataset; returns the internal result (see write_outputs).
+    ``effects``: candidate subset (default: the whole library)."""
     t0 = time.perf_counter()
-    sur = fitting.build_surrogates(ds, client=client, progress=progress)
+    effects = tuple(EFFECTS) if effects is None else tuple(effects)
+    unknown = set(effects) - set(EFFECTS)
+    if unknown or not effects:
+        raise ValueError(f"effects: unknown {sorted(unknown)}; known: {', '.join(EFFECTS)}")
+    sur = fitting.build_surrogates(ds, effects, client=client, progress=progress)
     y = np.log([q.amplitude_m for q in ds.points])
     resid = y - sur.nominal
     noise = fitting.estimate_noise(ds, resid)
-    cands = sorted((fitting.cross_validate(ds, sur, noise, n) for n in EFFECTS),
+    cands = sorted((fitting.cross_validate(ds, sur, noise, n) for n in effects),
                    key=lambda c: c.heldout_rms_log_after)
     floor = noise.floor_rms_log
     rms_before = _rms(resid)
@@ -195,7 +202,7 @@ def write_outputs(res: dict, out: Path) -> dict:
 
 
 def run(csv_path: str | Path, out: str | Path, workers: int = 2,
-        progress: bool = True) -> dict:
+        progress: bool = True, effects: Sequence[str] | None = None) -> dict:
     """Validate, diagnose (dask LocalCluster with ``workers`` processes; 0 = serial) and
     write the outputs. A malformed file raises before anything is written."""
     ds = read_dataset(csv_path)
@@ -207,7 +214,7 @@ def run(csv_path: str | Path, out: str | Path, workers: int = 2,
                                dashboard_address=None)
         client = Client(cluster)
     try:
-        res = diagnose(ds, client, progress=progress)
+        res = diagnose(ds, client, progress=progress, effects=effects)
     finally:
         if client is not None:
             client.close()

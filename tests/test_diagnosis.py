@@ -1,0 +1,202 @@
+"""Issue 5: RigEffects FMU, rig data format, and the diagnosis on withheld-effect data."""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pyfmu_wrapper import fmus
+from pyfmu_wrapper import steady_state as ss
+from pyfmu_wrapper.diagnosis import data, report
+
+sys.path.insert(0, str(Path(__file__).parent))
+import rig_emulator as em  # noqa: E402
+
+CORE = ("x", "v", "relative_displacement", "relative_velocity")
+OUTPUTS = ("a", "relative_force", "y", "inertance", "damping", "applied_cvt_ratio",
+           "excitation_force")
+
+
+def _me(identifier: str, params: dict, ratio: float):
+    inst = fmus.Instance(identifier, kind="ME")
+    inst.fmu.setupExperiment(startTime=0.0)
+    inst.set({**params, "cvt_ratio": ratio})
+    inst.fmu.enterInitializationMode()
+    inst.fmu.exitInitializationMode()
+    inst.fmu.enterContinuousTimeMode()
+    return inst
+
+
+def _eval(inst, n_states: int, t: float, z: np.ndarray) -> tuple[np.ndarray, list]:
+    inst.fmu.setTime(t)
+    full = (ctypes.c_double * n_states)(*z, *([0.0] * (n_states - 4)))
+    inst.fmu.setContinuousStates(full, n_states)
+    der = (ctypes.c_double * n_states)()
+    inst.fmu.getDerivatives(der, n_states)
+    return np.array(der), inst.get(*OUTPUTS)
+
+
+@pytest.mark.parametrize("ratio", [0.5283, 1.2, 1.893])
+def test_rig_effects_off_is_coupled_rig(ratio: float) -> None:
+    """All effects off: derivatives and outputs equal CoupledRig's to 1e-12 relative at
+    random states and times (the nominal branch does CoupledRig's arithmetic)."""
+    params = {"speed_rpm": 215.0}
+    a, b = _me("CoupledRig", params, ratio), _me("RigEffects", params, ratio)
+    rng = np.random.default_rng(5)
+    try:
+        for _ in range(50):
+            z = rng.normal(size=4) * np.array([0.05, 1.0, 0.03, 0.8])
+            t = float(rng.uniform(0, 5))
+            da, oa = _eval(a, 4, t, z)
+            db, ob = _eval(b, 8, t, z)
+            assert np.allclose(db[:4], da, rtol=1e-12, atol=0.0)
+            assert np.all(db[4:] == 0.0)              # unused DOFs stay at rest
+            assert np.allclose(ob, oa, rtol=1e-12, atol=1e-300)
+    finally:
+        a.free()
+        b.free()
+
+
+def test_rig_effects_off_trajectory_matches_coupled_rig() -> None:
+    """Co-Simulation over 3 s: the same trajectory within the solver tolerance (the error
+    norm counts 8 instead of 4 states, so the step sequences differ)."""
+    out = {}
+    for ident in ("CoupledRig", "RigEffects"):
+        with fmus.Instance(ident) as inst:
+            inst.initialize({"speed_rpm": 222.0, "cvt_ratio": 1.1, "solver_rtol": 1e-11,
+                             "x": 0.01})
+            for k in range(60):
+                inst.fmu.doStep(k * 0.05, 0.05)
+            out[ident] = np.array(inst.get(*CORE))
+    scale = np.max(np.abs(out["CoupledRig"]))
+    assert np.max(np.abs(out["RigEffects"] - out["CoupledRig"])) < 1e-8 * scale
+
+
+def test_ratio_offset_is_coupled_rig_at_true_ratio() -> None:
+    """ratio_offset delta at set ratio r is the nominal rig at r (1 + delta)."""
+    r, delta = 1.2, 0.05
+    a = _me("CoupledRig", {}, r * (1 + delta))
+    b = _me("RigEffects", {"ratio_offset": delta}, r)
+    try:
+        z = np.array([0.01, -0.2, 0.004, 0.3])
+        da, _ = _eval(a, 4, 0.3, z)
+        db, _ = _eval(b, 8, 0.3, z)
+        assert np.allclose(db[:4], da, rtol=1e-12)
+        assert math.isclose(b.get("true_cvt_ratio")[0], r * (1 + delta), rel_tol=1e-15)
+    finally:
+        a.free()
+        b.free()
+
+
+@pytest.mark.parametrize("effect,magnitude,params", [
+    ("backlash", 1e-3, {"backlash_half_gap": 1e-3}),
+    ("belt_elasticity", 80.0, {"belt_mode_frequency": 80.0}),
+    ("support_friction", 8.0, {"support_friction_force": 8.0}),
+    ("spring_nonlinearity", 0.001, {"tmd_spring_hardening": 0.001}),
+])
+def test_effects_change_the_steady_state_like_the_emulator(effect: str, magnitude: float,
+                                                           params: dict) -> None:
+    """Each FMU effect visibly moves the steady state, by an RMS log change within a factor
+    of 3 of the independent emulator's own law at the same magnitude (different
+    formulations on purpose: the smoothed, softer FMU contact changes backlash most)."""
+    speeds, r = (190.0, 212.0, 240.0), em.ratio_of(7.2)
+    d_fmu = [math.log(ss.steady_state(s, r, params, identifier="RigEffects", rtol=1e-6)
+                      .amplitude_m / ss.steady_state(s, r, {}, identifier="RigEffects",
+                                                     rtol=1e-6).amplitude_m) for s in speeds]
+    sp, rr = np.array(speeds), np.full(3, r)
+    d_emu = np.log(em.steady_amplitudes(sp, rr, effect, magnitude)
+                   / em.steady_amplitudes(sp, rr, "none", 0.0))
+    rms_f, rms_e = float(np.sqrt(np.mean(np.square(d_fmu)))), float(np.sqrt(np.mean(d_emu ** 2)))
+    assert rms_f > 0.01, f"{effect} has no visible effect"
+    assert 1 / 3 < rms_f / rms_e < 3.0
+
+
+def test_emulator_nominal_matches_fmu() -> None:
+    """The independent emulator's nominal rig agrees with the FMU steady state well below
+    the 1.5 % noise (0.3 %)."""
+    speeds = np.array([150.0, 195.0, 240.0])
+    r = em.ratio_of(4.2)
+    emu = em.steady_amplitudes(speeds, np.full(3, r))
+    fmu = [ss.steady_state(s, r, identifier="CoupledRig", rtol=1e-7).amplitude_m
+           for s in speeds]
+    assert np.allclose(emu, fmu, rtol=3e-3)
+
+
+# -- data format -----------------------------------------------------------------------------
+
+GOOD = "config,ratio,speed_rpm,amplitude_m\nno_tmd,,200,0.02\ntmd,1.0,200,0.01\n"
+
+
+@pytest.mark.parametrize("text,line,column", [
+    ("config,ratio,speed_rpm\nno_tmd,,200\n", 1, "amplitude_m"),
+    ("config,ratio,speed_rpm,amplitude_m\nno_tmd,,abc,0.02\n", 2, "speed_rpm"),
+    ("config,ratio,speed_rpm,amplitude_m\nno_tmd,,200,0.02\ntmd,1.0,200,-0.01\n", 3,
+     "amplitude_m"),
+    ("config,ratio,speed_rpm,amplitude_m\ntmd,3.5,200,0.01\n", 2, "ratio"),
+    ("config,ratio,speed_rpm,amplitude_m\ntmd,1.0,200,0.01\ntmd,1.0,200,0.011\n", 3,
+     "speed_rpm"),
+    ("config,ratio,speed_rpm,amplitude_m\nbogus,,200,0.01\n", 2, "config"),
+])
+def test_malformed_file_names_line_and_column_and_writes_nothing(
+        tmp_path: Path, text: str, line: int, column: str) -> None:
+    f = tmp_path / "d.csv"
+    f.write_text(text)
+    with pytest.raises(data.DataError) as exc:
+        data.read_dataset(f)
+    assert f"line {line}" in str(exc.value) and f"'{column}'" in str(exc.value)
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "pyfmu_wrapper", "diagnose", str(f),
+                           "--out", str(out), "--workers", "0"], capture_output=True, text=True)
+    assert proc.returncode != 0 and f"line {line}" in proc.stderr
+    assert not out.exists()
+
+
+def test_sidecar_overrides_and_rejects_unknown(tmp_path: Path) -> None:
+    f = tmp_path / "d.csv"
+    f.write_text(GOOD)
+    (tmp_path / "d.json").write_text(json.dumps({"crank_amplitude": 0.015}))
+    ds = data.read_dataset(f)
+    assert ds.params == {"crank_amplitude": 0.015} and len(ds.points) == 2
+    (tmp_path / "d.json").write_text(json.dumps({"crank_amplitud": 0.015}))
+    with pytest.raises(data.DataError, match="crank_amplitud"):
+        data.read_dataset(f)
+
+
+# -- end to end on withheld-effect data (a small subset of the confusion benchmark) ----------
+
+@pytest.mark.parametrize("effect,magnitude,seed", [
+    ("ratio_offset", 0.045, 11),
+    ("none", 0.0, 12),
+])
+def test_diagnosis_finds_withheld_effect(tmp_path: Path, effect: str, magnitude: float,
+                                         seed: int) -> None:
+    """Emulator data with one effect (magnitude not told) -> the right verdict and a held-out
+    residual within 1.5x the noise floor. Candidates restricted to two cheap ones
+    (ratio_offset, support_friction) to fit the test budget; the full library runs in
+    benchmarks/diagnosis_confusion.py."""
+    f = tmp_path / "rig.csv"
+    em.write_csv(em.make_dataset(effect, magnitude, seed), str(f))
+    js = report.run(f, tmp_path / "out", workers=0, progress=False,
+                    effects=("ratio_offset", "support_friction"))
+    saved = json.loads((tmp_path / "out" / "diagnosis.json").read_text())
+    assert saved == js
+    assert set(js) == {"noise_floor_rms_log", "gap", "candidates", "verdict"}
+    assert set(js["gap"]) == {"rms_log", "where"}
+    assert set(js["verdict"]) == {"effect", "heldout_rms_log_after", "shrink"}
+    assert 0.008 < js["noise_floor_rms_log"] < 0.05
+    assert js["verdict"]["effect"] == effect
+    assert js["verdict"]["heldout_rms_log_after"] <= 1.5 * js["noise_floor_rms_log"]
+    if effect == "ratio_offset":
+        fitted = js["candidates"][0]["parameters"]["ratio_offset"]
+        assert abs(fitted["value"] - magnitude) < 0.01
+        assert js["verdict"]["shrink"] > 0.3
+    for png in ("frc_overlays.png", "residual_map.png"):
+        assert (tmp_path / "out" / png).stat().st_size > 10_000
+    assert "Verdict" in (tmp_path / "out" / "report.md").read_text()

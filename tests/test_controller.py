@@ -62,9 +62,10 @@ def test_estimate_and_table_ratio(ctrl: fmus.Instance, speed: float) -> None:
 
 
 def test_rate_limit_deadband_and_no_chatter(ctrl: fmus.Instance) -> None:
-    rate = 0.2
-    ctrl.initialize({"actuator_rate": rate, "initial_cvt_ratio": 0.6})
-    # 4 s at 160 rpm, then 230 rpm: the command must ramp at the rate, never faster
+    rate, rate_down = 0.2, 0.01
+    ctrl.initialize({"actuator_rate": rate, "actuator_rate_decrease": rate_down,
+                     "initial_cvt_ratio": 0.6})
+    # 4 s at 160 rpm (ratio down to r_min), then 230 rpm (up): each at its rate, never faster
     w1, w2 = 160 * math.pi / 30, 230 * math.pi / 30
 
     def sig(t: float) -> float:
@@ -72,8 +73,10 @@ def test_rate_limit_deadband_and_no_chatter(ctrl: fmus.Instance) -> None:
 
     out = drive(ctrl, sig, 20.0)
     dr = np.diff(out["cvt_ratio"])
-    assert np.max(np.abs(dr)) <= rate * H * (1 + 1e-9)
-    assert np.max(np.abs(dr)) >= rate * H * 0.999  # it did move at full rate
+    assert np.max(dr) <= rate * H * (1 + 1e-9)
+    assert np.max(dr) >= rate * H * 0.999  # it did move at full rate
+    assert -np.min(dr) <= rate_down * H * (1 + 1e-9)
+    assert -np.min(dr) >= rate_down * H * 0.999
     s, r = table(ctrl)
     assert out["cvt_ratio"][-1] == pytest.approx(np.interp(230, s, r), abs=0.011)
     # once settled, constant forcing with noise: the command does not move at all

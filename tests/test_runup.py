@@ -78,7 +78,7 @@ def default_results() -> dict:
 @pytest.mark.parametrize("direction", ["up", "down"])
 def test_controller_beats_best_fixed_ratio(default_results: dict, direction: str) -> None:
     """Default scenario (150 <-> 250 rpm in 60 s, h = 5 ms). Measured: the controller's peak
-    is lower than the best fixed ratio's by x1.65 (up) and x1.18 (down); asserted: > x1.1."""
+    is lower than the best fixed ratio's by x1.65 (up) and x1.25 (down); asserted: > x1.1."""
     r = default_results[direction]
     assert r["best_fixed"]["peak_m"] > 1.1 * r["adaptive"]["peak_m"]
     assert r["best_fixed"]["peak_m"] < 0.5 * r["no_tmd"]["peak_m"]

@@ -37,6 +37,9 @@ const char *ctl_invalid_parameter(const ModelVariables *v, char *why, size_t n) 
             v->initial_cvt_ratio, v->cvt_ratio_min, v->cvt_ratio_max);
     if (!(v->actuator_rate > 0.0))
         BAD("actuator_rate", "actuator_rate = %g must be > 0", v->actuator_rate);
+    if (!(v->actuator_rate_decrease >= 0.0))
+        BAD("actuator_rate_decrease", "actuator_rate_decrease = %g must be >= 0 (0: "
+            "actuator_rate)", v->actuator_rate_decrease);
     if (!(v->ratio_deadband >= 0.0))
         BAD("ratio_deadband", "ratio_deadband = %g must be >= 0", v->ratio_deadband);
     if (!(v->speed_hysteresis_rpm >= 0.0))
@@ -261,7 +264,9 @@ void ctl_sample(ModelVariables *v, double t, double y, double w) {
                             v->ctl_velocity_amplitude > 0.0 &&
                             fabs(w) >= v->energy_gate_fraction * v->ctl_velocity_amplitude;
     if (v->ctl_moving != 0.0 && !gate_closed) {
-        const double step = v->actuator_rate * dt;
+        const double rate = err < 0.0 && v->actuator_rate_decrease > 0.0
+                                ? v->actuator_rate_decrease : v->actuator_rate;
+        const double step = rate * dt;
         if (fabs(err) <= step) {
             v->cvt_ratio = v->target_cvt_ratio;
             v->ctl_moving = 0.0;

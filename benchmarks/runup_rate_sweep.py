@@ -5,9 +5,10 @@
 
 For each ramp duration (150 <-> 250 rpm, 5 s hold, 5 s tail, h = 5 ms) the best fixed ratio
 is found once (pyfmu_wrapper.runup.best_fixed_ratio, exact CoupledRig); for each actuator rate
-[1/s] the controller is co-simulated. Writes sweep.csv / sweep.json (peaks [m], the ratio
-best-fixed peak / controller peak: > 1 means the controller wins) and sweep.png (that ratio
-vs duration, one line per rate) into --out.
+[1/s] the controller is co-simulated, with actuator_rate = rate and actuator_rate_decrease
+scaled by the same factor as the FMU defaults (0.5/s : 1/s). Writes sweep.csv / sweep.json
+(peaks [m], the ratio best-fixed peak / controller peak: > 1 means the controller wins) and
+sweep.png (that ratio vs duration, one line per rate) into --out.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from pyfmu_wrapper import runup
+from pyfmu_wrapper import fmus, runup
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -34,8 +35,11 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     cells = [(d, r) for d in args.durations for r in args.rates]
     best: dict[float, tuple[float, float]] = {}
+    defaults = fmus.info("CVTController").parameters()
+    down = defaults["actuator_rate_decrease"] / defaults["actuator_rate"]
     for d, rate in tqdm(cells, desc="rate x duration", unit="run"):
-        sc = runup.scenario_pair(d, controller={"actuator_rate": rate})[args.direction]
+        ctrl = {"actuator_rate": rate, "actuator_rate_decrease": down * rate}
+        sc = runup.scenario_pair(d, controller=ctrl)[args.direction]
         if d not in best:
             best[d] = runup.best_fixed_ratio(sc)
         run = runup.run_adaptive(sc)

@@ -144,13 +144,19 @@ GOOD = "config,ratio,speed_rpm,amplitude_m\nno_tmd,,200,0.02\ntmd,1.0,200,0.01\n
      "speed_rpm"),
     ("config,ratio,speed_rpm,amplitude_m\nbogus,,200,0.01\n", 2, "config"),
 ])
-def test_malformed_file_names_line_and_column_and_writes_nothing(
-        tmp_path: Path, text: str, line: int, column: str) -> None:
+def test_malformed_file_names_line_and_column(tmp_path: Path, text: str, line: int,
+                                              column: str) -> None:
     f = tmp_path / "d.csv"
     f.write_text(text)
     with pytest.raises(data.DataError) as exc:
         data.read_dataset(f)
     assert f"line {line}" in str(exc.value) and f"'{column}'" in str(exc.value)
+
+
+def test_cli_bad_file_errors_and_writes_nothing(tmp_path: Path) -> None:
+    f = tmp_path / "d.csv"
+    f.write_text("config,ratio,speed_rpm,amplitude_m\nno_tmd,,200,0.02\ntmd,1.0,200,-0.01\n")
+    line = 3
     out = tmp_path / "out"
     proc = subprocess.run([sys.executable, "-m", "pyfmu_wrapper", "diagnose", str(f),
                            "--out", str(out), "--workers", "0"], capture_output=True, text=True)

@@ -1,0 +1,122 @@
+"""Confusion matrix of the sim-to-real gap diagnosis on withheld-effect data (issue 5, item 4).
+
+    python benchmarks/diagnosis_confusion.py --out DIR [--quick] [--workers 2]
+
+For every library effect x 3 magnitudes x 2 seeds, plus `none` (2 seeds) and one effect outside
+the library (main spring stiffness +2 %, expected verdict `unexplained`, 2 seeds), the
+independent emulator (tests/rig_emulator.py) makes a paper-shaped dataset with the effect
+injected at a magnitude the diagnosis is not told; the diagnosis runs on it. Writes
+DIR/confusion.json (every run + the matrix) and DIR/confusion.md; prints the share of correct
+verdicts and whether, for the correct ones, the held-out residual after is <= 1.5x the noise
+floor. Bar: >= 90 % correct. --quick: one seed, the middle magnitude only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+
+import rig_emulator as em  # noqa: E402
+from tqdm import tqdm  # noqa: E402
+
+from pyfmu_wrapper.diagnosis import data, report  # noqa: E402
+
+# injected magnitudes (emulator units: m, rad/s, N, -, -, -); none lie on the fit grids
+MAGNITUDES = {
+    "backlash": (0.5e-3, 1.0e-3, 1.6e-3),
+    "belt_elasticity": (140.0, 90.0, 65.0),
+    "support_friction": (2.5, 6.0, 12.0),
+    "spring_nonlinearity": (0.0004, 0.0007, 0.0012),
+    "ratio_offset": (-0.04, 0.02, 0.045),
+}
+OUTSIDE = ("main_stiffness_error", 0.02)
+LABELS = ("none", "backlash", "belt_elasticity", "support_friction", "spring_nonlinearity",
+          "ratio_offset", "unexplained")
+
+
+def cases(quick: bool) -> list[tuple[str, float, int, str]]:
+    seeds = (101,) if quick else (101, 202)
+    out = []
+    for eff, mags in MAGNITUDES.items():
+        for mag in (mags[1:2] if quick else mags):
+            out += [(eff, mag, s, eff) for s in seeds]
+    out += [("none", 0.0, s, "none") for s in seeds]
+    out += [(OUTSIDE[0], OUTSIDE[1], s, "unexplained") for s in seeds]
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    from distributed import Client, LocalCluster
+
+    cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
+                           dashboard_address=None)
+    client = Client(cluster)
+    runs = []
+    t_all = time.perf_counter()
+    try:
+        for eff, mag, seed, expected in tqdm(cases(args.quick), desc="datasets"):
+            csv = args.out / f"{eff}_{mag:g}_{seed}.csv"
+            em.write_csv(em.make_dataset(eff, mag, seed), str(csv))
+            t0 = time.perf_counter()
+            res = report.diagnose(data.read_dataset(csv), client)
+            js = report.to_json(res)
+            v = js["verdict"]
+            runs.append({"injected": eff, "magnitude": mag, "seed": seed,
+                         "expected": expected, "verdict": v["effect"],
+                         "correct": v["effect"] == expected,
+                         "noise_floor_rms_log": js["noise_floor_rms_log"],
+                         "gap_rms_log": js["gap"]["rms_log"],
+                         "heldout_rms_log_after": v["heldout_rms_log_after"],
+                         "after_within_1p5_floor": v["heldout_rms_log_after"]
+                         <= 1.5 * js["noise_floor_rms_log"],
+                         "ranking": [c["effect"] for c in js["candidates"]],
+                         "seconds": time.perf_counter() - t0})
+            (args.out / "confusion.json").write_text(json.dumps({"runs": runs}, indent=2))
+    finally:
+        client.close()
+        cluster.close()
+    matrix = {e: {lab: 0 for lab in LABELS} for e in dict.fromkeys(r["expected"] for r in runs)}
+    for r in runs:
+        matrix[r["expected"]][r["verdict"]] += 1
+    n_ok = sum(r["correct"] for r in runs)
+    ok_floor = sum(r["correct"] and r["after_within_1p5_floor"] for r in runs)
+    summary = {"runs": runs, "matrix": matrix, "correct": n_ok, "total": len(runs),
+               "correct_share": n_ok / len(runs),
+               "correct_with_after_within_1p5_floor": ok_floor,
+               "seconds": time.perf_counter() - t_all}
+    (args.out / "confusion.json").write_text(json.dumps(summary, indent=2))
+    md = ["# Diagnosis confusion matrix (withheld-effect emulator data)", "",
+          f"{n_ok}/{len(runs)} correct verdicts ({n_ok / len(runs):.0%}); of the correct ones "
+          f"{ok_floor} have held-out residual <= 1.5x the noise floor. Bar: >= 90 %.", "",
+          "| expected \\ verdict | " + " | ".join(LABELS) + " |",
+          "|---" * (len(LABELS) + 1) + "|"]
+    for e, row in matrix.items():
+        md.append(f"| {e} | " + " | ".join(str(row[lab]) for lab in LABELS) + " |")
+    md += ["", "| injected | magnitude | seed | verdict | gap | after | floor | ranking |",
+           "|---|---|---|---|---|---|---|---|"]
+    for r in runs:
+        md.append(f"| {r['injected']} | {r['magnitude']:g} | {r['seed']} | {r['verdict']} | "
+                  f"{r['gap_rms_log']:.4f} | {r['heldout_rms_log_after']:.4f} | "
+                  f"{r['noise_floor_rms_log']:.4f} | {', '.join(r['ranking'][:3])} |")
+    (args.out / "confusion.md").write_text("\n".join(md) + "\n")
+    print(f"correct verdicts: {n_ok}/{len(runs)} = {n_ok / len(runs):.0%} (bar 90 %: "
+          f"{'met' if n_ok / len(runs) >= 0.9 else 'NOT met'}); correct with after <= 1.5x "
+          f"floor: {ok_floor}/{n_ok}; total {summary['seconds']:.0f} s")
+    print(f"wrote {args.out / 'confusion.json'} and {args.out / 'confusion.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,58 @@
+"""Speed of the sim-to-real gap diagnosis on one paper-sized dataset (issue 5, item 5).
+
+    python benchmarks/diagnosis_speed.py [--workers 2] [--effect ratio_offset --magnitude 0.03]
+
+Makes a paper-shaped dataset with the independent emulator (tests/rig_emulator.py; its time is
+printed separately, it is not part of the diagnosis), then times the full diagnosis (all five
+candidates, dask LocalCluster with --workers processes, cluster start-up included) and, as a
+baseline measured in the same run, the nominal-model evaluation alone. Target: <= 60 s on 2
+cores. Prints the measured times and writes nothing but a temporary directory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+
+import rig_emulator as em  # noqa: E402
+
+from pyfmu_wrapper.diagnosis import data, fitting, report  # noqa: E402
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--effect", default="ratio_offset")
+    ap.add_argument("--magnitude", type=float, default=0.03)
+    ap.add_argument("--seed", type=int, default=7)
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        csv = Path(tmp) / "rig.csv"
+        t0 = time.perf_counter()
+        em.write_csv(em.make_dataset(args.effect, args.magnitude, args.seed), str(csv))
+        t_emu = time.perf_counter() - t0
+        ds = data.read_dataset(csv)
+        t0 = time.perf_counter()
+        fitting.build_surrogates(ds, effects=())
+        t_nom = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        js = report.run(csv, Path(tmp) / "out", workers=args.workers, progress=False)
+        t_diag = time.perf_counter() - t0
+    print(f"dataset: {len(ds.points)} points, {len(ds.settings())} settings "
+          f"(emulator {args.effect} = {args.magnitude}, made in {t_emu:.1f} s)")
+    print(f"baseline, nominal model only (serial): {t_nom:.1f} s")
+    print(f"full diagnosis ({args.workers} workers): {t_diag:.1f} s "
+          f"= {t_diag / t_nom:.1f}x the nominal baseline; target 60 s: "
+          f"{'met' if t_diag <= 60 else 'NOT met'}")
+    print(f"verdict: {js['verdict']['effect']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -86,8 +86,14 @@ def to_json(res: dict) -> dict:
                         "shrink": res["shrink"]}}
 
 
-def _label(s: tuple) -> str:
-    return "no TMD" if s[0] == "no_tmd" else f"TMD, r = {s[1]:g}"
+def _label(s: tuple, params: dict | None = None) -> str:
+    if s[0] == "no_tmd":
+        return "no TMD"
+    if params is None:
+        return f"TMD, r = {s[1]:g}"
+    from ..steady_state import inertance_of
+
+    return f"TMD, r = {s[1]:g} (I = {inertance_of(s[1], params):.1f} kg)"
 
 
 def _plots(res: dict, out: Path) -> None:
@@ -99,6 +105,7 @@ def _plots(res: dict, out: Path) -> None:
     ds: Dataset = res["dataset"]
     best = res["candidates"][0]
     settings = ds.settings()
+    prm = fitting._nominal_params(ds)
     fig, axes = plt.subplots(2, math.ceil(len(settings) / 2), figsize=(16, 7.5), squeeze=False)
     for ax, s in zip(axes.flat, settings, strict=False):
         ii = sorted((i for i, q in enumerate(ds.points) if q.setting == s),
@@ -107,14 +114,15 @@ def _plots(res: dict, out: Path) -> None:
         ax.semilogy(sp, [ds.points[i].amplitude_m for i in ii], "ko", ms=4, label="data")
         ax.semilogy(sp, np.exp(res["surrogates"].nominal[ii]), "b-", label="nominal model")
         ax.semilogy(sp, np.exp(best.fitted_log[ii]), "r--", label=f"+ {best.effect}")
-        ax.set_title(_label(s))
+        ax.set_title(_label(s, prm))
         ax.set_xlabel("servo speed [rpm]")
         ax.set_ylabel("main-mass amplitude [m]")
         ax.grid(True, which="both", alpha=0.3)
     for ax in list(axes.flat)[len(settings):]:
         ax.axis("off")
     axes.flat[0].legend(fontsize=8)
-    fig.suptitle("Frequency response: data vs nominal vs best augmented model")
+    fig.suptitle("Frequency response: data vs nominal vs best augmented model (models "
+                 "evaluated at the measured speeds)")
     fig.tight_layout()
     fig.savefig(out / "frc_overlays.png", dpi=90)
     plt.close(fig)
@@ -125,7 +133,7 @@ def _plots(res: dict, out: Path) -> None:
         ii = [i for i, q in enumerate(ds.points) if q.setting == s]
         sc = ax.scatter([ds.points[i].speed_rpm for i in ii], [row] * len(ii), c=z[ii],
                         cmap="coolwarm", vmin=-5, vmax=5, s=90, marker="s")
-    ax.set_yticks(range(len(settings)), [_label(s) for s in settings])
+    ax.set_yticks(range(len(settings)), [_label(s, prm) for s in settings])
     ax.set_xlabel("servo speed [rpm]")
     ax.set_title("Residual map: ln(data / nominal) in units of the per-point noise floor")
     fig.colorbar(sc, ax=ax, label="residual / noise")
@@ -166,12 +174,13 @@ def _markdown(res: dict, js: dict) -> str:
           "| rank | setting | speeds [rpm] | share of squared residual | held-out RMS before "
           "| after (best candidate) | shrink |", "|---|---|---|---|---|---|---|"]
     best = res["candidates"][0]
+    prm = fitting._nominal_params(res["dataset"])
     y = np.log([q.amplitude_m for q in res["dataset"].points])
     for k, r in enumerate(res["regions"][:10]):
         idx = r["_idx"]
         b = _rms(y[idx] - res["surrogates"].nominal[idx])
         a = _rms(best.heldout_residual[idx])
-        L.append(f"| {k + 1} | {_label((r['config'], r['ratio']))} | {r['speed_rpm_min']:g}-"
+        L.append(f"| {k + 1} | {_label((r['config'], r['ratio']), prm)} | {r['speed_rpm_min']:g}-"
                  f"{r['speed_rpm_max']:g} | {r['share']:.1%} | {b:.4f} | {a:.4f} | "
                  f"{1 - a / b:.0%} |")
     L += ["", "## Which effect", "",

@@ -161,9 +161,18 @@ def _markdown(res: dict, js: dict) -> str:
                  f"candidate: **{c['effect']}** (held-out {c['heldout_rms_log_after']:.4f}, "
                  f"shrink {c['shrink']:.0%}).")
     else:
-        L.append(f"**{v['effect']}** — held-out RMS log residual "
-                 f"{js['gap']['rms_log']:.4f} -> {v['heldout_rms_log_after']:.4f} "
-                 f"(noise floor {floor:.4f}), shrink {v['shrink']:.0%}.")
+        c = js["candidates"][0]
+        (pn, pv), = c["parameters"].items()
+        L.append(f"**{v['effect']}** ({EFFECTS[v['effect']].description}) — held-out RMS "
+                 f"log residual {js['gap']['rms_log']:.4f} -> "
+                 f"{v['heldout_rms_log_after']:.4f} (noise floor {floor:.4f}), shrink "
+                 f"{v['shrink']:.0%}; fitted {pn} = {pv['value']:.4g} +- {pv['stderr']:.2g} "
+                 f"{pv['unit']}.")
+        if len(js["candidates"]) > 1:
+            c2 = js["candidates"][1]
+            L += ["", f"Runner-up: {c2['effect']} (held-out "
+                  f"{c2['heldout_rms_log_after']:.4f}). A runner-up within 1.5x the noise "
+                  "floor too means the data separate the two only by the ranking."]
     L += ["", "## Where the gap is", "",
           f"Noise floor (RMS of the per-point noise): **{floor:.4f}**; amplitude noise "
           f"{n.sigma_amp:.4f}, speed jitter std {n.sigma_speed_rpm:.3f} rpm. Obtained by: "

@@ -20,7 +20,8 @@ Every method must land within 1e-3 relative of it; the error each achieves is pr
     the reason) when bifpy / gfortran cannot run it.
 
 Then the full Fig 6 envelope (200 inertances x 101 speeds, CoupledRig, dask LocalCluster
-with 2 workers) and the 1 -> 2 worker scaling on a 20 x 101 subset.
+with 2 workers; wall time incl. the cluster start, and the workers' CPU time, which tells
+what 2 otherwise idle cores would take) and the 1 -> 2 worker scaling on a 20 x 101 subset.
 
 Timings are wall-clock on a shared machine: other jobs on the same cores perturb them.
 The last line is exactly:
@@ -273,6 +274,7 @@ def main(argv: list[str] | None = None) -> int:
     scaling: dict[int, float] = {}
     cpu_ms: dict[int, float] = {}
     envelope_s = math.nan
+    env_cpu_s = math.nan
     for nw in (2, 1):
         t0 = time.perf_counter()
         client, cluster = cluster_client(nw)
@@ -286,10 +288,13 @@ def main(argv: list[str] | None = None) -> int:
                                       progress=True, batch_speeds=env_speeds.size)
                 assert res.converged.all()
                 envelope_s = res.wall_s + start_s
+                env_cpu_s = res.cpu_s
                 print(f"envelope {n_I} x {env_speeds.size} = {res.amplitude_m.size} steady "
                       f"states on 2 workers: {res.wall_s:.1f} s + {start_s:.1f} s cluster "
                       f"start = {envelope_s:.1f} s ({res.wall_s / res.amplitude_m.size * 2e3:.2f}"
-                      " ms per point per core)")
+                      " ms per point per core); worker CPU time "
+                      f"{res.cpu_s:.1f} s = {res.cpu_s / res.amplitude_m.size * 1e3:.2f} ms per "
+                      f"point, i.e. {res.cpu_s / 2 + start_s:.1f} s on 2 otherwise idle cores")
             ratios = frc.ratios_for_inertances(sub)
             t0 = time.perf_counter()
             futs = [client.submit(cpu_timed_batch, float(r), env_speeds.tolist(), pure=False)
@@ -306,7 +311,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{scaling[1] / scaling[2]:.2f}; CPU time per point in the workers {cpu_ms[1]:.2f} "
           f"ms (1 worker) vs {cpu_ms[2]:.2f} ms (2 workers): the wall speed-up is bounded by the "
           "CPU share the other jobs leave")
-    out = {"rows": {k: dict(zip(("ms_per_point", "max_rel_err", "points"), v, strict=True))
+    out = {"envelope_cpu_s": env_cpu_s,
+           "rows": {k: dict(zip(("ms_per_point", "max_rel_err", "points"), v, strict=True))
                     for k, v in rows.items()},
            "auto": auto_res if isinstance(auto_res, str) else "ok",
            "envelope_s": envelope_s, "envelope_points": int(res.amplitude_m.size),

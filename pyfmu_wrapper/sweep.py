@@ -49,6 +49,7 @@ class SweepResult:
     path: str = "coupled"
     wall_s: float = math.nan
     n_workers: int = 0
+    cpu_s: float = math.nan           # total process CPU time of the tasks (all workers)
 
     def to_csv(self, path: Path | str) -> Path:
         """One row per point: setting index, cvt_ratio, inertance_kg, speed_rpm, fields."""
@@ -68,7 +69,7 @@ class SweepResult:
         path.parent.mkdir(parents=True, exist_ok=True)
         doc = {"speeds_rpm": self.speeds_rpm.tolist(), "cvt_ratios": self.cvt_ratios,
                "inertances_kg": self.inertances_kg, "params": self.params, "path": self.path,
-               "wall_s": self.wall_s, "n_workers": self.n_workers}
+               "wall_s": self.wall_s, "n_workers": self.n_workers, "cpu_s": self.cpu_s}
         for f in FIELDS:
             doc[f] = [[_json(v) for v in row] for row in getattr(self, f).tolist()]
         path.write_text(json.dumps(doc, indent=1))
@@ -93,6 +94,15 @@ def run_batch(cvt_ratio: float | None, speeds_rpm: Sequence[float],
     (reset between runs). Returns one tuple of FIELDS per speed."""
     pts = frc_mod.frc_points(speeds_rpm, cvt_ratio, params, **kw)
     return [tuple(getattr(p, f) for f in FIELDS) for p in pts]
+
+
+def _run_batch_timed(cvt_ratio: float | None, speeds_rpm: Sequence[float],
+                     params: Mapping[str, float] | None, kw: Mapping[str, Any]
+                     ) -> tuple[list[tuple], float]:
+    """run_batch plus the process CPU time it took on the worker [s]."""
+    t0 = time.process_time()
+    rows = run_batch(cvt_ratio, speeds_rpm, params, kw)
+    return rows, time.process_time() - t0
 
 
 def _client(scheduler: str | None, n_workers: int):  # noqa: ANN202 - dask types
@@ -157,7 +167,11 @@ def run_sweep(speeds_rpm: Iterable[float], *, cvt_ratios: Iterable[float] | None
 
         bar = tqdm(total=shape[0] * shape[1], desc=f"steady states ({path})", unit="pt")
 
-    def store(i: int, j0: int, rows: list[tuple]) -> None:
+    cpu = [0.0]
+
+    def store(i: int, j0: int, result: tuple[list[tuple], float]) -> None:
+        rows, cpu_s = result
+        cpu[0] += cpu_s
         for dj, row in enumerate(rows):
             for f, v in zip(FIELDS, row, strict=True):
                 out[f][i, j0 + dj] = v
@@ -169,7 +183,7 @@ def run_sweep(speeds_rpm: Iterable[float], *, cvt_ratios: Iterable[float] | None
     try:
         if n_workers == 0 and client is None and scheduler is None:
             for i, j0, sp in batches:
-                store(i, j0, run_batch(ratios[i], sp, params, kw))
+                store(i, j0, _run_batch_timed(ratios[i], sp, params, kw))
         else:
             from dask.distributed import as_completed
 
@@ -179,7 +193,8 @@ def run_sweep(speeds_rpm: Iterable[float], *, cvt_ratios: Iterable[float] | None
                 workers = len(own_client.scheduler_info().get("workers", {})) or n_workers
                 futures = {}
                 for i, j0, sp in batches:
-                    fut = own_client.submit(run_batch, ratios[i], sp, params, kw, pure=False)
+                    fut = own_client.submit(_run_batch_timed, ratios[i], sp, params, kw,
+                                            pure=False)
                     futures[fut] = (i, j0)
                 for fut in as_completed(list(futures)):
                     i, j0 = futures[fut]
@@ -194,7 +209,8 @@ def run_sweep(speeds_rpm: Iterable[float], *, cvt_ratios: Iterable[float] | None
             bar.close()
     res = SweepResult(speeds_rpm=speeds, cvt_ratios=ratios, inertances_kg=inertias,
                       params=dict(params or {}), path=path,
-                      wall_s=time.perf_counter() - t0, n_workers=workers, **out)
+                      wall_s=time.perf_counter() - t0, n_workers=workers, cpu_s=cpu[0],
+                      **out)
     if out_dir is not None:
         res.to_csv(Path(out_dir) / f"{stem}.csv")
         res.to_json(Path(out_dir) / f"{stem}.json")

@@ -193,11 +193,17 @@ def table_ratio(speed_rpm: float | np.ndarray,
 
 
 def run_adaptive(sc: Scenario, progress: bool = False,
-                 measure_tmd_velocity: bool = True) -> Run:
+                 measure_tmd_velocity: bool = True, sensor_noise_m: float = 0.0,
+                 seed: int = 0) -> Run:
     """The CVTController in the loop (module docstring), from the steady state at the start
     speed with the table's ratio there; the controller starts unlocked and locks during the
     hold. measure_tmd_velocity: connect TMDCVT.relative_velocity to the controller's
-    tmd_relative_velocity (its energy gate); False leaves it unconnected (0)."""
+    tmd_relative_velocity (its energy gate); False leaves it unconnected (0).
+    sensor_noise_m: standard deviation [m] of white noise added to the measured displacement
+    (and, scaled by the forcing frequency, to the measured velocity), seeded by ``seed``."""
+    if not (math.isfinite(sensor_noise_m) and sensor_noise_m >= 0.0):
+        raise ValueError(f"sensor_noise_m = {sensor_noise_m!r} must be finite and >= 0")
+    rng = np.random.default_rng(seed)
     r0 = float(table_ratio(sc.speed_start_rpm, sc.controller))
     init = _initial_state(sc, r0)
     n_end = _steps(sc)
@@ -224,7 +230,12 @@ def run_adaptive(sc: Scenario, progress: bool = False,
                           unit="step", mininterval=1.0)
             for n in it:
                 t = n * sc.h
-                ctrl.fmu.setReal(c_in, [x, w if measure_tmd_velocity else 0.0])
+                meas_x, meas_w = x, w
+                if sensor_noise_m:
+                    om = float(sc.speed(t)) * math.pi / 30.0
+                    meas_x += sensor_noise_m * rng.standard_normal()
+                    meas_w += om * sensor_noise_m * rng.standard_normal()
+                ctrl.fmu.setReal(c_in, [meas_x, meas_w if measure_tmd_velocity else 0.0])
                 ctrl.fmu.doStep(t, sc.h)  # fmpy raises on an error status
                 cmd, target, s_est = ctrl.fmu.getReal(c_out)
                 rec[n] = (t, x, v, r, cmd, target, s_est)

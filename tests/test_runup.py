@@ -90,6 +90,16 @@ def test_controller_beats_best_fixed_ratio(default_results: dict, direction: str
 
 
 @pytest.mark.parametrize("direction", ["up", "down"])
+def test_controller_tolerates_sensor_noise(default_results: dict, direction: str) -> None:
+    """White noise of 0.5 mm (about 10 % of the tuned forced amplitude) on the measured
+    displacement (and the matching noise on the TMD velocity): still > x1.1 better than the
+    best fixed ratio (measured: 35.9 / 49.0 mm, as without noise)."""
+    sc = runup.scenario_pair()[direction]
+    run = runup.run_adaptive(sc, sensor_noise_m=5e-4, seed=3)
+    assert default_results[direction]["best_fixed"]["peak_m"] > 1.1 * run.peak_m
+
+
+@pytest.mark.parametrize("direction", ["up", "down"])
 def test_cosimulation_matches_coupled_rig(default_results: dict, direction: str) -> None:
     """The co-simulated peaks agree with the exact CoupledRig (same ratio history)."""
     r = default_results[direction]

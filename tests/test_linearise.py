@@ -33,7 +33,11 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
 
 # -- names from the model description -------------------------------------------------------
 
-@pytest.mark.parametrize("ident", fmus.FMU_IDS)
+# the continuous-time physics models (CVTController has no continuous states)
+PHYSICS_FMUS = [i for i in fmus.FMU_IDS if i != "CVTController"]
+
+
+@pytest.mark.parametrize("ident", PHYSICS_FMUS)
 def test_names_come_from_model_description(ident: str) -> None:
     with zipfile.ZipFile(fmus.fmu_path(ident)) as z:
         root = ET.fromstring(z.read("modelDescription.xml"))

@@ -27,6 +27,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="communication step [s] (default 5e-3; see docs/controller.md)")
     p.add_argument("--actuator-rate", type=float, default=None,
                    help="CVTController actuator_rate [1/s] (default: the FMU's)")
+    p.add_argument("--energy-gate", type=float, default=None, metavar="FRACTION",
+                   help="use the measured TMD relative velocity: lower the ratio only while "
+                        "|u'| < FRACTION of its amplitude (energy_gate_fraction), at "
+                        "actuator_rate_decrease 0.5/s (measured best: 0.1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
 
@@ -34,7 +38,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from . import runup
 
-    ctrl = {} if args.actuator_rate is None else {"actuator_rate": args.actuator_rate}
+    ctrl: dict[str, float] = {}
+    if args.actuator_rate is not None:
+        ctrl["actuator_rate"] = args.actuator_rate
+    if args.energy_gate is not None:
+        ctrl.update(energy_gate_fraction=args.energy_gate, actuator_rate_decrease=0.5)
     scenarios = runup.scenario_pair(args.duration, args.h, ctrl, args.lo, args.hi,
                                     args.hold, args.tail)
     results, runs = runup.run_all(scenarios, progress=not args.no_progress)

@@ -159,7 +159,8 @@ def test_generated_table_matches_json_and_minimises_amplitude(ctrl: fmus.Instanc
 @pytest.mark.parametrize("gate", [0.0, 0.1])
 def test_energy_gate_lowers_the_ratio_only_near_tmd_turning_points(ctrl: fmus.Instance,
                                                                     gate: float) -> None:
-    ctrl.initialize({"initial_cvt_ratio": 1.8, "energy_gate_fraction": gate})
+    ctrl.initialize({"initial_cvt_ratio": 1.8, "energy_gate_fraction": gate,
+                     "actuator_rate_decrease": 1.0})
     w = 240 * math.pi / 30
     vin = [ctrl.vr("main_displacement"), ctrl.vr("tmd_relative_velocity")]
     vout = [ctrl.vr("cvt_ratio")]

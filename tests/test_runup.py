@@ -77,8 +77,9 @@ def default_results() -> dict:
 
 @pytest.mark.parametrize("direction", ["up", "down"])
 def test_controller_beats_best_fixed_ratio(default_results: dict, direction: str) -> None:
-    """Default scenario (150 <-> 250 rpm in 60 s, h = 5 ms). Measured: the controller's peak
-    is lower than the best fixed ratio's by x1.65 (up) and x1.25 (down); asserted: > x1.1."""
+    """Default scenario (150 <-> 250 rpm in 60 s, h = 5 ms, controller defaults: main-mass
+    displacement only). Measured: the controller's peak is lower than the best fixed ratio's
+    by x1.65 (up) and x1.20 (down); asserted: > x1.1."""
     r = default_results[direction]
     assert r["best_fixed"]["peak_m"] > 1.1 * r["adaptive"]["peak_m"]
     assert r["best_fixed"]["peak_m"] < 0.5 * r["no_tmd"]["peak_m"]
@@ -93,10 +94,21 @@ def test_controller_beats_best_fixed_ratio(default_results: dict, direction: str
 def test_controller_tolerates_sensor_noise(default_results: dict, direction: str) -> None:
     """White noise of 0.5 mm (about 10 % of the tuned forced amplitude) on the measured
     displacement (and the matching noise on the TMD velocity): still > x1.1 better than the
-    best fixed ratio (measured: 35.9 / 49.0 mm, as without noise)."""
+    best fixed ratio."""
     sc = runup.scenario_pair()[direction]
     run = runup.run_adaptive(sc, sensor_noise_m=5e-4, seed=3)
     assert default_results[direction]["best_fixed"]["peak_m"] > 1.1 * run.peak_m
+
+
+def test_energy_gate_with_tmd_velocity_helps_the_run_down(default_results: dict) -> None:
+    """With the TMD relative velocity measured, lowering the ratio only near u' = 0 (gate 0.1,
+    0.5/s) beats the slow ungated decrease of the default (measured 49.1 vs 51.1 mm)."""
+    sc = runup.scenario_pair(controller={"energy_gate_fraction": 0.1,
+                                         "actuator_rate_decrease": 0.5})["down"]
+    gated = runup.run_adaptive(sc)
+    assert gated.peak_m < default_results["down"]["adaptive"]["peak_m"]
+    ungated = runup.run_adaptive(sc, measure_tmd_velocity=False)  # gate inactive: 0.5/s
+    assert ungated.peak_m > default_results["down"]["best_fixed"]["peak_m"]
 
 
 @pytest.mark.parametrize("direction", ["up", "down"])

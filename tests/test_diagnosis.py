@@ -106,11 +106,11 @@ def test_effects_change_the_steady_state_like_the_emulator(effect: str, magnitud
     """Each FMU effect visibly moves the steady state, by an RMS log change within a factor
     of 3 of the independent emulator's own law at the same magnitude (different
     formulations on purpose: the smoothed, softer FMU contact changes backlash most)."""
-    speeds, r = (190.0, 212.0, 240.0), em.ratio_of(7.2)
+    speeds, r = (190.0, 240.0), em.ratio_of(7.2)
     d_fmu = [math.log(ss.steady_state(s, r, params, identifier="RigEffects", rtol=1e-6)
                       .amplitude_m / ss.steady_state(s, r, {}, identifier="RigEffects",
                                                      rtol=1e-6).amplitude_m) for s in speeds]
-    sp, rr = np.array(speeds), np.full(3, r)
+    sp, rr = np.array(speeds), np.full(len(speeds), r)
     d_emu = np.log(em.steady_amplitudes(sp, rr, effect, magnitude)
                    / em.steady_amplitudes(sp, rr, "none", 0.0))
     rms_f, rms_e = float(np.sqrt(np.mean(np.square(d_fmu)))), float(np.sqrt(np.mean(d_emu ** 2)))

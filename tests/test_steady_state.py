@@ -174,3 +174,15 @@ def test_bad_point_names_the_field(kw, field):
 def test_unknown_parameter_is_named():
     with pytest.raises(KeyError, match="no_such_parameter"):
         ss.steady_state(220.0, 1.0, {"no_such_parameter": 1.0})
+
+
+def test_states_are_read_from_the_model_description(rig):
+    """An FMU with the CoupledRig interface and extra states (RigEffects: backlash, belt,
+    ...; all effects off by default) gives the CoupledRig orbit, its extra states included."""
+    names = ss.state_names("RigEffects")
+    assert names[:4] == list(ss.CORE_STATES) and len(names) > 4
+    r = oracle.ratio_for(7.2)
+    st = ss.steady_state(220.0, r, identifier="RigEffects")
+    ref = ss.steady_state(220.0, r, instance=rig)
+    assert st.converged and list(st.initial_state) == names
+    assert st.amplitude_m == pytest.approx(ref.amplitude_m, rel=1e-5)

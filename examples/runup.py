@@ -5,9 +5,10 @@ energy gate.
         [--actuator-rate 1.0]
 
 Co-simulates MainStructure + TMDCVT + CVTController through 250 -> 150 rpm (or up) and
-prints the peak main-mass displacement of the controller with the TMD velocity connected
-(energy gate on) and unconnected (main-mass displacement only), next to the best fixed
-ratio. Measured (60 s run-down, 1/s): best fixed 61.3 mm, gate on 51.9 mm, x only 68.2 mm.
+prints the peak main-mass displacement of the controller with its defaults (main-mass
+displacement only, slow ratio decreases) and with the TMD velocity connected and the energy
+gate on (energy_gate_fraction 0.1, actuator_rate_decrease 0.5), next to the best fixed ratio.
+Measured (60 s run-down, 1/s): best fixed 61.3 mm, x only 51.1 mm, gate on 49.1 mm.
 Writes
 example_runup.png (ratio command and displacement vs speed) and example_runup.csv.
 """
@@ -34,8 +35,10 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     controller = {"actuator_rate": args.actuator_rate}
     sc = runup.scenario_pair(args.duration, controller=controller)[args.direction]
+    gate = dict(controller, energy_gate_fraction=0.1, actuator_rate_decrease=0.5)
+    sc_gate = runup.scenario_pair(args.duration, controller=gate)[args.direction]
     r_best, peak_best = runup.best_fixed_ratio(sc)
-    gated = runup.run_adaptive(sc, progress=True)
+    gated = runup.run_adaptive(sc_gate, progress=True)
     plain = runup.run_adaptive(sc, progress=True, measure_tmd_velocity=False)
     print(f"best fixed ratio {r_best:.4f}: peak {peak_best * 1e3:.2f} mm (CoupledRig)")
     print(f"controller, energy gate on : peak {gated.peak_m * 1e3:.2f} mm")

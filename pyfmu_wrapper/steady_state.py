@@ -49,6 +49,9 @@ from . import fmus
 
 CORE_STATES = ("x", "v", "relative_displacement", "relative_velocity")
 DEFAULT_RTOL = 1e-6
+# sample the orbit (for the amplitude) only at iterates predicted to be the last: those
+# reached by a step below LAZY_SAMPLING * rtol (superlinear convergence)
+LAZY_SAMPLING = 1e3
 COSIM_RTOL = 1e-4
 STRUCTURE_STATES = ("x", "v")
 
@@ -329,7 +332,13 @@ def _newton(pmap: Callable[[np.ndarray], np.ndarray], sample: Callable, z: np.nd
             J[:, j] = (pmap(z0 + dz) - p0) / dz[j]
         return J
 
-    t, Z = sample(z, n_samples)
+    def evaluate(z0: np.ndarray, with_samples: bool) -> tuple[np.ndarray | None, np.ndarray]:
+        # sampling costs ~1 doStep per sample; only the returned iterate needs it
+        if with_samples:
+            return sample(z0, n_samples)
+        return None, np.vstack([z0, pmap(z0)])
+
+    t, Z = evaluate(z, False)
     F = Z[-1] - z
     J = jacobian(z, Z[-1]) if J0 is None else np.array(J0, dtype=float)
     A = J - eye
@@ -342,9 +351,11 @@ def _newton(pmap: Callable[[np.ndarray], np.ndarray], sample: Callable, z: np.nd
             break
         est = float(np.max(np.abs(step / scale)))
         if est < rtol:
+            if t is None:
+                t, Z = sample(z, n_samples)
             return z, (t, Z), True, res, est, floquet, A + eye
         z_new = z + step
-        t_new, Z_new = sample(z_new, n_samples)
+        t_new, Z_new = evaluate(z_new, est < LAZY_SAMPLING * rtol)
         F_new = Z_new[-1] - z_new
         res_new = float(np.max(np.abs(F_new / scale)))
         if not np.all(np.isfinite(F_new)):
@@ -361,6 +372,8 @@ def _newton(pmap: Callable[[np.ndarray], np.ndarray], sample: Callable, z: np.nd
         est = float(np.max(np.abs(np.linalg.solve(A, F) / scale)))
     except np.linalg.LinAlgError:
         est = math.inf
+    if t is None:
+        t, Z = sample(z, n_samples)
     return z, (t, Z), est < rtol, res, est, floquet, A + eye
 
 

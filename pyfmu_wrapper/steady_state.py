@@ -33,7 +33,9 @@ The amplitude is half the peak-to-peak x over one period of the converged orbit,
 ``samples_per_period`` communication points with the extrema refined by the cubic Hermite
 interpolant of (x, v) (error ~ (2 pi / n)^4 / 384, 1e-6 relative at n = 48). Dry friction
 is odd and the forcing is harmonic, so the orbit is half-wave symmetric and this equals
-max |x| (both are returned).
+max |x| (both are returned). Newton iterates are integrated with one doStep per period; only
+the iterate predicted to be the last (reached by a step < LAZY_SAMPLING * rtol) is sampled,
+and the returned orbit is sampled in any case.
 """
 
 from __future__ import annotations

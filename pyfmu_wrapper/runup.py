@@ -336,13 +336,21 @@ def steady_envelope() -> dict[str, list[float]]:
 
 def write_outputs(out_dir: Path, results: dict, runs: dict[str, dict[str, Run]],
                   scenario: Scenario, decimate: int = 4) -> list[Path]:
-    """runup.json, runup_<dir>.csv and the two plots (PNG) into out_dir."""
+    """runup.json (exactly the issue's schema), runup_details.json (everything, with the
+    scenario and the CoupledRig replays), runup_<dir>.csv and the two plots (PNG)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
+    keys = {"no_tmd": ("peak_m", "rms_m"), "best_fixed": ("cvt_ratio", "peak_m", "rms_m"),
+            "adaptive": ("peak_m", "rms_m", "max_ratio_rate")}
+    summary = {d: {case: {k: res[case][k] for k in ks} for case, ks in keys.items()}
+               for d, res in results.items()}
+    p = out_dir / "runup.json"
+    p.write_text(json.dumps(summary, indent=1) + "\n")
+    written.append(p)
     doc = dict(results)
     sc = asdict(scenario)
     doc["scenario"] = {k: (dict(v) if isinstance(v, Mapping) else v) for k, v in sc.items()}
-    p = out_dir / "runup.json"
+    p = out_dir / "runup_details.json"
     p.write_text(json.dumps(doc, indent=1) + "\n")
     written.append(p)
     for d, rs in runs.items():

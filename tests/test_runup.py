@@ -140,10 +140,14 @@ def test_runup_verb_writes_json_and_plots(tmp_path) -> None:  # noqa: ANN001
                    "--tail", "1", "--no-progress"])
     assert rc == 0
     doc = json.loads((tmp_path / "runup.json").read_text())
+    assert set(doc) == {"up", "down"}
     for d in ("up", "down"):
-        assert set(doc[d]["no_tmd"]) >= {"peak_m", "rms_m"}
-        assert set(doc[d]["best_fixed"]) >= {"cvt_ratio", "peak_m", "rms_m"}
-        assert set(doc[d]["adaptive"]) >= {"peak_m", "rms_m", "max_ratio_rate"}
+        assert set(doc[d]) == {"no_tmd", "best_fixed", "adaptive"}
+        assert set(doc[d]["no_tmd"]) == {"peak_m", "rms_m"}
+        assert set(doc[d]["best_fixed"]) == {"cvt_ratio", "peak_m", "rms_m"}
+        assert set(doc[d]["adaptive"]) == {"peak_m", "rms_m", "max_ratio_rate"}
         assert all(math.isfinite(v) for v in doc[d]["adaptive"].values())
+    details = json.loads((tmp_path / "runup_details.json").read_text())
+    assert details["up"]["peak_reduction_vs_best_fixed"] > 0
     for name in ("runup_displacement.png", "runup_ratio.png", "runup_up.csv"):
         assert (tmp_path / name).stat().st_size > 1000

@@ -33,6 +33,7 @@ class Effect:
     affects_no_tmd: bool = False
     speed_stride: int = 1
     description: str = ""
+    warm_start: bool = True
 
 
 def _belt_fmu(phi: float) -> dict[str, float]:

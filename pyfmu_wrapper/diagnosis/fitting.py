@@ -34,7 +34,9 @@ Task = tuple[float, float | None, dict, dict | None]   # speed, ratio, params, i
 
 
 def _eval_chunk(chunk: Sequence[Task]) -> list[tuple[float, dict]]:
-    """Steady states of one chunk of tasks on one RigEffects instance (a dask task)."""
+    """Steady states of one chunk of tasks on one RigEffects instance (a dask task). A point
+    whose solve fails (solver error) is retried from the other start (warm <-> linear
+    guess) on a fresh instance; if that fails too its amplitude is nan (filled in later)."""
     from .. import fmus
 
     inst = fmus.Instance("RigEffects")
@@ -45,10 +47,20 @@ def _eval_chunk(chunk: Sequence[Task]) -> list[tuple[float, dict]]:
             if ratio is None:
                 p["tmd_attached"] = False
                 ratio = 1.0
-            st = ss.steady_state(speed, ratio, p, identifier="RigEffects", rtol=1e-4,
-                                 instance=inst, initial_state=init, samples_per_period=24,
-                                 max_periods=150)
-            out.append((st.amplitude_m, st.initial_state))
+            result = (math.nan, {})
+            for start in (init, None if init is not None else "skip"):
+                if start == "skip":
+                    break
+                try:
+                    st = ss.steady_state(speed, ratio, p, identifier="RigEffects", rtol=1e-4,
+                                         instance=inst, initial_state=start,
+                                         samples_per_period=24, max_periods=150)
+                    result = (st.amplitude_m, st.initial_state)
+                    break
+                except Exception:  # noqa: BLE001 - fmpy raises plain exceptions on fmi2Error
+                    inst.free()
+                    inst = fmus.Instance("RigEffects")
+            out.append(result)
     finally:
         inst.free()
     return out
@@ -96,6 +108,7 @@ class Surrogates:
     nominal: np.ndarray
     tables: dict[str, np.ndarray] = field(default_factory=dict)
     simulations: int = 0
+    failed: int = 0
 
     def interpolant(self, name: str) -> PchipInterpolator:
         return PchipInterpolator(np.array(EFFECTS[name].grid), self.tables[name], axis=0)
@@ -139,7 +152,7 @@ def build_surrogates(ds: Dataset, effects: Sequence[str] = tuple(EFFECTS), clien
                 continue
             for i in chosen:
                 z0 = None
-                if i in init:
+                if i in init and eff.warm_start:
                     z0 = dict(init[i])
                     u, w = z0["relative_displacement"], z0["relative_velocity"]
                     z0.update(inerter_displacement=u, inerter_velocity=w,
@@ -152,8 +165,14 @@ def build_surrogates(ds: Dataset, effects: Sequence[str] = tuple(EFFECTS), clien
     sur.simulations += len(tasks)
     filled: dict[tuple[str, int], list[int]] = {}
     for (name, g, i), (a, _) in zip(where, results, strict=True):
-        sur.tables[name][g, i] = math.log(a)
+        sur.tables[name][g, i] = math.log(a) if a > 0 else math.nan
         filled.setdefault((name, g), []).append(i)
+    sur.failed = int(sum(not (a > 0) for a, _ in results))
+    for name in effects:                    # failed solves: interpolate over the magnitude
+        tab, grid = sur.tables[name], np.array(EFFECTS[name].grid)
+        for i in np.where(np.any(~np.isfinite(tab), axis=0))[0]:
+            ok = np.isfinite(tab[:, i])
+            tab[~ok, i] = np.interp(grid[~ok], grid[ok], tab[ok, i])
     # strided effects: interpolate the log change in speed within each setting
     for (name, g), done in filled.items():
         eff = EFFECTS[name]

@@ -39,8 +39,10 @@ LABELS = ("none", "backlash", "belt_elasticity", "support_friction", "spring_non
           "ratio_offset", "unexplained")
 
 
-def cases(quick: bool) -> list[tuple[str, float, int, str]]:
-    seeds = (101,) if quick else (101, 202)
+def cases(quick: bool, seeds: tuple[int, ...] | None = None
+          ) -> list[tuple[str, float, int, str]]:
+    if seeds is None:
+        seeds = (101,) if quick else (101, 202)
     out = []
     for eff, mags in MAGNITUDES.items():
         for mag in (mags[1:2] if quick else mags):
@@ -56,6 +58,8 @@ def main() -> int:
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--seeds", type=int, nargs="+", default=None,
+                    help="emulator seeds (default: 101 with --quick, else 101 202)")
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     from distributed import Client, LocalCluster
@@ -66,7 +70,8 @@ def main() -> int:
     runs = []
     t_all = time.perf_counter()
     try:
-        for eff, mag, seed, expected in tqdm(cases(args.quick), desc="datasets"):
+        seeds = None if args.seeds is None else tuple(args.seeds)
+        for eff, mag, seed, expected in tqdm(cases(args.quick, seeds), desc="datasets"):
             csv = args.out / f"{eff}_{mag:g}_{seed}.csv"
             em.write_csv(em.make_dataset(eff, mag, seed), str(csv))
             t0 = time.perf_counter()

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -67,13 +68,19 @@ def main() -> int:
     cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
                            dashboard_address=None)
     client = Client(cluster)
-    runs = []
+    runs: list[dict] = []
+    failed: list[dict] = []
     t_all = time.perf_counter()
     try:
         seeds = None if args.seeds is None else tuple(args.seeds)
         for eff, mag, seed, expected in tqdm(cases(args.quick, seeds), desc="datasets"):
             csv = args.out / f"{eff}_{mag:g}_{seed}.csv"
-            em.write_csv(em.make_dataset(eff, mag, seed), str(csv))
+            rows = em.make_dataset(eff, mag, seed)
+            if not all(math.isfinite(r["amplitude_m"]) for r in rows):
+                # the emulator's shooting diverged somewhere: reported, not scored
+                failed.append({"injected": eff, "magnitude": mag, "seed": seed})
+                continue
+            em.write_csv(rows, str(csv))
             t0 = time.perf_counter()
             res = report.diagnose(data.read_dataset(csv), client)
             js = report.to_json(res)
@@ -97,14 +104,16 @@ def main() -> int:
         matrix[r["expected"]][r["verdict"]] += 1
     n_ok = sum(r["correct"] for r in runs)
     ok_floor = sum(r["correct"] and r["after_within_1p5_floor"] for r in runs)
-    summary = {"runs": runs, "matrix": matrix, "correct": n_ok, "total": len(runs),
+    summary = {"runs": runs, "emulator_failed": failed, "matrix": matrix, "correct": n_ok,
+               "total": len(runs),
                "correct_share": n_ok / len(runs),
                "correct_with_after_within_1p5_floor": ok_floor,
                "seconds": time.perf_counter() - t_all}
     (args.out / "confusion.json").write_text(json.dumps(summary, indent=2))
     md = ["# Diagnosis confusion matrix (withheld-effect emulator data)", "",
           f"{n_ok}/{len(runs)} correct verdicts ({n_ok / len(runs):.0%}); of the correct ones "
-          f"{ok_floor} have held-out residual <= 1.5x the noise floor. Bar: >= 90 %.", "",
+          f"{ok_floor} have held-out residual <= 1.5x the noise floor. Bar: >= 90 %. "
+          f"Datasets the emulator failed to make (not scored): {failed or 'none'}.", "",
           "| expected \\ verdict | " + " | ".join(LABELS) + " |",
           "|---" * (len(LABELS) + 1) + "|"]
     for e, row in matrix.items():

@@ -4,11 +4,8 @@
 #include <math.h>
 
 #include "fmu_common.h"
+#include "ratio_input.h"
 #include "tmd_physics.h"
-
-/* memory[0]: the ratio the current relative velocity belongs to (momentum jumps)
- * memory[1]: last out-of-range ratio warned about */
-enum { MEM_RATIO = 0, MEM_WARNED = 1 };
 
 fmi2Status model_validate(ModelInstance *comp) {
     char why[200];
@@ -21,25 +18,13 @@ fmi2Status model_validate(ModelInstance *comp) {
 fmi2Status model_check_inputs(ModelInstance *comp, int cosim_step) {
     ModelVariables *v = &comp->s.v;
     const TmdParams p = TMD_PARAMS(v);
-    fmi2Status st = fmi2OK;
-    const double r = tmd_clamp_ratio(&p, v->cvt_ratio);
-    if (r != v->cvt_ratio && v->cvt_ratio != comp->s.memory[MEM_WARNED]) {
-        st = fmu_warning(comp, "cvt_ratio = %g is outside [%g, %g]: clamped to %g",
-                         v->cvt_ratio, p.r_min, p.r_max, r);
-        comp->s.memory[MEM_WARNED] = v->cvt_ratio;
+    const RatioInput in = ratio_input(comp, &p, v->cvt_ratio, cosim_step);
+    v->applied_cvt_ratio = in.applied;
+    if (in.changed && p.momentum_consistent) {
+        double vb = 0.0; /* the base velocity is prescribed: unchanged */
+        tmd_ratio_jump(&p, in.previous, in.applied, INFINITY, &vb, &v->relative_velocity);
     }
-    v->applied_cvt_ratio = r;
-    const double r_old = comp->s.memory[MEM_RATIO];
-    if (isnan(r_old) || !comp->s.is_cosim) {
-        comp->s.memory[MEM_RATIO] = r;
-    } else if (cosim_step && r != r_old) {
-        if (p.momentum_consistent) {
-            double vb = 0.0;
-            tmd_ratio_jump(&p, r_old, r, INFINITY, &vb, &v->relative_velocity);
-        }
-        comp->s.memory[MEM_RATIO] = r;
-    }
-    return st;
+    return in.status;
 }
 
 void model_rhs(const ModelInstance *comp, double t, const double *x, double *dx, double *J,

@@ -13,13 +13,13 @@
 #include <math.h>
 
 #include "fmu_common.h"
+#include "ratio_input.h"
 #include "rig_effects_physics.h"
 #include "structure_physics.h"
 #include "tmd_physics.h"
 
 #define RELAX_TIME 1e-3 /* [s] */
 #define NS 8
-enum { MEM_RATIO = 0, MEM_WARNED = 1 };
 enum { L_X, L_V, L_U, L_W, L_Q1, L_P1, L_Q2, L_P2 };
 /* the local state order must be the table order */
 typedef char state_order_check[(SX_x == L_X && SX_v == L_V &&
@@ -58,30 +58,19 @@ fmi2Status model_check_inputs(ModelInstance *comp, int cosim_step) {
     ModelVariables *v = &comp->s.v;
     const TmdParams p = TMD_PARAMS(v);
     const EffectParams ep = EFFECT_PARAMS(v);
-    fmi2Status st = fmi2OK;
-    const double r = tmd_clamp_ratio(&p, v->cvt_ratio);
-    if (r != v->cvt_ratio && v->cvt_ratio != comp->s.memory[MEM_WARNED]) {
-        st = fmu_warning(comp, "cvt_ratio = %g is outside [%g, %g]: clamped to %g",
-                         v->cvt_ratio, p.r_min, p.r_max, r);
-        comp->s.memory[MEM_WARNED] = v->cvt_ratio;
+    const RatioInput in = ratio_input(comp, &p, v->cvt_ratio, cosim_step);
+    v->applied_cvt_ratio = in.applied;
+    /* momentum jump of the rigid inerter (tmd_ratio_jump); with a backlash or belt DOF
+     * the shaft velocities are kept instead (documented in docs/diagnosis.md) */
+    if (in.changed && p.momentum_consistent && ep.tmd_attached && !dof_effects(&ep)) {
+        TmdParams wide = p;
+        wide.r_min = 0.0;
+        wide.r_max = INFINITY;
+        tmd_ratio_jump(ep.delta != 0.0 ? &wide : &p, in.previous * (1.0 + ep.delta),
+                       in.applied * (1.0 + ep.delta), v->main_mass, &v->v,
+                       &v->relative_velocity);
     }
-    v->applied_cvt_ratio = r;
-    const double r_old = comp->s.memory[MEM_RATIO];
-    if (isnan(r_old) || !comp->s.is_cosim) {
-        comp->s.memory[MEM_RATIO] = r;
-    } else if (cosim_step && r != r_old) {
-        /* momentum jump of the rigid inerter (tmd_ratio_jump); with a backlash or belt DOF
-         * the shaft velocities are kept instead (documented in docs/diagnosis.md) */
-        if (p.momentum_consistent && ep.tmd_attached && !dof_effects(&ep)) {
-            TmdParams wide = p;
-            wide.r_min = 0.0;
-            wide.r_max = INFINITY;
-            tmd_ratio_jump(ep.delta != 0.0 ? &wide : &p, r_old * (1.0 + ep.delta),
-                           r * (1.0 + ep.delta), v->main_mass, &v->v, &v->relative_velocity);
-        }
-        comp->s.memory[MEM_RATIO] = r;
-    }
-    return st;
+    return in.status;
 }
 
 typedef struct {

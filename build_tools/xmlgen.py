@@ -49,6 +49,25 @@ def _dependencies(t: ModelTable, v: Variable) -> str:
     return " ".join(str(t.by_name(n).index) for n in sorted(names, key=lambda n: t.by_name(n).vr))
 
 
+def add_common_sections(root: ET.Element, t: ModelTable) -> None:
+    """UnitDefinitions, LogCategories and DefaultExperiment: the same in FMI 2.0 and 3.0."""
+    ud = ET.SubElement(root, "UnitDefinitions")
+    for u in sorted({v.unit for v in t.variables if v.unit}):
+        if u not in UNITS:
+            raise ValueError(f"{t.identifier}: unit {u!r} has no definition in xmlgen.UNITS")
+        factor, exps = UNITS[u]
+        unit = ET.SubElement(ud, "Unit", {"name": u})
+        attrs = {k: str(e) for k, e in exps.items()}
+        if factor != 1.0:
+            attrs["factor"] = repr(factor)
+        ET.SubElement(unit, "BaseUnit", attrs)
+    lc = ET.SubElement(root, "LogCategories")
+    for name, desc in LOG_CATEGORIES.items():
+        ET.SubElement(lc, "Category", {"name": name, "description": desc})
+    ET.SubElement(root, "DefaultExperiment", {
+        "startTime": "0.0", "stopTime": "10.0", "stepSize": "0.001"})
+
+
 def model_description(t: ModelTable, version: str) -> bytes:
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0",
@@ -79,24 +98,7 @@ def model_description(t: ModelTable, version: str) -> bytes:
         for s in sources:
             ET.SubElement(sf, "File", {"name": s})
 
-    used = sorted({v.unit for v in t.variables if v.unit})
-    ud = ET.SubElement(root, "UnitDefinitions")
-    for u in used:
-        if u not in UNITS:
-            raise ValueError(f"{t.identifier}: unit {u!r} has no definition in xmlgen.UNITS")
-        factor, exps = UNITS[u]
-        unit = ET.SubElement(ud, "Unit", {"name": u})
-        attrs = {k: str(e) for k, e in exps.items()}
-        if factor != 1.0:
-            attrs["factor"] = repr(factor)
-        ET.SubElement(unit, "BaseUnit", attrs)
-
-    lc = ET.SubElement(root, "LogCategories")
-    for name, desc in LOG_CATEGORIES.items():
-        ET.SubElement(lc, "Category", {"name": name, "description": desc})
-
-    ET.SubElement(root, "DefaultExperiment", {
-        "startTime": "0.0", "stopTime": "10.0", "stepSize": "0.001"})
+    add_common_sections(root, t)
 
     mv = ET.SubElement(root, "ModelVariables")
     for v in t.variables:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 
 from .tables import ModelTable, Variable
-from .xmlgen import LOG_CATEGORIES, UNITS, _fmt
+from .xmlgen import _fmt, add_common_sections
 
 TYPE3 = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 SOURCES3 = ["fmi3_plumbing.c", "fmu_core.c", "rosenbrock.c", "model_vars.c"]
@@ -38,20 +38,7 @@ def model_description(t: ModelTable, version: str) -> bytes:
         "hasEventMode": "false",
         "maxOutputDerivativeOrder": "0",
     })
-    used = sorted({v.unit for v in t.variables if v.unit})
-    ud = ET.SubElement(root, "UnitDefinitions")
-    for u in used:
-        factor, exps = UNITS[u]
-        unit = ET.SubElement(ud, "Unit", {"name": u})
-        attrs = {k: str(e) for k, e in exps.items()}
-        if factor != 1.0:
-            attrs["factor"] = repr(factor)
-        ET.SubElement(unit, "BaseUnit", attrs)
-    lc = ET.SubElement(root, "LogCategories")
-    for name, desc in LOG_CATEGORIES.items():
-        ET.SubElement(lc, "Category", {"name": name, "description": desc})
-    ET.SubElement(root, "DefaultExperiment", {
-        "startTime": "0.0", "stopTime": "10.0", "stepSize": "0.001"})
+    add_common_sections(root, t)
 
     mv = ET.SubElement(root, "ModelVariables")
     for v in t.variables:

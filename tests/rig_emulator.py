@@ -270,27 +270,61 @@ def steady_amplitudes(speeds_rpm: np.ndarray, ratios: np.ndarray | None, effect:
     p = {**PAPER, **(params or {})}
     omega = np.asarray(speeds_rpm, float) * math.pi / 30.0
     b = _batch(omega, ratios, effect, magnitude, p)
-    z = _linear_guess(b, p, ratios)
+    z, ok = _shoot(b, effect, magnitude, _linear_guess(b, p, ratios), newton_iterations)
+    if magnitude != 0.0 and not np.all(ok):
+        # Newton from the linear guess did not converge everywhere (coexisting orbits of a
+        # strongly nonlinear effect): continuation in the magnitude from the effect-free
+        # orbit, each step warm-started from the previous one, for those points only
+        bad = np.where(~ok)[0]
+        rb = None if ratios is None else np.asarray(ratios)[bad]
+        zc = None
+        for frac in (0.0, 0.25, 0.5, 0.75, 1.0):
+            sub = _batch(omega[bad], rb, effect, frac * magnitude, p)
+            zc, okc = _shoot(sub, effect, frac * magnitude,
+                             _linear_guess(sub, p, rb) if zc is None else zc,
+                             2 * newton_iterations)
+        use = okc | ~np.all(np.isfinite(z[bad]), axis=1)
+        z[bad[use]] = zc[use]
+        ok[bad[use]] = okc[use]
+    fin = np.all(np.isfinite(z), axis=1)
+    with np.errstate(all="ignore"):
+        _, xs = _period(b, effect, magnitude, np.where(fin[:, None], z, 0.0), record=True)
+    # a point neither Newton pass converged keeps its last finite iterate (as before)
+    return np.where(fin, _half_p2p(xs), np.nan)
+
+
+def _shoot(b: _Batch, effect: str, magnitude: float, z: np.ndarray, newton_iterations: int
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Newton shooting on the period map from z (P, nz); returns the orbits' initial states
+    and a per-point convergence flag (step below 1e-7 of the state scale, finite)."""
+    z = z.copy()
     P, nz = z.shape
     scale = np.maximum(np.abs(z), 1e-6)
     scale = np.maximum(scale, 1e-6 * np.max(scale, axis=1, keepdims=True))
     # batch of the base orbit and nz perturbed copies for the forward-difference monodromy
-    big = _Batch(np.tile(omega, nz + 1), np.tile(b.Minv, (nz + 1, 1, 1)),
+    big = _Batch(np.tile(b.omega, nz + 1), np.tile(b.Minv, (nz + 1, 1, 1)),
                  {k: (np.tile(v, nz + 1) if np.ndim(v) else v) for k, v in b.params.items()},
                  b.n)
+    ok = np.zeros(P, bool)
     for _ in range(newton_iterations):
         eps = 1e-6 * scale
         zz = np.concatenate([z] + [z + eps[:, j:j + 1] * np.eye(nz)[j] for j in range(nz)])
-        out, _ = _period(big, effect, magnitude, zz)
-        f0 = out[:P]
-        Jm = np.stack([(out[(j + 1) * P:(j + 2) * P] - f0) / eps[:, j:j + 1]
-                       for j in range(nz)], axis=2)
-        step = np.linalg.solve(Jm - np.eye(nz), -(f0 - z)[..., None])[..., 0]
+        with np.errstate(all="ignore"):
+            out, _ = _period(big, effect, magnitude, zz)
+            f0 = out[:P]
+            Jm = np.stack([(out[(j + 1) * P:(j + 2) * P] - f0) / eps[:, j:j + 1]
+                           for j in range(nz)], axis=2)
+            A = Jm - np.eye(nz)
+            fin = np.all(np.isfinite(A), axis=(1, 2)) & np.all(np.isfinite(f0), axis=1)
+            A[~fin] = -np.eye(nz)
+            rhs = np.where(fin[:, None], -(f0 - z), 0.0)
+            step = np.linalg.solve(A, rhs[..., None])[..., 0]
+        step[~fin] = 0.0
         z = z + step
-        if np.all(np.abs(step) <= 1e-7 * scale):
+        ok = fin & np.all(np.abs(step) <= 1e-7 * scale, axis=1)
+        if np.all(ok):
             break
-    _, xs = _period(b, effect, magnitude, z, record=True)
-    return _half_p2p(xs)
+    return z, ok
 
 
 def paper_speeds(rng: np.random.Generator) -> tuple[np.ndarray, list[np.ndarray]]:

@@ -14,7 +14,7 @@ import pytest
 
 from pyfmu_wrapper import fmus
 from pyfmu_wrapper import steady_state as ss
-from pyfmu_wrapper.diagnosis import data, report
+from pyfmu_wrapper.diagnosis import data, fitting, report
 
 sys.path.insert(0, str(Path(__file__).parent))
 import rig_emulator as em  # noqa: E402
@@ -206,3 +206,59 @@ def test_diagnosis_finds_withheld_effect(tmp_path: Path, effect: str, magnitude:
     for png in ("frc_overlays.png", "residual_map.png"):
         assert (tmp_path / "out" / png).stat().st_size > 10_000
     assert "Verdict" in (tmp_path / "out" / "report.md").read_text()
+
+
+# -- noise floor ------------------------------------------------------------------------------
+
+def test_noise_floor_amplitude_part_unbiased_under_speed_jitter(tmp_path: Path) -> None:
+    """Datasets that are exactly the nominal (linear) model at jittered true speeds (uniform
+    within the 1 rpm servo resolution) with 1.5 % log-normal amplitude noise: averaged over
+    six seeds the second-difference estimator recovers sigma_amp = 0.015 within 6 % (the
+    Gaussian-median calibration used before took part of the uniform jitter for amplitude
+    noise: +8 % on these seeds), each seed within 40 %."""
+    p = fmus.info("RigEffects").parameters()
+    est = []
+    for seed in range(3, 9):
+        rng = np.random.default_rng(seed)
+        no_tmd, tmd = em.paper_speeds(rng)
+        rows = []
+        for ratio, speeds in [(None, no_tmd)] + [
+                (round(em.ratio_of(i), 4), s) for i, s in zip(em.INERTANCES_KG, tmd, strict=True)]:
+            for s in speeds:
+                true = s + rng.uniform(-0.5, 0.5)
+                la = fitting.linear_log_amplitude(true, ratio, p) + 0.015 * rng.standard_normal()
+                rows.append({"config": "no_tmd" if ratio is None else "tmd", "ratio": ratio,
+                             "speed_rpm": float(s), "amplitude_m": math.exp(la)})
+        f = tmp_path / f"lin{seed}.csv"
+        em.write_csv(rows, str(f))
+        ds = data.read_dataset(f)
+        y = np.log([q.amplitude_m for q in ds.points])
+        nom = np.array([fitting.linear_log_amplitude(q.speed_rpm, q.ratio, p) for q in ds.points])
+        est.append(fitting.estimate_noise(ds, y - nom).sigma_amp)
+    assert abs(np.mean(est) / 0.015 - 1.0) < 0.06, est
+    assert all(0.6 < e / 0.015 < 1.4 for e in est), est
+
+
+def test_weak_effect_detected_by_heldout_chi2_within_the_noise() -> None:
+    """A gap within the omnibus RMS test's noise band is still attributed to a candidate
+    whose held-out chi-square improvement exceeds DETECT_DCHI2; a candidate that only
+    matches the noise leaves the verdict `none`."""
+    rng = np.random.default_rng(0)
+    n, sig = 176, 0.035
+    sigma = np.full(n, sig)
+    noise = sig * rng.standard_normal(n)
+    weak = 0.012 * np.sin(np.linspace(0, 6, n))            # a small systematic gap
+    resid = noise + weak
+    rms = float(np.sqrt(np.mean(resid ** 2)))
+    assert rms <= fitting.none_threshold(n) * sig          # the RMS test alone says none
+
+    def cand(held: np.ndarray) -> fitting.CandidateResult:
+        return fitting.CandidateResult("support_friction", 1.0, 0.1, [1.0], held, held, rms,
+                                       float(np.sqrt(np.mean(held ** 2))))
+
+    good = cand(noise)                                      # explains the systematic part
+    assert fitting.heldout_dchi2(good, resid, sigma) > fitting.DETECT_DCHI2
+    assert fitting.verdict([good], sig, rms, n, resid, sigma)[0] == "support_friction"
+    spurious = cand(resid + 0.002 * rng.standard_normal(n))
+    assert fitting.verdict([spurious], sig, rms, n, resid, sigma)[0] == "none"
+    assert fitting.verdict([good], sig, rms, n)[0] == "none"   # without the residuals

@@ -249,7 +249,7 @@ def estimate_noise(ds: Dataset, residual: np.ndarray,
         method = (f"pooled variance of ln(amplitude) over {len(reps)} repeated points "
                   f"({dof} degrees of freedom), minus the speed-jitter part")
     else:
-        e2, gains, jparts = [], [], []
+        e2, gains, jparts, jw = [], [], [], []
         for setting in ds.settings():
             ii = sorted((i for i, q in enumerate(pts) if q.setting == setting),
                         key=lambda i: pts[i].speed_rpm)
@@ -259,13 +259,25 @@ def estimate_noise(ds: Dataset, residual: np.ndarray,
                 e2.append((residual[b] - w0 * residual[a] - w2 * residual[c]) ** 2)
                 gains.append(1.0 + w0 ** 2 + w2 ** 2)
                 jparts.append(jit[b] + w0 ** 2 * jit[a] + w2 ** 2 * jit[c])
+                jw.append((S[b], -w0 * S[a], -w2 * S[c]))
         if not e2:
             raise ValueError("noise floor: too few points per setting (need 3 speeds)")
         e2_, g_, j_ = np.array(e2), np.array(gains), np.array(jparts)
+        # The speed-jitter part of a second difference is a weighted sum of uniform variables
+        # (servo resolution), not Gaussian: the median of e^2 / Var(e) is not the Gaussian
+        # 0.4549 where jitter dominates (0.75 for a single uniform term), which biased
+        # sigma_amp upwards. The median is calibrated by Monte Carlo of the stated noise
+        # model (fixed draws: deterministic).
+        rng = np.random.default_rng(12345)
+        n_mc = 64
+        zg = rng.standard_normal((n_mc, len(e2)))
+        zu = (rng.uniform(-0.5, 0.5, (n_mc, len(e2), 3)) * speed_resolution_rpm
+              * np.array(jw)[None]).sum(axis=2)
 
         def excess(var: float) -> float:
-            # e ~ N(0, gain var + jitter): the median of e^2 / (gain var + jitter) is 0.4549
-            return float(np.median(e2_ / (g_ * var + j_))) - 0.4549
+            tot = g_ * var + j_
+            sim = (math.sqrt(var) * np.sqrt(g_) * zg + zu) ** 2 / tot
+            return float(np.median(e2_ / tot)) - float(np.median(sim))
 
         lo, hi = 1e-10, 1.0
         if excess(lo) <= 0:
@@ -277,8 +289,9 @@ def estimate_noise(ds: Dataset, residual: np.ndarray,
             var_a = math.sqrt(lo * hi)
         method = (f"second differences of the nominal log residual along speed within each "
                   f"setting ({len(e2)} triples; a gap smooth in speed cancels), robust median "
-                  f"fit of e^2 ~ (1 + w0^2 + w2^2) sigma_amp^2 + speed-jitter part; speed "
-                  f"jitter from the servo resolution {speed_resolution_rpm} rpm (uniform, std "
+                  f"fit of e^2 ~ (1 + w0^2 + w2^2) sigma_amp^2 + speed-jitter part, the "
+                  f"median calibrated by Monte Carlo of that noise model; speed jitter "
+                  f"uniform within the servo resolution {speed_resolution_rpm} rpm (std "
                   "res/sqrt(12)) times the linear model's d ln A / d s")
     sigma = np.sqrt(var_a + jit)
     return NoiseModel(math.sqrt(var_a), sig_s, sigma, method)
@@ -348,12 +361,32 @@ def none_threshold(n_points: int) -> float:
     return math.sqrt(1.0 + 3.0 * math.sqrt(2.0 / n_points))
 
 
+#: held-out chi-square improvement (sum over points of (nominal^2 - held-out^2) / sigma_i^2)
+#: above which a candidate is detected even when the nominal RMS is within the noise: for a
+#: one-parameter in-sample fit to pure noise P(delta chi^2 > 10) = 0.16 % per candidate; the
+#: held-out improvement of a spurious candidate is lower still (usually negative)
+DETECT_DCHI2 = 10.0
+
+
+def heldout_dchi2(cand: CandidateResult, nominal_residual: np.ndarray, sigma: np.ndarray
+                  ) -> float:
+    """Held-out chi-square improvement of a candidate over the nominal model."""
+    return float(np.sum((nominal_residual ** 2 - cand.heldout_residual ** 2) / sigma ** 2))
+
+
 def verdict(candidates: Sequence[CandidateResult], floor: float, rms_before: float,
-            n_points: int) -> tuple[str, float, float]:
-    """(effect | "none" | "unexplained", held-out RMS after, shrink)."""
-    if rms_before <= none_threshold(n_points) * floor:
-        return "none", rms_before, 0.0
+            n_points: int, nominal_residual: np.ndarray | None = None,
+            sigma: np.ndarray | None = None) -> tuple[str, float, float]:
+    """(effect | "none" | "unexplained", held-out RMS after, shrink). With the nominal
+    residual and the per-point noise given, a gap within the noise floor is still
+    attributed to the best candidate when its held-out chi-square improvement exceeds
+    DETECT_DCHI2 (a weak effect the omnibus RMS test cannot see)."""
     best = candidates[0]
+    if rms_before <= none_threshold(n_points) * floor:
+        if (nominal_residual is not None and sigma is not None
+                and heldout_dchi2(best, nominal_residual, sigma) > DETECT_DCHI2):
+            return best.effect, best.heldout_rms_log_after, best.shrink
+        return "none", rms_before, 0.0
     if best.heldout_rms_log_after <= EXPLAINED_FACTOR * floor:
         return best.effect, best.heldout_rms_log_after, best.shrink
     return "unexplained", best.heldout_rms_log_after, best.shrink

@@ -54,7 +54,8 @@ def diagnose(ds: Dataset, client=None, progress: bool = False,  # noqa: ANN001
                    key=lambda c: c.heldout_rms_log_after)
     floor = noise.floor_rms_log
     rms_before = _rms(resid)
-    effect, after, shrink = fitting.verdict(cands, floor, rms_before, len(y))
+    effect, after, shrink = fitting.verdict(cands, floor, rms_before, len(y), resid,
+                                           noise.sigma)
     return {"dataset": ds, "surrogates": sur, "noise": noise, "residual": resid,
             "candidates": cands, "regions": _regions(ds, resid), "verdict": effect,
             "after": after, "shrink": shrink, "rms_before": rms_before,

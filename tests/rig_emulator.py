@@ -271,25 +271,26 @@ def steady_amplitudes(speeds_rpm: np.ndarray, ratios: np.ndarray | None, effect:
     omega = np.asarray(speeds_rpm, float) * math.pi / 30.0
     b = _batch(omega, ratios, effect, magnitude, p)
     z, ok = _shoot(b, effect, magnitude, _linear_guess(b, p, ratios), newton_iterations)
-    if magnitude != 0.0 and not np.all(ok):
-        # Newton from the linear guess did not converge everywhere (coexisting orbits of a
-        # strongly nonlinear effect): continuation in the magnitude from the effect-free
-        # orbit, each step warm-started from the previous one, for those points only
-        bad = np.where(~ok)[0]
+    fin = np.all(np.isfinite(z), axis=1)
+    if magnitude != 0.0 and not np.all(fin):
+        # Newton from the linear guess diverged (coexisting orbits of a strongly nonlinear
+        # effect): continuation in the magnitude from the effect-free orbit, each step
+        # warm-started from the previous one, for those points only. (Points that merely
+        # did not reach the tolerance, e.g. at the non-smooth backlash contact, keep their
+        # last iterate as before.)
+        bad = np.where(~fin)[0]
         rb = None if ratios is None else np.asarray(ratios)[bad]
         zc = None
         for frac in (0.0, 0.25, 0.5, 0.75, 1.0):
             sub = _batch(omega[bad], rb, effect, frac * magnitude, p)
-            zc, okc = _shoot(sub, effect, frac * magnitude,
-                             _linear_guess(sub, p, rb) if zc is None else zc,
-                             2 * newton_iterations)
-        use = okc | ~np.all(np.isfinite(z[bad]), axis=1)
-        z[bad[use]] = zc[use]
-        ok[bad[use]] = okc[use]
+            zc, _ = _shoot(sub, effect, frac * magnitude,
+                           _linear_guess(sub, p, rb) if zc is None else zc,
+                           2 * newton_iterations)
+        z[bad] = zc
     fin = np.all(np.isfinite(z), axis=1)
     with np.errstate(all="ignore"):
         _, xs = _period(b, effect, magnitude, np.where(fin[:, None], z, 0.0), record=True)
-    # a point neither Newton pass converged keeps its last finite iterate (as before)
+    # a point still diverged after the continuation: nan (reported, not scored)
     return np.where(fin, _half_p2p(xs), np.nan)
 
 

@@ -2,7 +2,6 @@
  * Each function checks the instance's life state against a mask of allowed states and
  * answers fmi2Error with a log line otherwise (never crashes the host). */
 #include <math.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -10,15 +9,10 @@
 
 /* ---------- logging ---------- */
 
-static void vlog(const ModelInstance *comp, fmi2Status status, const char *category,
-                 const char *fmt, va_list ap) {
-    if (!comp || !comp->cb || !comp->cb->logger) return;
-    /* errors, warnings and discards are always reported: the importer needs the reason */
-    int always = status == fmi2Error || status == fmi2Warning || status == fmi2Fatal ||
-                 status == fmi2Discard;
-    if (!always && !comp->logging_on) return;
-    char msg[1024];
-    vsnprintf(msg, sizeof msg, fmt, ap);
+/* Deliver one formatted message to the FMI 2.0 logger (filtering is in fmu_core.c). */
+void fmu_emit(const ModelInstance *comp, fmi2Status status, const char *category,
+              const char *msg) {
+    if (!comp->cb || !comp->cb->logger) return;
     /* The message goes out as the (argument-free) format string, '%' escaped as "%%" and
      * '#' (value-reference syntax) as "##", so a logger that cannot handle varargs (e.g. a
      * Python ctypes callback) still receives the whole text. */
@@ -31,30 +25,6 @@ static void vlog(const ModelInstance *comp, fmi2Status status, const char *categ
     out[o] = '\0';
     comp->cb->logger(comp->cb->componentEnvironment, comp->instance_name, status, category,
                      out);
-}
-
-void fmu_log(const ModelInstance *comp, fmi2Status status, const char *category,
-             const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    vlog(comp, status, category, fmt, ap);
-    va_end(ap);
-}
-
-fmi2Status fmu_error(const ModelInstance *comp, const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    vlog(comp, fmi2Error, "logStatusError", fmt, ap);
-    va_end(ap);
-    return fmi2Error;
-}
-
-fmi2Status fmu_warning(const ModelInstance *comp, const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    vlog(comp, fmi2Warning, "logStatusWarning", fmt, ap);
-    va_end(ap);
-    return fmi2Warning;
 }
 
 #define ALL_STATES (ST_INSTANTIATED | ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS | \

@@ -6,7 +6,6 @@
  * one to one: fmi3Status has the same values for OK..Fatal, Float64 = double,
  * Int32 = int, Boolean is converted. Step Mode is kept as ST_STEP_COMPLETE. */
 #include <math.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -16,40 +15,12 @@
 
 /* ---------- logging ---------- */
 
-static void vlog(const ModelInstance *comp, fmi2Status status, const char *category,
-                 const char *fmt, va_list ap) {
-    if (!comp || !comp->logger3) return;
-    int always = status == fmi2Error || status == fmi2Warning || status == fmi2Fatal ||
-                 status == fmi2Discard;
-    if (!always && !comp->logging_on) return;
-    char msg[1024];
-    vsnprintf(msg, sizeof msg, fmt, ap);
+/* Deliver one formatted message to the FMI 3.0 logger (filtering is in fmu_core.c). */
+void fmu_emit(const ModelInstance *comp, fmi2Status status, const char *category,
+              const char *msg) {
+    if (!comp->logger3) return;
     fmi3LogMessageCallback logger = (fmi3LogMessageCallback)comp->logger3;
     logger(comp->env3, (fmi3Status)status, category, msg);
-}
-
-void fmu_log(const ModelInstance *comp, fmi2Status status, const char *category,
-             const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    vlog(comp, status, category, fmt, ap);
-    va_end(ap);
-}
-
-fmi2Status fmu_error(const ModelInstance *comp, const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    vlog(comp, fmi2Error, "logStatusError", fmt, ap);
-    va_end(ap);
-    return fmi2Error;
-}
-
-fmi2Status fmu_warning(const ModelInstance *comp, const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    vlog(comp, fmi2Warning, "logStatusWarning", fmt, ap);
-    va_end(ap);
-    return fmi2Warning;
 }
 
 /* ---------- state masks (FMI 3.0 sec 4.2, Co-Simulation without Event Mode) ---------- */

@@ -77,6 +77,10 @@ typedef struct {
     int logging_on;
 } ModelInstance;
 
+/* Deliver an already formatted message to the importer's logger: implemented once per FMI
+ * version (fmi2_plumbing.c, fmi3_plumbing.c); fmu_log & co. in fmu_core.c call it. */
+void fmu_emit(const ModelInstance *comp, fmi2Status status, const char *category,
+              const char *msg);
 void fmu_log(const ModelInstance *comp, fmi2Status status, const char *category,
              const char *fmt, ...)
 #if defined(__GNUC__)

@@ -1,13 +1,51 @@
 /* Interface-independent part of the FMI plumbing, shared by fmi2_plumbing.c and
  * fmi3_plumbing.c: inputs, life-state names, reset, settability and range checks of
  * variables, the Co-Simulation step through the internal solver, directional derivatives.
- * Logging (fmu_log/fmu_error/fmu_warning) is defined by each plumbing file, because the
- * logger callbacks of FMI 2.0 and 3.0 differ. */
+ * Logging: fmu_log/fmu_error/fmu_warning filter and format here; each plumbing file
+ * delivers the text through fmu_emit(), because the FMI 2.0 and 3.0 loggers differ. */
 #include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
 #include <string.h>
 
 #include "fmu_common.h"
 #include "rosenbrock.h"
+
+static void vlog(const ModelInstance *comp, fmi2Status status, const char *category,
+                 const char *fmt, va_list ap) {
+    if (!comp) return;
+    /* errors, warnings and discards are always reported: the importer needs the reason */
+    int always = status == fmi2Error || status == fmi2Warning || status == fmi2Fatal ||
+                 status == fmi2Discard;
+    if (!always && !comp->logging_on) return;
+    char msg[1024];
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    fmu_emit(comp, status, category, msg);
+}
+
+void fmu_log(const ModelInstance *comp, fmi2Status status, const char *category,
+             const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vlog(comp, status, category, fmt, ap);
+    va_end(ap);
+}
+
+fmi2Status fmu_error(const ModelInstance *comp, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vlog(comp, fmi2Error, "logStatusError", fmt, ap);
+    va_end(ap);
+    return fmi2Error;
+}
+
+fmi2Status fmu_warning(const ModelInstance *comp, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vlog(comp, fmi2Warning, "logStatusWarning", fmt, ap);
+    va_end(ap);
+    return fmi2Warning;
+}
 
 double input_value(const ModelInstance *comp, int k, double t) {
     double base = *(const double *)((const char *)&comp->s.v + VAR_INFO[INPUT_VRS[k]].offset);

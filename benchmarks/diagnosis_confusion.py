@@ -8,7 +8,9 @@ independent emulator (tests/rig_emulator.py) makes a paper-shaped dataset with t
 injected at a magnitude the diagnosis is not told; the diagnosis runs on it. Writes
 DIR/confusion.json (every run + the matrix) and DIR/confusion.md; prints the share of correct
 verdicts and whether, for the correct ones, the held-out residual after is <= 1.5x the noise
-floor. Bar: >= 90 % correct. --quick: one seed, the middle magnitude only.
+floor. Bar: >= 90 % correct. --quick: one seed, the middle magnitude only. --make-only then
+--reuse splits making the datasets (emulator) from diagnosing them; --effects runs a subset;
+--merge combines the confusion.json of split runs into one matrix.
 """
 
 from __future__ import annotations
@@ -53,52 +55,7 @@ def cases(quick: bool, seeds: tuple[int, ...] | None = None
     return out
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--seeds", type=int, nargs="+", default=None,
-                    help="emulator seeds (default: 101 with --quick, else 101 202)")
-    args = ap.parse_args()
-    args.out.mkdir(parents=True, exist_ok=True)
-    from distributed import Client, LocalCluster
-
-    cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None)
-    client = Client(cluster)
-    runs: list[dict] = []
-    failed: list[dict] = []
-    t_all = time.perf_counter()
-    try:
-        seeds = None if args.seeds is None else tuple(args.seeds)
-        for eff, mag, seed, expected in tqdm(cases(args.quick, seeds), desc="datasets"):
-            csv = args.out / f"{eff}_{mag:g}_{seed}.csv"
-            rows = em.make_dataset(eff, mag, seed)
-            if not all(math.isfinite(r["amplitude_m"]) for r in rows):
-                # the emulator's shooting diverged somewhere: reported, not scored
-                failed.append({"injected": eff, "magnitude": mag, "seed": seed})
-                continue
-            em.write_csv(rows, str(csv))
-            t0 = time.perf_counter()
-            res = report.diagnose(data.read_dataset(csv), client)
-            js = report.to_json(res)
-            v = js["verdict"]
-            runs.append({"injected": eff, "magnitude": mag, "seed": seed,
-                         "expected": expected, "verdict": v["effect"],
-                         "correct": v["effect"] == expected,
-                         "noise_floor_rms_log": js["noise_floor_rms_log"],
-                         "gap_rms_log": js["gap"]["rms_log"],
-                         "heldout_rms_log_after": v["heldout_rms_log_after"],
-                         "after_within_1p5_floor": v["heldout_rms_log_after"]
-                         <= 1.5 * js["noise_floor_rms_log"],
-                         "ranking": [c["effect"] for c in js["candidates"]],
-                         "seconds": time.perf_counter() - t0})
-            (args.out / "confusion.json").write_text(json.dumps({"runs": runs}, indent=2))
-    finally:
-        client.close()
-        cluster.close()
+def _summarize(runs: list[dict], failed: list[dict], out: Path, seconds: float) -> None:
     matrix = {e: {lab: 0 for lab in LABELS} for e in dict.fromkeys(r["expected"] for r in runs)}
     for r in runs:
         matrix[r["expected"]][r["verdict"]] += 1
@@ -108,8 +65,8 @@ def main() -> int:
                "total": len(runs),
                "correct_share": n_ok / len(runs),
                "correct_with_after_within_1p5_floor": ok_floor,
-               "seconds": time.perf_counter() - t_all}
-    (args.out / "confusion.json").write_text(json.dumps(summary, indent=2))
+               "seconds": seconds}
+    (out / "confusion.json").write_text(json.dumps(summary, indent=2))
     md = ["# Diagnosis confusion matrix (withheld-effect emulator data)", "",
           f"{n_ok}/{len(runs)} correct verdicts ({n_ok / len(runs):.0%}); of the correct ones "
           f"{ok_floor} have held-out residual <= 1.5x the noise floor. Bar: >= 90 %. "
@@ -124,11 +81,95 @@ def main() -> int:
         md.append(f"| {r['injected']} | {r['magnitude']:g} | {r['seed']} | {r['verdict']} | "
                   f"{r['gap_rms_log']:.4f} | {r['heldout_rms_log_after']:.4f} | "
                   f"{r['noise_floor_rms_log']:.4f} | {', '.join(r['ranking'][:3])} |")
-    (args.out / "confusion.md").write_text("\n".join(md) + "\n")
+    (out / "confusion.md").write_text("\n".join(md) + "\n")
     print(f"correct verdicts: {n_ok}/{len(runs)} = {n_ok / len(runs):.0%} (bar 90 %: "
           f"{'met' if n_ok / len(runs) >= 0.9 else 'NOT met'}); correct with after <= 1.5x "
-          f"floor: {ok_floor}/{n_ok}; total {summary['seconds']:.0f} s")
-    print(f"wrote {args.out / 'confusion.json'} and {args.out / 'confusion.md'}")
+          f"floor: {ok_floor}/{n_ok}; total {seconds:.0f} s")
+    print(f"wrote {out / 'confusion.json'} and {out / 'confusion.md'}")
+
+
+def _dataset(args: argparse.Namespace, eff: str, mag: float, seed: int) -> Path | None:
+    """The emulator CSV of one case (made, or reused with --reuse); None if it has nan."""
+    csv = args.out / f"{eff}_{mag:g}_{seed}.csv"
+    bad = csv.with_suffix(".failed.csv")
+    if args.reuse and bad.exists():
+        return None
+    if not (args.reuse and csv.exists()):
+        rows = em.make_dataset(eff, mag, seed)
+        em.write_csv(rows, str(csv))
+        if not all(math.isfinite(r["amplitude_m"]) for r in rows):
+            csv.rename(bad)           # the emulator's shooting diverged: reported, not scored
+            return None
+    return csv
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--reuse", action="store_true",
+                    help="reuse emulator CSVs already in --out (made by the same emulator "
+                         "version; e.g. pre-generated with --make-only)")
+    ap.add_argument("--make-only", action="store_true",
+                    help="only make the emulator datasets into --out, no diagnosis")
+    ap.add_argument("--effects", nargs="+", default=None,
+                    help="only these injected effects (names as in the cases; default all)")
+    ap.add_argument("--merge", type=Path, nargs="+", default=None,
+                    help="no runs: merge these confusion.json files into --out")
+    ap.add_argument("--seeds", type=int, nargs="+", default=None,
+                    help="emulator seeds (default: 101 with --quick, else 101 202)")
+    args = ap.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    if args.merge:
+        parts = [json.loads(p.read_text()) for p in args.merge]
+        _summarize([r for p in parts for r in p["runs"]],
+                   [f for p in parts for f in p.get("emulator_failed", [])], args.out,
+                   sum(p.get("seconds", 0.0) for p in parts))
+        return 0
+    seeds = None if args.seeds is None else tuple(args.seeds)
+    todo = [c for c in cases(args.quick, seeds) if args.effects is None or c[0] in args.effects]
+    if args.make_only:
+        for eff, mag, seed, _ in tqdm(todo, desc="datasets"):
+            _dataset(args, eff, mag, seed)
+        return 0
+    from distributed import Client, LocalCluster
+
+    cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
+                           dashboard_address=None)
+    client = Client(cluster)
+    runs: list[dict] = []
+    failed: list[dict] = []
+    t_all = time.perf_counter()
+    try:
+        for eff, mag, seed, expected in tqdm(todo, desc="datasets"):
+            csv = _dataset(args, eff, mag, seed)
+            if csv is None:
+                failed.append({"injected": eff, "magnitude": mag, "seed": seed})
+                continue
+            t0 = time.perf_counter()
+            res = report.diagnose(data.read_dataset(csv), client)
+            js = report.to_json(res)
+            v = js["verdict"]
+            runs.append({"injected": eff, "magnitude": mag, "seed": seed,
+                         "expected": expected, "verdict": v["effect"],
+                         "correct": v["effect"] == expected,
+                         "noise_floor_rms_log": js["noise_floor_rms_log"],
+                         "gap_rms_log": js["gap"]["rms_log"],
+                         "heldout_rms_log_after": v["heldout_rms_log_after"],
+                         "after_within_1p5_floor": v["heldout_rms_log_after"]
+                         <= 1.5 * js["noise_floor_rms_log"],
+                         "ranking": [c["effect"] for c in js["candidates"]],
+                         "seconds": time.perf_counter() - t0})
+            (args.out / "confusion.json").write_text(json.dumps({"runs": runs,
+                                                                 "emulator_failed": failed},
+                                                                indent=2))
+    finally:
+        client.close()
+        cluster.close()
+    if runs:
+        _summarize(runs, failed, args.out, time.perf_counter() - t_all)
     return 0
 
 

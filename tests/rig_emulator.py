@@ -9,7 +9,8 @@ batch). Only tests and benchmarks use it.
 
 Effect laws (deliberately not the FMU's):
 - backlash: non-smooth dead zone, force k_c (|s| - b) sign(s) + c_c s' only while |s| > b,
-  k_c = 1.5e5 N/m, c_c = 150 N s/m, gap s = (y - x) - d_p theta (rack minus pinion);
+  k_c = 1e6 N/m (a stiff mesh, engaged ~ rigid; PAPER["backlash_stiffness"]),
+  c_c = 150 N s/m, gap s = (y - x) - d_p theta (rack minus pinion);
 - belt_elasticity: torsional belt spring k_t = I_2 omega_b^2 plus a little belt damping
   (2 % of critical) between r theta_1 and theta_2;
 - support_friction: F_s tanh(x'/1e-4 m/s) on the main mass;
@@ -32,10 +33,18 @@ PAPER = {
     "crank_amplitude": 0.02955, "tmd_mass": 11.26, "tmd_stiffness": 10448.0,
     "c_const": 16.15, "c_I": 0.3583, "friction_force": 11.0, "friction_sharpness": 1.0e5,
     "pinion_diameter": 0.06, "inertia_drive": 0.00572, "inertia_driven": 0.01046,
+    "backlash_stiffness": 1.0e6, "backlash_damping": 150.0,
 }
 INERTANCES_KG = (2.4, 4.2, 5.2, 7.2, 9.3, 12.0)
 EFFECTS = ("none", "backlash", "belt_elasticity", "support_friction", "spring_nonlinearity",
            "ratio_offset", "main_stiffness_error")
+#: Newton's last step (relative to the state scale) above which a point counts as not
+#: converged and is re-solved by time marching (below it: chatter at a non-smooth contact)
+LOOSE_TOL = 1e-4
+#: periods marched in time before Newton is retried where shooting failed, and periods
+#: averaged where it fails again
+TRANSIENT_PERIODS = 60
+AVERAGE_PERIODS = 10
 STEPS_PER_PERIOD = 480   # 240 under-resolves the TMD's stick-slip at 150 rpm (2 %)
 RADAU_A = np.array([[5.0 / 12.0, -1.0 / 12.0], [3.0 / 4.0, 1.0 / 4.0]])
 RADAU_C = np.array([1.0 / 3.0, 1.0])
@@ -86,7 +95,7 @@ def _forces(b: _Batch, effect: str, mag: float, t: np.ndarray, q: np.ndarray,
         th, thd = q[:, 2], qd[:, 2]
         s = u - p["dp"] * th
         sd = ud - p["dp"] * thd
-        fc = np.where(np.abs(s) > mag, 1.5e5 * (s - np.sign(s) * mag) + 150.0 * sd, 0.0)
+        fc = np.where(np.abs(s) > mag, p["kc"] * (s - np.sign(s) * mag) + p["cc"] * sd, 0.0)
         f[:, 0] += fc
         f[:, 1] -= fc
         f[:, 2] = p["dp"] * fc - p["c_th"] * thd
@@ -207,6 +216,7 @@ def _batch(omega: np.ndarray, ratios: np.ndarray | None, effect: str, mag: float
     prm["c_in"] = p["c_I"] * I
     if effect == "backlash":
         prm["c_th"] = p["c_I"] * I * dp ** 2                 # shaft damping [N m s]
+        prm["kc"], prm["cc"] = p["backlash_stiffness"], p["backlash_damping"]
         Mm = np.zeros((P, 3, 3))
         Mm[:, 0, 0], Mm[:, 1, 1], Mm[:, 2, 2] = M, m, I * dp ** 2
         n = 3
@@ -270,34 +280,47 @@ def steady_amplitudes(speeds_rpm: np.ndarray, ratios: np.ndarray | None, effect:
     p = {**PAPER, **(params or {})}
     omega = np.asarray(speeds_rpm, float) * math.pi / 30.0
     b = _batch(omega, ratios, effect, magnitude, p)
-    z, ok = _shoot(b, effect, magnitude, _linear_guess(b, p, ratios), newton_iterations)
-    fin = np.all(np.isfinite(z), axis=1)
-    if magnitude != 0.0 and not np.all(fin):
-        # Newton from the linear guess diverged (coexisting orbits of a strongly nonlinear
-        # effect): continuation in the magnitude from the effect-free orbit, each step
-        # warm-started from the previous one, for those points only. (Points that merely
-        # did not reach the tolerance, e.g. at the non-smooth backlash contact, keep their
-        # last iterate as before.)
-        bad = np.where(~fin)[0]
-        rb = None if ratios is None else np.asarray(ratios)[bad]
-        zc = None
-        for frac in (0.0, 0.25, 0.5, 0.75, 1.0):
-            sub = _batch(omega[bad], rb, effect, frac * magnitude, p)
-            zc, _ = _shoot(sub, effect, frac * magnitude,
-                           _linear_guess(sub, p, rb) if zc is None else zc,
-                           2 * newton_iterations)
-        z[bad] = zc
+    z, ok = _shoot(b, effect, magnitude, _linear_guess(b, p, ratios), newton_iterations,
+                   LOOSE_TOL)
     fin = np.all(np.isfinite(z), axis=1)
     with np.errstate(all="ignore"):
         _, xs = _period(b, effect, magnitude, np.where(fin[:, None], z, 0.0), record=True)
-    # a point still diverged after the continuation: nan (reported, not scored)
-    return np.where(fin, _half_p2p(xs), np.nan)
+    amp = np.where(fin, _half_p2p(xs), np.nan)
+    if magnitude != 0.0 and not np.all(ok):
+        # Newton from the linear guess diverged or did not converge (coexisting orbits of
+        # the hardening spring, a rattling inerter in the backlash gap whose period map is
+        # not smooth): do what the rig does. Start from the linear response, run
+        # TRANSIENT_PERIODS forcing periods so that the transient decays onto an attracting
+        # orbit, then Newton from there; where that still does not converge (rattling, not
+        # periodic), the amplitude is the mean half peak-to-peak over AVERAGE_PERIODS more
+        # periods, as a rig's amplitude reading averages.
+        bad = np.where(~ok)[0]
+        rb = None if ratios is None else np.asarray(ratios)[bad]
+        sub = _batch(omega[bad], rb, effect, magnitude, p)
+        zc = _linear_guess(sub, p, rb)
+        with np.errstate(all="ignore"):
+            for _ in range(TRANSIENT_PERIODS):
+                zc, _x = _period(sub, effect, magnitude, zc)
+            zn, okn = _shoot(sub, effect, magnitude, zc, newton_iterations, LOOSE_TOL)
+            conv = okn & np.all(np.isfinite(zn), axis=1)
+            _, xs = _period(sub, effect, magnitude, np.where(conv[:, None], zn, 0.0),
+                            record=True)
+            a_newton = _half_p2p(xs)
+            acc = np.zeros(len(bad))
+            for _ in range(AVERAGE_PERIODS):
+                zc, xs = _period(sub, effect, magnitude, zc, record=True)
+                acc += _half_p2p(xs) / AVERAGE_PERIODS
+        a_bad = np.where(conv, a_newton, acc)
+        # a point that still diverged: nan (reported, not scored)
+        amp[bad] = np.where(np.isfinite(a_bad), a_bad, np.nan)
+    return amp
 
 
-def _shoot(b: _Batch, effect: str, magnitude: float, z: np.ndarray, newton_iterations: int
-           ) -> tuple[np.ndarray, np.ndarray]:
+def _shoot(b: _Batch, effect: str, magnitude: float, z: np.ndarray, newton_iterations: int,
+           tol: float = 1e-7) -> tuple[np.ndarray, np.ndarray]:
     """Newton shooting on the period map from z (P, nz); returns the orbits' initial states
-    and a per-point convergence flag (step below 1e-7 of the state scale, finite)."""
+    and a per-point convergence flag (last step below tol of the state scale, finite;
+    the iteration itself runs to 1e-7 or newton_iterations)."""
     z = z.copy()
     P, nz = z.shape
     scale = np.maximum(np.abs(z), 1e-6)
@@ -322,8 +345,8 @@ def _shoot(b: _Batch, effect: str, magnitude: float, z: np.ndarray, newton_itera
             step = np.linalg.solve(A, rhs[..., None])[..., 0]
         step[~fin] = 0.0
         z = z + step
-        ok = fin & np.all(np.abs(step) <= 1e-7 * scale, axis=1)
-        if np.all(ok):
+        ok = fin & np.all(np.abs(step) <= tol * scale, axis=1)
+        if np.all(fin & np.all(np.abs(step) <= 1e-7 * scale, axis=1)):
             break
     return z, ok
 

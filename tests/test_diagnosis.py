@@ -14,7 +14,7 @@ import pytest
 
 from pyfmu_wrapper import fmus
 from pyfmu_wrapper import steady_state as ss
-from pyfmu_wrapper.diagnosis import data, fitting, report
+from pyfmu_wrapper.diagnosis import data, effects, fitting, report
 
 sys.path.insert(0, str(Path(__file__).parent))
 import rig_emulator as em  # noqa: E402
@@ -96,7 +96,7 @@ def test_ratio_offset_is_coupled_rig_at_true_ratio() -> None:
 
 
 @pytest.mark.parametrize("effect,magnitude,params", [
-    ("backlash", 1e-3, {"backlash_half_gap": 1e-3}),
+    ("backlash", 1e-3, {"backlash_half_gap": 1e-3, **effects.BACKLASH_CONTACT}),
     ("belt_elasticity", 80.0, {"belt_mode_frequency": 80.0}),
     ("support_friction", 8.0, {"support_friction_force": 8.0}),
     ("spring_nonlinearity", 0.001, {"tmd_spring_hardening": 0.001}),
@@ -105,7 +105,7 @@ def test_effects_change_the_steady_state_like_the_emulator(effect: str, magnitud
                                                            params: dict) -> None:
     """Each FMU effect visibly moves the steady state, by an RMS log change within a factor
     of 3 of the independent emulator's own law at the same magnitude (different
-    formulations on purpose: the smoothed, softer FMU contact changes backlash most)."""
+    formulations on purpose: smoothed contact in the FMU, dead zone in the emulator)."""
     speeds, r = (190.0, 240.0), em.ratio_of(7.2)
     d_fmu = [math.log(ss.steady_state(s, r, params, identifier="RigEffects", rtol=1e-6)
                       .amplitude_m / ss.steady_state(s, r, {}, identifier="RigEffects",
@@ -116,6 +116,21 @@ def test_effects_change_the_steady_state_like_the_emulator(effect: str, magnitud
     rms_f, rms_e = float(np.sqrt(np.mean(np.square(d_fmu)))), float(np.sqrt(np.mean(d_emu ** 2)))
     assert rms_f > 0.01, f"{effect} has no visible effect"
     assert 1 / 3 < rms_f / rms_e < 3.0
+
+
+def test_emulator_time_marching_where_newton_diverges() -> None:
+    """Hardening spring at 195.2 rpm, I = 12 kg, h = 0.0012: Newton from the linear guess
+    diverges (coexisting orbits). The emulator then marches in time from the linear response
+    and lands on the attracting high branch, as the rig would: a finite amplitude well above
+    the nominal one."""
+    sp, rr = np.array([195.2]), np.array([round(em.ratio_of(12.0), 4)])
+    b = em._batch(sp * math.pi / 30, rr, "spring_nonlinearity", 0.0012, em.PAPER)
+    z, ok = em._shoot(b, "spring_nonlinearity", 0.0012, em._linear_guess(b, em.PAPER, rr),
+                      10, em.LOOSE_TOL)
+    assert not ok[0]
+    a = em.steady_amplitudes(sp, rr, "spring_nonlinearity", 0.0012)
+    a0 = em.steady_amplitudes(sp, rr, "none", 0.0)
+    assert np.isfinite(a[0]) and a[0] > 3 * a0[0]
 
 
 def test_emulator_nominal_matches_fmu() -> None:

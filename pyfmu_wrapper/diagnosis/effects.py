@@ -40,9 +40,24 @@ def _belt_fmu(phi: float) -> dict[str, float]:
     return {"belt_mode_frequency": OMEGA_REF / math.sqrt(phi) if phi > 0 else 0.0}
 
 
+#: contact of the backlash candidate (the FMU's defaults are 1e5 N/m, 0.3 mm): stiffer and
+#: sharper, so that the engaged teeth are nearer rigid (a soft contact is itself a series
+#: compliance, which is the belt candidate's signature), as far as the solver cost allows.
+#: Measured against the emulator's non-smooth 1e6 N/m dead zone at b = 1 mm, I = 7.2 / 12 kg
+#: (13 speeds each): the shape of the log change agrees to 0.012 / 0.020 RMS once scaled
+#: (1e5 N/m: 0.014 / 0.026; 3e5 N/m, 0.1 mm: 0.010 / 0.015 at 2x the cost), but the change is
+#: ~1.7-2x the emulator's at the same b, so the fitted b is an effective gap for this contact
+#: law (about half the true gap of a rigid mesh).
+BACKLASH_CONTACT = {"backlash_contact_stiffness": 2e5, "backlash_smoothing": 1.5e-4}
+
+
+def _backlash_fmu(b: float) -> dict[str, float]:
+    return {"backlash_half_gap": b, **BACKLASH_CONTACT}
+
+
 EFFECTS: dict[str, Effect] = {e.name: e for e in (
-    Effect("backlash", "backlash_half_gap", "m", (0.0, 0.75e-3, 2e-3),
-           lambda b: {"backlash_half_gap": b}, lambda b: b, speed_stride=3,
+    Effect("backlash", "backlash_half_gap", "m", (0.0, 0.3e-3, 0.75e-3, 2e-3),
+           _backlash_fmu, lambda b: b, speed_stride=3,
            description="play 2b in the rack-and-pinion; the inerter is its own DOF, engaged "
                        "through a smooth stiff contact only across the gap"),
     Effect("belt_elasticity", "belt_mode_frequency", "rad/s", (0.0, 0.04, 0.1, 0.2),

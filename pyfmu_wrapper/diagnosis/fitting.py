@@ -33,7 +33,10 @@ EXPLAINED_FACTOR = 1.5
 Task = tuple[float, float | None, dict, dict | None]   # speed, ratio, params, initial state
 
 
-def _eval_chunk(chunk: Sequence[Task]) -> list[tuple[float, dict]]:
+Result = tuple[float, dict, float]   # amplitude, orbit initial state, largest |multiplier|
+
+
+def _eval_chunk(chunk: Sequence[Task]) -> list[Result]:
     """Steady states of one chunk of tasks on one RigEffects instance (a dask task). A point
     whose solve fails (solver error) is retried from the other start (warm <-> linear
     guess) on a fresh instance; if that fails too its amplitude is nan (filled in later)."""
@@ -47,7 +50,7 @@ def _eval_chunk(chunk: Sequence[Task]) -> list[tuple[float, dict]]:
             if ratio is None:
                 p["tmd_attached"] = False
                 ratio = 1.0
-            result = (math.nan, {})
+            result: Result = (math.nan, {}, math.nan)
             for start in (init, None if init is not None else "skip"):
                 if start == "skip":
                     break
@@ -55,7 +58,7 @@ def _eval_chunk(chunk: Sequence[Task]) -> list[tuple[float, dict]]:
                     st = ss.steady_state(speed, ratio, p, identifier="RigEffects", rtol=1e-4,
                                          instance=inst, initial_state=start,
                                          samples_per_period=24, max_periods=150)
-                    result = (st.amplitude_m, st.initial_state)
+                    result = (st.amplitude_m, st.initial_state, st.floquet_max)
                     break
                 except Exception:  # noqa: BLE001 - fmpy raises plain exceptions on fmi2Error
                     inst.free()
@@ -67,7 +70,7 @@ def _eval_chunk(chunk: Sequence[Task]) -> list[tuple[float, dict]]:
 
 
 def run_tasks(tasks: Sequence[Task], client=None, chunks_per_worker: int = 6,  # noqa: ANN001
-              progress: bool = False) -> list[tuple[float, dict]]:
+              progress: bool = False) -> list[Result]:
     """Evaluate tasks, on ``client`` (dask.distributed) when given, else serially."""
     if not tasks:
         return []
@@ -109,6 +112,7 @@ class Surrogates:
     tables: dict[str, np.ndarray] = field(default_factory=dict)
     simulations: int = 0
     failed: int = 0
+    branch_switches: int = 0
 
     def interpolant(self, name: str) -> PchipInterpolator:
         return PchipInterpolator(np.array(EFFECTS[name].grid), self.tables[name], axis=0)
@@ -135,7 +139,7 @@ def build_surrogates(ds: Dataset, effects: Sequence[str] = tuple(EFFECTS), clien
     res = run_tasks([(pts[i].speed_rpm, pts[i].ratio, over, None) for i in tmd_idx], client,
                     progress=progress)
     init = {}
-    for i, (a, z) in zip(tmd_idx, res, strict=True):
+    for i, (a, z, _) in zip(tmd_idx, res, strict=True):
         nominal[i] = math.log(a)
         init[i] = z
     sur = Surrogates(nominal, simulations=len(tmd_idx))
@@ -163,11 +167,12 @@ def build_surrogates(ds: Dataset, effects: Sequence[str] = tuple(EFFECTS), clien
     # costly effects first inside each chunk is irrelevant; round-robin balances the load
     results = run_tasks(tasks, client, progress=progress)
     sur.simulations += len(tasks)
+    results = _second_branch(ds, tasks, where, results, sur, client, progress)
     filled: dict[tuple[str, int], list[int]] = {}
-    for (name, g, i), (a, _) in zip(where, results, strict=True):
+    for (name, g, i), (a, _, _) in zip(where, results, strict=True):
         sur.tables[name][g, i] = math.log(a) if a > 0 else math.nan
         filled.setdefault((name, g), []).append(i)
-    sur.failed = int(sum(not (a > 0) for a, _ in results))
+    sur.failed = int(sum(not (a > 0) for a, _, _ in results))
     for name in effects:                    # failed solves: interpolate over the magnitude
         tab, grid = sur.tables[name], np.array(EFFECTS[name].grid)
         for i in np.where(np.any(~np.isfinite(tab), axis=0))[0]:
@@ -190,6 +195,46 @@ def build_surrogates(ds: Dataset, effects: Sequence[str] = tuple(EFFECTS), clien
                     sur.tables[name][g, i] = nominal[i] + np.interp(pts[i].speed_rpm, s_have,
                                                                    d_have)
     return sur
+
+
+#: |ln(data / model)| above which a grid solve is repeated from the data-scaled orbit
+BRANCH_LOG_GAP = 0.3
+#: largest |Floquet multiplier| (forward-difference estimate) accepted as a stable orbit
+STABLE_FLOQUET = 1.02
+
+
+def _second_branch(ds: Dataset, tasks: list[Task], where: list[tuple[str, int, int]],
+                   results: list[Result], sur: Surrogates, client, progress: bool  # noqa: ANN001
+                   ) -> list[Result]:
+    """Coexisting orbits (a hardening spring, a rattling gap): the warm start from the
+    nominal orbit finds one stable orbit, the rig may sit on another. Where the grid
+    solution misses the measured amplitude by more than BRANCH_LOG_GAP in ln A, solve again
+    from that orbit scaled to the measured amplitude, and keep the new orbit when it is
+    stable (Floquet multipliers inside STABLE_FLOQUET) and nearer the data: the data select
+    the branch, the model must have it. A model with a unique orbit returns the same one,
+    so only candidates that really have a second branch gain from this."""
+    pts = ds.points
+    redo, new_tasks = [], []
+    for k, ((_, _, i), (a, z, _)) in enumerate(zip(where, results, strict=True)):
+        if not (a > 0) or not z:
+            continue
+        f = pts[i].amplitude_m / a
+        if abs(math.log(f)) > BRANCH_LOG_GAP:
+            speed, ratio, params, _ = tasks[k]
+            redo.append(k)
+            new_tasks.append((speed, ratio, params, {n: v * f for n, v in z.items()}))
+    if not new_tasks:
+        return results
+    out = list(results)
+    sur.simulations += len(new_tasks)
+    for k, (a, z, fl) in zip(redo, run_tasks(new_tasks, client, progress=progress),
+                             strict=True):
+        y = math.log(pts[where[k][2]].amplitude_m)
+        if a > 0 and fl <= STABLE_FLOQUET and abs(y - math.log(a)) < abs(
+                y - math.log(results[k][0])):
+            out[k] = (a, z, fl)
+            sur.branch_switches += 1
+    return out
 
 
 def _strided(pts, idx: list[int], stride: int) -> list[int]:  # noqa: ANN001

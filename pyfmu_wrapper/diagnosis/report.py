@@ -206,7 +206,9 @@ def _markdown(res: dict, js: dict) -> str:
                  f"{c['heldout_rms_log_after']:.4f} | {c['shrink']:.0%} |")
     L += ["", "## How far it shrinks", "", "![FRC overlays](frc_overlays.png)", "",
           f"Diagnosis took {res['seconds']:.1f} s ({res['surrogates'].simulations} steady "
-          "states). Effect equations: docs/diagnosis.md.", ""]
+          f"states; {res['surrogates'].branch_switches} candidate predictions moved to a "
+          f"second stable orbit nearer the data, {res['surrogates'].failed} failed solves "
+          "interpolated over the magnitude). Effect equations: docs/diagnosis.md.", ""]
     return "\n".join(L)
 
 

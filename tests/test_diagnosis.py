@@ -133,6 +133,33 @@ def test_emulator_time_marching_where_newton_diverges() -> None:
     assert np.isfinite(a[0]) and a[0] > 3 * a0[0]
 
 
+def _one_point(ratio: float, speed: float, amplitude: float) -> data.Dataset:
+    return data.Dataset([data.Point("tmd", ratio, speed, amplitude, line=2)])
+
+
+def test_branch_selection_keeps_only_stable_orbits_nearer_the_data() -> None:
+    """Hardening spring, 195 rpm, I = 12 kg: the FMU's stable orbit at h = 0.0015 is the high
+    one (~0.083 m; the emulator's at h = 0.0012 too). Data far above it (2.3 m) make the
+    data-scaled restart land on a wildly unstable orbit there (Floquet multiplier ~1e9): it
+    must be rejected, the surrogate keeps the stable orbit. A candidate with a unique orbit
+    (ratio offset) does not move however far the data are. (A real switch between coexisting
+    stable orbits happens in the confusion benchmark; report.md counts them.)"""
+    r = round(em.ratio_of(12.0), 4)
+    g = list(effects.EFFECTS["spring_nonlinearity"].grid).index(0.0015)
+    high = float(em.steady_amplitudes(np.array([195.2]), np.array([r]),
+                                       "spring_nonlinearity", 0.0012)[0])
+    sur = fitting.build_surrogates(_one_point(r, 195.0, high),
+                                   effects=("spring_nonlinearity",))
+    stable = float(sur.tables["spring_nonlinearity"][g, 0])
+    assert abs(math.log(high) - stable) < 0.3 and abs(stable - sur.nominal[0]) > 1.0
+    sur = fitting.build_surrogates(_one_point(r, 195.0, 2.3),
+                                   effects=("spring_nonlinearity",))
+    assert sur.branch_switches == 0
+    assert sur.tables["spring_nonlinearity"][g, 0] == pytest.approx(stable, abs=0.01)
+    far = _one_point(r, 195.0, 3.0 * math.exp(sur.nominal[0]))
+    assert fitting.build_surrogates(far, effects=("ratio_offset",)).branch_switches == 0
+
+
 def test_emulator_nominal_matches_fmu() -> None:
     """The independent emulator's nominal rig agrees with the FMU steady state well below
     the 1.5 % noise (0.3 %)."""

@@ -198,7 +198,9 @@ def build_surrogates(ds: Dataset, effects: Sequence[str] = tuple(EFFECTS), clien
 
 
 #: |ln(data / model)| above which a grid solve is repeated from the data-scaled orbit
-BRANCH_LOG_GAP = 0.3
+BRANCH_LOG_GAP = 0.2
+#: the second orbit must be nearer the data by this much in ln A (else it is the same orbit)
+BRANCH_MIN_GAIN = 0.05
 #: largest |Floquet multiplier| (forward-difference estimate) accepted as a stable orbit
 STABLE_FLOQUET = 1.02
 
@@ -209,10 +211,11 @@ def _second_branch(ds: Dataset, tasks: list[Task], where: list[tuple[str, int, i
     """Coexisting orbits (a hardening spring, a rattling gap): the warm start from the
     nominal orbit finds one stable orbit, the rig may sit on another. Where the grid
     solution misses the measured amplitude by more than BRANCH_LOG_GAP in ln A, solve again
-    from that orbit scaled to the measured amplitude, and keep the new orbit when it is
-    stable (Floquet multipliers inside STABLE_FLOQUET) and nearer the data: the data select
-    the branch, the model must have it. A model with a unique orbit returns the same one,
-    so only candidates that really have a second branch gain from this."""
+    from that orbit scaled to the measured amplitude and from the cold (linear) start, and
+    keep a new orbit when it is stable (Floquet multipliers inside STABLE_FLOQUET) and
+    nearer the data by BRANCH_MIN_GAIN: the data select the branch, the model must have it.
+    A model with a unique orbit returns the same one, so only candidates that really have a
+    second branch gain from this."""
     pts = ds.points
     redo, new_tasks = [], []
     for k, ((_, _, i), (a, z, _)) in enumerate(zip(where, results, strict=True)):
@@ -221,19 +224,24 @@ def _second_branch(ds: Dataset, tasks: list[Task], where: list[tuple[str, int, i
         f = pts[i].amplitude_m / a
         if abs(math.log(f)) > BRANCH_LOG_GAP:
             speed, ratio, params, _ = tasks[k]
-            redo.append(k)
-            new_tasks.append((speed, ratio, params, {n: v * f for n, v in z.items()}))
+            # two restarts: the orbit scaled to the data, and the cold start (linear /
+            # describing-function guess), which finds the other orbit of a rattling gap
+            redo += [k, k]
+            new_tasks += [(speed, ratio, params, {n: v * f for n, v in z.items()}),
+                          (speed, ratio, params, None)]
     if not new_tasks:
         return results
     out = list(results)
+    switched: set[int] = set()
     sur.simulations += len(new_tasks)
     for k, (a, z, fl) in zip(redo, run_tasks(new_tasks, client, progress=progress),
                              strict=True):
         y = math.log(pts[where[k][2]].amplitude_m)
         if a > 0 and fl <= STABLE_FLOQUET and abs(y - math.log(a)) < abs(
-                y - math.log(results[k][0])):
+                y - math.log(out[k][0])) - BRANCH_MIN_GAIN:
             out[k] = (a, z, fl)
-            sur.branch_switches += 1
+            switched.add(k)
+    sur.branch_switches += len(switched)
     return out
 
 

@@ -118,6 +118,8 @@ def main() -> int:
                     help="only these injected effects (names as in the cases; default all)")
     ap.add_argument("--merge", type=Path, nargs="+", default=None,
                     help="no runs: merge these confusion.json files into --out")
+    ap.add_argument("--skip-done", type=Path, nargs="+", default=None,
+                    help="skip the cases already in these confusion.json files")
     ap.add_argument("--seeds", type=int, nargs="+", default=None,
                     help="emulator seeds (default: 101 with --quick, else 101 202)")
     args = ap.parse_args()
@@ -129,7 +131,12 @@ def main() -> int:
                    sum(p.get("seconds", 0.0) for p in parts))
         return 0
     seeds = None if args.seeds is None else tuple(args.seeds)
-    todo = [c for c in cases(args.quick, seeds) if args.effects is None or c[0] in args.effects]
+    done = set()
+    for p in args.skip_done or ():
+        done |= {(r["injected"], r["magnitude"], r["seed"])
+                 for r in json.loads(p.read_text())["runs"]}
+    todo = [c for c in cases(args.quick, seeds)
+            if (args.effects is None or c[0] in args.effects) and c[:3] not in done]
     if args.make_only:
         for eff, mag, seed, _ in tqdm(todo, desc="datasets"):
             _dataset(args, eff, mag, seed)

@@ -198,7 +198,7 @@ def build_surrogates(ds: Dataset, effects: Sequence[str] = tuple(EFFECTS), clien
 
 
 #: |ln(data / model)| above which a grid solve is repeated from the data-scaled orbit
-BRANCH_LOG_GAP = 0.2
+BRANCH_LOG_GAP = 0.3
 #: the second orbit must be nearer the data by this much in ln A (else it is the same orbit)
 BRANCH_MIN_GAIN = 0.05
 #: largest |Floquet multiplier| (forward-difference estimate) accepted as a stable orbit
@@ -211,8 +211,8 @@ def _second_branch(ds: Dataset, tasks: list[Task], where: list[tuple[str, int, i
     """Coexisting orbits (a hardening spring, a rattling gap): the warm start from the
     nominal orbit finds one stable orbit, the rig may sit on another. Where the grid
     solution misses the measured amplitude by more than BRANCH_LOG_GAP in ln A, solve again
-    from that orbit scaled to the measured amplitude and from the cold (linear) start, and
-    keep a new orbit when it is stable (Floquet multipliers inside STABLE_FLOQUET) and
+    from that orbit scaled to the measured amplitude, and keep the new orbit when it is
+    stable (Floquet multipliers inside STABLE_FLOQUET) and
     nearer the data by BRANCH_MIN_GAIN: the data select the branch, the model must have it.
     A model with a unique orbit returns the same one, so only candidates that really have a
     second branch gain from this."""
@@ -224,11 +224,8 @@ def _second_branch(ds: Dataset, tasks: list[Task], where: list[tuple[str, int, i
         f = pts[i].amplitude_m / a
         if abs(math.log(f)) > BRANCH_LOG_GAP:
             speed, ratio, params, _ = tasks[k]
-            # two restarts: the orbit scaled to the data, and the cold start (linear /
-            # describing-function guess), which finds the other orbit of a rattling gap
-            redo += [k, k]
-            new_tasks += [(speed, ratio, params, {n: v * f for n, v in z.items()}),
-                          (speed, ratio, params, None)]
+            redo.append(k)
+            new_tasks.append((speed, ratio, params, {n: v * f for n, v in z.items()}))
     if not new_tasks:
         return results
     out = list(results)

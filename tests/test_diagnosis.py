@@ -139,9 +139,9 @@ def _one_point(ratio: float, speed: float, amplitude: float) -> data.Dataset:
 
 def test_branch_selection_keeps_only_stable_orbits_nearer_the_data() -> None:
     """Hardening spring, 195 rpm, I = 12 kg: the FMU's stable orbit at h = 0.0015 is the high
-    one (~0.083 m; the emulator's at h = 0.0012 too). Data far above it (2.3 m) make the
-    data-scaled restart land on a wildly unstable orbit there (Floquet multiplier ~1e9): it
-    must be rejected, the surrogate keeps the stable orbit. A candidate with a unique orbit
+    one (~0.083 m; the emulator's at h = 0.0012 too). Data far above it (2.3 m) trigger the
+    data-scaled restart; whatever it finds (a probe from 6x that orbit found a 2.3 m orbit
+    with Floquet multiplier ~2e9) must not replace the stable orbit. A candidate with a unique orbit
     (ratio offset) does not move however far the data are. (A real switch between coexisting
     stable orbits happens in the confusion benchmark; report.md counts them.)"""
     r = round(em.ratio_of(12.0), 4)

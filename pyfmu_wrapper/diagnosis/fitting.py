@@ -212,10 +212,10 @@ def _second_branch(ds: Dataset, tasks: list[Task], where: list[tuple[str, int, i
     nominal orbit finds one stable orbit, the rig may sit on another. Where the grid
     solution misses the measured amplitude by more than BRANCH_LOG_GAP in ln A, solve again
     from that orbit scaled to the measured amplitude, and keep the new orbit when it is
-    stable (Floquet multipliers inside STABLE_FLOQUET) and
-    nearer the data by BRANCH_MIN_GAIN: the data select the branch, the model must have it.
-    A model with a unique orbit returns the same one, so only candidates that really have a
-    second branch gain from this."""
+    stable (Floquet multipliers inside STABLE_FLOQUET) and nearer the data by
+    BRANCH_MIN_GAIN: the data select the branch, the model must have it. A model with a
+    unique orbit returns the same one, so only candidates that really have a second branch
+    gain from this."""
     pts = ds.points
     redo, new_tasks = [], []
     for k, ((_, _, i), (a, z, _)) in enumerate(zip(where, results, strict=True)):
@@ -229,7 +229,6 @@ def _second_branch(ds: Dataset, tasks: list[Task], where: list[tuple[str, int, i
     if not new_tasks:
         return results
     out = list(results)
-    switched: set[int] = set()
     sur.simulations += len(new_tasks)
     for k, (a, z, fl) in zip(redo, run_tasks(new_tasks, client, progress=progress),
                              strict=True):
@@ -237,8 +236,7 @@ def _second_branch(ds: Dataset, tasks: list[Task], where: list[tuple[str, int, i
         if a > 0 and fl <= STABLE_FLOQUET and abs(y - math.log(a)) < abs(
                 y - math.log(out[k][0])) - BRANCH_MIN_GAIN:
             out[k] = (a, z, fl)
-            switched.add(k)
-    sur.branch_switches += len(switched)
+            sur.branch_switches += 1
     return out
 
 

@@ -318,17 +318,21 @@ def _half_p2p(t: np.ndarray, x: np.ndarray, v: np.ndarray) -> tuple[float, float
 
 def _newton(pmap: Callable[[np.ndarray], np.ndarray], sample: Callable, z: np.ndarray,
             scale: np.ndarray, rtol: float, max_iter: int, n_samples: int, fd_step: float,
-            J0: np.ndarray | None = None
+            J0: np.ndarray | None = None, inactive: np.ndarray | None = None
             ) -> tuple[np.ndarray, tuple, bool, float, float, float, np.ndarray]:
     """Quasi-Newton on P(z) - z (module docstring); J0: a Jacobian estimate to start with
-    instead of forward differences. Returns (z, samples at z, converged, residual, error
+    instead of forward differences; inactive: boolean mask of states whose Jacobian column
+    is known to vanish (not perturbed). Returns (z, samples at z, converged, residual, error
     estimate, max |Floquet multiplier|, final Jacobian estimate)."""
     n = len(z)
     eye = np.eye(n)
+    skip = np.zeros(n, bool) if inactive is None else inactive
 
     def jacobian(z0: np.ndarray, p0: np.ndarray) -> np.ndarray:
-        J = np.empty((n, n))
+        J = np.zeros((n, n))
         for j in range(n):
+            if skip[j]:
+                continue
             dz = np.zeros(n)
             dz[j] = fd_step * scale[j]
             J[:, j] = (pmap(z0 + dz) - p0) / dz[j]
@@ -426,7 +430,8 @@ def steady_state(speed_rpm: float, cvt_ratio: float | None,
                  cosim_h: float = 1e-3, cosim_scheme: str | None = "gauss_seidel",
                  describing_function: bool = True,
                  cosim_warm_start: bool = True,
-                 start_jacobian: np.ndarray | None = None) -> SteadyState:
+                 start_jacobian: np.ndarray | None = None,
+                 inactive_states: Sequence[str] = ()) -> SteadyState:
     """Periodic steady state of the main mass at servo speed ``speed_rpm`` [rpm] and CVT
     ratio ``cvt_ratio`` [-] (None: no TMD — MainStructure with tmd_force = 0, eq 14).
 
@@ -449,6 +454,10 @@ def steady_state(speed_rpm: float, cvt_ratio: float | None,
     start_jacobian: a period-map Jacobian estimate (e.g. ``monodromy`` of a neighbouring
     speed) used instead of the forward differences at the start (saves one period per
     state; recomputed anyway if the iteration stalls).
+    inactive_states: states known not to act on the period map (a switched-off degree of
+    freedom that relaxes to zero within a period, e.g. RigEffects' inerter_* / flywheel_*
+    when their effect is off): their Jacobian columns are zero and not perturbed (one
+    period saved per state). A name that is not a state raises KeyError.
     instance: a CS instance of the FMU to reuse (it is reset; not freed)."""
     if path not in ("coupled", "cosim"):
         raise ValueError(f"path = {path!r} must be 'coupled' or 'cosim'")
@@ -529,9 +538,14 @@ def steady_state(speed_rpm: float, cvt_ratio: float | None,
             scale = np.where(scale > 0, scale, np.maximum(np.maximum(np.abs(z1), np.abs(z0)),
                                                           floor))
         floquet = math.nan
+        bad = set(inactive_states) - set(states)
+        if bad:
+            raise KeyError(f"inactive_states: {sorted(bad)} are not states of {ident}")
+        inactive = np.array([name in inactive_states for name in states])
         if method == "newton":
             z, (t, Z), ok, res, est, floquet, jac = _newton(
-                pm, pm.sample, z0, scale, rtol, max_newton, samples_per_period, fd_step, J0)
+                pm, pm.sample, z0, scale, rtol, max_newton, samples_per_period, fd_step, J0,
+                inactive)
             used = "newton"
             if not ok:
                 z, (t, Z), ok, res, est, _ = _time_stepping(

@@ -22,7 +22,9 @@ class Effect:
     unit: its unit; grid: magnitudes of the surrogate (fit coordinate, includes 0);
     to_fmu: magnitude -> {FMU parameter: value}; to_reported: magnitude -> reported value;
     affects_no_tmd: whether the no-TMD configuration sees the effect; speed_stride: evaluate
-    every n-th speed of a setting and interpolate the log change in speed (costly DOFs)."""
+    every n-th speed of a setting and interpolate the log change in speed (costly DOFs);
+    branch_jumps: the orbit may jump between coexisting branches as the magnitude grows
+    (fitting.BranchAwareInterpolant)."""
 
     name: str
     parameter: str
@@ -34,6 +36,7 @@ class Effect:
     speed_stride: int = 1
     description: str = ""
     warm_start: bool = True
+    branch_jumps: bool = False
 
 
 def _belt_fmu(phi: float) -> dict[str, float]:
@@ -57,7 +60,7 @@ def _backlash_fmu(b: float) -> dict[str, float]:
 
 EFFECTS: dict[str, Effect] = {e.name: e for e in (
     Effect("backlash", "backlash_half_gap", "m", (0.0, 0.3e-3, 0.75e-3, 2e-3),
-           _backlash_fmu, lambda b: b, speed_stride=3,
+           _backlash_fmu, lambda b: b, speed_stride=3, branch_jumps=True,
            description="play 2b in the rack-and-pinion; the inerter is its own DOF, engaged "
                        "through a smooth stiff contact only across the gap"),
     Effect("belt_elasticity", "belt_mode_frequency", "rad/s", (0.0, 0.04, 0.1, 0.2),
@@ -68,13 +71,31 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
            lambda f: {"support_friction_force": f}, lambda f: f, affects_no_tmd=True,
            description="dry friction F_s (2/pi) atan(v / v_s) in the main mass's bearings"),
     Effect("spring_nonlinearity", "tmd_spring_hardening", "1",
-           (0.0, 0.0003, 0.0008, 0.0015),
-           lambda h: {"tmd_spring_hardening": h}, lambda h: h,
+           (0.0, 0.00015, 0.0003, 0.00045, 0.0006, 0.0008, 0.0011, 0.0015),
+           lambda h: {"tmd_spring_hardening": h}, lambda h: h, branch_jumps=True,
            description="TMD spring k u (1 + h (u / 0.01 m)^2)"),
     Effect("ratio_offset", "ratio_offset", "1", (-0.06, -0.03, 0.0, 0.03, 0.06),
            lambda d: {"ratio_offset": d}, lambda d: d,
            description="CVT read-out mis-calibration: true r = r_set (1 + delta)"),
 )}
+
+INERTER_STATES = ("inerter_displacement", "inerter_velocity")
+FLYWHEEL_STATES = ("flywheel_displacement", "flywheel_velocity")
+
+
+def relaxed_states(params: dict[str, float]) -> tuple[str, ...]:
+    """RigEffects states that do not act on the motion for these parameters: a degree of
+    freedom whose effect is off relaxes to zero within ~1 ms (fmu_src/rig_effects/model.c,
+    RELAX_TIME), so its period-map Jacobian column vanishes (steady_state inactive_states)."""
+    out: tuple[str, ...] = ()
+    if not params.get("tmd_attached", True):
+        return ("relative_displacement", "relative_velocity") + INERTER_STATES + FLYWHEEL_STATES
+    if not params.get("backlash_half_gap", 0.0) > 0.0:
+        out += INERTER_STATES
+    if not params.get("belt_mode_frequency", 0.0) > 0.0:
+        out += FLYWHEEL_STATES
+    return out
+
 
 #: fixed solver/contact settings for the diagnosis' evaluations
 EVAL_PARAMS = {"solver_rtol": 1e-6}

@@ -19,7 +19,7 @@ from scipy.interpolate import PchipInterpolator
 
 from .. import steady_state as ss
 from .data import Dataset
-from .effects import EFFECTS, EVAL_PARAMS, Effect, fine_grid
+from .effects import EFFECTS, EVAL_PARAMS, Effect, fine_grid, relaxed_states
 
 #: servo speed resolution of the rig (paper Sec 4: 1.0 rpm); the true speed is uniform
 #: within +-0.5 rpm of the commanded one, std 1/sqrt(12) rpm
@@ -34,6 +34,37 @@ Task = tuple[float, float | None, dict, dict | None]   # speed, ratio, params, i
 
 
 Result = tuple[float, dict, float]   # amplitude, orbit initial state, largest |multiplier|
+
+
+#: where Newton does not converge (e.g. a hardening spring next to its jump, where Newton
+#: from the nominal orbit wanders between the coexisting orbits): the orbit is the one the
+#: rig settles on from the start, marched TRANSIENT_PERIODS periods, then Newton again (as a
+#: rig run: the wandering Newton iterate itself is no physical state)
+TRANSIENT_PERIODS = 60
+#: Newton iterations of the first attempt (converging solves take 2-4; a wandering Newton
+#: near a fold costs ~50 periods at 12, measured on the hardening spring)
+FIRST_NEWTON = 6
+#: last resort: periods of plain time-stepping after the second Newton
+MAX_PERIODS = 60
+#: steady-state tolerance (scaled distance to the orbit, pyfmu_wrapper.steady_state): 1e-4
+#: of the amplitude (1e-3 measured no faster)
+SOLVE_RTOL = 1e-4
+
+
+def _solve(inst, speed: float, ratio: float, p: dict, start: dict | None  # noqa: ANN001
+           ) -> ss.SteadyState:
+    kw = dict(identifier="RigEffects", rtol=SOLVE_RTOL, instance=inst, samples_per_period=16,
+              inactive_states=relaxed_states(p))
+    st = ss.steady_state(speed, ratio, p, initial_state=start, max_periods=0,
+                         max_newton=FIRST_NEWTON, **kw)
+    if st.converged:
+        return st
+    march = ss.steady_state(speed, ratio, p, initial_state=start, method="time-stepping",
+                            max_periods=TRANSIENT_PERIODS, **kw)
+    if march.converged:
+        return march
+    return ss.steady_state(speed, ratio, p, initial_state=march.initial_state,
+                           max_periods=MAX_PERIODS, **kw)
 
 
 def _eval_chunk(chunk: Sequence[Task]) -> list[Result]:
@@ -55,9 +86,7 @@ def _eval_chunk(chunk: Sequence[Task]) -> list[Result]:
                 if start == "skip":
                     break
                 try:
-                    st = ss.steady_state(speed, ratio, p, identifier="RigEffects", rtol=1e-4,
-                                         instance=inst, initial_state=start,
-                                         samples_per_period=24, max_periods=150)
+                    st = _solve(inst, speed, ratio, p, start)
                     result = (st.amplitude_m, st.initial_state, st.floquet_max)
                     break
                 except Exception:  # noqa: BLE001 - fmpy raises plain exceptions on fmi2Error
@@ -114,8 +143,61 @@ class Surrogates:
     failed: int = 0
     branch_switches: int = 0
 
-    def interpolant(self, name: str) -> PchipInterpolator:
-        return PchipInterpolator(np.array(EFFECTS[name].grid), self.tables[name], axis=0)
+    def interpolant(self, name: str, data: np.ndarray | None = None
+                    ) -> BranchAwareInterpolant:
+        return BranchAwareInterpolant(np.array(EFFECTS[name].grid), self.tables[name],
+                                      EFFECTS[name].branch_jumps, data)
+
+
+#: a grid segment is a branch jump when ln A changes by more than JUMP_LOG across it and by
+#: JUMP_RATIO times more than across either neighbouring segment (a fold: the orbit the data
+#: sit on appears or disappears between two grid magnitudes), see BranchAwareInterpolant
+JUMP_LOG = 0.3
+JUMP_RATIO = 3.0
+
+
+class BranchAwareInterpolant:
+    """ln A over the effect magnitude: PCHIP per point, except (effects with
+    ``branch_jumps``) across a segment where the orbit jumps to another branch (a fold
+    between two grid magnitudes). There the model has both orbits within one grid step, and
+    the value is that of the branch the data (ln A, ``data``) are on: of the two grid values
+    and the PCHIP value (the transition, e.g. a rattling orbit) the nearest to the data --
+    the rule of the grid solves' branch selection (_second_branch); without data, PCHIP.
+    Why: the model's fold lies a little off the rig's (another formulation), so on one side
+    of it the data's branch is missing, and a smooth interpolant across the fold predicts an
+    amplitude between the branches. Measured on a hardening-spring dataset (h = 0.0004):
+    one point at 0.9 in ln A made the held-out RMS 0.075 (0.036 without it)."""
+
+    def __init__(self, grid: np.ndarray, table: np.ndarray, branch_jumps: bool,
+                 data: np.ndarray | None = None) -> None:
+        self.grid, self.table, self.data = grid, table, data
+        self.pchip = PchipInterpolator(grid, table, axis=0)
+        d = np.abs(np.diff(table, axis=0))                       # (G-1, N)
+        nb = np.zeros_like(d)
+        nb[1:] = d[:-1]
+        nb[:-1] = np.maximum(nb[:-1], d[1:])
+        self.jump = ((d > JUMP_LOG) & (d > JUMP_RATIO * nb)) if branch_jumps else \
+            np.zeros_like(d, bool)
+
+    def __call__(self, x: float | np.ndarray) -> np.ndarray:
+        out = self.pchip(x)
+        if not self.jump.any():
+            return out
+        xa = np.atleast_1d(np.asarray(x, float))
+        g = self.grid
+        k = np.clip(np.searchsorted(g, xa, side="right") - 1, 0, len(g) - 2)
+        lo, hi = self.table[k], self.table[k + 1]
+        smooth = np.atleast_2d(out)
+        if self.data is None:
+            pick = smooth
+        else:
+            # the data's branch: whichever of the two grid orbits or the smooth value
+            # (the fold's transition, e.g. a rattling orbit in between) is nearest
+            opts = np.stack([lo, hi, smooth])
+            pick = np.take_along_axis(opts, np.argmin(np.abs(opts - self.data), axis=0)[None],
+                                      axis=0)[0]
+        res = np.where(self.jump[k], pick, smooth)
+        return res if np.ndim(x) else res[0]
 
 
 def _nominal_params(ds: Dataset) -> dict:
@@ -148,7 +230,7 @@ def build_surrogates(ds: Dataset, effects: Sequence[str] = tuple(EFFECTS), clien
         eff = EFFECTS[name]
         table = np.tile(nominal, (len(eff.grid), 1))
         sur.tables[name] = table
-        chosen = _strided(pts, tmd_idx, eff.speed_stride)
+        chosen = _strided(pts, tmd_idx, eff.speed_stride, nominal)
         if eff.affects_no_tmd:
             chosen = no_idx + chosen
         for g, mag in enumerate(eff.grid):
@@ -240,17 +322,36 @@ def _second_branch(ds: Dataset, tasks: list[Task], where: list[tuple[str, int, i
     return out
 
 
-def _strided(pts, idx: list[int], stride: int) -> list[int]:  # noqa: ANN001
+#: strided effects: a skipped speed is evaluated after all when the nominal ln A there
+#: departs from the straight line through its evaluated neighbours by more than this (an
+#: effect's log change is interpolated in speed; it is sharp where the nominal FRC is, e.g.
+#: at the TMD's anti-resonance, which a plain stride can step over)
+REFINE_LOG = 0.1
+
+
+def _strided(pts, idx: list[int], stride: int, nominal: np.ndarray | None = None  # noqa: ANN001
+             ) -> list[int]:
+    """Every ``stride``-th speed of each setting (and its last), refined by REFINE_LOG on
+    the nominal curve."""
     if stride == 1:
         return list(idx)
     out = []
     for setting in {pts[i].setting for i in idx}:
         ii = sorted((i for i in idx if pts[i].setting == setting),
                     key=lambda i: pts[i].speed_rpm)
-        keep = ii[::stride]
-        if ii[-1] not in keep:
-            keep.append(ii[-1])
-        out += keep
+        keep = set(range(0, len(ii), stride)) | {len(ii) - 1}
+        if nominal is not None:
+            s = np.array([pts[i].speed_rpm for i in ii])
+            nom = nominal[ii]
+            while True:
+                k = sorted(keep)
+                err = np.abs(nom - np.interp(s, s[k], nom[k]))
+                err[k] = 0.0
+                j = int(np.argmax(err))
+                if err[j] <= REFINE_LOG:
+                    break
+                keep.add(j)
+        out += [ii[j] for j in keep]
     return sorted(out)
 
 
@@ -384,7 +485,7 @@ def cross_validate(ds: Dataset, sur: Surrogates, noise: NoiseModel, name: str
     eff: Effect = EFFECTS[name]
     y = np.log([q.amplitude_m for q in ds.points])
     f = fine_grid(eff)
-    interp = sur.interpolant(name)
+    interp = sur.interpolant(name, y)
     P = interp(f)
     held = np.empty(len(y))
     folds = []

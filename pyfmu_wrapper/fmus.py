@@ -9,6 +9,7 @@ messages are collected on the instance instead of being printed.
 
 from __future__ import annotations
 
+import atexit
 import math
 import os
 import shutil
@@ -123,10 +124,16 @@ def info(identifier: str, fmi_version: int = 2) -> FmuInfo:
 
 
 def clear_cache() -> None:
+    """Remove the extracted FMUs of this process (also run at interpreter exit: every process
+    that loads an FMU -- each dask worker, each CLI run -- extracts it once to a temporary
+    directory, which otherwise stayed behind in /tmp)."""
     with _lock:
         for fi in _cache.values():
             shutil.rmtree(fi.unzipdir, ignore_errors=True)
         _cache.clear()
+
+
+atexit.register(clear_cache)
 
 
 class Instance:

@@ -304,3 +304,57 @@ def test_weak_effect_detected_by_heldout_chi2_within_the_noise() -> None:
     spurious = cand(resid + 0.002 * rng.standard_normal(n))
     assert fitting.verdict([spurious], sig, rms, n, resid, sigma)[0] == "none"
     assert fitting.verdict([good], sig, rms, n)[0] == "none"   # without the residuals
+
+
+# -- surrogate mechanics ----------------------------------------------------------------------
+
+def test_switched_off_dof_columns_are_skipped_without_changing_the_orbit() -> None:
+    """Belt on, backlash off: the inerter DOF relaxes to zero, its two Jacobian columns are
+    not perturbed (two periods fewer), the orbit is the same; a name that is no state is
+    refused by name."""
+    r = round(em.ratio_of(7.2), 4)
+    p = {**effects.EVAL_PARAMS, **effects.EFFECTS["belt_elasticity"].to_fmu(0.1)}
+    assert effects.relaxed_states(p) == effects.INERTER_STATES
+    kw = dict(identifier="RigEffects", rtol=1e-6)
+    full = ss.steady_state(200.0, r, p, **kw)
+    fast = ss.steady_state(200.0, r, p, inactive_states=effects.relaxed_states(p), **kw)
+    assert full.converged and fast.converged
+    assert fast.amplitude_m == pytest.approx(full.amplitude_m, rel=1e-5)
+    assert fast.periods <= full.periods - 2
+    with pytest.raises(KeyError, match="flywheel_angle"):
+        ss.steady_state(200.0, r, p, inactive_states=("flywheel_angle",), **kw)
+
+
+def test_branch_aware_interpolant_follows_the_data_across_a_fold_only() -> None:
+    """Column 0 rises steeply but smoothly (PCHIP everywhere); column 1 jumps between two
+    grid magnitudes (a fold): there the value is the branch the data are on."""
+    grid = np.array([0.0, 1.0, 2.0, 3.0])
+    table = np.array([[0.0, 0.0], [0.5, 0.05], [1.0, 1.20], [1.5, 1.25]])
+    for y1 in (1.2, 0.05, 0.6):
+        f = fitting.BranchAwareInterpolant(grid, table, True, np.array([9.0, y1]))
+        smooth = fitting.BranchAwareInterpolant(grid, table, False)(1.3)
+        v = f(1.3)
+        assert v[0] == pytest.approx(smooth[0])             # no fold: PCHIP
+        expect = {1.2: 1.2, 0.05: 0.05}.get(y1, smooth[1])  # the data's branch
+        assert v[1] == pytest.approx(expect)
+        assert f(np.array([0.5, 2.5]))[:, 1] == pytest.approx(smooth_at(grid, table, [0.5, 2.5]))
+    assert not fitting.BranchAwareInterpolant(grid, table, False).jump.any()
+
+
+def smooth_at(grid: np.ndarray, table: np.ndarray, x: list[float]) -> np.ndarray:
+    return fitting.BranchAwareInterpolant(grid, table, False)(np.array(x))[:, 1]
+
+
+def test_strided_speeds_refined_where_the_nominal_curve_bends() -> None:
+    """A sharp anti-resonance between two strided speeds is evaluated after all."""
+    speeds = np.arange(150.0, 251.0, 4.0)
+    pts = [data.Point("tmd", 1.0, float(s), 0.01, line=i + 2) for i, s in enumerate(speeds)]
+    nominal = np.log(0.01) + 0.002 * (speeds - 150.0)
+    dip = 10                                                 # 190 rpm, not on the stride
+    nominal[dip] -= 0.5
+    idx = list(range(len(pts)))
+    plain = fitting._strided(pts, idx, 3)
+    refined = fitting._strided(pts, idx, 3, nominal)
+    assert dip not in plain and dip in refined
+    assert set(plain) <= set(refined) and len(refined) <= len(plain) + 3
+

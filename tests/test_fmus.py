@@ -416,3 +416,14 @@ def test_runup_speed_profile_integrates_the_crank_phase() -> None:
     assert np.allclose(s, [speed(tt) for tt in t], rtol=0, atol=1e-9)
     assert np.max(np.abs(sol.y[0])) > 0.01
     assert np.max(np.abs(np.array(x) - sol.y[0])) < 1e-7
+
+
+def test_extracted_fmus_are_removed_at_exit() -> None:
+    """A process that loads FMUs leaves no extraction directory behind."""
+    code = ("from pyfmu_wrapper import fmus\n"
+            "print(fmus.info('TMDCVT').unzipdir)\n"
+            "print(fmus.info('RigEffects').unzipdir)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert len(out) == 2
+    assert not any(Path(d).exists() for d in out)

@@ -41,11 +41,11 @@ Result = tuple[float, dict, float]   # amplitude, orbit initial state, largest |
 #: rig settles on from the start, marched TRANSIENT_PERIODS periods, then Newton again (as a
 #: rig run: the wandering Newton iterate itself is no physical state)
 TRANSIENT_PERIODS = 60
-#: Newton iterations of the first attempt (converging solves take 2-4; a wandering Newton
-#: near a fold costs ~50 periods at 12, measured on the hardening spring)
+#: Newton iterations of each attempt (converging solves take 2-4; a wandering Newton near a
+#: fold costs ~50 periods at 12, measured on the hardening spring; a second Newton that
+#: wanders off to a huge orbit cost 7 s per point at 61 ms per period, so where the second
+#: one fails the marched state is the answer)
 FIRST_NEWTON = 6
-#: last resort: periods of plain time-stepping after the second Newton
-MAX_PERIODS = 60
 #: steady-state tolerance (scaled distance to the orbit, pyfmu_wrapper.steady_state): 1e-4
 #: of the amplitude (1e-3 measured no faster)
 SOLVE_RTOL = 1e-4
@@ -63,8 +63,10 @@ def _solve(inst, speed: float, ratio: float, p: dict, start: dict | None  # noqa
                             max_periods=TRANSIENT_PERIODS, **kw)
     if march.converged:
         return march
-    return ss.steady_state(speed, ratio, p, initial_state=march.initial_state,
-                           max_periods=MAX_PERIODS, **kw)
+    st = ss.steady_state(speed, ratio, p, initial_state=march.initial_state, max_periods=0,
+                         max_newton=FIRST_NEWTON, **kw)
+    # not periodic (yet): the amplitude the rig reads after the transient, as the emulator's
+    return st if st.converged else march
 
 
 def _eval_chunk(chunk: Sequence[Task]) -> list[Result]:

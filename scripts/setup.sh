@@ -8,6 +8,8 @@ need_apt=()
 command -v gcc >/dev/null 2>&1 || need_apt+=(gcc)
 command -v valgrind >/dev/null 2>&1 || need_apt+=(valgrind)
 command -v cmake >/dev/null 2>&1 || need_apt+=(cmake)
+# Debian's python3 has no venv/ensurepip without python3-venv
+"${PYTHON:-python3}" -c "import ensurepip, venv" >/dev/null 2>&1 || need_apt+=(python3-venv)
 if [ ${#need_apt[@]} -gt 0 ]; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
     export DEBIAN_FRONTEND=noninteractive

@@ -330,19 +330,17 @@ def test_branch_aware_interpolant_follows_the_data_across_a_fold_only() -> None:
     grid magnitudes (a fold): there the value is the branch the data are on."""
     grid = np.array([0.0, 1.0, 2.0, 3.0])
     table = np.array([[0.0, 0.0], [0.5, 0.05], [1.0, 1.20], [1.5, 1.25]])
+    plain = fitting.BranchAwareInterpolant(grid, table, False)
+    assert not plain.jump.any()
+    smooth = plain(1.3)
     for y1 in (1.2, 0.05, 0.6):
         f = fitting.BranchAwareInterpolant(grid, table, True, np.array([9.0, y1]))
-        smooth = fitting.BranchAwareInterpolant(grid, table, False)(1.3)
         v = f(1.3)
         assert v[0] == pytest.approx(smooth[0])             # no fold: PCHIP
         expect = {1.2: 1.2, 0.05: 0.05}.get(y1, smooth[1])  # the data's branch
         assert v[1] == pytest.approx(expect)
-        assert f(np.array([0.5, 2.5]))[:, 1] == pytest.approx(smooth_at(grid, table, [0.5, 2.5]))
-    assert not fitting.BranchAwareInterpolant(grid, table, False).jump.any()
-
-
-def smooth_at(grid: np.ndarray, table: np.ndarray, x: list[float]) -> np.ndarray:
-    return fitting.BranchAwareInterpolant(grid, table, False)(np.array(x))[:, 1]
+        x = np.array([0.5, 2.5])                            # segments without a fold
+        assert f(x)[:, 1] == pytest.approx(plain(x)[:, 1])
 
 
 def test_strided_speeds_refined_where_the_nominal_curve_bends() -> None:

@@ -53,6 +53,8 @@ SOLVE_RTOL = 1e-4
 
 def _solve(inst, speed: float, ratio: float, p: dict, start: dict | None  # noqa: ANN001
            ) -> ss.SteadyState:
+    # 16 samples per period: Hermite extrema error ~ (2 pi / 16)^4 / 384 = 6e-5 of the
+    # amplitude (steady_state module docstring), far below the rig's 1.5 % noise
     kw = dict(identifier="RigEffects", rtol=SOLVE_RTOL, instance=inst, samples_per_period=16,
               inactive_states=relaxed_states(p))
     st = ss.steady_state(speed, ratio, p, initial_state=start, max_periods=0,
@@ -167,8 +169,9 @@ class BranchAwareInterpolant:
     the rule of the grid solves' branch selection (_second_branch); without data, PCHIP.
     Why: the model's fold lies a little off the rig's (another formulation), so on one side
     of it the data's branch is missing, and a smooth interpolant across the fold predicts an
-    amplitude between the branches. Measured on a hardening-spring dataset (h = 0.0004):
-    one point at 0.9 in ln A made the held-out RMS 0.075 (0.036 without it)."""
+    amplitude between the branches. Measured on a hardening-spring dataset (h = 0.0004,
+    seed 101, same surrogate tables): one point at 0.9 in ln A made the held-out RMS 0.075;
+    0.038 with this rule."""
 
     def __init__(self, grid: np.ndarray, table: np.ndarray, branch_jumps: bool,
                  data: np.ndarray | None = None) -> None:

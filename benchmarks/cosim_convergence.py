@@ -30,9 +30,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from pyfmu_wrapper import fmus, master, plots  # noqa: E402
+from pyfmu_wrapper import fmus, master, plots, relations
 
 H_COARSE = 0.032
 STEPS = [H_COARSE / 2 ** k for k in range(6)]  # 0.032 ... 0.001 s, all on one grid
@@ -41,7 +39,7 @@ STEPS = [H_COARSE / 2 ** k for k in range(6)]  # 0.032 ... 0.001 s, all on one g
 def convergence(t_end: float = 4.0, speed_rpm: float = 220.0,
                 inertance_kg: float = 7.2) -> list[dict]:
     """Error of x versus h for every scheme and extrapolation order, d = 11 N and d = 0."""
-    r = fmus.ratio_for_inertance(inertance_kg)
+    r = relations.ratio_for_inertance(inertance_kg)
     rows = []
     cases = [(d, scheme, p) for d in (11.0, 0.0) for scheme in master.SCHEMES
              for p in (0, 1, 2)]
@@ -71,7 +69,7 @@ def steady(scheme: str, h: float, periods: int, speeds: list[float],
     rows = []
     cases = [(i, s) for i in fmus.PAPER_INERTANCES_KG for s in speeds]
     for inertance, s in tqdm(cases, desc=f"steady {scheme} h={h:g}", file=sys.stderr):
-        r = fmus.ratio_for_inertance(inertance)
+        r = relations.ratio_for_inertance(inertance)
         T = 60.0 / s
         settle = master.simulate_coupled(s, r, 150 * T, T / 100, record_every=100)
         t_s = float(settle["time"][-1])

@@ -22,12 +22,10 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from tqdm import tqdm
 
-import rig_emulator as em  # noqa: E402
-from tqdm import tqdm  # noqa: E402
-
-from pyfmu_wrapper.diagnosis import data, report  # noqa: E402
+from pyfmu_wrapper.apps.diagnosis import data, report
+from tests.reference import rig_emulator as em
 
 # injected magnitudes (emulator units: m, rad/s, N, -, -, -); none lie on the fit grids
 MAGNITUDES = {

@@ -17,11 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-
-import rig_emulator as em  # noqa: E402
-
-from pyfmu_wrapper.diagnosis import data, fitting, report  # noqa: E402
+from pyfmu_wrapper.apps.diagnosis import data, fitting, report
+from tests.reference import rig_emulator as em
 
 
 def main() -> int:

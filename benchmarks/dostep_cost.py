@@ -14,17 +14,13 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-import oracle  # noqa: E402  (the independent reference lives with the tests)
-
-from pyfmu_wrapper import fmus  # noqa: E402
+from pyfmu_wrapper import fmus, relations
+from tests.reference import oracle
 
 
 def run_fmu(ident: str, values: dict, t_end: float, h: float) -> tuple[float, np.ndarray]:
@@ -47,7 +43,7 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=10.0)
     args = ap.parse_args()
     s, I = 220.0, 7.2
-    r = fmus.ratio_for_inertance(I)
+    r = relations.ratio_for_inertance(I)
     T = 60.0 / s
     f, jac = oracle.rig_rhs(s, r)
     ref = solve_ivp(f, (0, args.seconds), [0, 0, 0, 0], method="Radau", rtol=1e-10,

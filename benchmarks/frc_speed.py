@@ -41,8 +41,9 @@ from pathlib import Path
 
 import numpy as np
 
-from pyfmu_wrapper import fmus, frc, sweep
-from pyfmu_wrapper.steady_state import steady_state
+from pyfmu_wrapper import fmus, relations
+from pyfmu_wrapper.analysis import frc, sweep
+from pyfmu_wrapper.analysis.steady_state import steady_state
 
 INERTANCE_KG = 7.2
 TIGHT = {"solver_rtol": 1e-11, "solver_atol": 1e-14}
@@ -57,7 +58,7 @@ def reference(speeds: np.ndarray, r: float) -> np.ndarray:
         inst.free()
 
 
-def timed(fn, *args, **kw):  # noqa: ANN001, ANN201 - tiny helper
+def timed(fn, *args, **kw):
     t0 = time.perf_counter()
     out = fn(*args, **kw)
     return out, time.perf_counter() - t0
@@ -131,7 +132,7 @@ def auto_frc(speeds: np.ndarray, I: float, ntst: int = 200, downward: bool = Tru
     c = P["c_const"] + P["c_I"] * I
     minv = np.linalg.inv(np.array([[M + I, -I], [-I, m + I]]))
 
-    def func(u, par):  # noqa: ANN001, ANN202 - bifpy callback, traced symbolically
+    def func(u, par):
         x, vx, y, vy, p, q = (u[i] for i in range(6))
         w = par[0] * math.pi / 30.0
         g = k * (x - y) + c * (vx - vy) + d * 2 / math.pi * np.arctan(sig * (vx - vy))
@@ -147,7 +148,7 @@ def auto_frc(speeds: np.ndarray, I: float, ntst: int = 200, downward: bool = Tru
                   [-link, k - (m + I) * w0 ** 2 + 1j * c * w0]])
     X, Y = np.linalg.solve(Z, np.array([K * A, 0.0], dtype=complex))
 
-    def stpnt(u, par, t):  # noqa: ANN001, ANN202
+    def stpnt(u, par, t):
         cs, sn = np.cos(2 * math.pi * t), np.sin(2 * math.pi * t)
         u[0] = X.real * cs - X.imag * sn
         u[1] = -w0 * (X.real * sn + X.imag * cs)
@@ -194,7 +195,7 @@ def auto_curve(speeds: np.ndarray, r: float) -> tuple[np.ndarray, float, int] | 
               f"tracing + Fortran compile + start: {(wall - overhead_s) / n * 1e3:.1f} ms per "
               "point without it", flush=True)
         return amps, wall, n
-    except Exception as exc:  # noqa: BLE001 - reported as unavailable, never hidden
+    except Exception as exc:
         return f"{type(exc).__name__}: {exc}"
 
 
@@ -205,7 +206,7 @@ def cpu_timed_batch(cvt_ratio: float, speeds: list[float]) -> float:
     return time.process_time() - t0
 
 
-def cluster_client(n_workers: int):  # noqa: ANN201 - dask types
+def cluster_client(n_workers: int):
     from dask.distributed import Client, LocalCluster
 
     cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
@@ -228,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, default=None, help="also write the figures as JSON")
     ap.add_argument("--no-auto", action="store_true", help="skip (d) AUTO-07p")
     args = ap.parse_args(argv)
-    r = fmus.ratio_for_inertance(INERTANCE_KG)
+    r = relations.ratio_for_inertance(INERTANCE_KG)
     n_curve = 11 if args.quick else 41
     speeds = np.linspace(150.0, 250.0, n_curve)
     sub_scipy = speeds[[n_curve // 4, n_curve // 2, (3 * n_curve) // 4]] if args.quick else \

@@ -4,7 +4,7 @@
         [--rates 0.05 0.1 0.2 0.5 1 2] [--durations 15 30 60 120]
 
 For each ramp duration (150 <-> 250 rpm, 5 s hold, 5 s tail, h = 5 ms) the best fixed ratio
-is found once (pyfmu_wrapper.runup.best_fixed_ratio, exact CoupledRig); for each actuator rate
+is found once (pyfmu_wrapper.apps.runup.best_fixed_ratio, exact CoupledRig); for each actuator rate
 [1/s] the controller is co-simulated, with actuator_rate = rate and actuator_rate_decrease
 scaled by the same factor as the FMU defaults (0.5/s : 1/s). Writes sweep.csv / sweep.json
 (peaks [m], the ratio best-fixed peak / controller peak: > 1 means the controller wins) and
@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from pyfmu_wrapper import fmus, runup
+from pyfmu_wrapper import fmus
+from pyfmu_wrapper.apps import runup
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -41,10 +41,10 @@ def compute(speeds_rpm: list[float], grid: int = 41, xatol: float = 1e-5,
     Returns {"speed_rpm", "cvt_ratio", "inertance_kg", "amplitude_m", "grid_inertance_kg",
     "grid_amplitude_m"} (lists)."""
     import numpy as np
+    from pyfmu_wrapper.steady_state import inertance_of, steady_state
     from scipy.optimize import minimize_scalar
 
     from pyfmu_wrapper import fmus, frc
-    from pyfmu_wrapper.steady_state import inertance_of, steady_state
 
     p = fmus.info("CoupledRig").parameters()
     r_lo, r_hi = float(p["cvt_ratio_min"]), float(p["cvt_ratio_max"])

@@ -14,9 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from pyfmu_wrapper import fmus, master, plots  # noqa: E402
+from pyfmu_wrapper import master, plots, relations
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -28,7 +26,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scheme", default=master.DEFAULT_SCHEME, choices=master.SCHEMES)
     args = ap.parse_args(argv)
 
-    r = fmus.ratio_for_inertance(args.inertance)          # eq 10 inverted
+    r = relations.ratio_for_inertance(args.inertance)          # eq 10 inverted
     h = master.DEFAULT_STEP[args.scheme]
     with master.CoSimPair(scheme=args.scheme, h=h) as pair:
         pair.reset(args.speed_rpm, r)                       # from rest, t0 = 0

@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pyfmu_wrapper import fmus, sweep
+from pyfmu_wrapper import fmus
+from pyfmu_wrapper.analysis import sweep
 
 
 def main(argv: list[str] | None = None) -> int:

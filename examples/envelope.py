@@ -13,10 +13,11 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from pyfmu_wrapper import frc, sweep  # noqa: E402
+from pyfmu_wrapper import sweep
+from pyfmu_wrapper.analysis import frc
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -12,10 +12,10 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from pyfmu_wrapper import fmus, frc  # noqa: E402
+from pyfmu_wrapper import frc, relations
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -29,7 +29,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     first, last, step = args.speeds
     speeds = np.arange(first, last + 1e-9, step)
-    r = fmus.ratio_for_inertance(args.inertance)          # eq 10 inverted
+    r = relations.ratio_for_inertance(args.inertance)          # eq 10 inverted
     pts = frc.frc_points(speeds, r, path=args.path, progress=True)
     amp = np.array([p.amplitude_m for p in pts])
     bare = frc.frc(speeds, None)                           # eq 14, tmd_force = 0

@@ -16,14 +16,11 @@ example_runup.png (ratio command and displacement vs speed) and example_runup.cs
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from pyfmu_wrapper import runup  # noqa: E402
+from pyfmu_wrapper import runup
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -162,7 +162,7 @@ class Instance:
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
         self.time = 0.0
 
-    def _log(self, env, instance_name, status, category, message) -> None:  # noqa: ANN001
+    def _log(self, env, instance_name, status, category, message) -> None:
         label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
         text = (message or b"").decode(errors="replace").replace("%%", "%").replace("##", "#")
         self.messages.append((label, (category or b"").decode(errors="replace"), text))
@@ -211,7 +211,7 @@ class Instance:
     def free(self) -> None:
         try:
             self.fmu.terminate()
-        except Exception:  # noqa: BLE001 - terminate is not allowed in every state
+        except Exception:
             pass
         self.fmu.freeInstance()
 
@@ -220,20 +220,3 @@ class Instance:
 
     def __exit__(self, *exc: object) -> None:
         self.free()
-
-
-def ratio_for_inertance(inertance_kg: float, params: Mapping[str, float] | None = None) -> float:
-    """CVT ratio r giving inertance I: the inverse of eq 10, I = (I_1 + r^2 I_2)/d_p^2.
-
-    Parameters default to the FMU's own start values (TMDCVT variable table)."""
-    p = dict(info("TMDCVT").parameters())
-    p.update(params or {})
-    radicand = (inertance_kg * p["pinion_diameter"] ** 2 - p["inertia_drive"]) / p["inertia_driven"]
-    if not math.isfinite(inertance_kg) or radicand < 0:
-        raise ValueError(f"inertance {inertance_kg} kg is below I(r=0) = "
-                         f"{p['inertia_drive'] / p['pinion_diameter'] ** 2:.4g} kg")
-    r = math.sqrt(radicand)
-    if not p["cvt_ratio_min"] - 1e-9 <= r <= p["cvt_ratio_max"] + 1e-9:
-        raise ValueError(f"inertance {inertance_kg} kg needs cvt_ratio {r:.4f}, outside "
-                         f"[{p['cvt_ratio_min']}, {p['cvt_ratio_max']}]")
-    return min(max(r, p["cvt_ratio_min"]), p["cvt_ratio_max"])

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from pyfmu_wrapper import fmus
-from pyfmu_wrapper.steady_state import steady_state
+from pyfmu_wrapper.analysis.steady_state import steady_state
 
 H = 5e-3
 

@@ -13,11 +13,9 @@ import numpy as np
 import pytest
 
 from pyfmu_wrapper import fmus
-from pyfmu_wrapper import steady_state as ss
-from pyfmu_wrapper.diagnosis import data, effects, fitting, report
-
-sys.path.insert(0, str(Path(__file__).parent))
-import rig_emulator as em  # noqa: E402
+from pyfmu_wrapper.analysis import steady_state as ss
+from pyfmu_wrapper.apps.diagnosis import data, effects, fitting, report
+from tests.reference import rig_emulator as em
 
 CORE = ("x", "v", "relative_displacement", "relative_velocity")
 OUTPUTS = ("a", "relative_force", "y", "inertance", "damping", "applied_cvt_ratio",

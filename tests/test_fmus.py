@@ -11,13 +11,13 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
-import oracle
 import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu, validate_model_description
 
 from pyfmu_wrapper import fmus
+from tests.reference import oracle
 
 IDS = fmus.FMU_IDS
 

@@ -7,10 +7,11 @@ import json
 import math
 
 import numpy as np
-import oracle
 import pytest
 
-from pyfmu_wrapper import frc, sweep
+from pyfmu_wrapper.analysis import frc, sweep
+from pyfmu_wrapper.apps import paper
+from tests.reference import oracle
 
 
 def test_no_tmd_resonance_matches_the_analytic_peak():
@@ -77,7 +78,7 @@ def test_bad_frc_request_names_the_field(speeds, ratio, field):
 def test_widened_range_accepts_19_5_kg_only_when_widened():
     with pytest.raises(ValueError, match="inertances_kg"):
         frc.ratios_for_inertances([19.5])
-    r = frc.ratios_for_inertances([19.5], {"cvt_ratio_max": frc.WIDENED_CVT_RATIO_MAX})
+    r = frc.ratios_for_inertances([19.5], {"cvt_ratio_max": paper.widened_cvt_ratio_max()})
     assert oracle.inertance(float(r[0])) == pytest.approx(19.5, rel=1e-9)
 
 

@@ -1,9 +1,9 @@
 """Issue 3: the linearised FMUs confirm paper eq 1, omega_TMD(I) = sqrt(k/(m+I)).
 
-References are independent of pyfmu_wrapper.linearise: the paper's parameters and eqs 10-13
+References are independent of pyfmu_wrapper.analysis.linearise: the paper's parameters and eqs 10-13
 (tests/oracle.py), the model description parsed with xml.etree, numpy/scipy eigen-solves of
 the 2x2 mass/damping/stiffness matrices, and the time-domain steady state of the FMUs
-(pyfmu_wrapper.steady_state: co-simulation and CoupledRig).
+(pyfmu_wrapper.analysis.steady_state: co-simulation and CoupledRig).
 """
 
 from __future__ import annotations
@@ -15,12 +15,12 @@ import xml.etree.ElementTree as ET
 import zipfile
 
 import numpy as np
-import oracle
 import pytest
 from scipy.linalg import eigh
 
-from pyfmu_wrapper import cli, fmus
-from pyfmu_wrapper import linearise as L
+from pyfmu_wrapper import cli, fmus, relations
+from pyfmu_wrapper.analysis import linearise as L
+from tests.reference import oracle
 
 P = oracle.PAPER
 OFF = {"friction_force": 0.0}
@@ -217,9 +217,9 @@ def test_linear_frc_matches_analytic_2x2_solve(source: str, I_kg: float) -> None
 @pytest.mark.parametrize("I_kg,speed", [(2.4, 240.0), (7.2, 190.0), (7.2, 222.0),
                                         (9.3, 226.0), (12.0, 205.0)])
 def test_linear_frc_matches_cosimulated_frc(I_kg: float, speed: float) -> None:
-    from pyfmu_wrapper.steady_state import steady_state
+    from pyfmu_wrapper.analysis.steady_state import steady_state
 
-    r = fmus.ratio_for_inertance(I_kg)
+    r = relations.ratio_for_inertance(I_kg)
     ss = steady_state(speed, r, OFF, path="cosim")
     assert ss.converged
     sys = L.rig_linear_model(r, OFF)
@@ -259,9 +259,9 @@ def test_describing_function_limits_and_bad_input() -> None:
 def test_equivalent_linearisation_matches_time_domain_frc(I_kg: float, speed: float) -> None:
     """Friction on (d = 11 N): the describing-function damper reproduces the nonlinear
     steady state of CoupledRig within 1 % (the TMD slides the whole cycle here)."""
-    from pyfmu_wrapper.steady_state import steady_state
+    from pyfmu_wrapper.analysis.steady_state import steady_state
 
-    r = fmus.ratio_for_inertance(I_kg)
+    r = relations.ratio_for_inertance(I_kg)
     ss = steady_state(speed, r, None, path="coupled")
     assert ss.converged
     eq = L.equivalent_linear_response(speed, r)

@@ -11,10 +11,10 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import oracle
 import pytest
 
-from pyfmu_wrapper import cli, fmus, master
+from pyfmu_wrapper import cli, master, relations
+from tests.reference import oracle
 
 REPO = Path(__file__).resolve().parent.parent
 R72 = None
@@ -23,7 +23,7 @@ R72 = None
 def ratio72() -> float:
     global R72
     if R72 is None:
-        R72 = fmus.ratio_for_inertance(7.2)
+        R72 = relations.ratio_for_inertance(7.2)
     return R72
 
 
@@ -101,7 +101,7 @@ def test_widened_cvt_range() -> None:
 def test_linear_case_stays_on_analytic_steady_state() -> None:
     """d = 0: started on the analytic steady state (oracle's complex 2x2 solve), the
     co-simulated pair must stay on it: an independent check of both FMUs and the coupling."""
-    s, r = 210.0, fmus.ratio_for_inertance(5.2)
+    s, r = 210.0, relations.ratio_for_inertance(5.2)
     X, Y = oracle.linear_response(s, r)
     w = oracle.omega(s)
     U = Y - X
@@ -204,7 +204,7 @@ def test_communication_points_are_t0_plus_n_h() -> None:
     (lambda: master.cosimulate(220.0, 1.0, 1.0, 1e-3, initial_state={"y": 0.0}), KeyError,
      "y"),
 ])
-def test_bad_arguments(call, exc, field) -> None:  # noqa: ANN001
+def test_bad_arguments(call, exc, field) -> None:
     with pytest.raises(exc, match=field):
         call()
 

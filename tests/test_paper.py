@@ -16,8 +16,10 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
 
-from pyfmu_wrapper import fmus, frc, paper
-from pyfmu_wrapper.steady_state import steady_state
+from pyfmu_wrapper import fmus, relations
+from pyfmu_wrapper.analysis import frc
+from pyfmu_wrapper.analysis.steady_state import steady_state
+from pyfmu_wrapper.apps import paper
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +32,7 @@ def rig():
 def envelope_min(speed: float, params: dict, rig) -> tuple[float, float]:
     """Minimum over I in [2.4, 12] kg (bounded Brent, 0.02 kg) of the steady amplitude."""
     def amp(I: float) -> float:
-        return steady_state(speed, fmus.ratio_for_inertance(I), params,
+        return steady_state(speed, relations.ratio_for_inertance(I), params,
                             instance=rig).amplitude_m
     res = minimize_scalar(amp, bounds=(2.4, 12.0), method="bounded",
                           options={"xatol": 0.02})

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from pyfmu_wrapper import cli, fmus, runup
+from pyfmu_wrapper import cli, fmus
+from pyfmu_wrapper.apps import runup
 
 
 def test_ratio_ramp_energy_balance_against_scipy() -> None:
@@ -135,7 +136,7 @@ def test_scenario_validation() -> None:
         runup.Scenario(duration_s=math.nan)
 
 
-def test_runup_verb_writes_json_and_plots(tmp_path) -> None:  # noqa: ANN001
+def test_runup_verb_writes_json_and_plots(tmp_path) -> None:
     rc = cli.main(["runup", "--out", str(tmp_path), "--duration", "6", "--hold", "2",
                    "--tail", "1", "--no-progress"])
     assert rc == 0

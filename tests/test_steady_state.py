@@ -1,4 +1,4 @@
-"""Steady states (pyfmu_wrapper.steady_state) against independent oracles.
+"""Steady states (pyfmu_wrapper.analysis.steady_state) against independent oracles.
 
 - linear case (friction 0) vs the analytic complex solve of tests/oracle.py, within 0.3 %;
 - dry friction at 220 rpm, I = 7.2 kg vs shooting on the scipy Radau oracle, within 1 %;
@@ -11,13 +11,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import oracle
 import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import fsolve
 
 from pyfmu_wrapper import fmus
-from pyfmu_wrapper import steady_state as ss
+from pyfmu_wrapper.analysis import steady_state as ss
+from tests.reference import oracle
 
 
 @pytest.fixture(scope="module")

@@ -23,7 +23,7 @@ def _fmu_of(item: pytest.Item) -> str:
 
 
 @pytest.hookimpl(hookwrapper=True)
-def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo):  # noqa: ANN201
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo):
     outcome = yield
     rep = outcome.get_result()
     marker = item.get_closest_marker("compliance_check")
@@ -34,7 +34,7 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo):  # noqa
         _RESULTS[(marker.args[0], _fmu_of(item))].append(result)
 
 
-def pytest_terminal_summary(terminalreporter, exitstatus: int) -> None:  # noqa: ANN001
+def pytest_terminal_summary(terminalreporter, exitstatus: int) -> None:
     if not _RESULTS:
         return
     checks = sorted({c for c, _ in _RESULTS}, key=lambda c: list(_RESULTS).index(

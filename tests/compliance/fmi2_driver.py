@@ -172,7 +172,7 @@ class Raw:
             1 if logging_on else 0)
         self.freed = self.c is None
 
-    def _log6(self, env, instance_name, status, category, fmt, arg) -> None:  # noqa: ANN001
+    def _log6(self, env, instance_name, status, category, fmt, arg) -> None:
         message = arg if fmt == b"%s" else fmt
         self.messages.append((status, (category or b"").decode(errors="replace"),
                               (message or b"").decode(errors="replace")))

@@ -48,7 +48,7 @@ def libcosim_pair(structure_fmu: str, tmd_fmu: str, speed_rpm: float, cvt_ratio:
     return _observe_x(ex, s, vs["x"], t_end, h, window)
 
 
-def _observe_x(ex, s: int, vr_x: int, t_end: float, h: float,  # noqa: ANN001
+def _observe_x(ex, s: int, vr_x: int, t_end: float, h: float,
                window: float) -> float:
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimObserver import CosimObserver

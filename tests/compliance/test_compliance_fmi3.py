@@ -40,7 +40,7 @@ class Fmu3:
         self.f = self.slave._functions
         self.time = 0.0
 
-    def log(self, env, status, category, message) -> None:  # noqa: ANN001
+    def log(self, env, status, category, message) -> None:
         self.messages.append((status, message.decode(errors="replace")))
 
     def instantiate(self) -> None:
@@ -162,7 +162,7 @@ def test_fmi3_serialized_state_replays_bit_identically(fmu: str) -> None:
     b.free()
 
 
-def _fmi3_machine(fmu: str):  # noqa: ANN202 - a hypothesis state machine class
+def _fmi3_machine(fmu: str):
     from hypothesis import strategies as st
     from hypothesis.stateful import RuleBasedStateMachine, precondition, rule
 

@@ -18,7 +18,7 @@ from fmpy.validation import validate_fmu
 from importers import coupled_rig_amplitude, libcosim_pair, libcosim_ssp
 from test_compliance_validate import fmutool_check
 
-from pyfmu_wrapper import fmus
+from pyfmu_wrapper import fmus, relations
 
 PAPER3 = ("TMDCVT", "MainStructure", "CoupledRig")
 SPEEDS = (210.0, 220.0, 235.0)
@@ -35,7 +35,7 @@ def ssp_path() -> Path:
 
 @pytest.fixture(scope="module")
 def reference() -> dict[float, float]:
-    r = fmus.ratio_for_inertance(INERTANCE)
+    r = relations.ratio_for_inertance(INERTANCE)
     return {s: coupled_rig_amplitude(s, r, T_END, WINDOW) for s in SPEEDS}
 
 
@@ -66,7 +66,7 @@ def test_libcosim_loads_and_simulates(fmu: str) -> None:
 @check("libcosim pair (API)")
 @pytest.mark.parametrize("speed", SPEEDS)
 def test_libcosim_pair_matches_coupled_rig(reference: dict[float, float], speed: float) -> None:
-    r = fmus.ratio_for_inertance(INERTANCE)
+    r = relations.ratio_for_inertance(INERTANCE)
     amp = libcosim_pair(fmu_file("MainStructure"), fmu_file("TMDCVT"), speed, r, T_END,
                         H_JACOBI, WINDOW)
     assert amp == pytest.approx(reference[speed], rel=0.01), (amp, reference[speed])
@@ -189,7 +189,7 @@ def test_fmucontainer_pair_matches_coupled_rig(reference: dict[float, float],
                           capture_output=True, text=True, cwd=tmp_path, timeout=120)
     container = tmp_path / "RigContainer.fmu"
     assert proc.returncode == 0 and container.exists(), proc.stdout + proc.stderr
-    r = fmus.ratio_for_inertance(INERTANCE)
+    r = relations.ratio_for_inertance(INERTANCE)
     for speed in SPEEDS:
         res = simulate_fmu(str(container), stop_time=T_END, step_size=1e-3,
                            output_interval=1e-3, output=["x"],

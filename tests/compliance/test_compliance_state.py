@@ -145,7 +145,7 @@ def test_100_instances_interleaved_and_threaded(fmu: str) -> None:
                     acc[i].append(runs[i].step())
             for i in idx:
                 out[i] = np.array(acc[i])
-        except BaseException as exc:  # noqa: BLE001 - reported below
+        except BaseException as exc:
             errors.append(exc)
 
     threads = [threading.Thread(target=worker, args=(list(range(k, N_INSTANCES, 4)),))

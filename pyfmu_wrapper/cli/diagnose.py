@@ -16,11 +16,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     ap.add_argument("--out", type=Path, required=True, help="output directory")
     ap.add_argument("--workers", type=int, default=2,
                     help="dask worker processes (0 = serial; default 2)")
-    ap.set_defaults(func=_run)
+    ap.set_defaults(func=run)
 
 
-def _run(args: argparse.Namespace) -> int:
-    from .diagnosis import report
+def run(args: argparse.Namespace) -> int:
+    from ..apps.diagnosis import report
 
     t0 = time.perf_counter()
     js = report.run(args.data, args.out, workers=args.workers)

@@ -13,7 +13,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                       "CVTController (plots + runup.json)",
         description="Co-simulates MainStructure + TMDCVT + CVTController through a run-up and "
                     "a run-down of the servo speed and compares no TMD, the best fixed CVT "
-                    "ratio and the automatic controller (pyfmu_wrapper.runup).")
+                    "ratio and the automatic controller (pyfmu_wrapper.apps.runup).")
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.add_argument("--duration", type=float, default=60.0,
                    help="ramp duration [s] of each direction (default 60)")
@@ -36,7 +36,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from . import runup
+    from ..apps import runup
 
     ctrl: dict[str, float] = {}
     if args.actuator_rate is not None:

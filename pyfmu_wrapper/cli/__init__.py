@@ -10,17 +10,9 @@ import argparse
 import importlib
 import sys
 
-# verb -> module providing register(subparsers) that sets defaults(func=...)
-VERBS: dict[str, str] = {
-    "diagnose": "pyfmu_wrapper.cmd_diagnose",
-    "build": "pyfmu_wrapper.cmd_build",
-    "rig": "pyfmu_wrapper.cmd_rig",
-    "paper": "pyfmu_wrapper.cmd_paper",
-    "frc": "pyfmu_wrapper.cmd_paper",
-    "sweep": "pyfmu_wrapper.cmd_paper",
-    "linearise": "pyfmu_wrapper.cmd_linearise",
-    "runup": "pyfmu_wrapper.cmd_runup",
-}
+# verb -> its module, which provides register(subparsers) setting defaults(func=...)
+VERBS: dict[str, str] = {verb: f"pyfmu_wrapper.cli.{verb}" for verb in (
+    "rig", "paper", "frc", "sweep", "linearise", "runup", "diagnose", "build")}
 
 
 def parser() -> argparse.ArgumentParser:

@@ -2,7 +2,7 @@
 cross-validation and the verdict.
 
 Cost plan (issue item 5): every candidate has one magnitude. The RigEffects FMU's steady
-state (pyfmu_wrapper.steady_state, Newton shooting) is computed once per data point and
+state (pyfmu_wrapper.analysis.steady_state, Newton shooting) is computed once per data point and
 grid magnitude (effects.EFFECTS[...].grid), in parallel on a dask LocalCluster, warm-started
 from the nominal orbit; all fits and all folds then use a monotone (PCHIP) interpolant of
 ln(amplitude) over the magnitude, so cross-validation costs no further simulations.
@@ -17,7 +17,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
-from .. import steady_state as ss
+from ...analysis import steady_state as ss
+from ...relations import linear_steady_state
 from .data import Dataset
 from .effects import EFFECTS, EVAL_PARAMS, Effect, fine_grid, relaxed_states
 
@@ -46,12 +47,12 @@ TRANSIENT_PERIODS = 60
 #: wanders off to a huge orbit cost 7 s per point at 61 ms per period, so where the second
 #: one fails the marched state is the answer)
 FIRST_NEWTON = 6
-#: steady-state tolerance (scaled distance to the orbit, pyfmu_wrapper.steady_state): 1e-4
+#: steady-state tolerance (scaled distance to the orbit, pyfmu_wrapper.analysis.steady_state): 1e-4
 #: of the amplitude (1e-3 measured no faster)
 SOLVE_RTOL = 1e-4
 
 
-def _solve(inst, speed: float, ratio: float, p: dict, start: dict | None  # noqa: ANN001
+def _solve(inst, speed: float, ratio: float, p: dict, start: dict | None
            ) -> ss.SteadyState:
     # 16 samples per period: Hermite extrema error ~ (2 pi / 16)^4 / 384 = 6e-5 of the
     # amplitude (steady_state module docstring), far below the rig's 1.5 % noise
@@ -75,7 +76,7 @@ def _eval_chunk(chunk: Sequence[Task]) -> list[Result]:
     """Steady states of one chunk of tasks on one RigEffects instance (a dask task). A point
     whose solve fails (solver error) is retried from the other start (warm <-> linear
     guess) on a fresh instance; if that fails too its amplitude is nan (filled in later)."""
-    from .. import fmus
+    from ... import fmus
 
     inst = fmus.Instance("RigEffects")
     out = []
@@ -93,7 +94,7 @@ def _eval_chunk(chunk: Sequence[Task]) -> list[Result]:
                     st = _solve(inst, speed, ratio, p, start)
                     result = (st.amplitude_m, st.initial_state, st.floquet_max)
                     break
-                except Exception:  # noqa: BLE001 - fmpy raises plain exceptions on fmi2Error
+                except Exception:
                     inst.free()
                     inst = fmus.Instance("RigEffects")
             out.append(result)
@@ -102,7 +103,7 @@ def _eval_chunk(chunk: Sequence[Task]) -> list[Result]:
     return out
 
 
-def run_tasks(tasks: Sequence[Task], client=None, chunks_per_worker: int = 6,  # noqa: ANN001
+def run_tasks(tasks: Sequence[Task], client=None, chunks_per_worker: int = 6,
               progress: bool = False) -> list[Result]:
     """Evaluate tasks, on ``client`` (dask.distributed) when given, else serially."""
     if not tasks:
@@ -131,7 +132,7 @@ def run_tasks(tasks: Sequence[Task], client=None, chunks_per_worker: int = 6,  #
 
 def linear_log_amplitude(speed: float, ratio: float | None, params: dict) -> float:
     """ln |X| of the linear (d = 0) model, eq 14 / eqs 12-13 [ln m]."""
-    return math.log(abs(ss.linear_steady_state(speed, ratio, params)["X"]))
+    return math.log(abs(linear_steady_state(speed, ratio, params)["X"]))
 
 
 # -- surrogates ----------------------------------------------------------------------------
@@ -206,12 +207,12 @@ class BranchAwareInterpolant:
 
 
 def _nominal_params(ds: Dataset) -> dict:
-    from .. import fmus
+    from ... import fmus
 
     return {**fmus.info("RigEffects").parameters(), **ds.params}
 
 
-def build_surrogates(ds: Dataset, effects: Sequence[str] = tuple(EFFECTS), client=None,  # noqa: ANN001
+def build_surrogates(ds: Dataset, effects: Sequence[str] = tuple(EFFECTS), client=None,
                      progress: bool = False) -> Surrogates:
     """Nominal and per-effect grid predictions at the dataset's (commanded) speeds."""
     pts = ds.points
@@ -293,7 +294,7 @@ STABLE_FLOQUET = 1.02
 
 
 def _second_branch(ds: Dataset, tasks: list[Task], where: list[tuple[str, int, int]],
-                   results: list[Result], sur: Surrogates, client, progress: bool  # noqa: ANN001
+                   results: list[Result], sur: Surrogates, client, progress: bool
                    ) -> list[Result]:
     """Coexisting orbits (a hardening spring, a rattling gap): the warm start from the
     nominal orbit finds one stable orbit, the rig may sit on another. Where the grid
@@ -334,7 +335,7 @@ def _second_branch(ds: Dataset, tasks: list[Task], where: list[tuple[str, int, i
 REFINE_LOG = 0.1
 
 
-def _strided(pts, idx: list[int], stride: int, nominal: np.ndarray | None = None  # noqa: ANN001
+def _strided(pts, idx: list[int], stride: int, nominal: np.ndarray | None = None
              ) -> list[int]:
     """Every ``stride``-th speed of each setting (and its last), refined by REFINE_LOG on
     the nominal curve."""

@@ -24,9 +24,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from . import fmus, master, plots
+    from .. import master, plots, relations
 
-    r = fmus.ratio_for_inertance(args.inertance)
+    r = relations.ratio_for_inertance(args.inertance)
     scheme = args.scheme or master.DEFAULT_SCHEME
     if scheme not in master.SCHEMES:
         raise ValueError(f"--scheme {scheme!r}: unknown; known: {', '.join(master.SCHEMES)}")

@@ -37,7 +37,7 @@ def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(x ** 2))) if len(x) else math.nan
 
 
-def diagnose(ds: Dataset, client=None, progress: bool = False,  # noqa: ANN001
+def diagnose(ds: Dataset, client=None, progress: bool = False,
              effects: Sequence[str] | None = None) -> dict:
     """Full diagnosis of a dataset; returns the internal result (see write_outputs).
     ``effects``: candidate subset (default: the whole library)."""
@@ -92,7 +92,7 @@ def _label(s: tuple, params: dict | None = None) -> str:
         return "no TMD"
     if params is None:
         return f"TMD, r = {s[1]:g}"
-    from ..steady_state import inertance_of
+    from ...relations import inertance_of
 
     return f"TMD, r = {s[1]:g} (I = {inertance_of(s[1], params):.1f} kg)"
 

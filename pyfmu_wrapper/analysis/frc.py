@@ -1,10 +1,10 @@
 """Frequency response curves (FRCs), the no-TMD FRC (eq 14) and the envelope (Fig 6).
 
-An FRC is the steady-state main-mass amplitude (pyfmu_wrapper.steady_state) over a grid of
+An FRC is the steady-state main-mass amplitude (pyfmu_wrapper.analysis.steady_state) over a grid of
 servo speeds s [rpm] at one CVT setting. The envelope is, at each speed, the minimum of the
 FRCs over a grid of inertances I (200 values over [2.4, 12] kg in Fig 6): the amplitude of the
 structure when the CVT is always set to the best ratio. Serial functions live here; the dask
-version of the grid is pyfmu_wrapper.sweep.
+version of the grid is pyfmu_wrapper.analysis.sweep.
 """
 
 from __future__ import annotations
@@ -16,16 +16,11 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from . import fmus
+from .. import fmus, relations
 from .steady_state import SteadyState, steady_state
 
 PAPER_INERTANCE_RANGE_KG = (2.4, 12.0)
 PAPER_ENVELOPE_POINTS = 200
-WIDENED_INERTANCES_KG = (14.5, 17.0, 19.5)
-# Fig 7: the maximum ratio raised by 31 % (1.893 -> 2.48) "to 19.5 kg"; I(2.48) is 19.46 kg
-# with the paper's I_1, I_2, d_p, so the widened range uses the ratio reaching 19.5 kg exactly
-# (r = 2.4828, +31.2 %).
-WIDENED_CVT_RATIO_MAX = math.sqrt((19.5 * 0.06 ** 2 - 0.00572) / 0.01046)
 
 
 def _params_with_defaults(params: Mapping[str, float] | None,
@@ -76,7 +71,7 @@ def ratios_for_inertances(inertances_kg: Iterable[float],
     out = np.empty_like(I)
     for i, value in enumerate(I):
         try:
-            out[i] = fmus.ratio_for_inertance(float(value), params)
+            out[i] = relations.ratio_for_inertance(float(value), params)
         except ValueError as exc:
             raise ValueError(f"inertances_kg: {exc}") from None
     return out

@@ -85,7 +85,7 @@ def read_dataset(path: str | Path, known_params: Mapping[str, float] | None = No
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such data file")
     if known_params is None:
-        from .. import fmus
+        from ... import fmus
 
         known_params = fmus.info("RigEffects").parameters()
     params: dict[str, float] = {}

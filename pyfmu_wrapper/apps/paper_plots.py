@@ -1,7 +1,7 @@
 """Figures of the paper reproduction (shaped like the paper's Figs 4-7), matplotlib Agg.
 
 Every function writes one PNG; the numbers behind it are written as CSV by
-pyfmu_wrapper.paper."""
+pyfmu_wrapper.apps.paper."""
 
 from __future__ import annotations
 
@@ -11,10 +11,10 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from .sweep import SweepResult  # noqa: E402
+from ..analysis.sweep import SweepResult
 
 COLORS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
 

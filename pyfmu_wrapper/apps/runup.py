@@ -13,7 +13,7 @@ The structure's speed follows MainStructure's run-up profile: constant ``speed_s
 for ``hold_s`` seconds (the controller locks there), a linear ramp to ``speed_end_rpm`` over
 ``duration_s`` seconds (crank phase = exact integral of the speed), then ``tail_s`` seconds at
 the end speed. Every run starts on the periodic steady state at the start speed
-(pyfmu_wrapper.steady_state), so no start-up transient pollutes the peak.
+(pyfmu_wrapper.analysis.steady_state), so no start-up transient pollutes the peak.
 
 Three cases are compared on the same scenario:
 
@@ -38,8 +38,9 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from . import fmus, master
-from .steady_state import hermite_extrema, steady_state
+from .. import fmus, master
+from ..analysis.steady_state import hermite_extrema, steady_state
+from ..relations import forcing_frequency
 
 RATIO_TABLE_JSON = fmus.REPO / "fmu_src" / "cvt_controller" / "ratio_table.json"
 DEFAULT_H = 5e-3
@@ -232,7 +233,7 @@ def run_adaptive(sc: Scenario, progress: bool = False,
                 t = n * sc.h
                 meas_x, meas_w = x, w
                 if sensor_noise_m:
-                    om = float(sc.speed(t)) * math.pi / 30.0
+                    om = forcing_frequency(float(sc.speed(t)))
                     meas_x += sensor_noise_m * rng.standard_normal()
                     meas_w += om * sensor_noise_m * rng.standard_normal()
                 ctrl.fmu.setReal(c_in, [meas_x, meas_w if measure_tmd_velocity else 0.0])

@@ -47,7 +47,8 @@ from typing import Literal
 
 import numpy as np
 
-from . import fmus
+from .. import fmus
+from ..relations import forcing_frequency, forcing_period, linear_steady_state
 
 CORE_STATES = ("x", "v", "relative_displacement", "relative_velocity")
 DEFAULT_RTOL = 1e-6
@@ -96,70 +97,6 @@ class SteadyState:
 
 def _defaults(identifier: str) -> dict[str, float]:
     return dict(fmus.info(identifier).parameters())
-
-
-def forcing_period(speed_rpm: float) -> float:
-    """Forcing period T = 60 / s [s] for a servo speed s [rpm]."""
-    return 60.0 / speed_rpm
-
-
-def inertance_of(cvt_ratio: float, params: Mapping[str, float]) -> float:
-    """Inertance I(r) = (I_1 + r^2 I_2) / d_p^2 [kg] (eq 10)."""
-    return (params["inertia_drive"] + cvt_ratio ** 2 * params["inertia_driven"]) / \
-        params["pinion_diameter"] ** 2
-
-
-def damping_of(cvt_ratio: float, params: Mapping[str, float]) -> float:
-    """TMD viscous damping c(r) [N s/m] (eq 11): fitted c_const + c_I I, or detailed."""
-    if int(params.get("damping_model", 0)) == 1:
-        return params["c_m"] + (params["c_1"] + cvt_ratio ** 2 * params["c_2"]) / \
-            params["pinion_diameter"] ** 2
-    return params["c_const"] + params["c_I"] * inertance_of(cvt_ratio, params)
-
-
-def linear_steady_state(speed_rpm: float, cvt_ratio: float | None,
-                        params: Mapping[str, float], *,
-                        describing_function: bool = False) -> dict[str, float]:
-    """States at t = 0 of the linear (friction d = 0) steady state, from the complex 2x2
-    solve of eqs 12-13 (eq 14 when ``cvt_ratio`` is None), forcing K A cos(w t).
-
-    describing_function: replace the dry friction d (2/pi) atan(sigma u') by its harmonic
-    equivalent viscous damping 4 d / (pi w |U|) (fixed point in |U|, a few complex solves):
-    a better start where friction matters (small relative motion, low speeds).
-
-    Returns x [m], v [m/s] and, with a TMD, relative_displacement [m], relative_velocity
-    [m/s]; plus the complex amplitudes under the keys "X" and "U" (u = y - x)."""
-    M, K, C, A = (params[k] for k in ("main_mass", "main_stiffness", "main_damping",
-                                      "crank_amplitude"))
-    w = speed_rpm * math.pi / 30.0
-    if cvt_ratio is None:
-        X = K * A / (7.0 * K - M * w * w + 1j * C * w)
-        U = 0j
-    else:
-        m, k = params["tmd_mass"], params["tmd_stiffness"]
-        I, c0 = inertance_of(cvt_ratio, params), damping_of(cvt_ratio, params)
-
-        def solve(c: float) -> tuple[complex, complex]:
-            link = k - I * w * w + 1j * c * w             # -(coupling impedance), eqs 12-13
-            Z = np.array([[7.0 * K + k - (M + I) * w * w + 1j * (C + c) * w, -link],
-                          [-link, k - (m + I) * w * w + 1j * c * w]])
-            X, Y = np.linalg.solve(Z, np.array([K * A, 0.0], dtype=complex))
-            return X, Y - X
-
-        X, U = solve(c0)
-        d = float(params.get("friction_force", 0.0))
-        if describing_function and d > 0 and abs(U) > 0:
-            u_amp = abs(U)
-            for _ in range(30):
-                X, U = solve(c0 + 4.0 * d / (math.pi * w * u_amp))
-                new = math.sqrt(u_amp * abs(U))           # geometric mean: no ping-pong
-                if abs(new / u_amp - 1.0) < 1e-6:
-                    break
-                u_amp = new
-    out = {"x": X.real, "v": -w * X.imag, "X": X, "U": U}
-    if cvt_ratio is not None:
-        out.update(relative_displacement=U.real, relative_velocity=-w * U.imag)
-    return out
 
 
 def validate_point(speed_rpm: float, cvt_ratio: float | None,
@@ -243,7 +180,7 @@ class CosimPeriodMap:
 
     def __init__(self, speed_rpm: float, cvt_ratio: float, params: Mapping[str, float],
                  h: float, scheme: str | None) -> None:
-        from . import master
+        from .. import master
 
         self.T = forcing_period(speed_rpm)
         self.steps = max(1, round(self.T / h))      # whole number of macro steps per period
@@ -483,7 +420,7 @@ def steady_state(speed_rpm: float, cvt_ratio: float | None,
     speed_rpm = float(speed_rpm)
 
     lin = linear_steady_state(speed_rpm, cvt_ratio, p)
-    w = speed_rpm * math.pi / 30.0
+    w = forcing_frequency(speed_rpm)
     X, U = abs(lin["X"]), abs(lin["U"])            # the scales stay the linear ones
     if describing_function and cvt_ratio is not None:
         lin = linear_steady_state(speed_rpm, cvt_ratio, p, describing_function=True)

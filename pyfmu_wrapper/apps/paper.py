@@ -17,6 +17,7 @@ the convention that matches the paper.
 from __future__ import annotations
 
 import json
+import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -25,9 +26,9 @@ from typing import Any
 
 import numpy as np
 
-from . import fmus
-from . import frc as frc_mod
-from .sweep import SweepResult, run_sweep
+from .. import fmus, relations
+from ..analysis import frc as frc_mod
+from ..analysis.sweep import SweepResult, run_sweep
 
 CRANK_AMPLITUDE_M = 0.02955
 CONVENTIONS: dict[str, float] = {"as_printed": 1.0, "paper_scale": 0.5}   # x A
@@ -37,7 +38,16 @@ PAPER: dict[str, dict[str, float]] = {
     "envelope_m": {"220": 0.0043, "resonance": 0.0036, "230": 0.0036},
     "reduction": {"220": 10.0, "resonance": 71.0, "230": 14.0},
 }
-TOLERANCE = {"no_tmd_m": 0.03, "envelope_m": 0.20}   # the issue's done-when criteria
+TOLERANCE = {"no_tmd_m": 0.03, "envelope_m": 0.20}   # agreement required with the paper
+WIDENED_INERTANCES_KG = (14.5, 17.0, 19.5)
+
+
+def widened_cvt_ratio_max(params: Mapping[str, float] | None = None) -> float:
+    """Fig 7: the maximum ratio raised by 31 % (1.893 -> 2.48) "to 19.5 kg"; I(2.48) is
+    19.46 kg with the paper's I_1, I_2, d_p, so the widened range uses the ratio reaching
+    19.5 kg exactly (r = 2.4828, +31.2 %)."""
+    return relations.ratio_for_inertance(WIDENED_INERTANCES_KG[-1],
+                                         {**(params or {}), "cvt_ratio_max": math.inf})
 
 
 @dataclass
@@ -101,17 +111,17 @@ def matches(numbers: Mapping[str, Mapping[str, float]]) -> bool:
 def _cosim_check(convention: str, numbers: Mapping[str, Mapping[str, float]],
                  resonance_rpm: float) -> dict[str, Any]:
     """Envelope minima recomputed through the co-simulated pair (the main path)."""
-    from .steady_state import steady_state
+    from ..analysis.steady_state import steady_state
 
     p = _params(convention)
     out: dict[str, Any] = {}
     for key, s in zip(KEYS, (220.0, resonance_rpm, 230.0), strict=True):
         I = numbers["envelope_inertance_kg"][key]
-        r = fmus.ratio_for_inertance(I)
+        r = relations.ratio_for_inertance(I)
         t0 = time.perf_counter()
         try:
             st = steady_state(s, r, p, path="cosim")
-        except Exception as exc:  # noqa: BLE001 - reported, never hidden
+        except Exception as exc:
             out[key] = {"error": f"{type(exc).__name__}: {exc}"}
             continue
         out[key] = {"inertance_kg": I, "cosim_m": st.amplitude_m,
@@ -165,11 +175,11 @@ def reproduce(out_dir: Path | str, settings: Settings | None = None) -> dict[str
         no_tmd = no_tmd_other[fig_conv]
         six = run_sweep(st.frc_speeds_rpm, inertances_kg=fmus.PAPER_INERTANCES_KG, **kw)
         env, env_I = frc_mod.envelope(grid.amplitude_m[1:], inertances)
-        wide_p = _params(fig_conv, {"cvt_ratio_max": frc_mod.WIDENED_CVT_RATIO_MAX})
-        wide = run_sweep(st.speeds_rpm, inertances_kg=frc_mod.WIDENED_INERTANCES_KG,
+        wide_p = _params(fig_conv, {"cvt_ratio_max": widened_cvt_ratio_max()})
+        wide = run_sweep(st.speeds_rpm, inertances_kg=WIDENED_INERTANCES_KG,
                          **dict(kw, params=wide_p))
         stacked = np.vstack([grid.amplitude_m[1:], wide.amplitude_m])
-        all_I = np.concatenate([inertances, frc_mod.WIDENED_INERTANCES_KG])
+        all_I = np.concatenate([inertances, WIDENED_INERTANCES_KG])
         wenv, wenv_I = frc_mod.envelope(stacked, all_I)
         details["grid_all_converged"] = bool(grid.converged.all() and six.converged.all()
                                              and wide.converged.all())

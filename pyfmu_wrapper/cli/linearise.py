@@ -38,7 +38,7 @@ def result(rows: list) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    from . import linearise
+    from ..analysis import linearise
 
     params: dict[str, float] = {"damping_model": args.damping_model}
     if args.cvt_ratio_max is not None:
@@ -66,7 +66,7 @@ def plot(path: Path, rows: list, params: dict[str, float]) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from . import fmus
+    from .. import fmus
 
     path = Path(path)
     if path.suffix.lower() != ".png":

@@ -29,7 +29,8 @@ from typing import Literal
 import control
 import numpy as np
 
-from . import fmus
+from .. import fmus
+from ..relations import forcing_frequency
 
 Method = Literal["directional", "finite_difference"]
 METHODS: tuple[str, ...] = ("directional", "finite_difference")
@@ -443,7 +444,7 @@ def linear_amplitude(sys: control.StateSpace, speeds_rpm: Sequence[float] | np.n
                      force_amplitude_N: float, output: str = "x") -> np.ndarray:
     """Steady-state amplitude of ``output`` under the force K A cos(s pi t/30) applied at
     ``excitation_force``: K A |G(i w)| from control.frequency_response, w = s pi/30 rad/s."""
-    w = np.asarray(speeds_rpm, dtype=float) * math.pi / 30.0
+    w = forcing_frequency(np.asarray(speeds_rpm, dtype=float))
     if w.ndim != 1 or not np.all(np.isfinite(w) & (w > 0)):
         raise ValueError(f"speeds_rpm = {speeds_rpm!r} must be a 1-D array of positive rpm")
     resp = control.frequency_response(sys[[output], [FORCING_INPUT]], w)
@@ -523,7 +524,7 @@ def equivalent_linear_response(speed_rpm: float, cvt_ratio: float,
                          "c_const by c_eq)")
     d, sigma = p["friction_force"], p["friction_sharpness"]
     lin = dict(parameters or {}, friction_force=0.0)
-    w = speed_rpm * math.pi / 30.0
+    w = forcing_frequency(speed_rpm)
     KA = forcing_amplitude(lin)
     c_visc = operating_values("TMDCVT", dict(p_tmd, friction_force=0.0),
                               {"cvt_ratio": cvt_ratio})["damping"]

@@ -105,7 +105,7 @@ def _run_batch_timed(cvt_ratio: float | None, speeds_rpm: Sequence[float],
     return rows, time.process_time() - t0
 
 
-def _client(scheduler: str | None, n_workers: int):  # noqa: ANN202 - dask types
+def _client(scheduler: str | None, n_workers: int):
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
@@ -146,7 +146,7 @@ def run_sweep(speeds_rpm: Iterable[float], *, cvt_ratios: Iterable[float] | None
         inertias += [float(v) for v in I]
     elif cvt_ratios is not None:
         r = frc_mod.validate_ratios(cvt_ratios, params)
-        from .steady_state import inertance_of
+        from ..relations import inertance_of
 
         ratios += [float(v) for v in r]
         inertias += [inertance_of(float(v), p) for v in r]

@@ -1,0 +1,44 @@
+"""`frc`: one frequency response curve (CSV + JSON) for a CVT setting or without TMD."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from .common import add_speed_grid, excitation_params, speed_grid
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    q = sub.add_parser("frc", help="one frequency response curve (steady states)")
+    q.add_argument("--inertance", type=float, default=None,
+                   help="inertance I [kg] (eq 10); omit for the structure without TMD")
+    add_speed_grid(q)
+    q.add_argument("--crank-amplitude", type=float, default=None,
+                   help="crank amplitude A [m] (default: the FMU's, 0.02955)")
+    q.add_argument("--path", choices=("coupled", "cosim"), default="coupled")
+    q.add_argument("--out", type=Path, default=Path("out/frc"), help="output folder")
+    q.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .. import relations
+    from ..analysis.frc import frc_points
+
+    speeds = speed_grid(args.speeds)
+    params = excitation_params(args.crank_amplitude)
+    r = None if args.inertance is None else relations.ratio_for_inertance(args.inertance)
+    pts = frc_points(speeds, r, params, path=args.path, progress=True)
+    args.out.mkdir(parents=True, exist_ok=True)
+    amp = np.array([p.amplitude_m for p in pts])
+    np.savetxt(args.out / "frc.csv", np.column_stack([speeds, amp]), delimiter=",",
+               header="speed_rpm,amplitude_m", comments="", fmt="%.10g")
+    doc = {"inertance_kg": args.inertance, "cvt_ratio": r, "params": params,
+           "path": args.path, "speeds_rpm": speeds.tolist(), "amplitude_m": amp.tolist(),
+           "all_converged": all(p.converged for p in pts)}
+    (args.out / "frc.json").write_text(json.dumps(doc, indent=1))
+    k = int(np.argmax(amp))
+    print(f"max amplitude {amp[k]:.6g} m at {speeds[k]:g} rpm; wrote {args.out}")
+    return 0

@@ -1,0 +1,42 @@
+"""`sweep`: steady states over speeds x CVT settings on dask (CSV + JSON)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from .common import add_speed_grid, excitation_params, speed_grid
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    w = sub.add_parser("sweep", help="steady states over speeds x CVT settings on dask")
+    add_speed_grid(w)
+    g = w.add_mutually_exclusive_group()
+    g.add_argument("--inertances", type=float, nargs="+", default=None,
+                   help="CVT settings as inertances I [kg] (default: the paper's six)")
+    g.add_argument("--ratios", type=float, nargs="+", default=None, help="CVT ratios r [-]")
+    w.add_argument("--no-tmd", action="store_true", help="add the structure without TMD")
+    w.add_argument("--crank-amplitude", type=float, default=None, help="A [m]")
+    w.add_argument("--path", choices=("coupled", "cosim"), default="coupled")
+    w.add_argument("--workers", type=int, default=2,
+                   help="LocalCluster workers (0: serial, no dask)")
+    w.add_argument("--scheduler", default=None, help="address of an existing dask scheduler")
+    w.add_argument("--out", type=Path, default=Path("out/sweep"), help="output folder")
+    w.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from .. import fmus
+    from ..analysis.sweep import run_sweep
+
+    speeds = speed_grid(args.speeds)
+    params = excitation_params(args.crank_amplitude)
+    settings = {"cvt_ratios": args.ratios} if args.ratios is not None else {
+        "inertances_kg": args.inertances or list(fmus.PAPER_INERTANCES_KG)}
+    res = run_sweep(speeds, no_tmd=args.no_tmd, params=params, path=args.path,
+                    n_workers=args.workers, scheduler=args.scheduler, out_dir=args.out,
+                    **settings)
+    print(f"{res.amplitude_m.size} steady states in {res.wall_s:.1f} s on {res.n_workers} "
+          f"workers; all converged: {bool(res.converged.all())}; wrote {args.out}/sweep.csv, "
+          "sweep.json")
+    return 0 if res.converged.all() else 1

@@ -16,8 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from pyfmu_wrapper import sweep
-from pyfmu_wrapper.analysis import frc
+from pyfmu_wrapper.analysis import frc, sweep
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pyfmu_wrapper import runup
+from pyfmu_wrapper.apps import runup
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,6 +1,11 @@
 """Rig data format: CSV ``config,ratio,speed_rpm,amplitude_m`` (+ optional
 ``tmd_amplitude_m``, ``repeat``, ``direction``) with an optional JSON sidecar of nominal
 parameter overrides. Any malformed input raises :class:`DataError` naming line and column.
+
+Reading is split by concern: :func:`read_sidecar` (the JSON overrides), :func:`read_rows`
+(header and raw rows of the CSV, with the line-level checks), :func:`parse_row` (one row's
+values) and :func:`build_dataset` (rows -> points, duplicates, the non-empty check);
+:func:`read_dataset` runs them in that order.
 """
 
 from __future__ import annotations
@@ -8,13 +13,15 @@ from __future__ import annotations
 import csv
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TextIO
 
 REQUIRED = ("config", "ratio", "speed_rpm", "amplitude_m")
 OPTIONAL = ("tmd_amplitude_m", "repeat", "direction")
 CONFIGS = ("no_tmd", "tmd")
+DIRECTIONS = ("", "up", "down")
 
 
 class DataError(ValueError):
@@ -58,6 +65,34 @@ class Dataset:
         return sorted(s, key=lambda k: (k[0] != "no_tmd", k[1] or 0.0))
 
 
+@dataclass(frozen=True)
+class Sidecar:
+    """The JSON sidecar of a data file: its path (None: no sidecar) and the parameter
+    overrides it holds [SI]."""
+
+    path: Path | None
+    params: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Row:
+    """One non-blank data row of the CSV: its line number (the header is line 1) and its
+    cells by column name, stripped of surrounding blanks."""
+
+    line: int
+    cells: dict[str, str]
+
+
+@dataclass(frozen=True)
+class RatioRange:
+    """The CVT ratio range [cvt_ratio_min, cvt_ratio_max] a ``tmd`` row must lie in."""
+
+    lo: float
+    hi: float
+
+
+# -- sidecar ---------------------------------------------------------------------------------
+
 def sidecar_path(csv_path: Path) -> Path | None:
     """``DATA.json`` or ``DATA.csv.json`` next to ``DATA.csv``, if present."""
     for cand in (csv_path.with_suffix(".json"), csv_path.with_name(csv_path.name + ".json")):
@@ -65,6 +100,69 @@ def sidecar_path(csv_path: Path) -> Path | None:
             return cand
     return None
 
+
+def read_sidecar(csv_path: Path, known_params: Mapping[str, float]) -> Sidecar:
+    """The sidecar of ``csv_path`` (none: no overrides). Its keys must be known parameters,
+    its values finite numbers."""
+    side = sidecar_path(csv_path)
+    if side is None:
+        return Sidecar(None)
+    try:
+        raw = json.loads(side.read_text())
+    except json.JSONDecodeError as exc:
+        raise DataError(f"{side}: line {exc.lineno}, column {exc.colno}: invalid JSON: "
+                        f"{exc.msg}") from None
+    if not isinstance(raw, dict):
+        raise DataError(f"{side}: line 1, column 1: must be a JSON object of parameters")
+    params: dict[str, float] = {}
+    for k, v in raw.items():
+        if k not in known_params:
+            raise DataError(f"{side}: key '{k}': unknown parameter; known: "
+                            f"{', '.join(sorted(known_params))}")
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise DataError(f"{side}: key '{k}': {v!r} is not a finite number")
+        params[k] = float(v)
+    return Sidecar(side, params)
+
+
+# -- CSV rows --------------------------------------------------------------------------------
+
+def _check_header(header: list[str], path: Path) -> None:
+    """Every required column present; no unknown or duplicate column."""
+    for col in REQUIRED:
+        if col not in header:
+            raise DataError(f"{path}: line 1, column '{col}': missing required column "
+                            f"(header must contain {','.join(REQUIRED)})")
+    for i, col in enumerate(header):
+        if col not in REQUIRED + OPTIONAL:
+            raise DataError(f"{path}: line 1, column {i + 1} '{col}': unknown column; "
+                            f"allowed: {', '.join(REQUIRED + OPTIONAL)}")
+        if header.count(col) > 1:
+            raise DataError(f"{path}: line 1, column '{col}': duplicate column")
+
+
+def read_rows(f: TextIO, path: Path) -> Iterator[Row]:
+    """The data rows of an open CSV file, after checking its header (line 1). Blank rows are
+    skipped; a row with a field count other than the header's is an error. Lazy: an error
+    in a row is raised when that row is reached."""
+    reader = csv.reader(f)
+    try:
+        header = [h.strip() for h in next(reader)]
+    except StopIteration:
+        raise DataError(f"{path}: line 1: empty file, expected header "
+                        f"{','.join(REQUIRED)}") from None
+    _check_header(header, path)
+    idx = {c: header.index(c) for c in header}
+    for lineno, row in enumerate(reader, start=2):
+        if not row or all(not c.strip() for c in row):
+            continue
+        if len(row) != len(header):
+            raise DataError(f"{path}: line {lineno}: {len(row)} fields, header has "
+                            f"{len(header)}")
+        yield Row(lineno, {c: row[i].strip() for c, i in idx.items()})
+
+
+# -- one row ---------------------------------------------------------------------------------
 
 def _float(text: str, where: str, col: str) -> float:
     try:
@@ -74,6 +172,87 @@ def _float(text: str, where: str, col: str) -> float:
     if not math.isfinite(v):
         raise DataError(f"{where}, column '{col}': {text!r} is not finite")
     return v
+
+
+def _ratio(cell: Mapping[str, str], where: str, rng: RatioRange) -> float | None:
+    """None for no_tmd (the cell must be empty); for tmd a number within the CVT range."""
+    if cell["config"] == "no_tmd":
+        if cell["ratio"]:
+            raise DataError(f"{where}, column 'ratio': must be empty for no_tmd")
+        return None
+    if not cell["ratio"]:
+        raise DataError(f"{where}, column 'ratio': required for tmd")
+    ratio = _float(cell["ratio"], where, "ratio")
+    if not rng.lo <= ratio <= rng.hi:
+        raise DataError(f"{where}, column 'ratio': {ratio} is outside the CVT "
+                        f"range [{rng.lo}, {rng.hi}]")
+    return ratio
+
+
+def _optional_cells(cell: Mapping[str, str], where: str
+                    ) -> tuple[float | None, int, str]:
+    """tmd_amplitude_m (>= 0, None if empty), repeat (non-negative integer, 0 if empty) and
+    direction (up, down or empty)."""
+    tmd_amp = None
+    if cell.get("tmd_amplitude_m"):
+        tmd_amp = _float(cell["tmd_amplitude_m"], where, "tmd_amplitude_m")
+        if tmd_amp < 0:
+            raise DataError(f"{where}, column 'tmd_amplitude_m': {tmd_amp} < 0")
+    repeat = 0
+    if cell.get("repeat"):
+        rv = _float(cell["repeat"], where, "repeat")
+        if rv != int(rv) or rv < 0:
+            raise DataError(f"{where}, column 'repeat': {cell['repeat']!r} must be "
+                            "a non-negative integer")
+        repeat = int(rv)
+    direction = cell.get("direction", "")
+    if direction not in DIRECTIONS:
+        raise DataError(f"{where}, column 'direction': {direction!r} must be up, "
+                        "down or empty")
+    return tmd_amp, repeat, direction
+
+
+def parse_row(row: Row, path: Path, rng: RatioRange) -> Point:
+    """The measured point of one row, every value checked (config, ratio in ``rng`` for tmd,
+    speed and amplitude > 0, the optional columns)."""
+    where = f"{path}: line {row.line}"
+    cell = row.cells
+    config = cell["config"]
+    if config not in CONFIGS:
+        raise DataError(f"{where}, column 'config': {config!r} must be one of "
+                        f"{', '.join(CONFIGS)}")
+    ratio = _ratio(cell, where, rng)
+    speed = _float(cell["speed_rpm"], where, "speed_rpm")
+    if speed <= 0:
+        raise DataError(f"{where}, column 'speed_rpm': {speed} must be > 0")
+    amp = _float(cell["amplitude_m"], where, "amplitude_m")
+    if amp <= 0:
+        raise DataError(f"{where}, column 'amplitude_m': {amp} must be > 0 "
+                        "(negative or zero amplitude)")
+    tmd_amp, repeat, direction = _optional_cells(cell, where)
+    return Point(config, ratio, speed, amp, row.line, tmd_amp, repeat, direction)
+
+
+# -- dataset ---------------------------------------------------------------------------------
+
+def build_dataset(rows: Iterable[Row], path: Path, params: dict[str, float],
+                  rng: RatioRange) -> Dataset:
+    """Parse every row into a point; a second row with the same config, ratio, speed,
+    repeat and direction is an error, and so is a file without data rows."""
+    points: list[Point] = []
+    seen: dict[tuple, int] = {}
+    for row in rows:
+        pt = parse_row(row, path, rng)
+        key = (pt.config, pt.ratio, pt.speed_rpm, pt.repeat, pt.direction)
+        if key in seen:
+            raise DataError(f"{path}: line {row.line}, column 'speed_rpm': duplicate row "
+                            f"(same config, ratio, speed_rpm, repeat, direction as line "
+                            f"{seen[key]})")
+        seen[key] = row.line
+        points.append(pt)
+    if not points:
+        raise DataError(f"{path}: line 2: no data rows")
+    return Dataset(points, params, path)
 
 
 def read_dataset(path: str | Path, known_params: Mapping[str, float] | None = None
@@ -88,97 +267,8 @@ def read_dataset(path: str | Path, known_params: Mapping[str, float] | None = No
         from ... import fmus
 
         known_params = fmus.info("RigEffects").parameters()
-    params: dict[str, float] = {}
-    side = sidecar_path(path)
-    if side is not None:
-        try:
-            raw = json.loads(side.read_text())
-        except json.JSONDecodeError as exc:
-            raise DataError(f"{side}: line {exc.lineno}, column {exc.colno}: invalid JSON: "
-                            f"{exc.msg}") from None
-        if not isinstance(raw, dict):
-            raise DataError(f"{side}: line 1, column 1: must be a JSON object of parameters")
-        for k, v in raw.items():
-            if k not in known_params:
-                raise DataError(f"{side}: key '{k}': unknown parameter; known: "
-                                f"{', '.join(sorted(known_params))}")
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise DataError(f"{side}: key '{k}': {v!r} is not a finite number")
-            params[k] = float(v)
-    p = {**known_params, **params}
-    r_lo, r_hi = p["cvt_ratio_min"], p["cvt_ratio_max"]
-    points: list[Point] = []
-    seen: dict[tuple, int] = {}
+    side = read_sidecar(path, known_params)
+    p = {**known_params, **side.params}
+    rng = RatioRange(p["cvt_ratio_min"], p["cvt_ratio_max"])
     with path.open(newline="") as f:
-        reader = csv.reader(f)
-        try:
-            header = [h.strip() for h in next(reader)]
-        except StopIteration:
-            raise DataError(f"{path}: line 1: empty file, expected header "
-                            f"{','.join(REQUIRED)}") from None
-        for col in REQUIRED:
-            if col not in header:
-                raise DataError(f"{path}: line 1, column '{col}': missing required column "
-                                f"(header must contain {','.join(REQUIRED)})")
-        for i, col in enumerate(header):
-            if col not in REQUIRED + OPTIONAL:
-                raise DataError(f"{path}: line 1, column {i + 1} '{col}': unknown column; "
-                                f"allowed: {', '.join(REQUIRED + OPTIONAL)}")
-            if header.count(col) > 1:
-                raise DataError(f"{path}: line 1, column '{col}': duplicate column")
-        idx = {c: header.index(c) for c in header}
-        for lineno, row in enumerate(reader, start=2):
-            if not row or all(not c.strip() for c in row):
-                continue
-            where = f"{path}: line {lineno}"
-            if len(row) != len(header):
-                raise DataError(f"{where}: {len(row)} fields, header has {len(header)}")
-            cell = {c: row[i].strip() for c, i in idx.items()}
-            config = cell["config"]
-            if config not in CONFIGS:
-                raise DataError(f"{where}, column 'config': {config!r} must be one of "
-                                f"{', '.join(CONFIGS)}")
-            if config == "no_tmd":
-                if cell["ratio"]:
-                    raise DataError(f"{where}, column 'ratio': must be empty for no_tmd")
-                ratio = None
-            else:
-                if not cell["ratio"]:
-                    raise DataError(f"{where}, column 'ratio': required for tmd")
-                ratio = _float(cell["ratio"], where, "ratio")
-                if not r_lo <= ratio <= r_hi:
-                    raise DataError(f"{where}, column 'ratio': {ratio} is outside the CVT "
-                                    f"range [{r_lo}, {r_hi}]")
-            speed = _float(cell["speed_rpm"], where, "speed_rpm")
-            if speed <= 0:
-                raise DataError(f"{where}, column 'speed_rpm': {speed} must be > 0")
-            amp = _float(cell["amplitude_m"], where, "amplitude_m")
-            if amp <= 0:
-                raise DataError(f"{where}, column 'amplitude_m': {amp} must be > 0 "
-                                "(negative or zero amplitude)")
-            tmd_amp = None
-            if cell.get("tmd_amplitude_m"):
-                tmd_amp = _float(cell["tmd_amplitude_m"], where, "tmd_amplitude_m")
-                if tmd_amp < 0:
-                    raise DataError(f"{where}, column 'tmd_amplitude_m': {tmd_amp} < 0")
-            repeat = 0
-            if cell.get("repeat"):
-                rv = _float(cell["repeat"], where, "repeat")
-                if rv != int(rv) or rv < 0:
-                    raise DataError(f"{where}, column 'repeat': {cell['repeat']!r} must be "
-                                    "a non-negative integer")
-                repeat = int(rv)
-            direction = cell.get("direction", "")
-            if direction not in ("", "up", "down"):
-                raise DataError(f"{where}, column 'direction': {direction!r} must be up, "
-                                "down or empty")
-            key = (config, ratio, speed, repeat, direction)
-            if key in seen:
-                raise DataError(f"{where}, column 'speed_rpm': duplicate row (same config, "
-                                f"ratio, speed_rpm, repeat, direction as line {seen[key]})")
-            seen[key] = lineno
-            points.append(Point(config, ratio, speed, amp, lineno, tmd_amp, repeat,
-                                direction))
-    if not points:
-        raise DataError(f"{path}: line 2: no data rows")
-    return Dataset(points, params, path)
+        return build_dataset(read_rows(f, path), path, side.params, rng)

@@ -12,9 +12,10 @@ Every method must land within 1e-3 relative of it; the error each achieves is pr
     macro step 1e-3 s), shooting on the co-simulated period map, warm-started from the
     CoupledRig orbit and Jacobian (its cost included);
 (b) CoupledRig: shooting (chord Newton on the FMU period map, default settings);
-(c) scipy baseline of eqs 12-13 written as a user would: solve_ivp LSODA, rtol 1e-8, from rest,
-    250 periods to settle (slowest Floquet multiplier ~0.94-0.96 per period), amplitude read
-    off the last period sampled at 400 points;
+(c) scipy baseline: eqs 12-13 as the independent test oracle writes them
+    (tests/reference/oracle.py, absolute coordinates), integrated as a user would: solve_ivp
+    LSODA, rtol 1e-8, from rest, 250 periods to settle (slowest Floquet multiplier ~0.94-0.96
+    per period), amplitude read off the last period sampled at 400 points;
 (d) AUTO-07p continuation of the periodic orbit in s through bifpy (transpile=True), the
     forcing made autonomous by the usual appended oscillator; reported as unavailable (with
     the reason) when bifpy / gfortran cannot run it.
@@ -44,6 +45,7 @@ import numpy as np
 from pyfmu_wrapper import fmus, relations
 from pyfmu_wrapper.analysis import frc, sweep
 from pyfmu_wrapper.analysis.steady_state import steady_state
+from tests.reference import oracle
 
 INERTANCE_KG = 7.2
 TIGHT = {"solver_rtol": 1e-11, "solver_atol": 1e-14}
@@ -81,25 +83,14 @@ def cosim_points(speeds: np.ndarray, r: float) -> np.ndarray:
     return np.array([p.amplitude_m for p in pts])
 
 
-# -- (c) the scipy baseline, as a user would write it (eqs 12-13, absolute coordinates) --
-P = dict(M=102.66, K=8181.0, C=20.0, A=0.02955, m=11.26, k=10448.0, d=11.0, sigma=1e5,
-         c_const=16.15, c_I=0.3583)
+# -- (c) the scipy baseline: the oracle's eqs 12-13, integrated as a user would ------------
+P = oracle.PAPER
 
 
 def scipy_point(s_rpm: float, I: float, periods: int = 250, n_last: int = 400) -> float:
     from scipy.integrate import solve_ivp
 
-    M, K, C, A, m, k, d, sig = (P[q] for q in ("M", "K", "C", "A", "m", "k", "d", "sigma"))
-    c = P["c_const"] + P["c_I"] * I
-    w = s_rpm * math.pi / 30.0
-    minv = np.linalg.inv(np.array([[M + I, -I], [-I, m + I]]))
-
-    def rhs(t, z):
-        x, vx, y, vy = z
-        g = k * (x - y) + c * (vx - vy) + d * 2 / math.pi * math.atan(sig * (vx - vy))
-        f1 = K * A * math.cos(w * t) - 7 * K * x - C * vx - g
-        return [vx, minv[0, 0] * f1 + minv[0, 1] * g, vy, minv[1, 0] * f1 + minv[1, 1] * g]
-
+    rhs, _ = oracle.rig_rhs(s_rpm, oracle.ratio_for(I))
     T = 60.0 / s_rpm
     t_last = np.linspace((periods - 1) * T, periods * T, n_last)
     sol = solve_ivp(rhs, (0.0, periods * T), [0.0, 0.0, 0.0, 0.0], method="LSODA",
@@ -124,12 +115,15 @@ def auto_frc(speeds: np.ndarray, I: float, ntst: int = 200, downward: bool = Tru
     from the linear orbit and continues downward (from below, at 148 rpm, where dry friction
     makes the linear orbit a poor start, AUTO-07p terminates abnormally at the first step);
     user points (UZR) at ``speeds`` give the amplitudes (max x over the mesh, = half
-    peak-to-peak by half-wave symmetry). Returns (amplitudes, wall s incl. the Fortran
+    peak-to-peak by half-wave symmetry). The vector field is written out here because bifpy
+    traces it into Fortran (the oracle's closure cannot be traced); its parameters, damping
+    and linear start orbit are the oracle's. Returns (amplitudes, wall s incl. the Fortran
     compile, points on the branch)."""
     from bifpy import auto
 
     M, K, C, A, m, k, d, sig = (P[q] for q in ("M", "K", "C", "A", "m", "k", "d", "sigma"))
-    c = P["c_const"] + P["c_I"] * I
+    r = oracle.ratio_for(I)
+    c = oracle.damping(r)
     minv = np.linalg.inv(np.array([[M + I, -I], [-I, m + I]]))
 
     def func(u, par):
@@ -142,11 +136,8 @@ def auto_frc(speeds: np.ndarray, I: float, ntst: int = 200, downward: bool = Tru
                 p + w * q - p * rr, -w * p + q - q * rr]
 
     s0 = float(speeds.max()) + 2.0 if downward else float(speeds.min()) - 2.0
-    w0 = s0 * math.pi / 30.0
-    link = k - I * w0 ** 2 + 1j * c * w0
-    Z = np.array([[7 * K + k - (M + I) * w0 ** 2 + 1j * (C + c) * w0, -link],
-                  [-link, k - (m + I) * w0 ** 2 + 1j * c * w0]])
-    X, Y = np.linalg.solve(Z, np.array([K * A, 0.0], dtype=complex))
+    w0 = oracle.omega(s0)
+    X, Y = oracle.linear_response(s0, r)                  # the d = 0 orbit as the start
 
     def stpnt(u, par, t):
         cs, sn = np.cos(2 * math.pi * t), np.sin(2 * math.pi * t)

@@ -1,16 +1,18 @@
-"""Confusion matrix of the sim-to-real gap diagnosis on withheld-effect data (issue 5, item 4).
+"""Confusion matrix of the sim-to-real gap diagnosis on withheld-effect data.
 
-    python benchmarks/diagnosis_confusion.py --out DIR [--quick] [--workers 2]
+    python -m benchmarks.diagnosis_confusion --out DIR [--quick] [--workers 2] [--results FILE]
 
 For every library effect x 3 magnitudes x 2 seeds, plus `none` (2 seeds) and one effect outside
 the library (main spring stiffness +2 %, expected verdict `unexplained`, 2 seeds), the
-independent emulator (tests/rig_emulator.py) makes a paper-shaped dataset with the effect
-injected at a magnitude the diagnosis is not told; the diagnosis runs on it. Writes
-DIR/confusion.json (every run + the matrix) and DIR/confusion.md; prints the share of correct
-verdicts and whether, for the correct ones, the held-out residual after is <= 1.5x the noise
-floor. Bar: >= 90 % correct. --quick: one seed, the middle magnitude only. --make-only then
---reuse splits making the datasets (emulator) from diagnosing them; --effects runs a subset;
---merge combines the confusion.json of split runs into one matrix.
+independent emulator (tests/reference/rig_emulator.py) makes a paper-shaped dataset with the
+effect injected at a magnitude the diagnosis is not told; the diagnosis runs on it. Writes
+DIR/confusion.json (every run + the matrix) and DIR/confusion.md, and the summary to
+docs/results/diagnosis_confusion.json (benchmarks/results.py; a partial run -- --quick,
+--effects, --seeds or --skip-done -- to diagnosis_confusion.quick.json); prints the share of
+correct verdicts and whether, for the correct ones, the held-out residual after is <= 1.5x the
+noise floor. Bar: >= 90 % correct. --quick: one seed, the middle magnitude only. --make-only
+then --reuse splits making the datasets (emulator) from diagnosing them; --effects runs a
+subset; --merge combines the confusion.json of split runs into one matrix.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from benchmarks import results
 from pyfmu_wrapper.apps.diagnosis import data, report
 from tests.reference import rig_emulator as em
 
@@ -53,7 +56,8 @@ def cases(quick: bool, seeds: tuple[int, ...] | None = None
     return out
 
 
-def _summarize(runs: list[dict], failed: list[dict], out: Path, seconds: float) -> None:
+def _summarize(runs: list[dict], failed: list[dict], out: Path, seconds: float,
+               args: argparse.Namespace, argv: list[str] | None) -> None:
     matrix = {e: {lab: 0 for lab in LABELS} for e in dict.fromkeys(r["expected"] for r in runs)}
     for r in runs:
         matrix[r["expected"]][r["verdict"]] += 1
@@ -84,6 +88,9 @@ def _summarize(runs: list[dict], failed: list[dict], out: Path, seconds: float) 
           f"{'met' if n_ok / len(runs) >= 0.9 else 'NOT met'}); correct with after <= 1.5x "
           f"floor: {ok_floor}/{n_ok}; total {seconds:.0f} s")
     print(f"wrote {out / 'confusion.json'} and {out / 'confusion.md'}")
+    partial = bool(args.quick or args.effects or args.seeds is not None or args.skip_done)
+    results.write("diagnosis_confusion", summary, quick=partial, path=args.results,
+                  argv=argv)
 
 
 def _dataset(args: argparse.Namespace, eff: str, mag: float, seed: int) -> Path | None:
@@ -101,7 +108,7 @@ def _dataset(args: argparse.Namespace, eff: str, mag: float, seed: int) -> Path 
     return csv
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, required=True)
@@ -120,13 +127,16 @@ def main() -> int:
                     help="skip the cases already in these confusion.json files")
     ap.add_argument("--seeds", type=int, nargs="+", default=None,
                     help="emulator seeds (default: 101 with --quick, else 101 202)")
-    args = ap.parse_args()
+    ap.add_argument("--results", type=Path, default=None,
+                    help="where to write the summary (default "
+                         "docs/results/diagnosis_confusion.json)")
+    args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     if args.merge:
         parts = [json.loads(p.read_text()) for p in args.merge]
         _summarize([r for p in parts for r in p["runs"]],
                    [f for p in parts for f in p.get("emulator_failed", [])], args.out,
-                   sum(p.get("seconds", 0.0) for p in parts))
+                   sum(p.get("seconds", 0.0) for p in parts), args, argv)
         return 0
     seeds = None if args.seeds is None else tuple(args.seeds)
     done = set()
@@ -174,7 +184,7 @@ def main() -> int:
         client.close()
         cluster.close()
     if runs:
-        _summarize(runs, failed, args.out, time.perf_counter() - t_all)
+        _summarize(runs, failed, args.out, time.perf_counter() - t_all, args, argv)
     return 0
 
 

@@ -1,12 +1,15 @@
-"""Speed of the sim-to-real gap diagnosis on one paper-sized dataset (issue 5, item 5).
+"""Speed of the sim-to-real gap diagnosis on one paper-sized dataset.
 
-    python benchmarks/diagnosis_speed.py [--workers 2] [--effect ratio_offset --magnitude 0.03]
+    python -m benchmarks.diagnosis_speed [--workers 2] [--effect ratio_offset --magnitude 0.03]
+        [--seed 7] [--results FILE]
 
-Makes a paper-shaped dataset with the independent emulator (tests/rig_emulator.py; its time is
-printed separately, it is not part of the diagnosis), then times the full diagnosis (all five
-candidates, dask LocalCluster with --workers processes, cluster start-up included) and, as a
-baseline measured in the same run, the nominal-model evaluation alone. Target: <= 60 s on 2
-cores. Prints the measured times and writes nothing but a temporary directory.
+Makes a paper-shaped dataset with the independent emulator (tests/reference/rig_emulator.py;
+its time is printed separately, it is not part of the diagnosis), then times the full
+diagnosis (all five candidates, dask LocalCluster with --workers processes, cluster start-up
+included) and, as a baseline measured in the same run, the nominal-model evaluation alone.
+Target: <= 60 s on 2 cores. Prints the measured times and writes them to
+docs/results/diagnosis_speed.json (benchmarks/results.py); the dataset and the diagnosis
+outputs go to a temporary directory.
 """
 
 from __future__ import annotations
@@ -17,18 +20,22 @@ import tempfile
 import time
 from pathlib import Path
 
+from benchmarks import results
 from pyfmu_wrapper.apps.diagnosis import data, fitting, report
 from tests.reference import rig_emulator as em
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--effect", default="ratio_offset")
     ap.add_argument("--magnitude", type=float, default=0.03)
     ap.add_argument("--seed", type=int, default=7)
-    args = ap.parse_args()
+    ap.add_argument("--results", type=Path, default=None,
+                    help="where to write the numbers (default "
+                         "docs/results/diagnosis_speed.json)")
+    args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         csv = Path(tmp) / "rig.csv"
         t0 = time.perf_counter()
@@ -48,6 +55,13 @@ def main() -> int:
           f"= {t_diag / t_nom:.1f}x the nominal baseline; target 60 s: "
           f"{'met' if t_diag <= 60 else 'NOT met'}")
     print(f"verdict: {js['verdict']['effect']}")
+    results.write("diagnosis_speed",
+                  {"points": len(ds.points), "settings": len(ds.settings()),
+                   "effect": args.effect, "magnitude": args.magnitude, "seed": args.seed,
+                   "workers": args.workers, "emulator_s": t_emu,
+                   "nominal_baseline_serial_s": t_nom, "diagnosis_s": t_diag,
+                   "target_s": 60.0, "target_met": t_diag <= 60.0,
+                   "verdict": js["verdict"]["effect"]}, path=args.results, argv=argv)
     return 0
 
 

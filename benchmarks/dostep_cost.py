@@ -1,13 +1,15 @@
 """Cost of one fmi2DoStep of each FMU, and accuracy, against a scipy baseline measured in
 the same run.
 
-    python benchmarks/dostep_cost.py [--seconds 10]
+    python -m benchmarks.dostep_cost [--seconds 10] [--results FILE]
 
 For each FMU and communication step h it simulates `--seconds` of the rig at 220 rpm,
-I = 7.2 kg (friction on) and prints microseconds per doStep, internal solver steps per
-doStep, and — for CoupledRig — the maximum deviation from a tight scipy Radau reference
-(rtol 1e-10) together with the time scipy's Radau (rtol 1e-8, the same equations in
-Python) needs for the same span: the ratio is the speed-up of the FMU.
+I = 7.2 kg (friction on) and prints microseconds per doStep and — for CoupledRig — the
+maximum deviation from a tight scipy Radau reference (rtol 1e-10) together with the time
+scipy's Radau (rtol 1e-8) needs for the same span: the ratio is the speed-up of the FMU.
+The reference and the baseline integrate eqs 12-13 of the independent test oracle
+(tests/reference/oracle.py). The numbers go to docs/results/dostep_cost.json
+(benchmarks/results.py).
 """
 
 from __future__ import annotations
@@ -15,10 +17,12 @@ from __future__ import annotations
 import argparse
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from benchmarks import results
 from pyfmu_wrapper import fmus, relations
 from tests.reference import oracle
 
@@ -38,10 +42,13 @@ def run_fmu(ident: str, values: dict, t_end: float, h: float) -> tuple[float, np
     return dt / n, x
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=10.0)
-    args = ap.parse_args()
+    ap.add_argument("--results", type=Path, default=None,
+                    help="where to write the numbers (default docs/results/dostep_cost.json)")
+    args = ap.parse_args(argv)
     s, I = 220.0, 7.2
     r = relations.ratio_for_inertance(I)
     T = 60.0 / s
@@ -58,20 +65,30 @@ def main() -> None:
     values = {"TMDCVT": {"cvt_ratio": r, "base_acceleration": 1.0},
               "MainStructure": {"speed_rpm": s},
               "CoupledRig": {"cvt_ratio": r, "speed_rpm": s}}
+    rows = []
     for ident in ("CoupledRig", "MainStructure", "TMDCVT"):
         for h in (1e-4, 1e-3, 0.05, T):
             t_end = math.floor(args.seconds / h) * h
             per_step, x = run_fmu(ident, values[ident], t_end, h)
             total = per_step * round(t_end / h)
+            row = {"fmu": ident, "h_s": h, "us_per_dostep": per_step * 1e6,
+                   "fmu_s_per_span": total, "speedup_vs_scipy": None, "max_abs_err_m": None}
             err = ""
             speed = ""
             if ident == "CoupledRig":
                 tt = np.arange(len(x)) * h
-                err = f"{np.max(np.abs(x - ref.sol(tt)[0])):.2e}"
-                speed = f"{scipy_s / total * t_end / args.seconds:.0f}x"
+                row["max_abs_err_m"] = float(np.max(np.abs(x - ref.sol(tt)[0])))
+                row["speedup_vs_scipy"] = scipy_s / total * t_end / args.seconds
+                err = f"{row['max_abs_err_m']:.2e}"
+                speed = f"{row['speedup_vs_scipy']:.0f}x"
+            rows.append(row)
             print(f"{ident:14s} {h:9.2e} {per_step * 1e6:10.1f} {total:10.4f} {speed:>9s} "
                   f"{err:>15s}")
+    results.write("dostep_cost", {"seconds_simulated": args.seconds, "speed_rpm": s,
+                                  "inertance_kg": I, "scipy_radau_rtol1e-8_s": scipy_s,
+                                  "rows": rows}, path=args.results, argv=argv)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -1,6 +1,6 @@
 """Steady-state FRC points per second, with dry friction, measured side by side in one run.
 
-    python benchmarks/frc_speed.py [--quick] [--json out/frc_speed.json]
+    python -m benchmarks.frc_speed [--quick] [--no-auto] [--results FILE]
 
 Curve: I = 7.2 kg, 150-250 rpm, paper parameters (d = 11 N), forcing K A cos(w t) as printed.
 Accuracy is measured against a tight reference computed here: CoupledRig shooting with its
@@ -24,7 +24,9 @@ Then the full Fig 6 envelope (200 inertances x 101 speeds, CoupledRig, dask Loca
 with 2 workers; wall time incl. the cluster start, and the workers' CPU time, which tells
 what 2 otherwise idle cores would take) and the 1 -> 2 worker scaling on a 20 x 101 subset.
 
-Timings are wall-clock on a shared machine: other jobs on the same cores perturb them.
+Timings are wall-clock: concurrent load on the same cores perturbs them, so the load averages
+are printed and recorded, and the envelope's worker CPU time is reported as well. The numbers
+go to docs/results/frc_speed.json (benchmarks/results.py; --quick: frc_speed.quick.json).
 The last line is exactly:
 speedup_coupledrig=<x> speedup_cosim=<y> ms_per_point_coupledrig=<a> ms_per_point_auto=<b>
 envelope_s=<z>
@@ -33,7 +35,6 @@ envelope_s=<z>
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -42,6 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks import results
 from pyfmu_wrapper import fmus, relations
 from pyfmu_wrapper.analysis import frc, sweep
 from pyfmu_wrapper.analysis.steady_state import steady_state
@@ -217,7 +219,9 @@ def rel_err(a: np.ndarray, ref: np.ndarray) -> float:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="small grids (smoke test)")
-    ap.add_argument("--json", type=Path, default=None, help="also write the figures as JSON")
+    ap.add_argument("--results", type=Path, default=None,
+                    help="where to write the numbers (default docs/results/frc_speed.json, "
+                         "with --quick frc_speed.quick.json)")
     ap.add_argument("--no-auto", action="store_true", help="skip (d) AUTO-07p")
     args = ap.parse_args(argv)
     r = relations.ratio_for_inertance(INERTANCE_KG)
@@ -310,9 +314,7 @@ def main(argv: list[str] | None = None) -> int:
            "envelope_s": envelope_s, "envelope_points": int(res.amplitude_m.size),
            "scaling_s": scaling, "scaling_cpu_ms_per_point": cpu_ms, "quick": args.quick,
            "load_average_end": load()}
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(out, indent=2))
+    results.write("frc_speed", out, quick=args.quick, path=args.results, argv=argv)
     print(f"speedup_coupledrig={base / rows['coupledrig'][0]:.1f} "
           f"speedup_cosim={base / rows['cosim'][0]:.1f} "
           f"ms_per_point_coupledrig={rows['coupledrig'][0]:.2f} "

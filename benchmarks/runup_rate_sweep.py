@@ -1,14 +1,15 @@
 """Where does the CVTController stop keeping up? Sweep of actuator rate x run-up duration.
 
-    python benchmarks/runup_rate_sweep.py [--out out/runup_sweep] [--direction up|down]
-        [--rates 0.05 0.1 0.2 0.5 1 2] [--durations 15 30 60 120]
+    python -m benchmarks.runup_rate_sweep [--out out/runup_sweep] [--direction up|down]
+        [--rates 0.05 0.1 0.2 0.5 1 2] [--durations 15 30 60 120] [--results FILE]
 
 For each ramp duration (150 <-> 250 rpm, 5 s hold, 5 s tail, h = 5 ms) the best fixed ratio
 is found once (pyfmu_wrapper.apps.runup.best_fixed_ratio, exact CoupledRig); for each actuator rate
 [1/s] the controller is co-simulated, with actuator_rate = rate and actuator_rate_decrease
 scaled by the same factor as the FMU defaults (0.5/s : 1/s). Writes sweep.csv / sweep.json
 (peaks [m], the ratio best-fixed peak / controller peak: > 1 means the controller wins) and
-sweep.png (that ratio vs duration, one line per rate) into --out.
+sweep.png (that ratio vs duration, one line per rate) into --out, and the rows to
+docs/results/runup_rate_sweep.json (benchmarks/results.py).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from benchmarks import results
 from pyfmu_wrapper import fmus
 from pyfmu_wrapper.apps import runup
 
@@ -31,6 +33,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--direction", choices=("up", "down"), default="up")
     ap.add_argument("--rates", type=float, nargs="+", default=[0.05, 0.1, 0.2, 0.5, 1.0, 2.0])
     ap.add_argument("--durations", type=float, nargs="+", default=[15.0, 30.0, 60.0, 120.0])
+    ap.add_argument("--results", type=Path, default=None,
+                    help="where to write the numbers (default "
+                         "docs/results/runup_rate_sweep.json)")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     rows = []
@@ -76,6 +81,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{r['best_fixed_peak_m'] * 1e3:6.2f} mm  controller "
               f"{r['adaptive_peak_m'] * 1e3:6.2f} mm  ratio {r['fixed_over_adaptive']:.3f}")
     print(f"wrote {args.out}/sweep.csv, sweep.json, sweep.png")
+    results.write("runup_rate_sweep", {"direction": args.direction, "rows": rows},
+                  path=args.results, argv=argv)
     return 0
 
 

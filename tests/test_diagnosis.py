@@ -1,4 +1,6 @@
-"""Issue 5: RigEffects FMU, rig data format, and the diagnosis on withheld-effect data."""
+"""RigEffects FMU (effects off = CoupledRig; effects change the steady state like the
+independent emulator), the rig data format and its errors, the diagnosis' building blocks
+(noise floor, branch selection, strided speeds) and the diagnosis on withheld-effect data."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
-"""Issue 2: the three FMUs — validity, physics against independent oracles, FMU state,
-bad input, sources/ rebuild, reproducible packaging."""
+"""The FMUs (TMDCVT, MainStructure, CoupledRig in detail) — validity, physics against
+independent oracles, FMU state, bad input, sources/ rebuild, reproducible packaging."""
 
 from __future__ import annotations
 
@@ -174,7 +174,8 @@ def test_no_tmd_amplitude_matches_analytic() -> None:
 
 
 def test_coupled_rig_steady_state_amplitude_matches_scipy_reference() -> None:
-    """Done-when of issue 2: 220 rpm, I = 7.2 kg, default parameters, within 1 %."""
+    """CoupledRig's steady-state amplitude at 220 rpm, I = 7.2 kg, default parameters, within
+    1 % of the scipy Radau oracle's."""
     r = oracle.ratio_for(7.2)
     s = 220.0
     w, T = oracle.omega(s), 60.0 / s

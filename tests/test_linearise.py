@@ -1,9 +1,9 @@
-"""Issue 3: the linearised FMUs confirm paper eq 1, omega_TMD(I) = sqrt(k/(m+I)).
+"""The linearised FMUs confirm paper eq 1, omega_TMD(I) = sqrt(k/(m+I)).
 
-References are independent of pyfmu_wrapper.analysis.linearise: the paper's parameters and eqs 10-13
-(tests/oracle.py), the model description parsed with xml.etree, numpy/scipy eigen-solves of
-the 2x2 mass/damping/stiffness matrices, and the time-domain steady state of the FMUs
-(pyfmu_wrapper.analysis.steady_state: co-simulation and CoupledRig).
+References are independent of pyfmu_wrapper.analysis.linearise: the paper's parameters and eqs
+10-13 (tests/reference/oracle.py), the model description parsed with xml.etree, numpy/scipy
+eigen-solves of the 2x2 mass/damping/stiffness matrices, and the time-domain steady state of
+the FMUs (pyfmu_wrapper.analysis.steady_state: co-simulation and CoupledRig).
 """
 
 from __future__ import annotations

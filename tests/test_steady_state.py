@@ -1,6 +1,6 @@
 """Steady states (pyfmu_wrapper.analysis.steady_state) against independent oracles.
 
-- linear case (friction 0) vs the analytic complex solve of tests/oracle.py, within 0.3 %;
+- linear case (friction 0) vs the analytic complex solve of tests/reference/oracle.py, within 0.3 %;
 - dry friction at 220 rpm, I = 7.2 kg vs shooting on the scipy Radau oracle, within 1 %;
 - the convergence criterion is not fooled by the slowly decaying mode (multiplier ~0.96);
 - co-simulated pair vs CoupledRig.

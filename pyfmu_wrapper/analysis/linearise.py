@@ -11,11 +11,11 @@ interface, never re-derived in Python:
 State, input and output names come from the model description: the ``<Derivatives>`` of the
 ModelStructure, and each derivative's ``derivative=`` attribute naming its state.
 
-On top of that this module holds the checks of issue 3: the TMD's natural frequency and damping
-ratio over the CVT range (eq 1 and eq 11), the rig's two modes, the linear frequency response of
-the main mass, and the describing-function (equivalent viscous) damping of the dry friction
-(eq 7). All quantities are SI: m, m/s, N, kg, N.s/m, rad/s; speeds in rpm where the paper uses
-rpm.
+On top of that this module holds the checks against the paper: the TMD's natural frequency and
+damping ratio over the CVT range (eq 1 and eq 11), the rig's two modes, the linear frequency
+response of the main mass, and the describing-function (equivalent viscous) damping of the dry
+friction (eq 7). All quantities are SI: m, m/s, N, kg, N.s/m, rad/s; speeds in rpm where the
+paper uses rpm.
 """
 
 from __future__ import annotations

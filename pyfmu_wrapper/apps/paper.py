@@ -103,7 +103,8 @@ def summary_numbers(convention: str, inertances: np.ndarray, client: Any,
 
 
 def matches(numbers: Mapping[str, Mapping[str, float]]) -> bool:
-    """The done-when test: no-TMD within 3 % and envelope within 20 % at all three keys."""
+    """The acceptance test of the reproduction: no-TMD within 3 % and envelope within 20 % of
+    the paper's values at all three keys."""
     return all(abs(_rel(numbers[q][k], PAPER[q][k])) <= TOLERANCE[q]
                for q in TOLERANCE for k in KEYS)
 

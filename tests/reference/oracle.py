@@ -2,7 +2,7 @@
 
 Deliberately shares no code with fmu_src/ (or pyfmu_wrapper/): eqs 12-13 are integrated in
 absolute coordinates (x, y) with the 2x2 mass matrix as printed, and the linear (d = 0)
-steady state is the complex 2x2 solve. Only tests import this module.
+steady state is the complex 2x2 solve. Only tests and benchmarks import this module.
 """
 
 from __future__ import annotations

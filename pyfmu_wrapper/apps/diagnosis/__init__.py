@@ -1,4 +1,4 @@
-"""Sim-to-real gap diagnosis (issue 5): where the nominal model misses the rig data, which
+"""Sim-to-real gap diagnosis: where the nominal model misses the rig data, which
 unmodelled effect explains it (held-out, leave-one-setting-out), and how far it shrinks.
 
 Modules: data (CSV format + validation), effects (the effect library's parameters),

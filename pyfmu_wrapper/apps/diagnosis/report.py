@@ -63,7 +63,9 @@ def diagnose(ds: Dataset, client=None, progress: bool = False,
 
 
 def to_json(res: dict) -> dict:
-    """diagnosis.json with exactly the keys of issue 5."""
+    """diagnosis.json: exactly the keys noise_floor_rms_log, gap {rms_log, where},
+    candidates [{effect, parameters, heldout_rms_log_before, heldout_rms_log_after, shrink}]
+    and verdict {effect, heldout_rms_log_after, shrink} (the contract in docs/diagnosis.md)."""
     cands = []
     for c in res["candidates"]:
         eff = EFFECTS[c.effect]

@@ -255,9 +255,10 @@ def test_diagnosis_finds_withheld_effect(tmp_path: Path, effect: str, magnitude:
 def test_noise_floor_amplitude_part_unbiased_under_speed_jitter(tmp_path: Path) -> None:
     """Datasets that are exactly the nominal (linear) model at jittered true speeds (uniform
     within the 1 rpm servo resolution) with 1.5 % log-normal amplitude noise: averaged over
-    six seeds the second-difference estimator recovers sigma_amp = 0.015 within 6 % (the
-    Gaussian-median calibration used before took part of the uniform jitter for amplitude
-    noise: +8 % on these seeds), each seed within 40 %."""
+    six seeds the second-difference estimator recovers sigma_amp = 0.015 within 6 % (its
+    median is calibrated for the non-Gaussian jitter part; the Gaussian median constant
+    would take part of the uniform jitter for amplitude noise, +8 % on these seeds), each
+    seed within 40 %."""
     p = fmus.info("RigEffects").parameters()
     est = []
     for seed in range(3, 9):

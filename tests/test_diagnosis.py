@@ -95,6 +95,7 @@ def test_ratio_offset_is_coupled_rig_at_true_ratio() -> None:
         b.free()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("effect,magnitude,params", [
     ("backlash", 1e-3, {"backlash_half_gap": 1e-3, **effects.BACKLASH_CONTACT}),
     ("belt_elasticity", 80.0, {"belt_mode_frequency": 80.0}),
@@ -118,6 +119,7 @@ def test_effects_change_the_steady_state_like_the_emulator(effect: str, magnitud
     assert 1 / 3 < rms_f / rms_e < 3.0
 
 
+@pytest.mark.slow
 def test_emulator_time_marching_where_newton_diverges() -> None:
     """Hardening spring at 195.2 rpm, I = 12 kg, h = 0.0012: Newton from the linear guess
     diverges (coexisting orbits). The emulator then marches in time from the linear response
@@ -137,6 +139,7 @@ def _one_point(ratio: float, speed: float, amplitude: float) -> data.Dataset:
     return data.Dataset([data.Point("tmd", ratio, speed, amplitude, line=2)])
 
 
+@pytest.mark.slow
 def test_branch_selection_keeps_only_stable_orbits_nearer_the_data() -> None:
     """Hardening spring, 195 rpm, I = 12 kg: the FMU's stable orbit at h = 0.0015 is the high
     one (~0.083 m; the emulator's at h = 0.0012 too). Data far above it (2.3 m) trigger the
@@ -219,6 +222,7 @@ def test_sidecar_overrides_and_rejects_unknown(tmp_path: Path) -> None:
 
 # -- end to end on withheld-effect data (a small subset of the confusion benchmark) ----------
 
+@pytest.mark.slow
 @pytest.mark.parametrize("effect,magnitude,seed", [
     ("ratio_offset", 0.045, 11),
     ("none", 0.0, 12),

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
@@ -44,6 +45,7 @@ def test_envelope(tmp_path):
     assert (tmp_path / "envelope.png").stat().st_size > 1000
 
 
+@pytest.mark.slow
 def test_dask_cluster_sweep(tmp_path):
     out = run("dask_cluster_sweep.py", "--workers", "2", "--speeds", "200", "240", "20",
               "--inertances", "4.2", "9.3", "--out", str(tmp_path))

@@ -90,6 +90,7 @@ def rig_reference():
     return r, sol
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("h", [1e-3, 0.05])
 def test_coupled_rig_matches_scipy_radau(rig_reference, h: float) -> None:
     r, sol = rig_reference
@@ -102,6 +103,7 @@ def test_coupled_rig_matches_scipy_radau(rig_reference, h: float) -> None:
     assert np.max(np.abs(x - ref)) < 1e-6
 
 
+@pytest.mark.slow
 def test_coupled_rig_accurate_for_a_whole_period_step(rig_reference) -> None:
     r, sol = rig_reference
     h = 60.0 / 220.0  # one forcing period per communication step
@@ -173,6 +175,7 @@ def test_no_tmd_amplitude_matches_analytic() -> None:
     assert amp == pytest.approx(abs(X), rel=2e-4)
 
 
+@pytest.mark.slow
 def test_coupled_rig_steady_state_amplitude_matches_scipy_reference() -> None:
     """CoupledRig's steady-state amplitude at 220 rpm, I = 7.2 kg, default parameters, within
     1 % of the scipy Radau oracle's."""

@@ -92,6 +92,7 @@ def test_friction_matters_for_the_envelope_not_a_rescaling(numbers, rig):
     assert abs(half / lin - 1.0) > 0.1
 
 
+@pytest.mark.slow
 def test_reproduce_writes_the_summary_and_figures(tmp_path):
     st = paper.Settings(speeds_rpm=np.array([200.0, 225.0, 250.0]),
                         frc_speeds_rpm=np.array([200.0, 225.0, 250.0]), n_inertances=4,

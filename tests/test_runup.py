@@ -76,6 +76,7 @@ def default_results() -> dict:
     return results
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("direction", ["up", "down"])
 def test_controller_beats_best_fixed_ratio(default_results: dict, direction: str) -> None:
     """Default scenario (150 <-> 250 rpm in 60 s, h = 5 ms, controller defaults: main-mass
@@ -91,6 +92,7 @@ def test_controller_beats_best_fixed_ratio(default_results: dict, direction: str
           f"{r['best_fixed']['peak_m'] / r['adaptive']['peak_m']:.3f}")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("direction", ["up", "down"])
 def test_controller_tolerates_sensor_noise(default_results: dict, direction: str) -> None:
     """White noise of 0.5 mm (about 10 % of the tuned forced amplitude) on the measured
@@ -101,6 +103,7 @@ def test_controller_tolerates_sensor_noise(default_results: dict, direction: str
     assert default_results[direction]["best_fixed"]["peak_m"] > 1.1 * run.peak_m
 
 
+@pytest.mark.slow
 def test_energy_gate_with_tmd_velocity_helps_the_run_down(default_results: dict) -> None:
     """With the TMD relative velocity measured, lowering the ratio only near u' = 0 (gate 0.1,
     0.5/s) beats the slow ungated decrease of the default (measured 49.1 vs 51.1 mm)."""
@@ -112,6 +115,7 @@ def test_energy_gate_with_tmd_velocity_helps_the_run_down(default_results: dict)
     assert ungated.peak_m > default_results["down"]["best_fixed"]["peak_m"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("direction", ["up", "down"])
 def test_cosimulation_matches_coupled_rig(default_results: dict, direction: str) -> None:
     """The co-simulated peaks agree with the exact CoupledRig (same ratio history)."""

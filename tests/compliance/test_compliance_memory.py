@@ -81,6 +81,7 @@ def test_valgrind_memcheck(harness: Path, tmp_path: Path, fmu: str) -> None:
     assert "==" not in proc.stderr, out  # -q: valgrind prints only on errors
 
 
+@pytest.mark.slow
 @check("ASan+UBSan harness")
 @pytest.mark.parametrize("fmu", FMU_IDS)
 def test_sanitizers_c_harness(asan_build: Path, tmp_path: Path, fmu: str) -> None:
@@ -93,6 +94,7 @@ def test_sanitizers_c_harness(asan_build: Path, tmp_path: Path, fmu: str) -> Non
     assert "runtime error" not in out and "AddressSanitizer" not in out, out
 
 
+@pytest.mark.slow
 @check("ASan+UBSan call sequence")
 def test_sanitizers_python_call_sequence(asan_build: Path, tmp_path: Path) -> None:
     """The FMI 2.0 and FMI 3.0 call-sequence tests, in a subprocess against the ASan FMUs."""

@@ -231,7 +231,7 @@ def main(argv: list[str] | None = None) -> int:
         speeds[::8]
     sub_cosim = speeds[::5] if args.quick else speeds[::2]
     print(f"FRC at I = {INERTANCE_KG} kg, {n_curve} speeds 150-250 rpm, dry friction 11 N; "
-          "timings on a shared machine may be perturbed by concurrent load", flush=True)
+          "timings: concurrent load on the same cores perturbs them", flush=True)
     print(f"load average at start: {load()}", flush=True)
 
     ref = reference(speeds, r)

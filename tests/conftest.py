@@ -1,4 +1,4 @@
-"""Shared fixtures: the FMUs are built once per session into build/ (or PYFMU_BUILD_DIR)."""
+"""Shared fixtures: the FMUs are built once per test run into build/ (or PYFMU_BUILD_DIR)."""
 
 from __future__ import annotations
 

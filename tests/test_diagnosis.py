@@ -1,4 +1,6 @@
-"""Issue 5: RigEffects FMU, rig data format, and the diagnosis on withheld-effect data."""
+"""RigEffects FMU (effects off = CoupledRig; effects change the steady state like the
+independent emulator), the rig data format and its errors, the diagnosis' building blocks
+(noise floor, branch selection, strided speeds) and the diagnosis on withheld-effect data."""
 
 from __future__ import annotations
 
@@ -93,6 +95,7 @@ def test_ratio_offset_is_coupled_rig_at_true_ratio() -> None:
         b.free()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("effect,magnitude,params", [
     ("backlash", 1e-3, {"backlash_half_gap": 1e-3, **effects.BACKLASH_CONTACT}),
     ("belt_elasticity", 80.0, {"belt_mode_frequency": 80.0}),
@@ -116,6 +119,7 @@ def test_effects_change_the_steady_state_like_the_emulator(effect: str, magnitud
     assert 1 / 3 < rms_f / rms_e < 3.0
 
 
+@pytest.mark.slow
 def test_emulator_time_marching_where_newton_diverges() -> None:
     """Hardening spring at 195.2 rpm, I = 12 kg, h = 0.0012: Newton from the linear guess
     diverges (coexisting orbits). The emulator then marches in time from the linear response
@@ -135,6 +139,7 @@ def _one_point(ratio: float, speed: float, amplitude: float) -> data.Dataset:
     return data.Dataset([data.Point("tmd", ratio, speed, amplitude, line=2)])
 
 
+@pytest.mark.slow
 def test_branch_selection_keeps_only_stable_orbits_nearer_the_data() -> None:
     """Hardening spring, 195 rpm, I = 12 kg: the FMU's stable orbit at h = 0.0015 is the high
     one (~0.083 m; the emulator's at h = 0.0012 too). Data far above it (2.3 m) trigger the
@@ -217,6 +222,7 @@ def test_sidecar_overrides_and_rejects_unknown(tmp_path: Path) -> None:
 
 # -- end to end on withheld-effect data (a small subset of the confusion benchmark) ----------
 
+@pytest.mark.slow
 @pytest.mark.parametrize("effect,magnitude,seed", [
     ("ratio_offset", 0.045, 11),
     ("none", 0.0, 12),
@@ -253,9 +259,10 @@ def test_diagnosis_finds_withheld_effect(tmp_path: Path, effect: str, magnitude:
 def test_noise_floor_amplitude_part_unbiased_under_speed_jitter(tmp_path: Path) -> None:
     """Datasets that are exactly the nominal (linear) model at jittered true speeds (uniform
     within the 1 rpm servo resolution) with 1.5 % log-normal amplitude noise: averaged over
-    six seeds the second-difference estimator recovers sigma_amp = 0.015 within 6 % (the
-    Gaussian-median calibration used before took part of the uniform jitter for amplitude
-    noise: +8 % on these seeds), each seed within 40 %."""
+    six seeds the second-difference estimator recovers sigma_amp = 0.015 within 6 % (its
+    median is calibrated for the non-Gaussian jitter part; the Gaussian median constant
+    would take part of the uniform jitter for amplitude noise, +8 % on these seeds), each
+    seed within 40 %."""
     p = fmus.info("RigEffects").parameters()
     est = []
     for seed in range(3, 9):

@@ -10,7 +10,7 @@ import zipfile
 from pathlib import Path
 
 from . import codegen, xmlgen
-from .tables import COMMON, FMU_SRC, ModelTable
+from .tables import COMMON, ModelTable
 
 COMMON_SOURCES = ["fmi2_plumbing.c", "fmu_core.c", "rosenbrock.c"]
 COMMON_HEADERS = ["fmu_common.h", "rosenbrock.h"]
@@ -53,20 +53,14 @@ def shared_lib_suffix() -> str:
     return {"Linux": ".so", "Darwin": ".dylib", "Windows": ".dll"}[platform.system()]
 
 
-def _find_source(name: str) -> Path:
-    for d in [COMMON, *sorted(p for p in FMU_SRC.iterdir() if p.is_dir())]:
-        if (d / name).exists():
-            return d / name
-    raise BuildError(f"source file {name} not found under {FMU_SRC}")
-
-
 def model_files(t: ModelTable, fmi_version: int = 2) -> list[Path]:
     """Every hand-written C source and header a model needs (flat names, no clashes)."""
     common = COMMON_SOURCES if fmi_version == 2 else [
         "fmi3_plumbing.c", *[c for c in COMMON_SOURCES if c != "fmi2_plumbing.c"]]
     files = [COMMON / f for f in common + COMMON_HEADERS]
-    for s in t.sources:
-        src = t.directory / s if (t.directory / s).exists() else _find_source(s)
+    for src in t.source_paths:
+        if not src.is_file():
+            raise BuildError(f"{t.identifier}: listed source {src} not found")
         files.append(src)
         header = src.with_suffix(".h")
         if header.exists() and header not in files:

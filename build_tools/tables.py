@@ -3,6 +3,12 @@
 The table is the single source of truth for a model's interface: value references are
 assigned here (time = 0, then table order), and the C header, modelDescription.xml and the
 README tables are all generated from the resulting :class:`ModelTable`.
+
+``[model] sources`` lists the model's C files as paths relative to ``fmu_src/``, in build
+order, e.g. ``["blocks/tmd_physics.c", "blocks/ratio_input.c", "tmd_cvt/model.c"]``: the
+shared physics blocks live in ``fmu_src/blocks/``, each model folder holds its
+``variables.toml`` and ``model.c``. The header next to a listed ``.c`` goes with it. Inside
+the FMU the sources are stored flat (``sources/<name>``), so the file names must be unique.
 """
 
 from __future__ import annotations
@@ -65,6 +71,11 @@ class ModelTable:
     directory: Path
     sources: list[str]
     variables: list[Variable] = field(default_factory=list)
+
+    @property
+    def source_paths(self) -> list[Path]:
+        """The listed C sources as paths (checked to exist by :func:`load`)."""
+        return [FMU_SRC / s for s in self.sources]
 
     def by_name(self, name: str) -> Variable:
         for v in self.variables:
@@ -161,8 +172,23 @@ def load(directory: Path) -> ModelTable:
     )
     for vr, v in enumerate(table.variables):
         v.vr = vr
+    check_sources(table, where)
     check(table)
     return table
+
+
+def check_sources(table: ModelTable, where: str) -> None:
+    if not table.sources:
+        raise TableError(f"{where}: [model] sources lists no C files")
+    for s, path in zip(table.sources, table.source_paths, strict=True):
+        if not path.is_file():
+            raise TableError(f"{where}: source {s!r} not found (paths are relative to "
+                             f"{FMU_SRC})")
+    names = [p.name for p in table.source_paths]
+    dup = {n for n in names if names.count(n) > 1}
+    if dup:
+        raise TableError(f"{where}: sources with the same file name {sorted(dup)} (the FMU "
+                         "stores its sources flat)")
 
 
 def check(table: ModelTable) -> None:

@@ -85,7 +85,8 @@ def model_description(t: ModelTable, version: str) -> bytes:
         "canSerializeFMUstate": "true",
         "providesDirectionalDerivative": "true",
     }
-    sources = ["fmi2_plumbing.c", "fmu_core.c", "rosenbrock.c", "model_vars.c", *t.sources]
+    sources = ["fmi2_plumbing.c", "fmu_core.c", "rosenbrock.c", "model_vars.c",
+               *(p.name for p in t.source_paths)]
     me = ET.SubElement(root, "ModelExchange", caps)
     cs = ET.SubElement(root, "CoSimulation", {
         **caps,

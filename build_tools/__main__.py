@@ -12,7 +12,7 @@ from pathlib import Path
 from . import docs, package, ssp, tables
 
 VERSION = "0.1.0"
-# FMI 3.0 Co-Simulation variants (issue 4): the three FMUs of the paper rig
+# models that also get an FMI 3.0 Co-Simulation FMU: the three FMUs of the paper rig
 FMI3_MODELS = ("TMDCVT", "MainStructure", "CoupledRig")
 
 
@@ -41,8 +41,8 @@ def main(argv: list[str] | None = None) -> int:
         if not args.no_fmi3:
             for m in models:
                 if m.identifier in FMI3_MODELS:
-                    fmu = package.package_fmi3(m, args.out, fmu_dir / "fmi3", VERSION,
-                                               sanitize=args.sanitize)
+                    fmu = package.package(m, args.out, fmu_dir / "fmi3", VERSION,
+                                          sanitize=args.sanitize, fmi_version=3)
                     print(f"built {fmu}")
             if not args.sanitize and {"MainStructure", "TMDCVT"} <= {m.identifier
                                                                      for m in models}:

@@ -1,4 +1,8 @@
-"""Compile the C sources of a model and package them as an FMU (with sources/)."""
+"""Compile the C sources of a model and package them as an FMU (with sources/).
+
+One packaging path for FMI 2.0 (Model Exchange + Co-Simulation) and FMI 3.0
+(Co-Simulation): the model sources and the generated variable code are the same, what
+differs per version is listed once in :data:`FMI_VERSIONS`."""
 
 from __future__ import annotations
 
@@ -7,13 +11,15 @@ import platform
 import shutil
 import subprocess
 import zipfile
+from dataclasses import dataclass
 from pathlib import Path
 
 from . import codegen, xmlgen
-from .tables import COMMON, ModelTable
+from .tables import FMU_SRC, ModelTable
 
-COMMON_SOURCES = ["fmi2_plumbing.c", "fmu_core.c", "rosenbrock.c"]
-COMMON_HEADERS = ["fmu_common.h", "rosenbrock.h"]
+CORE_SOURCES = ["common/fmu_core.c", "common/rosenbrock.c"]
+# headers shipped with every model (a model source's own header goes with it)
+SHARED_HEADERS = ["common/fmu_common.h", "common/rosenbrock.h"]
 FMI2_HEADERS = ["fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"]
 FMI3_HEADERS = ["fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"]
 CFLAGS = ["-std=c99", "-O2", "-fPIC", "-fvisibility=hidden",
@@ -27,8 +33,33 @@ class BuildError(RuntimeError):
     """The C compiler or packaging failed; the message holds the compiler output."""
 
 
+@dataclass(frozen=True)
+class FmiVersion:
+    """What an FMU of one FMI version is built from and where its parts go."""
+
+    plumbing: str                  # the FMI API over fmu_core.c (path under fmu_src/)
+    headers: tuple[str, ...]       # standard headers (from fmpy) shipped in sources/
+    platforms: dict[str, str]      # platform_dir() -> folder under binaries/
+    lib_dir: str                   # build subfolder of the compiled library
+    xml: xmlgen.Flavour            # how modelDescription.xml is written
+
+    def platform_folder(self) -> str:
+        return self.platforms[platform_dir()]
+
+
+FMI_VERSIONS: dict[int, FmiVersion] = {
+    2: FmiVersion("common/fmi2_plumbing.c", tuple(FMI2_HEADERS),
+                  {p: p for p in ("linux32", "linux64", "darwin64", "win32", "win64")}, "lib",
+                  xmlgen.FMI2),
+    # the FMI 3.0 headers include fmi3PlatformTypes.h; the plumbing also uses fmi2 types
+    3: FmiVersion("common/fmi3_plumbing.c", tuple(FMI2_HEADERS + FMI3_HEADERS),
+                  {"linux64": "x86_64-linux", "darwin64": "x86_64-darwin",
+                   "win64": "x86_64-windows", "win32": "x86-windows"}, "lib3", xmlgen.FMI3),
+}
+
+
 def fmi_header_dir() -> Path:
-    """The FMI 2.0 standard headers, as shipped by fmpy (no copy kept in this repo)."""
+    """The FMI standard headers, as shipped by fmpy (no copy kept in this repo)."""
     import fmpy
 
     d = Path(fmpy.__file__).parent / "c-code"
@@ -53,11 +84,14 @@ def shared_lib_suffix() -> str:
     return {"Linux": ".so", "Darwin": ".dylib", "Windows": ".dll"}[platform.system()]
 
 
+def common_sources(fmi_version: int = 2) -> list[Path]:
+    """The plumbing of one FMI version and the interface-independent core."""
+    return [FMU_SRC / s for s in (FMI_VERSIONS[fmi_version].plumbing, *CORE_SOURCES)]
+
+
 def model_files(t: ModelTable, fmi_version: int = 2) -> list[Path]:
     """Every hand-written C source and header a model needs (flat names, no clashes)."""
-    common = COMMON_SOURCES if fmi_version == 2 else [
-        "fmi3_plumbing.c", *[c for c in COMMON_SOURCES if c != "fmi2_plumbing.c"]]
-    files = [COMMON / f for f in common + COMMON_HEADERS]
+    files = [*common_sources(fmi_version), *(FMU_SRC / h for h in SHARED_HEADERS)]
     for src in t.source_paths:
         if not src.is_file():
             raise BuildError(f"{t.identifier}: listed source {src} not found")
@@ -97,50 +131,28 @@ def _zip_write(z: zipfile.ZipFile, arcname: str, data: bytes) -> None:
 
 
 def package(t: ModelTable, build_dir: Path, fmu_dir: Path, version: str,
-            sanitize: bool = False) -> Path:
-    """Generate, compile and zip one FMU into fmu_dir/<identifier>.fmu (reproducibly)."""
+            sanitize: bool = False, fmi_version: int = 2) -> Path:
+    """Generate, compile and zip one FMU of the given FMI version into
+    fmu_dir/<identifier>.fmu (reproducibly: fixed zip dates, sorted entries)."""
+    fv = FMI_VERSIONS[fmi_version]
     gen_dir = build_dir / "gen" / t.identifier
     generated = generate(t, gen_dir)
-    lib = build_dir / ("lib-asan" if sanitize else "lib") / (t.identifier + shared_lib_suffix())
-    compile_model(t, gen_dir, lib, sanitize=sanitize)
-    md = xmlgen.model_description(t, version)
+    lib_dir = fv.lib_dir + ("-asan" if sanitize else "")
+    lib = build_dir / lib_dir / (t.identifier + shared_lib_suffix())
+    compile_model(t, gen_dir, lib, sanitize=sanitize, fmi_version=fmi_version)
+    source_files = [*(p.name for p in common_sources(fmi_version)), "model_vars.c",
+                    *(p.name for p in t.source_paths)]
+    entries: dict[str, bytes] = {
+        "modelDescription.xml": xmlgen.model_description(t, version, fv.xml, source_files),
+        f"binaries/{fv.platform_folder()}/{t.identifier}{shared_lib_suffix()}": lib.read_bytes(),
+    }
+    for f in [*model_files(t, fmi_version), *generated]:
+        entries[f"sources/{f.name}"] = f.read_bytes()
+    for h in fv.headers:
+        entries[f"sources/{h}"] = (fmi_header_dir() / h).read_bytes()
     fmu_dir.mkdir(parents=True, exist_ok=True)
     fmu = fmu_dir / f"{t.identifier}.fmu"
     tmp = fmu.with_suffix(".fmu.tmp")
-    entries: dict[str, bytes] = {"modelDescription.xml": md}
-    entries[f"binaries/{platform_dir()}/{t.identifier}{shared_lib_suffix()}"] = lib.read_bytes()
-    for f in [*model_files(t), *generated]:
-        entries[f"sources/{f.name}"] = f.read_bytes()
-    for h in FMI2_HEADERS:
-        entries[f"sources/{h}"] = (fmi_header_dir() / h).read_bytes()
-    with zipfile.ZipFile(tmp, "w") as z:
-        for name in sorted(entries):
-            _zip_write(z, name, entries[name])
-    shutil.move(tmp, fmu)
-    return fmu
-
-
-def package_fmi3(t: ModelTable, build_dir: Path, fmu_dir: Path, version: str,
-                 sanitize: bool = False) -> Path:
-    """The FMI 3.0 Co-Simulation FMU of a model: same model sources and generated variable
-    code, fmi3_plumbing.c instead of fmi2_plumbing.c (into fmu_dir/<identifier>.fmu)."""
-    from . import xmlgen3
-
-    gen_dir = build_dir / "gen" / t.identifier
-    generated = generate(t, gen_dir)
-    lib = build_dir / ("lib3-asan" if sanitize else "lib3") / (t.identifier + shared_lib_suffix())
-    compile_model(t, gen_dir, lib, sanitize=sanitize, fmi_version=3)
-    fmu_dir.mkdir(parents=True, exist_ok=True)
-    fmu = fmu_dir / f"{t.identifier}.fmu"
-    tmp = fmu.with_suffix(".fmu.tmp")
-    plat = {"linux64": "x86_64-linux", "darwin64": "x86_64-darwin",
-            "win64": "x86_64-windows", "win32": "x86-windows"}[platform_dir()]
-    entries: dict[str, bytes] = {"modelDescription.xml": xmlgen3.model_description(t, version)}
-    entries[f"binaries/{plat}/{t.identifier}{shared_lib_suffix()}"] = lib.read_bytes()
-    for f in [*model_files(t, 3), *generated]:
-        entries[f"sources/{f.name}"] = f.read_bytes()
-    for h in FMI2_HEADERS + FMI3_HEADERS:
-        entries[f"sources/{h}"] = (fmi_header_dir() / h).read_bytes()
     with zipfile.ZipFile(tmp, "w") as z:
         for name in sorted(entries):
             _zip_write(z, name, entries[name])

@@ -1,9 +1,18 @@
-"""Generate modelDescription.xml (FMI 2.0, ME + CS) from a ModelTable."""
+"""Generate modelDescription.xml from a ModelTable: FMI 2.0 (ME + CS) and FMI 3.0 (CS only).
+
+Both versions describe the same variables, value references, units, start values and
+dependencies; what differs is listed once per version (:data:`FMI2`, :data:`FMI3`): the element that
+carries a variable's attributes (FMI 2.0: a type child of ``ScalarVariable``; FMI 3.0: the
+typed element itself), how other variables are referred to (FMI 2.0: 1-based index; FMI
+3.0: valueReference), the ModelStructure element names and the interface elements.
+"""
 
 from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
+from collections.abc import Callable
+from dataclasses import dataclass
 
 from .tables import ModelTable, Variable
 
@@ -44,9 +53,64 @@ def _fmt(x: float | int | bool, type_: str) -> str:
     return repr(float(x))
 
 
-def _dependencies(t: ModelTable, v: Variable) -> str:
-    names = v.dependencies if v.dependencies is not None else [v.name]
-    return " ".join(str(t.by_name(n).index) for n in sorted(names, key=lambda n: t.by_name(n).vr))
+def _interfaces_fmi2(root: ET.Element, t: ModelTable, source_files: list[str]) -> None:
+    caps = {
+        "modelIdentifier": t.identifier,
+        "canGetAndSetFMUstate": "true",
+        "canSerializeFMUstate": "true",
+        "providesDirectionalDerivative": "true",
+    }
+    me = ET.SubElement(root, "ModelExchange", caps)
+    cs = ET.SubElement(root, "CoSimulation", {
+        **caps,
+        "canHandleVariableCommunicationStepSize": "true",
+        "canInterpolateInputs": "true",
+        "maxOutputDerivativeOrder": "0",
+    })
+    for el in (me, cs):
+        sf = ET.SubElement(el, "SourceFiles")
+        for s in source_files:
+            ET.SubElement(sf, "File", {"name": s})
+
+
+def _interfaces_fmi3(root: ET.Element, t: ModelTable, source_files: list[str]) -> None:
+    del source_files  # FMI 3.0 lists sources in buildDescription.xml (not written)
+    ET.SubElement(root, "CoSimulation", {
+        "modelIdentifier": t.identifier,
+        "canGetAndSetFMUState": "true",
+        "canSerializeFMUState": "true",
+        "providesDirectionalDerivatives": "true",
+        "canHandleVariableCommunicationStepSize": "true",
+        "hasEventMode": "false",
+        "maxOutputDerivativeOrder": "0",
+    })
+
+
+@dataclass(frozen=True)
+class Flavour:
+    """What one FMI version writes differently."""
+
+    fmi_version: str
+    token_attribute: str                 # attribute holding ModelTable.guid
+    extra_root_attributes: dict[str, str]
+    type_names: dict[str, str] | None    # None: attributes go on a ScalarVariable child
+    reference: str                       # "index" or "valueReference"
+    outputs: tuple[str | None, str]      # (group element or None, element per unknown)
+    derivatives: tuple[str | None, str]
+    initial_unknowns: tuple[str | None, str]
+    interfaces: Callable[[ET.Element, ModelTable, list[str]], None]
+
+    def ref(self, v: Variable) -> str:
+        return str(v.index if self.reference == "index" else v.vr)
+
+
+FMI2 = Flavour("2.0", "guid", {"numberOfEventIndicators": "0"}, None, "index",
+               ("Outputs", "Unknown"), ("Derivatives", "Unknown"),
+               ("InitialUnknowns", "Unknown"), _interfaces_fmi2)
+FMI3 = Flavour("3.0", "instantiationToken", {},
+               {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}, "valueReference",
+               (None, "Output"), (None, "ContinuousStateDerivative"),
+               (None, "InitialUnknown"), _interfaces_fmi3)
 
 
 def add_common_sections(root: ET.Element, t: ModelTable) -> None:
@@ -68,77 +132,76 @@ def add_common_sections(root: ET.Element, t: ModelTable) -> None:
         "startTime": "0.0", "stopTime": "10.0", "stepSize": "0.001"})
 
 
-def model_description(t: ModelTable, version: str) -> bytes:
+def add_variable(mv: ET.Element, t: ModelTable, v: Variable, f: Flavour) -> None:
+    """One variable: its attributes, then those of its type (unit, derivative, range, start)."""
+    attrs = {"name": v.name, "valueReference": str(v.vr), "causality": v.causality,
+             "variability": v.variability}
+    if v.description:
+        attrs["description"] = v.description
+    if v.initial:
+        attrs["initial"] = v.initial
+    ta: dict[str, str] = {}
+    if v.type == "Real" and v.unit:
+        ta["unit"] = v.unit
+    if v.derivative_of:
+        ta["derivative"] = f.ref(t.by_name(v.derivative_of))
+    if v.min is not None:
+        ta["min"] = _fmt(v.min, v.type)
+    if v.max is not None:
+        ta["max"] = _fmt(v.max, v.type)
+    if v.settable_before_init and v.start is not None:
+        ta["start"] = _fmt(v.start, v.type)
+    if f.type_names is None:
+        ET.SubElement(ET.SubElement(mv, "ScalarVariable", attrs), v.type, ta)
+    else:
+        ET.SubElement(mv, f.type_names[v.type], {**attrs, **ta})
+
+
+def _dependencies(t: ModelTable, v: Variable, f: Flavour) -> str:
+    names = v.dependencies if v.dependencies is not None else [v.name]
+    return " ".join(f.ref(t.by_name(n)) for n in sorted(names, key=lambda n: t.by_name(n).vr))
+
+
+def _is_initial_unknown(v: Variable) -> bool:
+    """Outputs and derivatives computed at initialization, calculated parameters. Listed
+    without dependencies: they may depend on every parameter."""
+    calc = v.initial in (None, "calculated", "approx")
+    return (v.causality == "output" and calc) or v.causality == "calculatedParameter" or (
+        bool(v.derivative_of) and calc)
+
+
+def add_model_structure(root: ET.Element, t: ModelTable, f: Flavour) -> None:
+    ms = ET.SubElement(root, "ModelStructure")
+    sections = [(f.outputs, t.outputs, True), (f.derivatives, t.derivatives, True),
+                (f.initial_unknowns, [v for v in t.variables if _is_initial_unknown(v)], False)]
+    for (group, tag), unknowns, with_deps in sections:
+        parent = ET.SubElement(ms, group) if group else ms
+        for v in unknowns:
+            attrs = {f.reference: f.ref(v)}
+            if with_deps:
+                attrs["dependencies"] = _dependencies(t, v, f)
+            ET.SubElement(parent, tag, attrs)
+
+
+def model_description(t: ModelTable, version: str, f: Flavour = FMI2,
+                      source_files: list[str] | None = None) -> bytes:
+    """modelDescription.xml of one model; source_files: the C files in sources/ to list
+    (FMI 2.0 SourceFiles)."""
     root = ET.Element("fmiModelDescription", {
-        "fmiVersion": "2.0",
+        "fmiVersion": f.fmi_version,
         "modelName": t.identifier,
-        "guid": t.guid,
+        f.token_attribute: t.guid,
         "description": t.description,
         "version": version,
         "generationTool": "tmd-cvt build_tools",
         "variableNamingConvention": "structured",
-        "numberOfEventIndicators": "0",
+        **f.extra_root_attributes,
     })
-    caps = {
-        "modelIdentifier": t.identifier,
-        "canGetAndSetFMUstate": "true",
-        "canSerializeFMUstate": "true",
-        "providesDirectionalDerivative": "true",
-    }
-    sources = ["fmi2_plumbing.c", "fmu_core.c", "rosenbrock.c", "model_vars.c",
-               *(p.name for p in t.source_paths)]
-    me = ET.SubElement(root, "ModelExchange", caps)
-    cs = ET.SubElement(root, "CoSimulation", {
-        **caps,
-        "canHandleVariableCommunicationStepSize": "true",
-        "canInterpolateInputs": "true",
-        "maxOutputDerivativeOrder": "0",
-    })
-    for el in (me, cs):
-        sf = ET.SubElement(el, "SourceFiles")
-        for s in sources:
-            ET.SubElement(sf, "File", {"name": s})
-
+    f.interfaces(root, t, source_files or [])
     add_common_sections(root, t)
-
     mv = ET.SubElement(root, "ModelVariables")
     for v in t.variables:
-        attrs = {"name": v.name, "valueReference": str(v.vr), "causality": v.causality,
-                 "variability": v.variability}
-        if v.description:
-            attrs["description"] = v.description
-        if v.initial:
-            attrs["initial"] = v.initial
-        sv = ET.SubElement(mv, "ScalarVariable", attrs)
-        ta: dict[str, str] = {}
-        if v.type == "Real" and v.unit:
-            ta["unit"] = v.unit
-        if v.derivative_of:
-            ta["derivative"] = str(t.by_name(v.derivative_of).index)
-        if v.min is not None:
-            ta["min"] = _fmt(v.min, v.type)
-        if v.max is not None:
-            ta["max"] = _fmt(v.max, v.type)
-        needs_start = v.causality in ("parameter", "input") or v.initial in ("exact", "approx")
-        if needs_start and v.start is not None:
-            ta["start"] = _fmt(v.start, v.type)
-        ET.SubElement(sv, v.type, ta)
-
-    ms = ET.SubElement(root, "ModelStructure")
-    outs = ET.SubElement(ms, "Outputs")
-    for v in t.outputs:
-        ET.SubElement(outs, "Unknown", {"index": str(v.index), "dependencies": _dependencies(t, v)})
-    ders = ET.SubElement(ms, "Derivatives")
-    for v in t.derivatives:
-        ET.SubElement(ders, "Unknown", {"index": str(v.index), "dependencies": _dependencies(t, v)})
-    # Initial unknowns: outputs and derivatives computed at initialization, calculated
-    # parameters. No dependencies attribute: they may depend on every parameter.
-    iu = ET.SubElement(ms, "InitialUnknowns")
-    for v in t.variables:
-        calc = v.initial in (None, "calculated", "approx")
-        if (v.causality == "output" and calc) or v.causality == "calculatedParameter" or (
-                v.derivative_of and calc):
-            ET.SubElement(iu, "Unknown", {"index": str(v.index)})
-
+        add_variable(mv, t, v, f)
+    add_model_structure(root, t, f)
     ET.indent(root, space="  ")
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")

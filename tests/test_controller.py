@@ -135,7 +135,7 @@ def test_bad_parameters_are_errors(ctrl: fmus.Instance, values: dict, name: str)
 
 
 def test_generated_table_matches_json_and_minimises_amplitude(ctrl: fmus.Instance) -> None:
-    from build_tools.controller_table import TABLE_JSON
+    from pyfmu_wrapper.controller_table import TABLE_JSON
 
     data = json.loads(TABLE_JSON.read_text())
     s, r = table(ctrl)

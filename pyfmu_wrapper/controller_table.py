@@ -1,6 +1,6 @@
 """Regenerate the CVTController's speed -> best-ratio table from the envelope sweep.
 
-    python -m build_tools.controller_table [--points 26] [--lo 150] [--hi 250] [--grid 41]
+    python -m pyfmu_wrapper.controller_table [--points 26] [--lo 150] [--hi 250] [--grid 41]
 
 For each servo speed s [rpm] of the table, the steady-state main-mass amplitude of the coupled
 rig (CoupledRig, paper parameters, dry friction on; pyfmu_wrapper.steady_state) is evaluated on
@@ -23,14 +23,14 @@ import re
 import sys
 from pathlib import Path
 
-from .tables import FMU_SRC
+from build_tools.tables import FMU_SRC
 
 MODEL_DIR = FMU_SRC / "cvt_controller"
 TABLE_JSON = MODEL_DIR / "ratio_table.json"
 MAX_POINTS = 32
 JUMP_RATIO = 0.3            # a larger change between nodes is treated as a jump of the optimum
 JUMP_HALF_WIDTH_RPM = 0.05
-BEGIN = "# ---- BEGIN GENERATED RATIO TABLE (python -m build_tools.controller_table) ----"
+BEGIN = "# ---- BEGIN GENERATED RATIO TABLE (python -m pyfmu_wrapper.controller_table) ----"
 END = "# ---- END GENERATED RATIO TABLE ----"
 
 
@@ -156,7 +156,7 @@ def write(result: dict, path: Path | None = None) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m build_tools.controller_table",
+    ap = argparse.ArgumentParser(prog="python -m pyfmu_wrapper.controller_table",
                                  description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--points", type=int, default=26, help="table nodes (default 26)")

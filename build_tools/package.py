@@ -19,7 +19,8 @@ from .tables import FMU_SRC, ModelTable
 
 CORE_SOURCES = ["common/fmu_core.c", "common/rosenbrock.c"]
 # headers shipped with every model (a model source's own header goes with it)
-SHARED_HEADERS = ["common/fmu_common.h", "common/rosenbrock.h"]
+SHARED_HEADERS = ["common/fmu_common.h", "common/rosenbrock.h", "blocks/constants.h",
+                  "blocks/param_check.h"]
 FMI2_HEADERS = ["fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"]
 FMI3_HEADERS = ["fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"]
 CFLAGS = ["-std=c99", "-O2", "-fPIC", "-fvisibility=hidden",

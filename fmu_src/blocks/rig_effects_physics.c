@@ -3,8 +3,11 @@
 #include <math.h>
 #include <stdio.h>
 
+#include "constants.h"
+#include "param_check.h"
+
 const char *effects_invalid_parameter(const EffectParams *p, char *why, size_t n) {
-    struct { const char *name; double value; int strict; } pos[] = {
+    const NonNegative pos[] = {
         {"backlash_half_gap", p->b, 0},
         {"backlash_contact_stiffness", p->k_c, 1},
         {"backlash_contact_damping", p->c_c, 0},
@@ -13,14 +16,8 @@ const char *effects_invalid_parameter(const EffectParams *p, char *why, size_t n
         {"support_friction_force", p->F_s, 0},
         {"support_friction_velocity", p->v_s, 1},
         {"tmd_spring_hardening", p->h3, 0}};
-    for (size_t i = 0; i < sizeof pos / sizeof pos[0]; i++) {
-        double v = pos[i].value;
-        if (!isfinite(v) || v < 0.0 || (pos[i].strict && v == 0.0)) {
-            snprintf(why, n, "%s = %g must be %s", pos[i].name, v,
-                     pos[i].strict ? "> 0" : ">= 0");
-            return pos[i].name;
-        }
-    }
+    const char *bad = first_negative_parameter(pos, PARAM_COUNT(pos), why, n);
+    if (bad) return bad;
     if (!isfinite(p->delta) || p->delta <= -1.0) {
         snprintf(why, n, "ratio_offset = %g must be finite and > -1", p->delta);
         return "ratio_offset";
@@ -50,10 +47,9 @@ double backlash_contact(const EffectParams *p, double s, double sd, double *dF_d
 }
 
 double support_friction(const EffectParams *p, double v, double *dF_dv) {
-    const double two_pi = 2.0 / 3.14159265358979323846;
     const double z = v / p->v_s;
-    *dF_dv = p->F_s * two_pi / (p->v_s * (1.0 + z * z));
-    return p->F_s * two_pi * atan(z);
+    *dF_dv = p->F_s * TWO_OVER_PI / (p->v_s * (1.0 + z * z));
+    return p->F_s * TWO_OVER_PI * atan(z);
 }
 
 double cubic_spring(const EffectParams *p, double u, double *dF_du) {

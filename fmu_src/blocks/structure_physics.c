@@ -1,30 +1,24 @@
 #include "structure_physics.h"
 
 #include <math.h>
-#include <stdio.h>
+
+#include "constants.h"
+#include "param_check.h"
 
 const char *structure_invalid_parameter(const StructureParams *p, char *why, size_t n) {
-    struct { const char *name; double value; int strict; } pos[] = {
+    const NonNegative pos[] = {
         {"main_mass", p->M, 1}, {"main_stiffness", p->K, 1}, {"main_damping", p->C, 0},
         {"crank_amplitude", p->A, 0}, {"speed_rpm", p->s_rpm, 0},
         {"speed_end_rpm", p->s_end_rpm, 0}, {"runup_start_time", p->t_ramp, 0},
         {"runup_duration", p->T_ramp, 0}};
-    for (size_t i = 0; i < sizeof pos / sizeof pos[0]; i++) {
-        double v = pos[i].value;
-        if (!isfinite(v) || v < 0.0 || (pos[i].strict && v == 0.0)) {
-            snprintf(why, n, "%s = %g must be %s", pos[i].name, v,
-                     pos[i].strict ? "> 0" : ">= 0");
-            return pos[i].name;
-        }
-    }
-    return NULL;
+    return first_negative_parameter(pos, PARAM_COUNT(pos), why, n);
 }
 
 double structure_omega(const StructureParams *p) {
-    return p->s_rpm * 3.14159265358979323846 / 30.0;
+    return p->s_rpm * PI / 30.0;
 }
 
-static const double RPM_TO_RAD_S = 3.14159265358979323846 / 30.0;
+static const double RPM_TO_RAD_S = PI / 30.0;
 
 double structure_speed_rpm(const StructureParams *p, double t) {
     if (!(p->T_ramp > 0.0) || t <= p->t_ramp) return p->s_rpm;

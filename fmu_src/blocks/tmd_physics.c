@@ -3,8 +3,11 @@
 #include <math.h>
 #include <stdio.h>
 
+#include "constants.h"
+#include "param_check.h"
+
 const char *tmd_invalid_parameter(const TmdParams *p, char *why, size_t n) {
-    struct { const char *name; double value; int strict; } pos[] = {
+    const NonNegative pos[] = {
         {"tmd_mass", p->m, 1},         {"tmd_stiffness", p->k, 1},
         {"pinion_diameter", p->d_p, 1}, {"inertia_drive", p->I_1, 0},
         {"inertia_driven", p->I_2, 0}, {"c_const", p->c_const, 0},
@@ -12,14 +15,8 @@ const char *tmd_invalid_parameter(const TmdParams *p, char *why, size_t n) {
         {"c_1", p->c_1, 0},            {"c_2", p->c_2, 0},
         {"friction_force", p->d, 0},   {"friction_sharpness", p->sigma, 0},
         {"cvt_ratio_min", p->r_min, 0}, {"cvt_ratio_max", p->r_max, 1}};
-    for (size_t i = 0; i < sizeof pos / sizeof pos[0]; i++) {
-        double v = pos[i].value;
-        if (!isfinite(v) || v < 0.0 || (pos[i].strict && v == 0.0)) {
-            snprintf(why, n, "%s = %g must be %s", pos[i].name, v,
-                     pos[i].strict ? "> 0" : ">= 0");
-            return pos[i].name;
-        }
-    }
+    const char *bad = first_negative_parameter(pos, PARAM_COUNT(pos), why, n);
+    if (bad) return bad;
     if (p->r_min > p->r_max) {
         snprintf(why, n, "cvt_ratio_min = %g must not exceed cvt_ratio_max = %g", p->r_min,
                  p->r_max);
@@ -56,11 +53,10 @@ TmdRatio tmd_ratio_terms(const TmdParams *p, double r) {
 
 void tmd_eval(const TmdParams *p, double r, double u, double w, TmdEval *e) {
     const TmdRatio rt = tmd_ratio_terms(p, r);
-    const double two_pi = 2.0 / 3.14159265358979323846;
     const double sw = p->sigma * w;
     /* g: spring + dashpot + dry friction acting on u (eq 13; eq 7 is odd in x' - y') */
-    const double g = p->k * u + rt.c * w + p->d * two_pi * atan(sw);
-    const double g_w = rt.c + p->d * two_pi * p->sigma / (1.0 + sw * sw);
+    const double g = p->k * u + rt.c * w + p->d * TWO_OVER_PI * atan(sw);
+    const double g_w = rt.c + p->d * TWO_OVER_PI * p->sigma / (1.0 + sw * sw);
     const double g_r = w * rt.dc_dr;
     const double D = p->m + rt.I;
     const double D2 = D * D;

@@ -22,3 +22,14 @@ RatioInput ratio_input(ModelInstance *comp, const TmdParams *p, double commanded
     }
     return in;
 }
+
+fmi2Status ratio_input_apply(ModelInstance *comp, int cosim_step, double M_base, double *v,
+                             double *w) {
+    ModelVariables *mv = &comp->s.v;
+    const TmdParams p = TMD_PARAMS(mv);
+    const RatioInput in = ratio_input(comp, &p, mv->cvt_ratio, cosim_step);
+    mv->applied_cvt_ratio = in.applied;
+    if (in.changed && p.momentum_consistent)
+        tmd_ratio_jump(&p, in.previous, in.applied, M_base, v, w);
+    return in.status;
+}

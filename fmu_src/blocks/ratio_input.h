@@ -17,4 +17,11 @@ typedef struct {
 RatioInput ratio_input(ModelInstance *comp, const TmdParams *p, double commanded,
                        int cosim_step);
 
+/* model_check_inputs() of a model with a rigid inerter: ratio_input() of its cvt_ratio,
+ * stored as applied_cvt_ratio, and at a ratio change the momentum-consistent jump
+ * (tmd_ratio_jump with base mass M_base on the base velocity *v and relative velocity *w)
+ * when momentum_consistent is set. */
+fmi2Status ratio_input_apply(ModelInstance *comp, int cosim_step, double M_base, double *v,
+                             double *w);
+
 #endif

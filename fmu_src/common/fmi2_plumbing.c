@@ -81,15 +81,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
     tmp.instance_name = (char *)(instanceName ? instanceName : "?");
     tmp.logging_on = 1;
     tmp.s.magic = STATE_MAGIC;
-    if (!instanceName || !instanceName[0]) {
-        fmu_error(&tmp, "fmi2Instantiate: missing instance name");
+    if (!core_instantiate_check(&tmp, "fmi2Instantiate", instanceName, "GUID", fmuGUID))
         return NULL;
-    }
-    if (!fmuGUID || strcmp(fmuGUID, MODEL_GUID) != 0) {
-        fmu_error(&tmp, "fmi2Instantiate: wrong GUID %s, expected %s",
-                  fmuGUID ? fmuGUID : "(null)", MODEL_GUID);
-        return NULL;
-    }
     if (fmuType != fmi2ModelExchange && fmuType != fmi2CoSimulation) {
         fmu_error(&tmp, "fmi2Instantiate: unknown fmuType %d", (int)fmuType);
         return NULL;
@@ -125,16 +118,10 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
                                const fmi2String categories[]) {
     CHECK("fmi2SetDebugLogging", ALL_STATES, BOTH);
     CHECK_ARRAY("fmi2SetDebugLogging", categories, nCategories);
-    static const char *known[] = {"logAll", "logStatusWarning", "logStatusDiscard",
-                                  "logStatusError", "logSolver"};
-    for (size_t i = 0; i < nCategories; i++) {
-        int ok = 0;
-        for (size_t j = 0; j < sizeof known / sizeof known[0]; j++)
-            if (categories[i] && strcmp(categories[i], known[j]) == 0) ok = 1;
-        if (!ok)
-            return fmu_error(comp, "fmi2SetDebugLogging: unknown log category %s",
-                             categories[i] ? categories[i] : "(null)");
-    }
+    const int bad = core_unknown_category(categories, nCategories);
+    if (bad >= 0)
+        return fmu_error(comp, "fmi2SetDebugLogging: unknown log category %s",
+                         categories[bad] ? categories[bad] : "(null)");
     comp->logging_on = loggingOn ? 1 : 0;
     return fmi2OK;
 }
@@ -196,44 +183,40 @@ static int values_dirty(const ModelInstance *comp) {
     return comp->s.life & (ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS | ST_STEP_COMPLETE);
 }
 
+/* Reals are brought up to date first (outputs, derivatives); Integers and Booleans are
+ * parameters or discrete and are never computed. */
+static fmi2Status get_values(ModelInstance *comp, const char *fn, VarType type,
+                             const fmi2ValueReference vr[], size_t nvr, void *values) {
+    CHECK_ARRAY(fn, vr, nvr);
+    CHECK_ARRAY(fn, values, nvr);
+    if (type == VT_REAL && values_dirty(comp)) model_update(comp);
+    for (size_t i = 0; i < nvr; i++) {
+        const VarInfo *vi = core_lookup(comp, fn, vr[i], type);
+        if (!vi) return fmi2Error;
+        const void *p = field(comp, vi);
+        if (type == VT_REAL) ((fmi2Real *)values)[i] = *(const fmi2Real *)p;
+        else if (type == VT_INTEGER) ((fmi2Integer *)values)[i] = *(const fmi2Integer *)p;
+        else ((fmi2Boolean *)values)[i] = *(const fmi2Boolean *)p;
+    }
+    return fmi2OK;
+}
+
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[]) {
     CHECK("fmi2GetReal", AFTER_INIT, BOTH);
-    CHECK_ARRAY("fmi2GetReal", vr, nvr);
-    CHECK_ARRAY("fmi2GetReal", value, nvr);
-    if (values_dirty(comp)) model_update(comp);
-    for (size_t i = 0; i < nvr; i++) {
-        const VarInfo *vi = core_lookup(comp, "fmi2GetReal", vr[i], VT_REAL);
-        if (!vi) return fmi2Error;
-        value[i] = *(double *)field(comp, vi);
-    }
-    return fmi2OK;
+    return get_values(comp, "fmi2GetReal", VT_REAL, vr, nvr, value);
 }
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Integer value[]) {
     CHECK("fmi2GetInteger", AFTER_INIT, BOTH);
-    CHECK_ARRAY("fmi2GetInteger", vr, nvr);
-    CHECK_ARRAY("fmi2GetInteger", value, nvr);
-    for (size_t i = 0; i < nvr; i++) {
-        const VarInfo *vi = core_lookup(comp, "fmi2GetInteger", vr[i], VT_INTEGER);
-        if (!vi) return fmi2Error;
-        value[i] = *(fmi2Integer *)field(comp, vi);
-    }
-    return fmi2OK;
+    return get_values(comp, "fmi2GetInteger", VT_INTEGER, vr, nvr, value);
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Boolean value[]) {
     CHECK("fmi2GetBoolean", AFTER_INIT, BOTH);
-    CHECK_ARRAY("fmi2GetBoolean", vr, nvr);
-    CHECK_ARRAY("fmi2GetBoolean", value, nvr);
-    for (size_t i = 0; i < nvr; i++) {
-        const VarInfo *vi = core_lookup(comp, "fmi2GetBoolean", vr[i], VT_BOOLEAN);
-        if (!vi) return fmi2Error;
-        value[i] = *(fmi2Boolean *)field(comp, vi);
-    }
-    return fmi2OK;
+    return get_values(comp, "fmi2GetBoolean", VT_BOOLEAN, vr, nvr, value);
 }
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
@@ -254,6 +237,8 @@ static double value_at(VarType type, const void *values, size_t i) {
 
 static fmi2Status set_values(ModelInstance *comp, const char *fn, VarType type,
                              const fmi2ValueReference vr[], size_t nvr, const void *values) {
+    CHECK_ARRAY(fn, vr, nvr);
+    CHECK_ARRAY(fn, values, nvr);
     for (size_t i = 0; i < nvr; i++)
         if (!core_check_set(comp, fn, vr[i], type, value_at(type, values, i))) return fmi2Error;
     int input_changed = 0;
@@ -264,37 +249,30 @@ static fmi2Status set_values(ModelInstance *comp, const char *fn, VarType type,
     return fmi2OK;
 }
 
+/* where values may be set (Reals, being inputs, also in Continuous-Time Mode) */
+#define SETTABLE (ST_INSTANTIATED | ST_INITIALIZATION | ST_EVENT | ST_STEP_COMPLETE)
+
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        const fmi2Real value[]) {
-    CHECK("fmi2SetReal", ST_INSTANTIATED | ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS |
-                             ST_STEP_COMPLETE, BOTH);
-    CHECK_ARRAY("fmi2SetReal", vr, nvr);
-    CHECK_ARRAY("fmi2SetReal", value, nvr);
+    CHECK("fmi2SetReal", SETTABLE | ST_CONTINUOUS, BOTH);
     return set_values(comp, "fmi2SetReal", VT_REAL, vr, nvr, value);
 }
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Integer value[]) {
-    CHECK("fmi2SetInteger", ST_INSTANTIATED | ST_INITIALIZATION | ST_EVENT |
-                                ST_STEP_COMPLETE, BOTH);
-    CHECK_ARRAY("fmi2SetInteger", vr, nvr);
-    CHECK_ARRAY("fmi2SetInteger", value, nvr);
+    CHECK("fmi2SetInteger", SETTABLE, BOTH);
     return set_values(comp, "fmi2SetInteger", VT_INTEGER, vr, nvr, value);
 }
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Boolean value[]) {
-    CHECK("fmi2SetBoolean", ST_INSTANTIATED | ST_INITIALIZATION | ST_EVENT |
-                                ST_STEP_COMPLETE, BOTH);
-    CHECK_ARRAY("fmi2SetBoolean", vr, nvr);
-    CHECK_ARRAY("fmi2SetBoolean", value, nvr);
+    CHECK("fmi2SetBoolean", SETTABLE, BOTH);
     return set_values(comp, "fmi2SetBoolean", VT_BOOLEAN, vr, nvr, value);
 }
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                          const fmi2String value[]) {
-    CHECK("fmi2SetString", ST_INSTANTIATED | ST_INITIALIZATION | ST_EVENT |
-                               ST_STEP_COMPLETE, BOTH);
+    CHECK("fmi2SetString", SETTABLE, BOTH);
     (void)vr;
     (void)value;
     if (nvr > 0) return fmu_error(comp, "fmi2SetString: the model has no String variables");

@@ -57,16 +57,10 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn,
                                size_t nCategories, const fmi3String categories[]) {
     CHECK("fmi3SetDebugLogging", ALL_STATES);
     CHECK_ARRAY("fmi3SetDebugLogging", categories, nCategories);
-    static const char *known[] = {"logAll", "logStatusWarning", "logStatusDiscard",
-                                  "logStatusError", "logSolver"};
-    for (size_t i = 0; i < nCategories; i++) {
-        int ok = 0;
-        for (size_t j = 0; j < sizeof known / sizeof known[0]; j++)
-            if (categories[i] && strcmp(categories[i], known[j]) == 0) ok = 1;
-        if (!ok)
-            return (fmi3Status)fmu_error(comp, "fmi3SetDebugLogging: unknown log category %s",
-                                         categories[i] ? categories[i] : "(null)");
-    }
+    const int bad = core_unknown_category(categories, nCategories);
+    if (bad >= 0)
+        return (fmi3Status)fmu_error(comp, "fmi3SetDebugLogging: unknown log category %s",
+                                     categories[bad] ? categories[bad] : "(null)");
     comp->logging_on = loggingOn ? 1 : 0;
     return fmi3OK;
 }
@@ -110,16 +104,9 @@ fmi3Instance fmi3InstantiateCoSimulation(
     tmp.logger3 = (void (*)(void))logMessage;
     tmp.logging_on = 1;
     tmp.s.magic = STATE_MAGIC;
-    if (!instanceName || !instanceName[0]) {
-        fmu_error(&tmp, "fmi3InstantiateCoSimulation: missing instance name");
+    if (!core_instantiate_check(&tmp, "fmi3InstantiateCoSimulation", instanceName,
+                                "instantiationToken", instantiationToken))
         return NULL;
-    }
-    if (!instantiationToken || strcmp(instantiationToken, MODEL_GUID) != 0) {
-        fmu_error(&tmp, "fmi3InstantiateCoSimulation: wrong instantiationToken %s, "
-                        "expected %s", instantiationToken ? instantiationToken : "(null)",
-                  MODEL_GUID);
-        return NULL;
-    }
     if (eventModeUsed) {
         fmu_error(&tmp, "fmi3InstantiateCoSimulation: Event Mode is not supported "
                         "(hasEventMode = false)");
@@ -276,21 +263,23 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
     return get_values(comp, "fmi3GetBoolean", VT_BOOLEAN, vr, nvr, values, nValues);
 }
 
+#define SETTABLE (ST_INSTANTIATED | ST_INITIALIZATION | ST_STEP_COMPLETE)
+
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                           const fmi3Float64 values[], size_t nValues) {
-    CHECK("fmi3SetFloat64", ST_INSTANTIATED | ST_INITIALIZATION | ST_STEP_COMPLETE);
+    CHECK("fmi3SetFloat64", SETTABLE);
     return set_values(comp, "fmi3SetFloat64", VT_REAL, vr, nvr, values, nValues);
 }
 
 fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                         const fmi3Int32 values[], size_t nValues) {
-    CHECK("fmi3SetInt32", ST_INSTANTIATED | ST_INITIALIZATION | ST_STEP_COMPLETE);
+    CHECK("fmi3SetInt32", SETTABLE);
     return set_values(comp, "fmi3SetInt32", VT_INTEGER, vr, nvr, values, nValues);
 }
 
 fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                           const fmi3Boolean values[], size_t nValues) {
-    CHECK("fmi3SetBoolean", ST_INSTANTIATED | ST_INITIALIZATION | ST_STEP_COMPLETE);
+    CHECK("fmi3SetBoolean", SETTABLE);
     return set_values(comp, "fmi3SetBoolean", VT_BOOLEAN, vr, nvr, values, nValues);
 }
 
@@ -304,7 +293,6 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
         return (fmi3Status)fmu_error(comp, "%s: value reference %u is not a variable of " \
                                            "this type", #name, vr ? (unsigned)vr[0] : 0u); \
     }
-#define SETTABLE (ST_INSTANTIATED | ST_INITIALIZATION | ST_STEP_COMPLETE)
 NO_SUCH_TYPE(fmi3GetFloat32, fmi3Float32, ALL_STATES)
 NO_SUCH_TYPE(fmi3GetInt8, fmi3Int8, ALL_STATES)
 NO_SUCH_TYPE(fmi3GetUInt8, fmi3UInt8, ALL_STATES)

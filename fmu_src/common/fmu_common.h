@@ -98,6 +98,10 @@ fmi2Status fmu_warning(const ModelInstance *comp, const char *fmt, ...)
 #endif
     ;
 
+/* fmi2OK if bad (the name of an invalid parameter) is NULL, else the error "invalid
+ * parameter <why>" of exitInitializationMode: the usual end of model_validate(). */
+fmi2Status fmu_invalid_parameter(const ModelInstance *comp, const char *bad, const char *why);
+
 /* Value of real input k (index into INPUT_VRS) at time t, extrapolated with the input
  * derivatives set for the current communication step (FMI 2.0 canInterpolateInputs). */
 double input_value(const ModelInstance *comp, int k, double t);
@@ -105,7 +109,15 @@ double input_rate(const ModelInstance *comp, int k, double t);
 
 /* ---- fmu_core.c: the interface-independent plumbing (FMI 2.0 and 3.0) ---- */
 int core_input_index(unsigned vr);
+/* index of the first of n categories that is not one of the LogCategories of
+ * modelDescription.xml, or -1 */
+int core_unknown_category(const char *const categories[], size_t n);
 const char *core_life_name(int life);
+/* 1 if an instance may be created: the instance name is given and token (the GUID /
+ * instantiationToken, named token_name in the message) is MODEL_GUID; else 0, logged
+ * through the stand-in instance tmp */
+int core_instantiate_check(const ModelInstance *tmp, const char *fn, const char *name,
+                           const char *token_name, const char *token);
 void core_reset(ModelInstance *comp);               /* back to Instantiated, start values */
 void *core_field(ModelInstance *comp, const VarInfo *vi);
 const VarInfo *core_lookup(const ModelInstance *comp, const char *fn, unsigned vr,

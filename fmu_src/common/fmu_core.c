@@ -23,28 +23,35 @@ static void vlog(const ModelInstance *comp, fmi2Status status, const char *categ
     fmu_emit(comp, status, category, msg);
 }
 
+/* the body of a printf-like logging function with arguments (comp, ..., fmt, ...) */
+#define VLOG(status, category)                  \
+    do {                                        \
+        va_list ap;                             \
+        va_start(ap, fmt);                      \
+        vlog(comp, status, category, fmt, ap);  \
+        va_end(ap);                             \
+    } while (0)
+
 void fmu_log(const ModelInstance *comp, fmi2Status status, const char *category,
              const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    vlog(comp, status, category, fmt, ap);
-    va_end(ap);
+    VLOG(status, category);
 }
 
 fmi2Status fmu_error(const ModelInstance *comp, const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    vlog(comp, fmi2Error, "logStatusError", fmt, ap);
-    va_end(ap);
+    VLOG(fmi2Error, "logStatusError");
     return fmi2Error;
 }
 
 fmi2Status fmu_warning(const ModelInstance *comp, const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    vlog(comp, fmi2Warning, "logStatusWarning", fmt, ap);
-    va_end(ap);
+    VLOG(fmi2Warning, "logStatusWarning");
     return fmi2Warning;
+}
+
+#undef VLOG
+
+fmi2Status fmu_invalid_parameter(const ModelInstance *comp, const char *bad, const char *why) {
+    if (!bad) return fmi2OK;
+    return fmu_error(comp, "fmi2ExitInitializationMode: invalid parameter %s", why);
 }
 
 double input_value(const ModelInstance *comp, int k, double t) {
@@ -62,6 +69,32 @@ int core_input_index(unsigned vr) {
     for (int k = 0; k < N_REAL_INPUTS; k++)
         if (INPUT_VRS[k] == vr) return k;
     return -1;
+}
+
+int core_unknown_category(const char *const categories[], size_t n) {
+    static const char *known[] = {"logAll", "logStatusWarning", "logStatusDiscard",
+                                  "logStatusError", "logSolver"};
+    for (size_t i = 0; i < n; i++) {
+        int ok = 0;
+        for (size_t j = 0; j < sizeof known / sizeof known[0]; j++)
+            if (categories[i] && strcmp(categories[i], known[j]) == 0) ok = 1;
+        if (!ok) return (int)i;
+    }
+    return -1;
+}
+
+int core_instantiate_check(const ModelInstance *tmp, const char *fn, const char *name,
+                           const char *token_name, const char *token) {
+    if (!name || !name[0]) {
+        fmu_error(tmp, "%s: missing instance name", fn);
+        return 0;
+    }
+    if (!token || strcmp(token, MODEL_GUID) != 0) {
+        fmu_error(tmp, "%s: wrong %s %s, expected %s", fn, token_name,
+                  token ? token : "(null)", MODEL_GUID);
+        return 0;
+    }
+    return 1;
 }
 
 const char *core_life_name(int life) {

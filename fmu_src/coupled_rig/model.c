@@ -12,20 +12,14 @@ fmi2Status model_validate(ModelInstance *comp) {
     char why[200];
     const StructureParams sp = STRUCTURE_PARAMS(&comp->s.v);
     const TmdParams tp = TMD_PARAMS(&comp->s.v);
-    if (structure_invalid_parameter(&sp, why, sizeof why) ||
-        tmd_invalid_parameter(&tp, why, sizeof why))
-        return fmu_error(comp, "fmi2ExitInitializationMode: invalid parameter %s", why);
-    return fmi2OK;
+    const char *bad = structure_invalid_parameter(&sp, why, sizeof why);
+    if (!bad) bad = tmd_invalid_parameter(&tp, why, sizeof why);
+    return fmu_invalid_parameter(comp, bad, why);
 }
 
 fmi2Status model_check_inputs(ModelInstance *comp, int cosim_step) {
     ModelVariables *v = &comp->s.v;
-    const TmdParams p = TMD_PARAMS(v);
-    const RatioInput in = ratio_input(comp, &p, v->cvt_ratio, cosim_step);
-    v->applied_cvt_ratio = in.applied;
-    if (in.changed && p.momentum_consistent)
-        tmd_ratio_jump(&p, in.previous, in.applied, v->main_mass, &v->v, &v->relative_velocity);
-    return in.status;
+    return ratio_input_apply(comp, cosim_step, v->main_mass, &v->v, &v->relative_velocity);
 }
 
 typedef struct {

@@ -11,9 +11,7 @@
 
 fmi2Status model_validate(ModelInstance *comp) {
     char why[200];
-    if (ctl_invalid_parameter(&comp->s.v, why, sizeof why))
-        return fmu_error(comp, "fmi2ExitInitializationMode: invalid parameter %s", why);
-    return fmi2OK;
+    return fmu_invalid_parameter(comp, ctl_invalid_parameter(&comp->s.v, why, sizeof why), why);
 }
 
 fmi2Status model_check_inputs(ModelInstance *comp, int cosim_step) {

@@ -5,9 +5,7 @@
 fmi2Status model_validate(ModelInstance *comp) {
     char why[200];
     const StructureParams p = STRUCTURE_PARAMS(&comp->s.v);
-    const char *bad = structure_invalid_parameter(&p, why, sizeof why);
-    if (bad) return fmu_error(comp, "fmi2ExitInitializationMode: invalid parameter %s", why);
-    return fmi2OK;
+    return fmu_invalid_parameter(comp, structure_invalid_parameter(&p, why, sizeof why), why);
 }
 
 fmi2Status model_check_inputs(ModelInstance *comp, int cosim_step) {

@@ -12,6 +12,7 @@
  * non-singular. The inertance is then lumped on the next body inwards, as in eq 10. */
 #include <math.h>
 
+#include "constants.h"
 #include "fmu_common.h"
 #include "ratio_input.h"
 #include "rig_effects_physics.h"
@@ -36,10 +37,10 @@ fmi2Status model_validate(ModelInstance *comp) {
     const StructureParams sp = STRUCTURE_PARAMS(v);
     const TmdParams tp = TMD_PARAMS(v);
     const EffectParams ep = EFFECT_PARAMS(v);
-    if (structure_invalid_parameter(&sp, why, sizeof why) ||
-        tmd_invalid_parameter(&tp, why, sizeof why) ||
-        effects_invalid_parameter(&ep, why, sizeof why))
-        return fmu_error(comp, "fmi2ExitInitializationMode: invalid parameter %s", why);
+    const char *bad = structure_invalid_parameter(&sp, why, sizeof why);
+    if (!bad) bad = tmd_invalid_parameter(&tp, why, sizeof why);
+    if (!bad) bad = effects_invalid_parameter(&ep, why, sizeof why);
+    if (bad) return fmu_invalid_parameter(comp, bad, why);
     if (ep.b > 0.0 && ep.omega_b > 0.0 && !(tp.I_1 > 0.0))
         return fmu_error(comp, "fmi2ExitInitializationMode: invalid parameter inertia_drive"
                          " = %g must be > 0 when backlash and belt_elasticity are both on",
@@ -140,13 +141,12 @@ static void rig_eval(const ModelVariables *v, double t, const double *z, double 
             cb = e->r_true * e->r_true * tp.c_2 / dp2;
         }
         /* forces on the TMD mass from its own spring, dashpot and friction (eq 13) */
-        const double two_pi = 2.0 / 3.14159265358979323846;
         const double sw = tp.sigma * w;
         double dk3;
         const double gu = tp.k * u + cubic_spring(&ep, u, &dk3) + cu * w +
-                          tp.d * two_pi * atan(sw);
+                          tp.d * TWO_OVER_PI * atan(sw);
         const double gu_u = tp.k + dk3;
-        const double gu_w = cu + tp.d * two_pi * tp.sigma / (1.0 + sw * sw);
+        const double gu_w = cu + tp.d * TWO_OVER_PI * tp.sigma / (1.0 + sw * sw);
         const double kb = belt_stiffness(&ep, Ib);
         
         if (ep.b > 0.0) {

@@ -10,21 +10,12 @@
 fmi2Status model_validate(ModelInstance *comp) {
     char why[200];
     const TmdParams p = TMD_PARAMS(&comp->s.v);
-    const char *bad = tmd_invalid_parameter(&p, why, sizeof why);
-    if (bad) return fmu_error(comp, "fmi2ExitInitializationMode: invalid parameter %s", why);
-    return fmi2OK;
+    return fmu_invalid_parameter(comp, tmd_invalid_parameter(&p, why, sizeof why), why);
 }
 
 fmi2Status model_check_inputs(ModelInstance *comp, int cosim_step) {
-    ModelVariables *v = &comp->s.v;
-    const TmdParams p = TMD_PARAMS(v);
-    const RatioInput in = ratio_input(comp, &p, v->cvt_ratio, cosim_step);
-    v->applied_cvt_ratio = in.applied;
-    if (in.changed && p.momentum_consistent) {
-        double vb = 0.0; /* the base velocity is prescribed: unchanged */
-        tmd_ratio_jump(&p, in.previous, in.applied, INFINITY, &vb, &v->relative_velocity);
-    }
-    return in.status;
+    double vb = 0.0; /* the base velocity is prescribed: unchanged */
+    return ratio_input_apply(comp, cosim_step, INFINITY, &vb, &comp->s.v.relative_velocity);
 }
 
 void model_rhs(const ModelInstance *comp, double t, const double *x, double *dx, double *J,

@@ -1,7 +1,7 @@
 /* Opt-in effects for the sim-to-real gap diagnosis (docs/diagnosis.md), as pure functions
- * of plain parameters. Composed by fmu_src/rig_effects/model.c with the unchanged blocks
- * tmd_physics (eqs 10-13) and structure_physics (eq 14). Every effect is off at its default
- * parameter value and then adds an exact zero, so the nominal arithmetic is unchanged. */
+ * of plain parameters. Composed by fmu_src/rig_effects/model.c with the blocks tmd_physics
+ * (eqs 10-13) and structure_physics (eq 14). Every effect is off at its default parameter
+ * value and then adds an exact zero, so the nominal arithmetic is CoupledRig's. */
 #ifndef RIG_EFFECTS_PHYSICS_H
 #define RIG_EFFECTS_PHYSICS_H
 

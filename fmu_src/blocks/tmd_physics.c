@@ -51,12 +51,37 @@ TmdRatio tmd_ratio_terms(const TmdParams *p, double r) {
     return t;
 }
 
+TmdSplit tmd_split_terms(const TmdParams *p, double r) {
+    TmdSplit s;
+    const double rc = tmd_clamp_ratio(p, r);
+    const double dp2 = p->d_p * p->d_p;
+    s.I_a = p->I_1 / dp2;
+    s.I_b = rc * rc * p->I_2 / dp2;
+    if (p->damping_model == 0) {
+        s.c_u = p->c_const;
+        s.c_a = p->c_I * s.I_a;
+        s.c_b = p->c_I * s.I_b;
+    } else {
+        s.c_u = p->c_m;
+        s.c_a = p->c_1 / dp2;
+        s.c_b = rc * rc * p->c_2 / dp2;
+    }
+    return s;
+}
+
+double tmd_friction(const TmdParams *p, double w, double *dF_dw) {
+    const double sw = p->sigma * w;
+    *dF_dw = p->d * TWO_OVER_PI * p->sigma / (1.0 + sw * sw);
+    return p->d * TWO_OVER_PI * atan(sw);
+}
+
 void tmd_eval(const TmdParams *p, double r, double u, double w, TmdEval *e) {
     const TmdRatio rt = tmd_ratio_terms(p, r);
-    const double sw = p->sigma * w;
-    /* g: spring + dashpot + dry friction acting on u (eq 13; eq 7 is odd in x' - y') */
-    const double g = p->k * u + rt.c * w + p->d * TWO_OVER_PI * atan(sw);
-    const double g_w = rt.c + p->d * TWO_OVER_PI * p->sigma / (1.0 + sw * sw);
+    double friction_w;
+    const double friction = tmd_friction(p, w, &friction_w);
+    /* g: spring + dashpot + dry friction acting on u (eq 13) */
+    const double g = p->k * u + rt.c * w + friction;
+    const double g_w = rt.c + friction_w;
     const double g_r = w * rt.dc_dr;
     const double D = p->m + rt.I;
     const double D2 = D * D;

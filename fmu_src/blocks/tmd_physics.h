@@ -1,5 +1,5 @@
 /* Physics of the TMD with the CVT inerter (paper Sec 3, eqs 2-13), as pure functions of
- * plain parameters. Used by the TMDCVT and CoupledRig models; written once. */
+ * plain parameters. Used by the TMDCVT, CoupledRig and RigEffects models; written once. */
 #ifndef TMD_PHYSICS_H
 #define TMD_PHYSICS_H
 
@@ -39,6 +39,23 @@ typedef struct {
 } TmdRatio;
 
 TmdRatio tmd_ratio_terms(const TmdParams *p, double r);
+
+/* Eqs 10-11 split over the bodies of the drivetrain, for a model that gives the shafts their
+ * own degrees of freedom (rack-equivalent units; r clamped as in tmd_ratio_terms):
+ * I_a = I_1/d_p^2 (pinion + drive shaft), I_b = r^2 I_2/d_p^2 (driven shaft + flywheel),
+ * and the damping on u, on the drive side and on the driven side (fitted model: c_const,
+ * c_I I_a, c_I I_b; detailed: c_m, c_1/d_p^2, r^2 c_2/d_p^2). I_a + I_b and
+ * c_u + c_a + c_b are tmd_ratio_terms' I and c (up to rounding). */
+typedef struct {
+    double I_a, I_b;
+    double c_u, c_a, c_b;
+} TmdSplit;
+
+TmdSplit tmd_split_terms(const TmdParams *p, double r);
+
+/* Dry friction on the TMD, d (2/pi) atan(sigma w) at relative velocity w (eq 7; odd in
+ * x' - y'), and its derivative into dF_dw. */
+double tmd_friction(const TmdParams *p, double w, double *dF_dw);
 
 /* The TMD is linear in the acceleration a of its attachment point:
  *   u''  = W0 + W1 a        (eq 13 in u = y - x)

@@ -1,7 +1,9 @@
-/* RigEffects: CoupledRig (eqs 12-13, composed from the unchanged tmd_physics and
- * structure_physics blocks) plus the opt-in effect library of the sim-to-real gap diagnosis
- * (rig_effects_physics, equations in docs/diagnosis.md). All effects default to off; then
- * the nominal branch below performs CoupledRig's arithmetic operation for operation.
+/* RigEffects: CoupledRig (eqs 12-13) plus the opt-in effect library of the sim-to-real gap
+ * diagnosis (rig_effects_physics, equations in docs/diagnosis.md), composed from the blocks:
+ * structure_physics (eq 14), tmd_physics (tmd_eval for the rigid inerter; its friction law
+ * and drivetrain split of eqs 10-11 when the shafts are degrees of freedom of their own).
+ * All effects default to off; then the rigid-inerter branch performs CoupledRig's
+ * arithmetic operation for operation.
  *
  * States (8): x, v, u = y - x, u', and two optional rotational degrees of freedom in
  * rack-equivalent coordinates (q = d_p * shaft angle, drive-side units):
@@ -12,7 +14,6 @@
  * non-singular. The inertance is then lumped on the next body inwards, as in eq 10. */
 #include <math.h>
 
-#include "constants.h"
 #include "fmu_common.h"
 #include "ratio_input.h"
 #include "rig_effects_physics.h"
@@ -55,6 +56,17 @@ static int dof_effects(const EffectParams *ep) {
     return ep->tmd_attached && (ep->b > 0.0 || ep->omega_b > 0.0);
 }
 
+/* The TMD parameters at the true ratio r_set (1 + delta): with a ratio offset the true ratio
+ * may leave the set range, so it is not clamped. */
+static TmdParams true_ratio_params(const TmdParams *tp, const EffectParams *ep) {
+    TmdParams tpr = *tp;
+    if (ep->delta != 0.0) {
+        tpr.r_min = 0.0;
+        tpr.r_max = INFINITY;
+    }
+    return tpr;
+}
+
 fmi2Status model_check_inputs(ModelInstance *comp, int cosim_step) {
     ModelVariables *v = &comp->s.v;
     const TmdParams p = TMD_PARAMS(v);
@@ -64,14 +76,149 @@ fmi2Status model_check_inputs(ModelInstance *comp, int cosim_step) {
     /* momentum jump of the rigid inerter (tmd_ratio_jump); with a backlash or belt DOF
      * the shaft velocities are kept instead (documented in docs/diagnosis.md) */
     if (in.changed && p.momentum_consistent && ep.tmd_attached && !dof_effects(&ep)) {
-        TmdParams wide = p;
-        wide.r_min = 0.0;
-        wide.r_max = INFINITY;
-        tmd_ratio_jump(ep.delta != 0.0 ? &wide : &p, in.previous * (1.0 + ep.delta),
-                       in.applied * (1.0 + ep.delta), v->main_mass, &v->v,
-                       &v->relative_velocity);
+        const TmdParams tpr = true_ratio_params(&p, &ep);
+        tmd_ratio_jump(&tpr, in.previous * (1.0 + ep.delta), in.applied * (1.0 + ep.delta),
+                       v->main_mass, &v->v, &v->relative_velocity);
     }
     return in.status;
+}
+
+/* The TMD side at one state: u'' = W0 + W1 a and F = F0 + F1 a (a: main-mass acceleration),
+ * the shaft accelerations q1'', q2'' (independent of a), their partials over the six
+ * TMD-side states (index: local index - L_U), and which states relax to zero. */
+typedef struct {
+    double W0, W1, F0, F1;
+    double dW0[6], dF0[6], dq1[6], dq2[6];
+    double q1dd, q2dd;
+    int relax[NS];
+} TmdSide;
+
+/* no TMD: eq 14 alone, every TMD-side state relaxes */
+static void side_detached(TmdSide *s) {
+    for (int i = L_U; i < NS; i++) s->relax[i] = 1;
+}
+
+/* rigid inerter: tmd_eval (eqs 12-13) plus the cubic spring term; no shaft DOFs */
+static void side_rigid(const TmdParams *tpr, const EffectParams *ep, double r, double u,
+                       double w, TmdSide *s) {
+    TmdEval te;
+    tmd_eval(tpr, r, u, w, &te);
+    double dk3;
+    const double f3 = cubic_spring(ep, u, &dk3);
+    const double Dt = tpr->m + te.rt.I;
+    s->W0 = te.W0 + (-f3 / Dt);
+    s->W1 = te.W1;
+    s->F0 = te.F0 + tpr->m * f3 / Dt;
+    s->F1 = te.F1;
+    s->dW0[0] = te.dW0_du + (-dk3 / Dt);
+    s->dW0[1] = te.dW0_dw;
+    s->dF0[0] = te.dF0_du + tpr->m * dk3 / Dt;
+    s->dF0[1] = te.dF0_dw;
+    s->relax[L_Q1] = s->relax[L_P1] = s->relax[L_Q2] = s->relax[L_P2] = 1;
+}
+
+/* What the shaft branches share: the drivetrain split (tmd_split_terms), the belt
+ * stiffness, and g(u, u') = k u + k3 u^3 + c_u u' + friction, the force of the TMD's own
+ * spring, dashpot and dry friction on its mass (eq 13), with its partials. */
+typedef struct {
+    TmdSplit sp;
+    double kb;
+    double g, g_u, g_w;
+} ShaftTerms;
+
+static ShaftTerms shaft_terms(const TmdParams *tp, const EffectParams *ep, double r, double u,
+                              double w) {
+    ShaftTerms st;
+    st.sp = tmd_split_terms(tp, r);
+    double dk3, friction_w;
+    const double f3 = cubic_spring(ep, u, &dk3);
+    st.g = tp->k * u + f3 + st.sp.c_u * w + tmd_friction(tp, w, &friction_w);
+    st.g_u = tp->k + dk3;
+    st.g_w = st.sp.c_u + friction_w;
+    st.kb = belt_stiffness(ep, st.sp.I_b);
+    return st;
+}
+
+/* the driven shaft + flywheel on the elastic belt, driven from state `drive` (q1 with
+ * backlash, else u): q2'' = (k_b (q_drive - q2) - c_b q2') / I_b; returns the belt force */
+static double driven_shaft(const ShaftTerms *st, const double *z, int drive, TmdSide *s) {
+    const double kb = st->kb, Ib = st->sp.I_b, cb = st->sp.c_b;
+    const double Fb = kb * (z[drive] - z[L_Q2]);
+    s->q2dd = (Fb - cb * z[L_P2]) / Ib;
+    s->dq2[drive - L_U] = kb / Ib;
+    s->dq2[L_Q2 - L_U] = -kb / Ib;
+    s->dq2[L_P2 - L_U] = -cb / Ib;
+    return Fb;
+}
+
+/* backlash: the rack drives the pinion (q1) through the dead-zone contact; the drive shaft
+ * carries the driven side too unless the belt is elastic */
+static void side_backlash(const TmdParams *tp, const EffectParams *ep, const ShaftTerms *st,
+                          const double *z, TmdSide *s) {
+    const double u = z[L_U], w = z[L_W];
+    const double Ia = st->sp.I_a, Ib = st->sp.I_b, ca = st->sp.c_a, cb = st->sp.c_b;
+    double dFs, dFsd;
+    const double Fc = backlash_contact(ep, u - z[L_Q1], w - z[L_P1], &dFs, &dFsd);
+    /* m (a + u'') = -g - Fc;  F = -m (a + u'') = g + Fc */
+    s->W1 = -1.0;
+    s->W0 = -(st->g + Fc) / tp->m;
+    s->F1 = 0.0;
+    s->F0 = st->g + Fc;
+    const double dFc[6] = {dFs, dFsd, -dFs, -dFsd, 0.0, 0.0};
+    for (int j = 0; j < 6; j++) {
+        s->dF0[j] = dFc[j];
+        s->dW0[j] = -dFc[j] / tp->m;
+    }
+    s->dF0[0] += st->g_u;
+    s->dF0[1] += st->g_w;
+    s->dW0[0] -= st->g_u / tp->m;
+    s->dW0[1] -= st->g_w / tp->m;
+    if (ep->omega_b > 0.0) {
+        const double Fb = driven_shaft(st, z, L_Q1, s);
+        s->q1dd = (Fc - ca * z[L_P1] - Fb) / Ia;
+        for (int j = 0; j < 6; j++) s->dq1[j] = dFc[j] / Ia;
+        s->dq1[L_P1 - L_U] -= ca / Ia;
+        s->dq1[L_Q1 - L_U] -= st->kb / Ia;
+        s->dq1[L_Q2 - L_U] += st->kb / Ia;
+    } else {
+        s->q1dd = (Fc - (ca + cb) * z[L_P1]) / (Ia + Ib);
+        for (int j = 0; j < 6; j++) s->dq1[j] = dFc[j] / (Ia + Ib);
+        s->dq1[L_P1 - L_U] -= (ca + cb) / (Ia + Ib);
+        s->relax[L_Q2] = s->relax[L_P2] = 1;
+    }
+}
+
+/* belt only: the drive shaft moves with the rack (inertance I_a on u), the driven shaft
+ * on the belt */
+static void side_belt(const TmdParams *tp, const ShaftTerms *st, const double *z,
+                      TmdSide *s) {
+    const double w = z[L_W], kb = st->kb, ca = st->sp.c_a;
+    const double Fb = driven_shaft(st, z, L_U, s);
+    const double Du = tp->m + st->sp.I_a;
+    s->W1 = -tp->m / Du;
+    s->W0 = -(st->g + ca * w + Fb) / Du;
+    s->F0 = -tp->m * s->W0;
+    s->F1 = -tp->m * (1.0 + s->W1);
+    s->dW0[0] = -(st->g_u + kb) / Du;
+    s->dW0[1] = -(st->g_w + ca) / Du;
+    s->dW0[L_Q2 - L_U] = kb / Du;
+    for (int j = 0; j < 6; j++) s->dF0[j] = -tp->m * s->dW0[j];
+    s->relax[L_Q1] = s->relax[L_P1] = 1;
+}
+
+static void tmd_side(const TmdParams *tpr, const EffectParams *ep, double r, const double *z,
+                     TmdSide *s) {
+    const TmdSide none = {0};
+    *s = none;
+    if (!ep->tmd_attached) {
+        side_detached(s);
+    } else if (!dof_effects(ep)) {
+        side_rigid(tpr, ep, r, z[L_U], z[L_W], s);
+    } else {
+        const ShaftTerms st = shaft_terms(tpr, ep, r, z[L_U], z[L_W]);
+        if (ep->b > 0.0) side_backlash(tpr, ep, &st, z, s);
+        else side_belt(tpr, &st, z, s);
+    }
 }
 
 typedef struct {
@@ -93,137 +240,35 @@ static void rig_eval(const ModelVariables *v, double t, const double *z, double 
     double dfs;
     e->se.R -= support_friction(&ep, z[L_V], &dfs);
     e->se.dR_dv -= dfs;
-    /* the TMD side: u'' = W0 + W1 a, F = F0 + F1 a, q'' (independent of a), partials
-     * over the six TMD-side states (local index - L_U) */
-    double W0 = 0.0, W1 = 0.0, F0 = 0.0, F1 = 0.0;
-    double dW0[6] = {0}, dF0[6] = {0}, dq1[6] = {0}, dq2[6] = {0};
-    double q1dd = 0.0, q2dd = 0.0;
-    int relax[NS] = {0};
-    TmdParams tpr = tp;
-    if (ep.delta != 0.0) { /* the true ratio may leave the set range: no clamping */
-        tpr.r_min = 0.0;
-        tpr.r_max = INFINITY;
-    }
+    const TmdParams tpr = true_ratio_params(&tp, &ep);
     e->r_true = r_set * (1.0 + ep.delta);
     const TmdRatio rt = tmd_ratio_terms(&tpr, e->r_true);
     e->inertance = rt.I;
     e->damping = rt.c;
-    const double u = z[L_U], w = z[L_W];
-    if (!ep.tmd_attached) {
-        for (int i = L_U; i < NS; i++) relax[i] = 1;
-    } else if (!dof_effects(&ep)) {
-        /* nominal: rigid inerter, tmd_eval (eqs 12-13) plus the cubic spring term */
-        TmdEval te;
-        tmd_eval(&tpr, e->r_true, u, w, &te);
-        double dk3;
-        const double f3 = cubic_spring(&ep, u, &dk3);
-        const double Dt = tp.m + te.rt.I;
-        W0 = te.W0 + (-f3 / Dt);
-        W1 = te.W1;
-        F0 = te.F0 + tp.m * f3 / Dt;
-        F1 = te.F1;
-        dW0[0] = te.dW0_du + (-dk3 / Dt);
-        dW0[1] = te.dW0_dw;
-        dF0[0] = te.dF0_du + tp.m * dk3 / Dt;
-        dF0[1] = te.dF0_dw;
-        relax[L_Q1] = relax[L_P1] = relax[L_Q2] = relax[L_P2] = 1;
-    } else {
-        const double dp2 = tp.d_p * tp.d_p;
-        const double Ia = tp.I_1 / dp2, Ib = e->r_true * e->r_true * tp.I_2 / dp2;
-        double cu, ca, cb;
-        if (tp.damping_model == 0) {
-            cu = tp.c_const;
-            ca = tp.c_I * Ia;
-            cb = tp.c_I * Ib;
-        } else {
-            cu = tp.c_m;
-            ca = tp.c_1 / dp2;
-            cb = e->r_true * e->r_true * tp.c_2 / dp2;
-        }
-        /* forces on the TMD mass from its own spring, dashpot and friction (eq 13) */
-        const double sw = tp.sigma * w;
-        double dk3;
-        const double gu = tp.k * u + cubic_spring(&ep, u, &dk3) + cu * w +
-                          tp.d * TWO_OVER_PI * atan(sw);
-        const double gu_u = tp.k + dk3;
-        const double gu_w = cu + tp.d * TWO_OVER_PI * tp.sigma / (1.0 + sw * sw);
-        const double kb = belt_stiffness(&ep, Ib);
-        
-        if (ep.b > 0.0) {
-            double dFs, dFsd;
-            const double Fc = backlash_contact(&ep, u - z[L_Q1], w - z[L_P1], &dFs, &dFsd);
-            /* m (a + u'') = -gu - Fc;  F = -m (a + u'') = gu + Fc */
-            W1 = -1.0;
-            W0 = -(gu + Fc) / tp.m;
-            F1 = 0.0;
-            F0 = gu + Fc;
-            const double dFc[6] = {dFs, dFsd, -dFs, -dFsd, 0.0, 0.0};
-            for (int j = 0; j < 6; j++) {
-                dF0[j] = dFc[j];
-                dW0[j] = -dFc[j] / tp.m;
-            }
-            dF0[0] += gu_u;
-            dF0[1] += gu_w;
-            dW0[0] -= gu_u / tp.m;
-            dW0[1] -= gu_w / tp.m;
-            if (ep.omega_b > 0.0) {
-                const double Fb = kb * (z[L_Q1] - z[L_Q2]);
-                q1dd = (Fc - ca * z[L_P1] - Fb) / Ia;
-                q2dd = (Fb - cb * z[L_P2]) / Ib;
-                for (int j = 0; j < 6; j++) dq1[j] = dFc[j] / Ia;
-                dq1[L_P1 - L_U] -= ca / Ia;
-                dq1[L_Q1 - L_U] -= kb / Ia;
-                dq1[L_Q2 - L_U] += kb / Ia;
-                dq2[L_Q1 - L_U] = kb / Ib;
-                dq2[L_Q2 - L_U] = -kb / Ib;
-                dq2[L_P2 - L_U] = -cb / Ib;
-            } else {
-                q1dd = (Fc - (ca + cb) * z[L_P1]) / (Ia + Ib);
-                for (int j = 0; j < 6; j++) dq1[j] = dFc[j] / (Ia + Ib);
-                dq1[L_P1 - L_U] -= (ca + cb) / (Ia + Ib);
-                relax[L_Q2] = relax[L_P2] = 1;
-            }
-        } else {
-            /* belt only: the drive shaft moves with the rack (inertance Ia on u) */
-            const double Fb = kb * (u - z[L_Q2]);
-            const double Du = tp.m + Ia;
-            W1 = -tp.m / Du;
-            W0 = -(gu + ca * w + Fb) / Du;
-            F0 = -tp.m * W0;
-            F1 = -tp.m * (1.0 + W1);
-            dW0[0] = -(gu_u + kb) / Du;
-            dW0[1] = -(gu_w + ca) / Du;
-            dW0[L_Q2 - L_U] = kb / Du;
-            for (int j = 0; j < 6; j++) dF0[j] = -tp.m * dW0[j];
-            q2dd = (Fb - cb * z[L_P2]) / Ib;
-            dq2[0] = kb / Ib;
-            dq2[L_Q2 - L_U] = -kb / Ib;
-            dq2[L_P2 - L_U] = -cb / Ib;
-            relax[L_Q1] = relax[L_P1] = 1;
-        }
-    }
+    TmdSide s;
+    tmd_side(&tpr, &ep, e->r_true, z, &s);
     /* the algebraic loop through the inerter, in closed form as in CoupledRig */
-    e->F0 = F0;
-    e->F1 = F1;
-    e->D = sp.M - F1;
-    e->a = (e->se.R + F0) / e->D;
-    e->F = F0 + F1 * e->a;
-    const double uddot = W0 + W1 * e->a;
+    e->F0 = s.F0;
+    e->F1 = s.F1;
+    e->D = sp.M - s.F1;
+    e->a = (e->se.R + s.F0) / e->D;
+    e->F = s.F0 + s.F1 * e->a;
+    const double uddot = s.W0 + s.W1 * e->a;
     e->dx[L_X] = z[L_V];
     e->dx[L_V] = e->a;
-    e->dx[L_U] = w;
+    e->dx[L_U] = z[L_W];
     e->dx[L_W] = uddot;
     e->dx[L_Q1] = z[L_P1];
-    e->dx[L_P1] = q1dd;
+    e->dx[L_P1] = s.q1dd;
     e->dx[L_Q2] = z[L_P2];
-    e->dx[L_P2] = q2dd;
+    e->dx[L_P2] = s.q2dd;
     for (int i = L_U; i < NS; i++)
-        if (relax[i]) e->dx[i] = -z[i] / RELAX_TIME;
+        if (s.relax[i]) e->dx[i] = -z[i] / RELAX_TIME;
     if (J) {
         double da[NS] = {0};
         da[L_X] = e->se.dR_dx / e->D;
         da[L_V] = e->se.dR_dv / e->D;
-        for (int j = 0; j < 6; j++) da[L_U + j] = dF0[j] / e->D;
+        for (int j = 0; j < 6; j++) da[L_U + j] = s.dF0[j] / e->D;
         for (int i = 0; i < NS * NS; i++) J[i] = 0.0;
         J[L_X * NS + L_V] = 1.0;
         J[L_U * NS + L_W] = 1.0;
@@ -231,15 +276,15 @@ static void rig_eval(const ModelVariables *v, double t, const double *z, double 
         J[L_Q2 * NS + L_P2] = 1.0;
         for (int j = 0; j < NS; j++) {
             J[L_V * NS + j] = da[j];
-            J[L_W * NS + j] = W1 * da[j];
+            J[L_W * NS + j] = s.W1 * da[j];
         }
         for (int j = 0; j < 6; j++) {
-            J[L_W * NS + L_U + j] += dW0[j];
-            J[L_P1 * NS + L_U + j] = dq1[j];
-            J[L_P2 * NS + L_U + j] = dq2[j];
+            J[L_W * NS + L_U + j] += s.dW0[j];
+            J[L_P1 * NS + L_U + j] = s.dq1[j];
+            J[L_P2 * NS + L_U + j] = s.dq2[j];
         }
         for (int i = L_U; i < NS; i++) {
-            if (!relax[i]) continue;
+            if (!s.relax[i]) continue;
             for (int j = 0; j < NS; j++) J[i * NS + j] = 0.0;
             J[i * NS + i] = -1.0 / RELAX_TIME;
         }
@@ -247,7 +292,7 @@ static void rig_eval(const ModelVariables *v, double t, const double *z, double 
     if (ft) {
         for (int i = 0; i < NS; i++) ft[i] = 0.0;
         ft[L_V] = e->se.dR_dt / e->D;
-        ft[L_W] = relax[L_W] ? 0.0 : W1 * ft[L_V];
+        ft[L_W] = s.relax[L_W] ? 0.0 : s.W1 * ft[L_V];
     }
 }
 

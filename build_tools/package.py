@@ -93,9 +93,10 @@ def common_sources(fmi_version: int = 2) -> list[Path]:
 def model_files(t: ModelTable, fmi_version: int = 2) -> list[Path]:
     """Every hand-written C source and header a model needs (flat names, no clashes)."""
     files = [*common_sources(fmi_version), *(FMU_SRC / h for h in SHARED_HEADERS)]
-    for src in t.source_paths:
+    for name, src in zip(t.sources, t.source_paths, strict=True):
         if not src.is_file():
-            raise BuildError(f"{t.identifier}: listed source {src} not found")
+            raise BuildError(f"{t.directory / 'variables.toml'} ({t.identifier}): listed "
+                             f"source {name!r} not found as {src}")
         files.append(src)
         header = src.with_suffix(".h")
         if header.exists() and header not in files:

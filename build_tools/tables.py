@@ -9,11 +9,37 @@ order, e.g. ``["blocks/tmd_physics.c", "blocks/ratio_input.c", "tmd_cvt/model.c"
 shared physics blocks live in ``fmu_src/blocks/``, each model folder holds its
 ``variables.toml`` and ``model.c``. The header next to a listed ``.c`` goes with it. Inside
 the FMU the sources are stored flat (``sources/<name>``), so the file names must be unique.
+
+Array parameters. A ``[[variables]]`` entry with ``size = N`` is an array: the loader expands
+it into N scalar FMI variables ``<name>_<i>`` (i zero-padded to the digits of N - 1, so
+``ratio_table_speed_00`` ... ``_31``, ``ctl_period_0`` ... ``_7``), each with the entry's
+attributes and its ``description`` formatted with ``{i}`` (e.g. ``"node {i}"``,
+``"ratio_table_speed_{i:02d}"``). Consecutive entries with the same ``interleave`` name and
+size are expanded element by element (``speed_00, ratio_00, speed_01, ...``): a table of
+records. The generated C exposes an array as one member of ModelVariables
+(``double ratio_table_speed[32]``, length ``LEN_ratio_table_speed``); the value reference of
+each element is still assigned here in table order, so the C never depends on it.
+
+An array's ``start`` is a list (or one value for every element), or ``start_data =
+{file = "<json>", key = "<entry>"}``: the list under that key of a JSON file in the model
+folder. A list shorter than ``size`` is continued linearly, element i = last +
+(i - n + 1) * ``pad_step`` (default 0: the last value repeated). ``start_data = {file = ...,
+len = "<entry>"}`` gives a scalar the length of such a list.
+
+The CVTController's speed -> ratio table comes from a sweep (``python -m
+pyfmu_wrapper.controller_table``) and its numbers are stored once, in the generated
+``fmu_src/cvt_controller/ratio_table.json`` that the table entries name with ``start_data``,
+not inline in variables.toml, because: the generator then writes one file of its own and
+never edits the hand-written table (no generated block inside it); the amplitudes and grids
+of the sweep stay next to the nodes they belong to, in the one file the readers of the sweep
+result (the run-up's steady envelope, the controller tests) already read; and the table
+entries stay two short array declarations.
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
 import re
 import tomllib
 import uuid
@@ -49,6 +75,14 @@ class Variable:
     derivative_of: str | None = None
     dependencies: list[str] | None = None
     vr: int = -1
+    array: str | None = None   # set by the loader for the elements of an array entry
+    element: int = -1
+
+    @property
+    def member(self) -> str:
+        """The variable in the generated ModelVariables struct (an array element or a
+        scalar member)."""
+        return f"{self.array}[{self.element}]" if self.array else self.cname
 
     @property
     def cname(self) -> str:
@@ -119,7 +153,7 @@ class ModelTable:
 
 
 def _variable(raw: dict, where: str) -> Variable:
-    known = set(Variable.__dataclass_fields__) - {"vr"}
+    known = set(Variable.__dataclass_fields__) - {"vr", "array", "element"}
     extra = set(raw) - known
     if extra:
         raise TableError(f"{where}: unknown key(s) {sorted(extra)}")
@@ -138,6 +172,91 @@ def _variable(raw: dict, where: str) -> Variable:
     return v
 
 
+ARRAY_KEYS = ("size", "interleave", "pad_step")
+
+
+def _start_data(spec: object, directory: Path, where: str) -> object:
+    """The start value(s) named by start_data: a list of a JSON file, or its length."""
+    if not (isinstance(spec, dict) and "file" in spec and len(spec) == 2 and
+            ("key" in spec) != ("len" in spec)):
+        raise TableError(f"{where}: start_data must be {{file = ..., key = ...}} or "
+                         "{file = ..., len = ...}")
+    path = directory / spec["file"]
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise TableError(f"{where}: start_data file {path} not found") from None
+    entry = spec.get("key", spec.get("len"))
+    if entry not in data:
+        raise TableError(f"{where}: {path} has no entry {entry!r}")
+    return len(data[entry]) if "len" in spec else data[entry]
+
+
+def _array_starts(raw: dict, size: int, where: str) -> list | None:
+    if "start" not in raw:
+        return None
+    values = raw["start"] if isinstance(raw["start"], list) else [raw["start"]]
+    if not 1 <= len(values) <= size:
+        raise TableError(f"{where}: {len(values)} start values for size {size}")
+    step = raw.get("pad_step", 0)
+    n = len(values)
+    return values + [values[-1] + (i - n + 1) * step for i in range(n, size)]
+
+
+def _elements(raw: dict, where: str) -> list[Variable]:
+    size = raw["size"]
+    if not isinstance(size, int) or size < 1:
+        raise TableError(f"{where}: size must be a positive integer")
+    if raw.get("state") or raw.get("derivative_of"):
+        raise TableError(f"{where}: an array cannot be a state or a derivative")
+    scalar = {k: v for k, v in raw.items() if k not in (*ARRAY_KEYS, "start")}
+    starts = _array_starts(raw, size, where)
+    width = len(str(size - 1))
+    out = []
+    for i in range(size):
+        rv = {**scalar, "name": f"{raw['name']}_{i:0{width}d}",
+              "description": raw.get("description", "").format(i=i)}
+        if starts is not None:
+            rv["start"] = starts[i]
+        v = _variable(rv, f"{where} element {i}")
+        v.array, v.element = raw["name"], i
+        out.append(v)
+    return out
+
+
+def _variables(raws: list[dict], directory: Path, where: str) -> list[Variable]:
+    """The scalar variables of a table's [[variables]] entries (arrays expanded)."""
+    entries = []
+    for i, raw in enumerate(raws):
+        here = f"{where} variable #{i + 1} ({raw.get('name', '?')})"
+        if "start_data" in raw:
+            raw = {**{k: v for k, v in raw.items() if k != "start_data"},
+                   "start": _start_data(raw["start_data"], directory, here)}
+        entries.append((raw, here))
+    out: list[Variable] = []
+    i = 0
+    while i < len(entries):
+        raw, here = entries[i]
+        if "size" not in raw:
+            if set(raw) & set(ARRAY_KEYS):
+                raise TableError(f"{here}: {sorted(set(raw) & set(ARRAY_KEYS))} need size")
+            out.append(_variable(raw, here))
+            i += 1
+            continue
+        group = [entries[i]]
+        tag = raw.get("interleave")
+        while tag and i + 1 < len(entries) and entries[i + 1][0].get("interleave") == tag:
+            i += 1
+            group.append(entries[i])
+        for r, h in group[1:]:
+            if r.get("size") != raw["size"]:
+                raise TableError(f"{h}: interleave {tag!r} needs the size of {raw['name']}")
+        elements = [_elements(r, h) for r, h in group]
+        out += [v for row in zip(*elements, strict=True) for v in row]
+        i += 1
+    return out
+
+
 def _load_raw(directory: Path) -> dict:
     path = directory / "variables.toml"
     with path.open("rb") as f:
@@ -149,15 +268,13 @@ def load(directory: Path) -> ModelTable:
     raw = _load_raw(directory)
     where = str(directory / "variables.toml")
     model = raw.get("model", {})
-    variables: list[Variable] = []
-    for i, rv in enumerate(raw.get("variables", [])):
-        variables.append(_variable(rv, f"{where} variable #{i + 1} ({rv.get('name', '?')})"))
+    variables = _variables(raw.get("variables", []), directory, where)
     # parameters of other models, unchanged (same names, units, defaults)
     for other in model.get("include_parameters", []):
         other_raw = _load_raw(FMU_SRC / other)
-        for i, rv in enumerate(other_raw.get("variables", [])):
-            if rv.get("causality") == "parameter":
-                variables.append(_variable(rv, f"{FMU_SRC / other} variable #{i + 1}"))
+        variables += [v for v in _variables(other_raw.get("variables", []), FMU_SRC / other,
+                                            str(FMU_SRC / other / "variables.toml"))
+                      if v.causality == "parameter"]
     with (COMMON / "solver_variables.toml").open("rb") as f:
         for i, rv in enumerate(tomllib.load(f)["variables"]):
             variables.append(_variable(rv, f"solver_variables.toml #{i + 1}"))
@@ -197,7 +314,8 @@ def check(table: ModelTable) -> None:
     if dup:
         raise TableError(f"{table.identifier}: duplicate variable names {sorted(dup)}")
     cnames = [v.cname for v in table.variables]
-    if len(set(cnames)) != len(cnames):
+    arrays = {v.array for v in table.variables if v.array}
+    if len(set(cnames)) != len(cnames) or arrays & set(cnames):
         raise TableError(f"{table.identifier}: variable names collide as C identifiers")
     state_names = {v.name for v in table.states}
     for v in table.variables:

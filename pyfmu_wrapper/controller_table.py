@@ -6,32 +6,35 @@ For each servo speed s [rpm] of the table, the steady-state main-mass amplitude 
 rig (CoupledRig, paper parameters, dry friction on; pyfmu_wrapper.steady_state) is evaluated on
 a grid of inertances I over the CVT's range (the envelope sweep of Fig 6, pyfmu_wrapper.frc),
 and the grid minimum is refined by a bounded Brent search on the CVT ratio between its grid
-neighbours. The ratios are written as the FMU parameters ``ratio_table_speed_NN`` [rpm] and
-``ratio_table_ratio_NN`` [-] into the generated block of fmu_src/cvt_controller/variables.toml
-(or variables.toml.wip), and the whole result (amplitudes included) into
-fmu_src/cvt_controller/ratio_table.json.
+neighbours. The whole result (nodes, amplitudes, grids) is written to
+fmu_src/cvt_controller/ratio_table.json, the one place its numbers are stored: the
+CVTController's variables.toml names the file (``start_data``), and the build turns
+``speed_rpm`` and ``cvt_ratio`` into the start values of the array parameters
+``ratio_table_speed_NN`` [rpm] and ``ratio_table_ratio_NN`` [-] and their count into
+``ratio_table_points`` (build_tools/tables.py).
 
 This needs the built CoupledRig FMU and takes about 10 s; the default build never runs it
-(the generated block is committed), so the build stays offline and fast.
+(ratio_table.json is committed), so the build stays offline and fast.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import re
 import sys
 from pathlib import Path
 
-from build_tools.tables import FMU_SRC
+from build_tools import tables
 
-MODEL_DIR = FMU_SRC / "cvt_controller"
+MODEL_DIR = tables.FMU_SRC / "cvt_controller"
 TABLE_JSON = MODEL_DIR / "ratio_table.json"
-MAX_POINTS = 32
 JUMP_RATIO = 0.3            # a larger change between nodes is treated as a jump of the optimum
 JUMP_HALF_WIDTH_RPM = 0.05
-BEGIN = "# ---- BEGIN GENERATED RATIO TABLE (python -m pyfmu_wrapper.controller_table) ----"
-END = "# ---- END GENERATED RATIO TABLE ----"
+
+
+def max_points() -> int:
+    """Nodes the CVTController holds: the size of its ratio_table_speed array."""
+    return sum(v.array == "ratio_table_speed" for v in tables.load(MODEL_DIR).variables)
 
 
 def compute(speeds_rpm: list[float], grid: int = 41, xatol: float = 1e-5,
@@ -50,6 +53,7 @@ def compute(speeds_rpm: list[float], grid: int = 41, xatol: float = 1e-5,
     r_lo, r_hi = float(p["cvt_ratio_min"]), float(p["cvt_ratio_max"])
     I_grid = frc.inertance_grid(inertance_of(r_lo, p), inertance_of(r_hi, p), grid)
     r_grid = np.clip(frc.ratios_for_inertances(I_grid), r_lo, r_hi)
+    n_max = max_points()
     inst = fmus.Instance("CoupledRig")
     it = speeds_rpm
     if progress:
@@ -80,7 +84,7 @@ def compute(speeds_rpm: list[float], grid: int = 41, xatol: float = 1e-5,
         j = 0
         while j < len(speeds) - 1:
             ra, rb = ratios[j], ratios[j + 1]
-            if abs(rb - ra) > JUMP_RATIO and len(speeds) + 2 <= MAX_POINTS:
+            if abs(rb - ra) > JUMP_RATIO and len(speeds) + 2 <= n_max:
                 sa, sb = speeds[j], speeds[j + 1]
                 fa = amp(sa, ra) - amp(sa, rb)
                 for _ in range(40):
@@ -107,51 +111,12 @@ def compute(speeds_rpm: list[float], grid: int = 41, xatol: float = 1e-5,
             "grid_amplitude_m": A.tolist()}
 
 
-def toml_block(speeds_rpm: list[float], ratios: list[float]) -> str:
-    """The generated parameters (``ratio_table_points`` and the node values) as TOML."""
-    n = len(speeds_rpm)
-    if not 2 <= n <= MAX_POINTS:
-        raise ValueError(f"{n} table points: need 2..{MAX_POINTS}")
-    out = [BEGIN, "",
-           "[[variables]]", 'name = "ratio_table_points"', 'type = "Integer"',
-           'causality = "parameter"', 'variability = "fixed"', f"start = {n}", "min = 2",
-           f"max = {MAX_POINTS}",
-           'description = "Number of used nodes of the speed -> ratio table (the first N of '
-           'ratio_table_speed_NN / ratio_table_ratio_NN)"', ""]
-    for i in range(MAX_POINTS):
-        s = speeds_rpm[i] if i < n else speeds_rpm[-1] + (i - n + 1)
-        r = ratios[i] if i < n else ratios[-1]
-        out += ["[[variables]]", f'name = "ratio_table_speed_{i:02d}"', 'type = "Real"',
-                'causality = "parameter"', 'variability = "fixed"', f"start = {s!r}",
-                'unit = "rpm"', "min = 0.0",
-                f'description = "Ratio table node {i}: servo speed (strictly increasing over '
-                f'the used nodes)"', ""]
-        out += ["[[variables]]", f'name = "ratio_table_ratio_{i:02d}"', 'type = "Real"',
-                'causality = "parameter"', 'variability = "fixed"', f"start = {r!r}",
-                'unit = "1"', "min = 0.0",
-                f'description = "Ratio table node {i}: CVT ratio minimising the steady-state '
-                f'main-mass amplitude at ratio_table_speed_{i:02d} (envelope sweep)"', ""]
-    out.append(END)
-    return "\n".join(out)
-
-
-def table_file() -> Path:
-    for name in ("variables.toml", "variables.toml.wip"):
-        if (MODEL_DIR / name).exists():
-            return MODEL_DIR / name
-    raise FileNotFoundError(f"no variables.toml(.wip) in {MODEL_DIR}")
-
-
-def write(result: dict, path: Path | None = None) -> Path:
-    """Replace the generated block of the variables table and write ratio_table.json."""
-    path = path or table_file()
-    text = path.read_text()
-    block = toml_block(result["speed_rpm"], result["cvt_ratio"])
-    pattern = re.compile(re.escape(BEGIN) + r".*?" + re.escape(END), re.S)
-    if not pattern.search(text):
-        raise ValueError(f"{path}: no generated ratio-table block ({BEGIN!r} ... {END!r})")
-    path.write_text(pattern.sub(lambda _: block, text))
-    TABLE_JSON.write_text(json.dumps(result, indent=1) + "\n")
+def write(result: dict, path: Path = TABLE_JSON) -> Path:
+    """Write the sweep result to ratio_table.json (read by the build, see tables.py)."""
+    n, n_max = len(result["speed_rpm"]), max_points()
+    if not 2 <= n <= n_max or len(result["cvt_ratio"]) != n:
+        raise ValueError(f"{n} table points: need 2..{n_max} speeds and as many ratios")
+    path.write_text(json.dumps(result, indent=1) + "\n")
     return path
 
 
@@ -168,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
 
     speeds = [float(s) for s in np.linspace(args.lo, args.hi, args.points)]
     result = compute(speeds, args.grid)
-    print(f"wrote {write(result)} and {TABLE_JSON}")
+    print(f"wrote {write(result)}")
     for s, r, i, a in zip(result["speed_rpm"], result["cvt_ratio"], result["inertance_kg"],
                           result["amplitude_m"], strict=True):
         print(f"{s:7.2f} rpm  r = {r:.5f}  I = {i:6.3f} kg  amplitude {a * 1e3:.3f} mm")

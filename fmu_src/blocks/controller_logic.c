@@ -10,19 +10,6 @@
 #include "fmu_common.h"
 #include "controller_logic.h"
 
-static double real_at(const ModelVariables *v, unsigned vr) {
-    return *(const double *)((const char *)v + VAR_INFO[vr].offset);
-}
-
-/* table nodes are generated interleaved: speed_00, ratio_00, speed_01, ... */
-static double node_speed(const ModelVariables *v, int i) {
-    return real_at(v, VR_ratio_table_speed_00 + 2u * (unsigned)i);
-}
-
-static double node_ratio(const ModelVariables *v, int i) {
-    return real_at(v, VR_ratio_table_ratio_00 + 2u * (unsigned)i);
-}
-
 static double clampd(double x, double lo, double hi) {
     return x < lo ? lo : (x > hi ? hi : x);
 }
@@ -76,14 +63,14 @@ const char *ctl_invalid_parameter(const ModelVariables *v, char *why, size_t n) 
     if (np < 2 || np > CTL_MAX_TABLE)
         BAD("ratio_table_points", "ratio_table_points = %d must be in [2, %d]", np,
             CTL_MAX_TABLE);
+    const double *speed = v->ratio_table_speed, *ratio = v->ratio_table_ratio;
     for (int i = 0; i < np; i++) {
-        const double r = node_ratio(v, i);
-        if (r < v->cvt_ratio_min || r > v->cvt_ratio_max)
-            BAD("ratio_table_ratio", "ratio_table_ratio_%02d = %g is outside [%g, %g]", i, r,
-                v->cvt_ratio_min, v->cvt_ratio_max);
-        if (i > 0 && !(node_speed(v, i) > node_speed(v, i - 1)))
+        if (ratio[i] < v->cvt_ratio_min || ratio[i] > v->cvt_ratio_max)
+            BAD("ratio_table_ratio", "ratio_table_ratio_%02d = %g is outside [%g, %g]", i,
+                ratio[i], v->cvt_ratio_min, v->cvt_ratio_max);
+        if (i > 0 && !(speed[i] > speed[i - 1]))
             BAD("ratio_table_speed", "ratio_table_speed_%02d = %g is not above "
-                "ratio_table_speed_%02d = %g", i, node_speed(v, i), i - 1, node_speed(v, i - 1));
+                "ratio_table_speed_%02d = %g", i, speed[i], i - 1, speed[i - 1]);
     }
 #undef BAD
     return NULL;
@@ -91,16 +78,16 @@ const char *ctl_invalid_parameter(const ModelVariables *v, char *why, size_t n) 
 
 double ctl_table_ratio(const ModelVariables *v, double s) {
     const int np = (int)v->ratio_table_points;
-    if (s <= node_speed(v, 0)) return node_ratio(v, 0);
+    if (s <= v->ratio_table_speed[0]) return v->ratio_table_ratio[0];
     for (int i = 1; i < np; i++) {
-        const double s1 = node_speed(v, i);
+        const double s1 = v->ratio_table_speed[i];
         if (s <= s1) {
-            const double s0 = node_speed(v, i - 1);
+            const double s0 = v->ratio_table_speed[i - 1];
             const double w = (s - s0) / (s1 - s0);
-            return (1.0 - w) * node_ratio(v, i - 1) + w * node_ratio(v, i);
+            return (1.0 - w) * v->ratio_table_ratio[i - 1] + w * v->ratio_table_ratio[i];
         }
     }
-    return node_ratio(v, np - 1);
+    return v->ratio_table_ratio[np - 1];
 }
 
 double ctl_median(const double *x, int n) {
@@ -113,17 +100,13 @@ double ctl_median(const double *x, int n) {
     return n % 2 ? a[n / 2] : 0.5 * (a[n / 2 - 1] + a[n / 2]);
 }
 
-static double *period_slot(ModelVariables *v, int i) {
-    return (double *)((char *)v + VAR_INFO[VR_ctl_period_0 + (unsigned)i].offset);
-}
-
 void ctl_start(ModelVariables *v) {
     v->ctl_started = 0.0;
     v->ctl_trigger_side = 0.0;
     v->ctl_up_candidate = v->ctl_down_candidate = NAN;
     v->ctl_last_up = v->ctl_last_down = NAN;
     v->ctl_period_count = v->ctl_period_next = 0.0;
-    for (int i = 0; i < CTL_MAX_PERIODS; i++) *period_slot(v, i) = 0.0;
+    for (int i = 0; i < CTL_MAX_PERIODS; i++) v->ctl_period[i] = 0.0;
     v->ctl_lookup_speed = NAN;
     v->ctl_moving = 0.0;
     v->ctl_rejected = 0.0;
@@ -154,7 +137,7 @@ static void push_period(ModelVariables *v, double T) {
     const int w = (int)v->period_window;
     int next = (int)v->ctl_period_next;
     if (next >= w) next = 0;
-    *period_slot(v, next) = T;
+    v->ctl_period[next] = T;
     v->ctl_period_next = (double)((next + 1) % w);
     v->ctl_period_count = fmin(v->ctl_period_count + 1.0, (double)w);
 }
@@ -162,7 +145,8 @@ static void push_period(ModelVariables *v, double T) {
 /* The first jump of the table (nodes i, i+1 with |r_{i+1} - r_i| > jump_threshold), or -1. */
 static int table_jump(const ModelVariables *v) {
     for (int i = 0; i + 1 < (int)v->ratio_table_points; i++)
-        if (fabs(node_ratio(v, i + 1) - node_ratio(v, i)) > v->jump_threshold) return i;
+        if (fabs(v->ratio_table_ratio[i + 1] - v->ratio_table_ratio[i]) > v->jump_threshold)
+            return i;
     return -1;
 }
 
@@ -171,7 +155,7 @@ static int table_jump(const ModelVariables *v) {
 static double guard_jump(ModelVariables *v, double t, double s) {
     const int i = table_jump(v);
     if (i < 0) return s;
-    const double s_lo = node_speed(v, i), s_hi = node_speed(v, i + 1);
+    const double s_lo = v->ratio_table_speed[i], s_hi = v->ratio_table_speed[i + 1];
     const double side_now = s > 0.5 * (s_lo + s_hi) ? 1.0 : -1.0;
     if (v->ctl_jump_side == 0.0) {
         v->ctl_jump_side = side_now;
@@ -227,7 +211,7 @@ void ctl_sample(ModelVariables *v, double t, double y, double w) {
     const int n = (int)fmin(v->ctl_period_count, (double)CTL_MAX_PERIODS);
     if (n >= (int)v->period_window) {
         double buf[CTL_MAX_PERIODS] = {0.0};
-        for (int i = 0; i < n; i++) buf[i] = *period_slot(v, i);
+        for (int i = 0; i < n; i++) buf[i] = v->ctl_period[i];
         const double measured = 60.0 / ctl_median(buf, n);
         const double s_old = v->estimated_speed_rpm;
         const int was_locked = v->locked != fmi2False;

@@ -8,8 +8,8 @@
 
 #include "model_vars.h"
 
-#define CTL_MAX_PERIODS 8
-#define CTL_MAX_TABLE 32
+#define CTL_MAX_PERIODS LEN_ctl_period
+#define CTL_MAX_TABLE LEN_ratio_table_speed
 
 /* Name and reason of the first invalid parameter (written to why), or NULL. */
 const char *ctl_invalid_parameter(const ModelVariables *v, char *why, size_t n);

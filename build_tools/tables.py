@@ -20,9 +20,9 @@ records. The generated C exposes an array as one member of ModelVariables
 (``double ratio_table_speed[32]``, length ``LEN_ratio_table_speed``); the value reference of
 each element is still assigned here in table order, so the C never depends on it.
 
-An array's ``start`` is a list (or one value for every element), or ``start_data =
+An array's ``start`` is a list (one value counts as a list of one), or ``start_data =
 {file = "<json>", key = "<entry>"}``: the list under that key of a JSON file in the model
-folder. A list shorter than ``size`` is continued linearly, element i = last +
+folder. A list of n < ``size`` values is continued linearly, element i = last +
 (i - n + 1) * ``pad_step`` (default 0: the last value repeated). ``start_data = {file = ...,
 len = "<entry>"}`` gives a scalar the length of such a list.
 

@@ -1,37 +1,41 @@
 """Regenerate the CVTController's speed -> best-ratio table from the envelope sweep.
 
-    python -m build_tools.controller_table [--points 26] [--lo 150] [--hi 250] [--grid 41]
+    python -m pyfmu_wrapper.apps.controller_table [--points 26] [--lo 150] [--hi 250] [--grid 41]
 
 For each servo speed s [rpm] of the table, the steady-state main-mass amplitude of the coupled
-rig (CoupledRig, paper parameters, dry friction on; pyfmu_wrapper.steady_state) is evaluated on
-a grid of inertances I over the CVT's range (the envelope sweep of Fig 6, pyfmu_wrapper.frc),
+rig (CoupledRig, paper parameters, dry friction on; pyfmu_wrapper.analysis.steady_state) is
+evaluated on a grid of inertances I over the CVT's range (the envelope sweep of Fig 6,
+pyfmu_wrapper.analysis.frc),
 and the grid minimum is refined by a bounded Brent search on the CVT ratio between its grid
-neighbours. The ratios are written as the FMU parameters ``ratio_table_speed_NN`` [rpm] and
-``ratio_table_ratio_NN`` [-] into the generated block of fmu_src/cvt_controller/variables.toml
-(or variables.toml.wip), and the whole result (amplitudes included) into
-fmu_src/cvt_controller/ratio_table.json.
+neighbours. The whole result (nodes, amplitudes, grids) is written to
+fmu_src/cvt_controller/ratio_table.json, the one place its numbers are stored: the
+CVTController's variables.toml names the file (``start_data``), and the build turns
+``speed_rpm`` and ``cvt_ratio`` into the start values of the array parameters
+``ratio_table_speed_NN`` [rpm] and ``ratio_table_ratio_NN`` [-] and their count into
+``ratio_table_points`` (build_tools/tables.py).
 
 This needs the built CoupledRig FMU and takes about 10 s; the default build never runs it
-(the generated block is committed), so the build stays offline and fast.
+(ratio_table.json is committed), so the build stays offline and fast.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import re
 import sys
 from pathlib import Path
 
-from .tables import FMU_SRC
+from build_tools import tables
 
-MODEL_DIR = FMU_SRC / "cvt_controller"
+MODEL_DIR = tables.FMU_SRC / "cvt_controller"
 TABLE_JSON = MODEL_DIR / "ratio_table.json"
-MAX_POINTS = 32
 JUMP_RATIO = 0.3            # a larger change between nodes is treated as a jump of the optimum
 JUMP_HALF_WIDTH_RPM = 0.05
-BEGIN = "# ---- BEGIN GENERATED RATIO TABLE (python -m build_tools.controller_table) ----"
-END = "# ---- END GENERATED RATIO TABLE ----"
+
+
+def max_points() -> int:
+    """Nodes the CVTController holds: the size of its ratio_table_speed array."""
+    return sum(v.array == "ratio_table_speed" for v in tables.load(MODEL_DIR).variables)
 
 
 def compute(speeds_rpm: list[float], grid: int = 41, xatol: float = 1e-5,
@@ -41,15 +45,18 @@ def compute(speeds_rpm: list[float], grid: int = 41, xatol: float = 1e-5,
     Returns {"speed_rpm", "cvt_ratio", "inertance_kg", "amplitude_m", "grid_inertance_kg",
     "grid_amplitude_m"} (lists)."""
     import numpy as np
-    from pyfmu_wrapper.steady_state import inertance_of, steady_state
     from scipy.optimize import minimize_scalar
 
-    from pyfmu_wrapper import fmus, frc
+    from .. import fmus
+    from ..analysis import frc
+    from ..analysis.steady_state import steady_state
+    from ..relations import inertance_of
 
     p = fmus.info("CoupledRig").parameters()
     r_lo, r_hi = float(p["cvt_ratio_min"]), float(p["cvt_ratio_max"])
     I_grid = frc.inertance_grid(inertance_of(r_lo, p), inertance_of(r_hi, p), grid)
     r_grid = np.clip(frc.ratios_for_inertances(I_grid), r_lo, r_hi)
+    n_max = max_points()
     inst = fmus.Instance("CoupledRig")
     it = speeds_rpm
     if progress:
@@ -80,7 +87,7 @@ def compute(speeds_rpm: list[float], grid: int = 41, xatol: float = 1e-5,
         j = 0
         while j < len(speeds) - 1:
             ra, rb = ratios[j], ratios[j + 1]
-            if abs(rb - ra) > JUMP_RATIO and len(speeds) + 2 <= MAX_POINTS:
+            if abs(rb - ra) > JUMP_RATIO and len(speeds) + 2 <= n_max:
                 sa, sb = speeds[j], speeds[j + 1]
                 fa = amp(sa, ra) - amp(sa, rb)
                 for _ in range(40):
@@ -107,56 +114,17 @@ def compute(speeds_rpm: list[float], grid: int = 41, xatol: float = 1e-5,
             "grid_amplitude_m": A.tolist()}
 
 
-def toml_block(speeds_rpm: list[float], ratios: list[float]) -> str:
-    """The generated parameters (``ratio_table_points`` and the node values) as TOML."""
-    n = len(speeds_rpm)
-    if not 2 <= n <= MAX_POINTS:
-        raise ValueError(f"{n} table points: need 2..{MAX_POINTS}")
-    out = [BEGIN, "",
-           "[[variables]]", 'name = "ratio_table_points"', 'type = "Integer"',
-           'causality = "parameter"', 'variability = "fixed"', f"start = {n}", "min = 2",
-           f"max = {MAX_POINTS}",
-           'description = "Number of used nodes of the speed -> ratio table (the first N of '
-           'ratio_table_speed_NN / ratio_table_ratio_NN)"', ""]
-    for i in range(MAX_POINTS):
-        s = speeds_rpm[i] if i < n else speeds_rpm[-1] + (i - n + 1)
-        r = ratios[i] if i < n else ratios[-1]
-        out += ["[[variables]]", f'name = "ratio_table_speed_{i:02d}"', 'type = "Real"',
-                'causality = "parameter"', 'variability = "fixed"', f"start = {s!r}",
-                'unit = "rpm"', "min = 0.0",
-                f'description = "Ratio table node {i}: servo speed (strictly increasing over '
-                f'the used nodes)"', ""]
-        out += ["[[variables]]", f'name = "ratio_table_ratio_{i:02d}"', 'type = "Real"',
-                'causality = "parameter"', 'variability = "fixed"', f"start = {r!r}",
-                'unit = "1"', "min = 0.0",
-                f'description = "Ratio table node {i}: CVT ratio minimising the steady-state '
-                f'main-mass amplitude at ratio_table_speed_{i:02d} (envelope sweep)"', ""]
-    out.append(END)
-    return "\n".join(out)
-
-
-def table_file() -> Path:
-    for name in ("variables.toml", "variables.toml.wip"):
-        if (MODEL_DIR / name).exists():
-            return MODEL_DIR / name
-    raise FileNotFoundError(f"no variables.toml(.wip) in {MODEL_DIR}")
-
-
-def write(result: dict, path: Path | None = None) -> Path:
-    """Replace the generated block of the variables table and write ratio_table.json."""
-    path = path or table_file()
-    text = path.read_text()
-    block = toml_block(result["speed_rpm"], result["cvt_ratio"])
-    pattern = re.compile(re.escape(BEGIN) + r".*?" + re.escape(END), re.S)
-    if not pattern.search(text):
-        raise ValueError(f"{path}: no generated ratio-table block ({BEGIN!r} ... {END!r})")
-    path.write_text(pattern.sub(lambda _: block, text))
-    TABLE_JSON.write_text(json.dumps(result, indent=1) + "\n")
+def write(result: dict, path: Path = TABLE_JSON) -> Path:
+    """Write the sweep result to ratio_table.json (read by the build, see tables.py)."""
+    n, n_max = len(result["speed_rpm"]), max_points()
+    if not 2 <= n <= n_max or len(result["cvt_ratio"]) != n:
+        raise ValueError(f"{n} table points: need 2..{n_max} speeds and as many ratios")
+    path.write_text(json.dumps(result, indent=1) + "\n")
     return path
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m build_tools.controller_table",
+    ap = argparse.ArgumentParser(prog="python -m pyfmu_wrapper.apps.controller_table",
                                  description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--points", type=int, default=26, help="table nodes (default 26)")
@@ -168,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
 
     speeds = [float(s) for s in np.linspace(args.lo, args.hi, args.points)]
     result = compute(speeds, args.grid)
-    print(f"wrote {write(result)} and {TABLE_JSON}")
+    print(f"wrote {write(result)}")
     for s, r, i, a in zip(result["speed_rpm"], result["cvt_ratio"], result["inertance_kg"],
                           result["amplitude_m"], strict=True):
         print(f"{s:7.2f} rpm  r = {r:.5f}  I = {i:6.3f} kg  amplitude {a * 1e3:.3f} mm")

@@ -27,7 +27,7 @@ folder. A list of n < ``size`` values is continued linearly, element i = last +
 len = "<entry>"}`` gives a scalar the length of such a list.
 
 The CVTController's speed -> ratio table comes from a sweep (``python -m
-pyfmu_wrapper.controller_table``) and its numbers are stored once, in the generated
+pyfmu_wrapper.apps.controller_table``) and its numbers are stored once, in the generated
 ``fmu_src/cvt_controller/ratio_table.json`` that the table entries name with ``start_data``,
 not inline in variables.toml, because: the generator then writes one file of its own and
 never edits the hand-written table (no generated block inside it); the amplitudes and grids

@@ -43,7 +43,7 @@ import numpy as np
 
 from pyfmu_wrapper import fmus, relations
 from pyfmu_wrapper.analysis import frc, sweep
-from pyfmu_wrapper.analysis.steady_state import steady_state
+from pyfmu_wrapper.analysis.steady_state import CosimOptions, SteadyStateOptions, steady_state
 
 INERTANCE_KG = 7.2
 TIGHT = {"solver_rtol": 1e-11, "solver_atol": 1e-14}
@@ -52,8 +52,9 @@ TIGHT = {"solver_rtol": 1e-11, "solver_atol": 1e-14}
 def reference(speeds: np.ndarray, r: float) -> np.ndarray:
     inst = fmus.Instance("CoupledRig")
     try:
-        return np.array([steady_state(s, r, TIGHT, instance=inst, rtol=1e-9,
-                                      samples_per_period=192).amplitude_m for s in speeds])
+        opts = SteadyStateOptions(rtol=1e-9, samples_per_period=192)
+        return np.array([steady_state(s, r, TIGHT, instance=inst, options=opts).amplitude_m
+                         for s in speeds])
     finally:
         inst.free()
 
@@ -75,8 +76,8 @@ def coupled_points(speeds: np.ndarray, r: float) -> np.ndarray:
 
 
 def cosim_points(speeds: np.ndarray, r: float) -> np.ndarray:
-    pts = [steady_state(s, r, path="cosim", cosim_h=1e-3, cosim_scheme="gauss_seidel")
-           for s in speeds]
+    cosim = CosimOptions(h=1e-3, scheme="gauss_seidel")
+    pts = [steady_state(s, r, path="cosim", cosim=cosim) for s in speeds]
     assert all(p.converged for p in pts)
     return np.array([p.amplitude_m for p in pts])
 

@@ -105,9 +105,9 @@ def test_effects_change_the_steady_state_like_the_emulator(effect: str, magnitud
     of 3 of the independent emulator's own law at the same magnitude (different
     formulations on purpose: smoothed contact in the FMU, dead zone in the emulator)."""
     speeds, r = (190.0, 240.0), em.ratio_of(7.2)
-    d_fmu = [math.log(ss.steady_state(s, r, params, identifier="RigEffects", rtol=1e-6)
-                      .amplitude_m / ss.steady_state(s, r, {}, identifier="RigEffects",
-                                                     rtol=1e-6).amplitude_m) for s in speeds]
+    kw = dict(identifier="RigEffects", options=ss.SteadyStateOptions(rtol=1e-6))
+    d_fmu = [math.log(ss.steady_state(s, r, params, **kw).amplitude_m
+                      / ss.steady_state(s, r, {}, **kw).amplitude_m) for s in speeds]
     sp, rr = np.array(speeds), np.full(len(speeds), r)
     d_emu = np.log(em.steady_amplitudes(sp, rr, effect, magnitude)
                    / em.steady_amplitudes(sp, rr, "none", 0.0))
@@ -164,7 +164,8 @@ def test_emulator_nominal_matches_fmu() -> None:
     speeds = np.array([150.0, 195.0, 240.0])
     r = em.ratio_of(4.2)
     emu = em.steady_amplitudes(speeds, np.full(3, r))
-    fmu = [ss.steady_state(s, r, identifier="CoupledRig", rtol=1e-7).amplitude_m
+    fmu = [ss.steady_state(s, r, identifier="CoupledRig",
+                           options=ss.SteadyStateOptions(rtol=1e-7)).amplitude_m
            for s in speeds]
     assert np.allclose(emu, fmu, rtol=3e-3)
 
@@ -313,7 +314,7 @@ def test_switched_off_dof_columns_are_skipped_without_changing_the_orbit() -> No
     r = round(em.ratio_of(7.2), 4)
     p = {**effects.EVAL_PARAMS, **effects.EFFECTS["belt_elasticity"].to_fmu(0.1)}
     assert effects.relaxed_states(p) == effects.INERTER_STATES
-    kw = dict(identifier="RigEffects", rtol=1e-6)
+    kw = dict(identifier="RigEffects", options=ss.SteadyStateOptions(rtol=1e-6))
     full = ss.steady_state(200.0, r, p, **kw)
     fast = ss.steady_state(200.0, r, p, inactive_states=effects.relaxed_states(p), **kw)
     assert full.converged and fast.converged

@@ -104,7 +104,7 @@ def test_time_stepping_from_rest_is_not_fooled(rig):
     assert naive_err is not None and naive_err > 3e-3, naive_err
     # ours, from the same start, lands on the orbit
     st = ss.steady_state(s, r, instance=rig, method="time-stepping", initial_state=zero,
-                         rtol=1e-6)
+                         options=ss.SteadyStateOptions(rtol=1e-6))
     assert st.converged
     assert st.amplitude_m == pytest.approx(ref, rel=1e-4)
     assert st.periods > 100
@@ -112,7 +112,8 @@ def test_time_stepping_from_rest_is_not_fooled(rig):
 
 def test_time_stepping_cut_short_reports_not_converged(rig):
     s, r = SLOW[0], oracle.ratio_for(SLOW[1])
-    st = ss.steady_state(s, r, instance=rig, method="time-stepping", max_periods=40,
+    st = ss.steady_state(s, r, instance=rig, method="time-stepping",
+                         options=ss.SteadyStateOptions(max_periods=40),
                          initial_state=dict.fromkeys(ss.CORE_STATES, 0.0))
     assert not st.converged
 
@@ -135,8 +136,9 @@ def test_newton_from_far_start_lands_on_the_orbit(rig):
 
 
 def test_unreachable_tolerance_is_not_reported_converged(rig):
-    st = ss.steady_state(220.0, oracle.ratio_for(7.2), instance=rig, rtol=1e-15,
-                         max_newton=3, max_periods=25)
+    st = ss.steady_state(220.0, oracle.ratio_for(7.2), instance=rig,
+                         options=ss.SteadyStateOptions(rtol=1e-15, max_newton=3,
+                                                       max_periods=25))
     assert not st.converged
 
 
@@ -148,6 +150,9 @@ def test_cosim_path_matches_coupled_path(rig, speed, inertance):
     assert co.converged and ref.converged
     assert co.amplitude_m == pytest.approx(ref.amplitude_m, rel=5e-3)
     assert co.amplitude_m == pytest.approx(ref.amplitude_m, rel=5e-4)   # achieved (h=1e-3)
+    # the setting as TMDCVT outputs it is CoupledRig's
+    assert co.inertance_kg == pytest.approx(ref.inertance_kg, rel=1e-12)
+    assert co.damping_Ns_m == pytest.approx(ref.damping_Ns_m, rel=1e-12)
 
 
 def test_hermite_extrema_refines_the_sampled_maximum():
@@ -186,3 +191,46 @@ def test_states_are_read_from_the_model_description(rig):
     ref = ss.steady_state(220.0, r, instance=rig)
     assert st.converged and list(st.initial_state) == names
     assert st.amplitude_m == pytest.approx(ref.amplitude_m, rel=1e-5)
+
+
+def test_setting_is_read_from_the_fmu(rig):
+    """inertance_kg and damping_Ns_m are the FMU's own outputs (eqs 10, 11 in the oracle);
+    nan without TMD."""
+    r = oracle.ratio_for(7.2)
+    st = ss.steady_state(220.0, r, {"friction_force": 0.0}, instance=rig)
+    assert st.inertance_kg == pytest.approx(oracle.inertance(r), rel=1e-12)
+    assert st.damping_Ns_m == pytest.approx(oracle.damping(r), rel=1e-12)
+    bare = ss.steady_state(220.0, None)
+    assert math.isnan(bare.inertance_kg) and math.isnan(bare.damping_Ns_m)
+
+
+@pytest.mark.parametrize("identifier,ratio", [("CoupledRig", None), ("RigEffects", None),
+                                              ("MainStructure", 1.0)])
+def test_identifier_that_does_not_fit_the_setting_is_named(identifier, ratio):
+    with pytest.raises(ValueError, match="identifier"):
+        ss.steady_state(220.0, ratio, identifier=identifier)
+
+
+def test_explicit_main_structure_is_the_no_tmd_model():
+    a = ss.steady_state(220.0, None, identifier="MainStructure")
+    b = ss.steady_state(220.0, None)
+    assert a.amplitude_m == b.amplitude_m
+
+
+@pytest.mark.parametrize("kw,field", [
+    (dict(rtol=0.0), "rtol"), (dict(samples_per_period=0), "samples_per_period"),
+    (dict(max_periods=-1), "max_periods"), (dict(window=0), "window"),
+    (dict(fd_step=0.0), "fd_step")])
+def test_bad_options_name_the_field(kw, field):
+    with pytest.raises(ValueError, match=field):
+        ss.SteadyStateOptions(**kw)
+
+
+def test_bad_method_path_and_macro_step_are_named():
+    with pytest.raises(ValueError, match="method"):
+        ss.steady_state(220.0, 1.0, method="shooting")
+    with pytest.raises(ValueError, match="path"):
+        ss.steady_state(220.0, 1.0, path="fast")
+    with pytest.raises(ValueError, match="h = "):
+        ss.CosimOptions(h=0.0)
+    assert set(ss.METHODS) == {"newton", "time-stepping"}

@@ -1,20 +1,23 @@
 """Steady-state (periodic) response of the rig: shooting on the period map of an FMU.
 
-The forcing K A cos(s pi t / 30) has period T = 60 / s seconds and its phase is fixed by the
-absolute time, so a steady state is a fixed point z* = P(z*) of the *period map* P: the state
-vector at t = 0 -> the state at t = T. P is evaluated with the FMU itself (Co-Simulation:
-fmi2Reset, initial states as start values, init, doStep over one period; a few microseconds
-of overhead), so any FMU with the CoupledRig interface works, whatever extra states it has —
-the states are read from the model description's derivatives.
+A steady state is a fixed point z* = P(z*) of the period map P (pyfmu_wrapper.analysis.
+period_map: the state at t = 0 -> the state at t = T = 60 / s, evaluated with the FMU
+itself, so any FMU with the CoupledRig interface works, whatever extra states it has — the
+states are read from the model description's derivatives). One entry point,
+:func:`steady_state`, picks the model, builds the period map, the start and the scales and
+calls a solver from :data:`METHODS`; :class:`SteadyStateOptions` and :class:`CosimOptions`
+hold the tolerances and the co-simulation settings.
 
 Method ``"newton"`` (default): start from the linear (d = 0) steady state (the analytic
-complex 2x2 solve, :func:`linear_steady_state`), then quasi-Newton iterations on
-F(z) = P(z) - z: the Jacobian dP/dz from forward differences (one extra period per state) at
-the start, improved by Broyden rank-1 updates after each iteration (free), and recomputed
-when an iteration fails to halve the residual. (Where dry friction makes the linear start
-poor, e.g. sticking phases at 150 rpm, the start Jacobian alone converges only linearly.)
+complex 2x2 solve, :func:`linear_steady_state`; with the dry friction replaced by its
+describing-function damping by default), then quasi-Newton iterations on F(z) = P(z) - z:
+the Jacobian dP/dz from forward differences (one extra period per state) at the start,
+improved by Broyden rank-1 updates after each iteration (free), and recomputed when an
+iteration fails to halve the residual. (Where dry friction makes the linear start poor, e.g.
+sticking phases at 150 rpm, the start Jacobian alone converges only linearly.) When Newton
+does not converge, time-stepping continues from its last iterate ("newton->time-stepping").
 
-Method ``"time-stepping"``: integrate period after period (the fallback when Newton fails).
+Method ``"time-stepping"``: integrate period after period.
 
 Convergence criterion (documented here and tested in tests/test_steady_state.py). All state
 components are scaled by their linear steady-state amplitudes (x by |X|, v by w|X|, ...) and
@@ -35,32 +38,91 @@ interpolant of (x, v) (error ~ (2 pi / n)^4 / 384, 1e-6 relative at n = 48). Dry
 is odd and the forcing is harmonic, so the orbit is half-wave symmetric and this equals
 max |x| (both are returned). Newton iterates are integrated with one doStep per period; only
 the iterate predicted to be the last (reached by a step < LAZY_SAMPLING * rtol) is sampled,
-and the returned orbit is sampled in any case.
+and the returned orbit is sampled in any case. The inertance and damping of the setting are
+the FMU's own outputs (``inertance``, ``damping``; TMDCVT's on the co-simulated path).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
 
 from .. import fmus
-from ..relations import forcing_frequency, forcing_period, linear_steady_state
+from ..relations import forcing_frequency, linear_steady_state
+from .period_map import CORE_STATES, CosimPeriodMap, FmuPeriodMap, PeriodMap, state_names
 
-CORE_STATES = ("x", "v", "relative_displacement", "relative_velocity")
 DEFAULT_RTOL = 1e-6
 # sample the orbit (for the amplitude) only at iterates predicted to be the last: those
 # reached by a step below LAZY_SAMPLING * rtol (superlinear convergence)
 LAZY_SAMPLING = 1e3
 COSIM_RTOL = 1e-4
-STRUCTURE_STATES = ("x", "v")
+PathName = Literal["coupled", "cosim"]
+MethodName = Literal["newton", "time-stepping"]
+PATHS = ("coupled", "cosim")
 
 
-class SteadyStateError(RuntimeError):
-    """The periodic orbit could not be computed (the message says why)."""
+@dataclass(frozen=True)
+class SteadyStateOptions:
+    """Tolerance and effort of the shooting solvers (module docstring).
+
+    rtol: bound on the scaled distance to the periodic orbit; None = DEFAULT_RTOL (1e-6)
+        for an FMU, COSIM_RTOL (1e-4) for the co-simulated pair, whose period map is only
+        piecewise smooth (friction reversals fall between macro steps) and has a noise floor
+        of ~1e-5..1e-4 near some settings (e.g. 175 rpm, I = 7.2 kg).
+    samples_per_period: communication points of the sampled orbit (amplitude) [-].
+    max_newton: Newton iterations before the time-stepping fallback [-].
+    max_periods: periods of time-stepping (method or fallback; 0: none) [-].
+    window: periods per window of the time-stepping contraction estimate [-].
+    fd_step: forward-difference step of the Jacobian, relative to each state's scale [-].
+    describing_function: start Newton from the linear steady state with the dry friction
+        replaced by its describing-function damping instead of friction 0.
+    """
+
+    rtol: float | None = None
+    samples_per_period: int = 48
+    max_newton: int = 12
+    max_periods: int = 3000
+    window: int = 10
+    fd_step: float = 1e-5
+    describing_function: bool = True
+
+    def __post_init__(self) -> None:
+        if self.rtol is not None and not self.rtol > 0:
+            raise ValueError(f"rtol = {self.rtol!r} must be > 0")
+        for name, low in (("samples_per_period", 1), ("max_newton", 0), ("max_periods", 0),
+                          ("window", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or int(value) != value or value < low:
+                raise ValueError(f"{name} = {value!r} must be an integer >= {low}")
+        if not self.fd_step > 0:
+            raise ValueError(f"fd_step = {self.fd_step!r} must be > 0")
+
+
+@dataclass(frozen=True)
+class CosimOptions:
+    """The co-simulated path (pyfmu_wrapper.master).
+
+    h: macro step [s], adjusted to a whole number of steps per period. The default
+        Gauss-Seidel at 1e-3 s is measured within 1e-4 of CoupledRig at 150-250 rpm,
+        I = 2.4-12 kg, ~4 ms per period.
+    scheme: the master's coupling scheme; None = the master's default.
+    warm_start: start Newton from the CoupledRig orbit with its period-map Jacobian (the
+        co-simulation's own map then only corrects the coupling error: 2-3 co-simulated
+        periods instead of ~8); the criterion is checked on the co-simulated map itself.
+        Only without an ``initial_state`` and with method "newton".
+    """
+
+    h: float = 1e-3
+    scheme: str | None = "gauss_seidel"
+    warm_start: bool = True
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.h) and self.h > 0):
+            raise ValueError(f"h = {self.h!r} must be a finite macro step > 0 [s]")
 
 
 @dataclass
@@ -74,8 +136,13 @@ class SteadyState:
     converged: the convergence criterion (module docstring) was met.
     method: "newton", "time-stepping" or "newton->time-stepping" (fallback).
     residual: scaled infinity norm of P(z) - z at the returned orbit [-].
+    error_estimate: the criterion's estimated scaled distance to the orbit [-].
+    max_abs_m: max |x| over the orbit [m].
     floquet_max: largest |eigenvalue| of the forward-difference period-map Jacobian [-].
     monodromy: the final period-map Jacobian estimate dP/dz (Newton only).
+    initial_state: the orbit's states at t = 0, by name.
+    inertance_kg, damping_Ns_m: the FMU's ``inertance`` [kg] and ``damping`` [N s/m]
+        outputs at this setting (TMDCVT's on the co-simulated path; nan without TMD).
     """
 
     amplitude_m: float
@@ -91,12 +158,23 @@ class SteadyState:
     speed_rpm: float = math.nan
     cvt_ratio: float | None = None
     initial_state: dict[str, float] = field(default_factory=dict)
+    inertance_kg: float = math.nan
+    damping_Ns_m: float = math.nan
 
 
-# -- parameters and the linear guess -----------------------------------------------------
+@dataclass(frozen=True)
+class SolverResult:
+    """What a solver of METHODS returns: the orbit's start z, its samples (t, Z) over one
+    period, the criterion (converged, residual, error_estimate; module docstring), and for
+    Newton the largest |Floquet multiplier| and the final Jacobian estimate."""
 
-def _defaults(identifier: str) -> dict[str, float]:
-    return dict(fmus.info(identifier).parameters())
+    z: np.ndarray
+    samples: tuple[np.ndarray, np.ndarray]
+    converged: bool
+    residual: float
+    error_estimate: float
+    floquet_max: float = math.nan
+    jacobian: np.ndarray | None = None
 
 
 def validate_point(speed_rpm: float, cvt_ratio: float | None,
@@ -111,112 +189,6 @@ def validate_point(speed_rpm: float, cvt_ratio: float | None,
         if not (math.isfinite(cvt_ratio) and lo - 1e-12 <= cvt_ratio <= hi + 1e-12):
             raise ValueError(f"cvt_ratio = {cvt_ratio!r} is outside [cvt_ratio_min, "
                              f"cvt_ratio_max] = [{lo}, {hi}]")
-
-
-# -- period maps -----------------------------------------------------------------------
-
-class FmuPeriodMap:
-    """Period map of one Co-Simulation FMU instance with a periodic forcing.
-
-    ``fixed`` holds parameters and (constant) inputs applied at every restart; ``states``
-    are the FMU's continuous states, set as start values before initialization."""
-
-    def __init__(self, instance: fmus.Instance, speed_rpm: float,
-                 fixed: Mapping[str, float], states: Sequence[str]) -> None:
-        self.instance = instance
-        self.T = forcing_period(speed_rpm)
-        self.states = list(states)
-        variables = instance.info.variables
-        groups: dict[str, tuple[list[int], list]] = {"Real": ([], []), "Integer": ([], []),
-                                                     "Boolean": ([], [])}
-        for name, value in {**fixed, "speed_rpm": speed_rpm}.items():
-            var = variables.get(name)
-            if var is None:
-                raise KeyError(f"{instance.info.md.modelName} has no variable {name!r}")
-            vrs, vals = groups[var.type]
-            vrs.append(var.valueReference)
-            vals.append(float(value) if var.type == "Real" else
-                        (bool(value) if var.type == "Boolean" else int(value)))
-        self._groups = groups
-        self._state_vrs = [instance.vr(n) for n in self.states]
-        self.evaluations = 0
-
-    def _restart(self, z: np.ndarray) -> None:
-        fmu = self.instance.fmu
-        fmu.reset()
-        fmu.setupExperiment(startTime=0.0)
-        real, integer, boolean = (self._groups[k] for k in ("Real", "Integer", "Boolean"))
-        if real[0]:
-            fmu.setReal(real[0], real[1])
-        if integer[0]:
-            fmu.setInteger(integer[0], integer[1])
-        if boolean[0]:
-            fmu.setBoolean(boolean[0], boolean[1])
-        fmu.setReal(self._state_vrs, [float(v) for v in z])
-        fmu.enterInitializationMode()
-        fmu.exitInitializationMode()
-        self.evaluations += 1
-
-    def __call__(self, z: np.ndarray) -> np.ndarray:
-        self._restart(z)
-        self.instance.fmu.doStep(0.0, self.T)
-        return np.array(self.instance.fmu.getReal(self._state_vrs))
-
-    def sample(self, z: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """Times (n + 1,) [s] and states (n + 1, n_states) over one period from z."""
-        self._restart(z)
-        fmu = self.instance.fmu
-        t = self.T * np.arange(n + 1) / n          # communication points t0 + i h
-        out = np.empty((n + 1, len(self.states)))
-        out[0] = z
-        for i in range(n):
-            fmu.doStep(t[i], t[i + 1] - t[i])
-            out[i + 1] = fmu.getReal(self._state_vrs)
-        return t, out
-
-
-class CosimPeriodMap:
-    """Period map of the co-simulated pair (pyfmu_wrapper.master.CoSimPair)."""
-
-    def __init__(self, speed_rpm: float, cvt_ratio: float, params: Mapping[str, float],
-                 h: float, scheme: str | None) -> None:
-        from .. import master
-
-        self.T = forcing_period(speed_rpm)
-        self.steps = max(1, round(self.T / h))      # whole number of macro steps per period
-        self.h = self.T / self.steps
-        structure = set(fmus.info("MainStructure").parameters())
-        tmd = set(fmus.info("TMDCVT").parameters())
-        sp = {k: v for k, v in params.items() if k in structure}
-        tp = {k: v for k, v in params.items() if k in tmd}
-        unknown = set(params) - structure - tmd
-        if unknown:
-            raise KeyError(f"co-simulation: unknown parameter(s) {sorted(unknown)}")
-        kw = {} if scheme is None else {"scheme": scheme}
-        self.pair = master.CoSimPair(h=self.h, structure_params=sp, tmd_params=tp, **kw)
-        self.speed_rpm, self.cvt_ratio = speed_rpm, cvt_ratio
-        self.states = list(CORE_STATES)
-        self.evaluations = 0
-
-    def _run(self, z: np.ndarray, record_every: int) -> dict:
-        self.pair.reset(self.speed_rpm, self.cvt_ratio,
-                        initial_state=dict(zip(self.states, map(float, z), strict=True)))
-        self.evaluations += 1
-        return self.pair.run(self.T, record_every=record_every)
-
-    def __call__(self, z: np.ndarray) -> np.ndarray:
-        rec = self._run(z, self.steps)
-        return np.array([rec[n][-1] for n in self.states])
-
-    def sample(self, z: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-        every = max(1, self.steps // max(n, 1))
-        while self.steps % every:
-            every -= 1
-        rec = self._run(z, every)
-        return np.asarray(rec["time"]), np.column_stack([rec[s] for s in self.states])
-
-    def free(self) -> None:
-        self.pair.free()
 
 
 # -- amplitude from samples --------------------------------------------------------------
@@ -246,269 +218,308 @@ def hermite_extrema(t: np.ndarray, x: np.ndarray, v: np.ndarray) -> tuple[float,
     return lo, hi
 
 
-def _half_p2p(t: np.ndarray, x: np.ndarray, v: np.ndarray) -> tuple[float, float]:
+def half_peak_to_peak(t: np.ndarray, x: np.ndarray, v: np.ndarray) -> tuple[float, float]:
+    """(half peak-to-peak, max |x|) of the Hermite interpolant of x(t) with slopes v."""
     lo, hi = hermite_extrema(t, x, v)
     return 0.5 * (hi - lo), max(abs(lo), abs(hi))
 
 
 # -- solvers ---------------------------------------------------------------------------
 
-def _newton(pmap: Callable[[np.ndarray], np.ndarray], sample: Callable, z: np.ndarray,
-            scale: np.ndarray, rtol: float, max_iter: int, n_samples: int, fd_step: float,
-            J0: np.ndarray | None = None, inactive: np.ndarray | None = None
-            ) -> tuple[np.ndarray, tuple, bool, float, float, float, np.ndarray]:
-    """Quasi-Newton on P(z) - z (module docstring); J0: a Jacobian estimate to start with
+def _scaled_norm(v: np.ndarray, scale: np.ndarray) -> float:
+    return float(np.max(np.abs(v / scale)))
+
+
+def _newton(pmap: PeriodMap, z: np.ndarray, scale: np.ndarray, opts: SteadyStateOptions, *,
+            jacobian: np.ndarray | None = None, inactive: np.ndarray | None = None
+            ) -> SolverResult:
+    """Quasi-Newton on P(z) - z (module docstring). jacobian: an estimate to start with
     instead of forward differences; inactive: boolean mask of states whose Jacobian column
-    is known to vanish (not perturbed). Returns (z, samples at z, converged, residual, error
-    estimate, max |Floquet multiplier|, final Jacobian estimate)."""
-    n = len(z)
+    is known to vanish (not perturbed)."""
+    n, rtol = len(z), opts.rtol
     eye = np.eye(n)
     skip = np.zeros(n, bool) if inactive is None else inactive
 
-    def jacobian(z0: np.ndarray, p0: np.ndarray) -> np.ndarray:
+    def forward_differences(z0: np.ndarray, p0: np.ndarray) -> np.ndarray:
         J = np.zeros((n, n))
-        for j in range(n):
-            if skip[j]:
-                continue
+        for j in np.flatnonzero(~skip):
             dz = np.zeros(n)
-            dz[j] = fd_step * scale[j]
+            dz[j] = opts.fd_step * scale[j]
             J[:, j] = (pmap(z0 + dz) - p0) / dz[j]
         return J
 
-    def evaluate(z0: np.ndarray, with_samples: bool) -> tuple[np.ndarray | None, np.ndarray]:
-        # sampling costs ~1 doStep per sample; only the returned iterate needs it
-        if with_samples:
-            return sample(z0, n_samples)
-        return None, np.vstack([z0, pmap(z0)])
+    def floquet(J: np.ndarray) -> float:
+        return float(np.max(np.abs(np.linalg.eigvals(J))))
 
-    t, Z = evaluate(z, False)
-    F = Z[-1] - z
-    J = jacobian(z, Z[-1]) if J0 is None else np.array(J0, dtype=float)
-    A = J - eye
-    floquet = float(np.max(np.abs(np.linalg.eigvals(J))))
-    res = float(np.max(np.abs(F / scale)))
-    for _ in range(max_iter):
+    samples = None                  # sampling costs ~1 doStep per sample: only when needed
+    p = pmap(z)
+    F = p - z
+    J = forward_differences(z, p) if jacobian is None else np.array(jacobian, dtype=float)
+    A, mu = J - eye, floquet(J)
+    res = _scaled_norm(F, scale)
+    done = False
+    for _ in range(opts.max_newton):
         try:
             step = -np.linalg.solve(A, F)
         except np.linalg.LinAlgError:
             break
-        est = float(np.max(np.abs(step / scale)))
+        est = _scaled_norm(step, scale)
         if est < rtol:
-            if t is None:
-                t, Z = sample(z, n_samples)
-            return z, (t, Z), True, res, est, floquet, A + eye
+            done = True
+            break
         z_new = z + step
-        t_new, Z_new = evaluate(z_new, est < LAZY_SAMPLING * rtol)
-        F_new = Z_new[-1] - z_new
-        res_new = float(np.max(np.abs(F_new / scale)))
+        samples_new = (pmap.sample(z_new, opts.samples_per_period)
+                       if est < LAZY_SAMPLING * rtol else None)
+        p_new = pmap(z_new) if samples_new is None else samples_new[1][-1]
+        F_new = p_new - z_new
+        res_new = _scaled_norm(F_new, scale)
         if not np.all(np.isfinite(F_new)):
             break
         if res_new > 0.5 * res:                       # slow: refresh the Jacobian
-            J = jacobian(z_new, Z_new[-1])
-            A = J - eye
-            floquet = float(np.max(np.abs(np.linalg.eigvals(J))))
+            J = forward_differences(z_new, p_new)
+            A, mu = J - eye, floquet(J)
         else:                                         # Broyden rank-1 update, no cost
-            dF = F_new - F
-            A = A + np.outer(dF - A @ step, step) / float(step @ step)
-        z, t, Z, F, res = z_new, t_new, Z_new, F_new, res_new
-    try:
-        est = float(np.max(np.abs(np.linalg.solve(A, F) / scale)))
-    except np.linalg.LinAlgError:
-        est = math.inf
-    if t is None:
-        t, Z = sample(z, n_samples)
-    return z, (t, Z), est < rtol, res, est, floquet, A + eye
+            A = A + np.outer(F_new - F - A @ step, step) / float(step @ step)
+        z, samples, F, res = z_new, samples_new, F_new, res_new
+    if not done:                                      # the estimate at the last iterate
+        try:
+            est = _scaled_norm(np.linalg.solve(A, F), scale)
+        except np.linalg.LinAlgError:
+            est = math.inf
+    if samples is None:
+        samples = pmap.sample(z, opts.samples_per_period)
+    return SolverResult(z, samples, est < rtol, res, est, mu, A + eye)
 
 
-def _time_stepping(pmap: Callable[[np.ndarray], np.ndarray], sample: Callable,
-                   z: np.ndarray, scale: np.ndarray, rtol: float, max_periods: int,
-                   n_samples: int, window: int) -> tuple[np.ndarray, tuple, bool, float,
-                                                         float, int]:
+def _time_stepping(pmap: PeriodMap, z: np.ndarray, scale: np.ndarray,
+                   opts: SteadyStateOptions, *, jacobian: np.ndarray | None = None,
+                   inactive: np.ndarray | None = None) -> SolverResult:
     """Period after period until the windowed contraction estimate (module docstring)
-    bounds the distance to the orbit by rtol. Returns (z, samples, converged, residual,
-    error estimate, periods)."""
+    bounds the distance to the orbit by rtol (jacobian, inactive: not used)."""
     deltas: list[float] = []
     est = math.inf
     converged = False
-    for _ in range(max_periods):
+    window = opts.window
+    for _ in range(opts.max_periods):
         z_new = pmap(z)
-        deltas.append(float(np.max(np.abs((z_new - z) / scale))))
+        deltas.append(_scaled_norm(z_new - z, scale))
         z = z_new
         if len(deltas) >= 2 * window:
             d_now = max(deltas[-window:])
             d_prev = max(deltas[-2 * window:-window])
             rho = (d_now / d_prev) ** (1.0 / window) if d_prev > 0 else 0.0
             est = d_now * rho / (1.0 - rho) if rho < 1.0 else math.inf
-            if est < rtol:
+            if est < opts.rtol:
                 converged = True
                 break
-    t, Z = sample(z, n_samples)
-    res = float(np.max(np.abs((Z[-1] - z) / scale)))
-    return z, (t, Z), converged, res, est, len(deltas) + 1
+    t, Z = pmap.sample(z, opts.samples_per_period)
+    return SolverResult(z, (t, Z), converged, _scaled_norm(Z[-1] - z, scale), est)
 
 
-# -- public API ------------------------------------------------------------------------
-
-def state_names(identifier: str) -> list[str]:
-    """Continuous states of an FMU, from its model description's derivatives."""
-    md = fmus.info(identifier).md
-    return [d.variable.derivative.name for d in md.derivatives]
+Solver = Callable[..., SolverResult]
+#: solver(period map, start z, scales, options with rtol set, *, jacobian, inactive)
+METHODS: dict[str, Solver] = {"newton": _newton, "time-stepping": _time_stepping}
 
 
-def steady_state(speed_rpm: float, cvt_ratio: float | None,
-                 params: Mapping[str, float] | None = None, *,
-                 identifier: str = "CoupledRig",
-                 path: Literal["coupled", "cosim"] = "coupled",
-                 rtol: float | None = None, instance: fmus.Instance | None = None,
-                 method: Literal["newton", "time-stepping"] = "newton",
-                 initial_state: Mapping[str, float] | None = None,
-                 samples_per_period: int = 48, max_newton: int = 12,
-                 max_periods: int = 3000, window: int = 10, fd_step: float = 1e-5,
-                 cosim_h: float = 1e-3, cosim_scheme: str | None = "gauss_seidel",
-                 describing_function: bool = True,
-                 cosim_warm_start: bool = True,
-                 start_jacobian: np.ndarray | None = None,
-                 inactive_states: Sequence[str] = ()) -> SteadyState:
-    """Periodic steady state of the main mass at servo speed ``speed_rpm`` [rpm] and CVT
-    ratio ``cvt_ratio`` [-] (None: no TMD — MainStructure with tmd_force = 0, eq 14).
+def _solve(pmap: PeriodMap, method: str, z0: np.ndarray, scale: np.ndarray,
+           opts: SteadyStateOptions, jacobian: np.ndarray | None, inactive: np.ndarray
+           ) -> tuple[SolverResult, str]:
+    """METHODS[method], then time-stepping from Newton's last iterate if Newton failed."""
+    res = METHODS[method](pmap, z0, scale, opts, jacobian=jacobian, inactive=inactive)
+    if method == "newton" and not res.converged:
+        marched = _time_stepping(pmap, res.z, scale, opts)
+        return replace(marched, floquet_max=res.floquet_max, jacobian=res.jacobian), \
+            "newton->time-stepping"
+    return res, method
 
-    params: FMU parameter values [SI] overriding the defaults (e.g. crank_amplitude [m],
-    friction_force [N]). path "coupled" integrates ``identifier`` (CoupledRig or an FMU with
-    its interface); "cosim" the co-simulated MainStructure + TMDCVT pair (pyfmu_wrapper.
-    master, macro step ``cosim_h`` [s], adjusted to a whole number of steps per period;
-    scheme ``cosim_scheme``, None = the master's default. Default Gauss-Seidel at 1e-3 s:
-    measured within 1e-4 of CoupledRig at 150-250 rpm, I = 2.4-12 kg, ~4 ms per period).
-    rtol: bound on the scaled distance to the periodic orbit (module docstring); default
-    DEFAULT_RTOL = 1e-6 for an FMU, COSIM_RTOL = 1e-4 for the co-simulated pair, whose
-    period map is only piecewise smooth (friction reversals fall between macro steps) and
-    has a noise floor of ~1e-5..1e-4 near some settings (e.g. 175 rpm, I = 7.2 kg).
-    describing_function: start from the linear steady state with the dry friction replaced
-    by its describing-function damping (default) instead of friction 0.
-    cosim_warm_start: on the co-simulated path, start Newton from the CoupledRig orbit with
-    its period-map Jacobian (the co-simulation's own map then only corrects the coupling
-    error: 2-3 co-simulated periods instead of ~8); the criterion is checked on the
-    co-simulated map itself.
-    start_jacobian: a period-map Jacobian estimate (e.g. ``monodromy`` of a neighbouring
-    speed) used instead of the forward differences at the start (saves one period per
-    state; recomputed anyway if the iteration stalls).
-    inactive_states: states known not to act on the period map (a switched-off degree of
-    freedom that relaxes to zero within a period, e.g. RigEffects' inerter_* / flywheel_*
-    when their effect is off): their Jacobian columns are zero and not perturbed (one
-    period saved per state). A name that is not a state raises KeyError.
-    instance: a CS instance of the FMU to reuse (it is reset; not freed)."""
-    if path not in ("coupled", "cosim"):
-        raise ValueError(f"path = {path!r} must be 'coupled' or 'cosim'")
-    if method not in ("newton", "time-stepping"):
-        raise ValueError(f"method = {method!r} must be 'newton' or 'time-stepping'")
-    if rtol is None:
-        rtol = COSIM_RTOL if path == "cosim" and cvt_ratio is not None else DEFAULT_RTOL
-    if not (rtol > 0):
-        raise ValueError(f"rtol = {rtol!r} must be > 0")
+
+# -- model, parameters, period map, start ----------------------------------------------
+
+def _model(identifier: str | None, cvt_ratio: float | None, path: str) -> str:
+    """The FMU whose parameters define the point (and, except for the co-simulated pair,
+    whose period map is solved): identifier None means CoupledRig with a TMD and
+    MainStructure without; the co-simulated pair uses CoupledRig's parameters."""
     if cvt_ratio is None:
-        identifier = "MainStructure"
-    ident = identifier
-    p = _defaults(ident)
+        if identifier is None:
+            return "MainStructure"
+        if "tmd_force" not in fmus.info(identifier).variables:
+            raise ValueError(f"identifier = {identifier!r} has no tmd_force input, so it "
+                             "cannot run without TMD (cvt_ratio None): give identifier None "
+                             "or 'MainStructure'")
+        return identifier
+    if path == "cosim":
+        if identifier is not None:
+            raise ValueError(f"identifier = {identifier!r}: the co-simulated path always "
+                             "couples MainStructure and TMDCVT (give identifier None)")
+        return "CoupledRig"
+    ident = identifier or "CoupledRig"
+    if "cvt_ratio" not in fmus.info(ident).variables:
+        raise ValueError(f"identifier = {ident!r} has no cvt_ratio input, so it has no TMD: "
+                         "give cvt_ratio None for the structure alone")
+    return ident
+
+
+def _parameters(ident: str, cvt_ratio: float | None, params: Mapping[str, float] | None
+                ) -> tuple[dict[str, float], dict[str, float]]:
+    """(the caller's parameters that apply, all parameters with the FMU's defaults);
+    without TMD the TMD's parameters do not apply and are left out."""
+    p = dict(fmus.info(ident).parameters())
     if cvt_ratio is None:
-        pool = {k: v for k, v in (params or {}).items() if k in p}   # TMD keys do not apply
+        pool = {k: v for k, v in (params or {}).items() if k in p}
     else:
         pool = dict(params or {})
     unknown = set(pool) - set(p)
     if unknown:
         raise KeyError(f"{ident} has no parameter(s) {sorted(unknown)}")
     p.update(pool)
-    validate_point(speed_rpm, cvt_ratio, p)
-    speed_rpm = float(speed_rpm)
+    return pool, p
 
+
+def _period_map(path: str, ident: str, speed_rpm: float, cvt_ratio: float | None,
+                pool: Mapping[str, float], cosim: CosimOptions,
+                instance: fmus.Instance | None) -> PeriodMap:
+    if cvt_ratio is not None and path == "cosim":
+        return CosimPeriodMap(speed_rpm, float(cvt_ratio), pool, cosim.h, cosim.scheme)
+    own = instance is None
+    if own:
+        instance = fmus.Instance(ident)
+    elif instance.info.md.modelName != fmus.info(ident).md.modelName:
+        raise ValueError(f"instance is a {instance.info.md.modelName}, not {ident}")
+    fixed = dict(pool)
+    if cvt_ratio is None:
+        fixed["tmd_force"] = 0.0
+    else:
+        fixed["cvt_ratio"] = float(cvt_ratio)
+    try:
+        return FmuPeriodMap(instance, speed_rpm, fixed, state_names(ident),
+                            owns_instance=own)
+    except Exception:
+        if own:
+            instance.free()
+        raise
+
+
+def _start(pmap: PeriodMap, ident: str, speed_rpm: float, cvt_ratio: float | None,
+           p: Mapping[str, float], initial_state: Mapping[str, float] | None,
+           describing_function: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Start z0 (initial_state, else the linear steady state, else the FMU's start values)
+    and the scales (the linear amplitudes; extra states from one period of the map)."""
     lin = linear_steady_state(speed_rpm, cvt_ratio, p)
     w = forcing_frequency(speed_rpm)
     X, U = abs(lin["X"]), abs(lin["U"])            # the scales stay the linear ones
     if describing_function and cvt_ratio is not None:
         lin = linear_steady_state(speed_rpm, cvt_ratio, p, describing_function=True)
+    start_values = fmus.info(ident).variables
+    nominal = {"x": X, "v": w * X, "relative_displacement": U, "relative_velocity": w * U}
+    z0 = np.empty(len(pmap.states))
+    scale = np.empty(len(pmap.states))
+    for i, name in enumerate(pmap.states):
+        if initial_state is not None and name in initial_state:
+            z0[i] = float(initial_state[name])
+        elif name in lin:
+            z0[i] = lin[name]
+        else:
+            var = start_values.get(name)
+            z0[i] = float(var.start) if var is not None and var.start is not None else 0.0
+        scale[i] = nominal.get(name, 0.0)
+    if np.any(scale <= 0):                        # extra states: scale from one period
+        z1 = pmap(z0)
+        floor = 1e-6 * max(X, 1e-12)
+        scale = np.where(scale > 0, scale, np.maximum(np.maximum(np.abs(z1), np.abs(z0)),
+                                                      floor))
+    return z0, scale
 
-    own = None
-    J0 = start_jacobian
-    jac = None
+
+def _inactive_mask(states: Sequence[str], inactive_states: Sequence[str], ident: str
+                   ) -> np.ndarray:
+    bad = set(inactive_states) - set(states)
+    if bad:
+        raise KeyError(f"inactive_states: {sorted(bad)} are not states of {ident}")
+    return np.array([name in inactive_states for name in states])
+
+
+def _amplitudes(states: Sequence[str], samples: tuple[np.ndarray, np.ndarray],
+                with_tmd: bool) -> tuple[float, float, float]:
+    """(main-mass amplitude, max |x|, TMD relative amplitude or nan) [m] of a sampled orbit."""
+    t, Z = samples
+    ix, iv = states.index("x"), states.index("v")
+    amp, max_abs = half_peak_to_peak(t, Z[:, ix], Z[:, iv])
+    if not with_tmd:
+        return amp, max_abs, math.nan
+    iu, iw = states.index("relative_displacement"), states.index("relative_velocity")
+    return amp, max_abs, half_peak_to_peak(t, Z[:, iu], Z[:, iw])[0]
+
+
+# -- public API ------------------------------------------------------------------------
+
+def steady_state(speed_rpm: float, cvt_ratio: float | None,
+                 params: Mapping[str, float] | None = None, *,
+                 identifier: str | None = None,
+                 path: PathName = "coupled", method: MethodName = "newton",
+                 options: SteadyStateOptions | None = None,
+                 cosim: CosimOptions | None = None,
+                 instance: fmus.Instance | None = None,
+                 initial_state: Mapping[str, float] | None = None,
+                 start_jacobian: np.ndarray | None = None,
+                 inactive_states: Sequence[str] = ()) -> SteadyState:
+    """Periodic steady state of the main mass at servo speed ``speed_rpm`` [rpm] and CVT
+    ratio ``cvt_ratio`` [-] (None: no TMD — MainStructure with tmd_force = 0, eq 14).
+
+    params: FMU parameter values [SI] overriding the defaults (e.g. crank_amplitude [m],
+    friction_force [N]); without TMD the TMD's parameters are left out.
+    identifier: the FMU integrated on path "coupled" (an FMU with the CoupledRig
+    interface); None = CoupledRig with a TMD, MainStructure without. One that cannot be
+    used as asked (e.g. a TMD model with cvt_ratio None) raises ValueError naming it.
+    path: "coupled" (one FMU) or "cosim" (the co-simulated MainStructure + TMDCVT pair,
+    settings ``cosim``; without TMD both paths integrate MainStructure).
+    method: a key of METHODS; options: SteadyStateOptions (tolerance and effort).
+    instance: a CS instance of the FMU to reuse (it is reset; not freed).
+    initial_state: start states by name (the others: the linear steady state).
+    start_jacobian: a period-map Jacobian estimate (e.g. ``monodromy`` of a neighbouring
+    speed) used instead of the forward differences at the start (saves one period per
+    state; recomputed anyway if the iteration stalls).
+    inactive_states: states known not to act on the period map (a switched-off degree of
+    freedom that relaxes to zero within a period, e.g. RigEffects' inerter_* / flywheel_*
+    when their effect is off): their Jacobian columns are zero and not perturbed (one
+    period saved per state). A name that is not a state raises KeyError."""
+    if path not in PATHS:
+        raise ValueError(f"path = {path!r} must be 'coupled' or 'cosim'")
+    if method not in METHODS:
+        raise ValueError(f"method = {method!r} must be one of {', '.join(METHODS)}")
+    opts = options or SteadyStateOptions()
+    cosim = cosim or CosimOptions()
+    paired = path == "cosim" and cvt_ratio is not None
+    if opts.rtol is None:
+        opts = replace(opts, rtol=COSIM_RTOL if paired else DEFAULT_RTOL)
+    ident = _model(identifier, cvt_ratio, path)
+    pool, p = _parameters(ident, cvt_ratio, params)
+    validate_point(speed_rpm, cvt_ratio, p)
+    speed_rpm = float(speed_rpm)
     warm_periods = 0.0
-    if cvt_ratio is not None and path == "cosim":
-        if cosim_warm_start and initial_state is None and method == "newton":
-            # the monolithic CoupledRig (same physics, no coupling error) gives the start
-            # orbit and the start Jacobian; the fixed point solved is the co-simulation's
-            warm = steady_state(speed_rpm, cvt_ratio, pool, fd_step=fd_step,
-                                samples_per_period=samples_per_period,
-                                describing_function=describing_function)
-            initial_state = {k: warm.initial_state[k] for k in CORE_STATES}
-            J0 = warm.monodromy
-            warm_periods = warm.periods
-        pm = CosimPeriodMap(speed_rpm, float(cvt_ratio), pool, cosim_h, cosim_scheme)
-        states = pm.states
-    else:
-        states = state_names(ident)
-        if instance is None:
-            instance = own = fmus.Instance(ident)
-        elif instance.info.md.modelName != fmus.info(ident).md.modelName:
-            raise ValueError(f"instance is a {instance.info.md.modelName}, not {ident}")
-        fixed = dict(pool)
-        if cvt_ratio is None:
-            fixed["tmd_force"] = 0.0
-        else:
-            fixed["cvt_ratio"] = float(cvt_ratio)
-        pm = FmuPeriodMap(instance, speed_rpm, fixed, states)
+    if paired and cosim.warm_start and initial_state is None and method == "newton":
+        # the monolithic CoupledRig (same physics, no coupling error) gives the start
+        # orbit and the start Jacobian; the fixed point solved is the co-simulation's
+        warm = steady_state(speed_rpm, cvt_ratio, pool, options=SteadyStateOptions(
+            fd_step=opts.fd_step, samples_per_period=opts.samples_per_period,
+            describing_function=opts.describing_function))
+        initial_state = {k: warm.initial_state[k] for k in CORE_STATES}
+        start_jacobian, warm_periods = warm.monodromy, warm.periods
+    pm = _period_map(path, ident, speed_rpm, cvt_ratio, pool, cosim, instance)
     try:
-        start_values = fmus.info(ident).variables if path == "coupled" or cvt_ratio is None \
-            else {}
-        z0 = np.empty(len(states))
-        scale = np.empty(len(states))
-        nominal = {"x": X, "v": w * X, "relative_displacement": U,
-                   "relative_velocity": w * U}
-        for i, name in enumerate(states):
-            if initial_state is not None and name in initial_state:
-                z0[i] = float(initial_state[name])
-            elif name in lin:
-                z0[i] = lin[name]
-            else:
-                var = start_values.get(name)
-                z0[i] = float(var.start) if var is not None and var.start is not None else 0.0
-            scale[i] = nominal.get(name, 0.0)
-        if np.any(scale <= 0):                        # extra states: scale from one period
-            z1 = pm(z0)
-            floor = 1e-6 * max(X, 1e-12)
-            scale = np.where(scale > 0, scale, np.maximum(np.maximum(np.abs(z1), np.abs(z0)),
-                                                          floor))
-        floquet = math.nan
-        bad = set(inactive_states) - set(states)
-        if bad:
-            raise KeyError(f"inactive_states: {sorted(bad)} are not states of {ident}")
-        inactive = np.array([name in inactive_states for name in states])
-        if method == "newton":
-            z, (t, Z), ok, res, est, floquet, jac = _newton(
-                pm, pm.sample, z0, scale, rtol, max_newton, samples_per_period, fd_step, J0,
-                inactive)
-            used = "newton"
-            if not ok:
-                z, (t, Z), ok, res, est, _ = _time_stepping(
-                    pm, pm.sample, z, scale, rtol, max_periods, samples_per_period, window)
-                used = "newton->time-stepping"
-        else:
-            z, (t, Z), ok, res, est, _ = _time_stepping(pm, pm.sample, z0, scale, rtol,
-                                                        max_periods, samples_per_period,
-                                                        window)
-            used = "time-stepping"
+        inactive = _inactive_mask(pm.states, inactive_states, ident)
+        z0, scale = _start(pm, ident, speed_rpm, cvt_ratio, p, initial_state,
+                           opts.describing_function)
+        res, used = _solve(pm, method, z0, scale, opts, start_jacobian, inactive)
+        inertance, damping = pm.tmd_setting()
         periods = float(pm.evaluations) + warm_periods
     finally:
-        if own is not None:
-            own.free()
-        if isinstance(pm, CosimPeriodMap):
-            pm.free()
-    ix, iv = states.index("x"), states.index("v")
-    amp, max_abs = _half_p2p(t, Z[:, ix], Z[:, iv])
-    if cvt_ratio is not None:
-        iu, iw = states.index("relative_displacement"), states.index("relative_velocity")
-        tmd_amp, _ = _half_p2p(t, Z[:, iu], Z[:, iw])
-    else:
-        tmd_amp = math.nan
+        pm.free()
+    amp, max_abs, tmd_amp = _amplitudes(pm.states, res.samples, cvt_ratio is not None)
     return SteadyState(amplitude_m=amp, tmd_relative_amplitude_m=tmd_amp, periods=periods,
-                       converged=bool(ok), method=used, residual=res, error_estimate=est,
-                       max_abs_m=max_abs, floquet_max=floquet, monodromy=jac,
+                       converged=bool(res.converged), method=used, residual=res.residual,
+                       error_estimate=res.error_estimate, max_abs_m=max_abs,
+                       floquet_max=res.floquet_max, monodromy=res.jacobian,
                        speed_rpm=speed_rpm,
                        cvt_ratio=None if cvt_ratio is None else float(cvt_ratio),
-                       initial_state=dict(zip(states, map(float, z), strict=True)))
+                       initial_state=dict(zip(pm.states, map(float, res.z), strict=True)),
+                       inertance_kg=inertance, damping_Ns_m=damping)

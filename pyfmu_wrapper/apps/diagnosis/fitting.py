@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.interpolate import PchipInterpolator
@@ -56,18 +56,18 @@ def _solve(inst, speed: float, ratio: float, p: dict, start: dict | None
            ) -> ss.SteadyState:
     # 16 samples per period: Hermite extrema error ~ (2 pi / 16)^4 / 384 = 6e-5 of the
     # amplitude (steady_state module docstring), far below the rig's 1.5 % noise
-    kw = dict(identifier="RigEffects", rtol=SOLVE_RTOL, instance=inst, samples_per_period=16,
-              inactive_states=relaxed_states(p))
-    st = ss.steady_state(speed, ratio, p, initial_state=start, max_periods=0,
-                         max_newton=FIRST_NEWTON, **kw)
+    kw = dict(identifier="RigEffects", instance=inst, inactive_states=relaxed_states(p))
+    base = ss.SteadyStateOptions(rtol=SOLVE_RTOL, samples_per_period=16)
+    newton = replace(base, max_periods=0, max_newton=FIRST_NEWTON)
+    st = ss.steady_state(speed, ratio, p, initial_state=start, options=newton, **kw)
     if st.converged:
         return st
     march = ss.steady_state(speed, ratio, p, initial_state=start, method="time-stepping",
-                            max_periods=TRANSIENT_PERIODS, **kw)
+                            options=replace(base, max_periods=TRANSIENT_PERIODS), **kw)
     if march.converged:
         return march
-    st = ss.steady_state(speed, ratio, p, initial_state=march.initial_state, max_periods=0,
-                         max_newton=FIRST_NEWTON, **kw)
+    st = ss.steady_state(speed, ratio, p, initial_state=march.initial_state, options=newton,
+                         **kw)
     # not periodic (yet): the amplitude the rig reads after the transient, as the emulator's
     return st if st.converged else march
 

@@ -1,0 +1,207 @@
+"""Period maps of the rig.
+
+The forcing K A cos(s pi t / 30) has period T = 60 / s seconds and its phase is fixed by the
+absolute time, so the state one period after t = 0 is a function of the state at t = 0 alone:
+the *period map* z -> P(z). Every map here evaluates P with FMUs, never with Python
+equations:
+
+- :class:`FmuPeriodMap`: one Co-Simulation FMU instance (CoupledRig, RigEffects,
+  MainStructure, ...): fmi2Reset, parameters and the initial state as start values, init,
+  doStep over one period (a few microseconds of overhead);
+- :class:`CosimPeriodMap`: the co-simulated MainStructure + TMDCVT pair
+  (pyfmu_wrapper.master), one reset and run per period.
+
+Both share :class:`PeriodMap`: ``T`` [s], ``states`` (names of the components of z),
+``evaluations`` (restarts so far), ``__call__(z) -> P(z)``, ``sample(z, n)`` (the orbit from
+z at n + 1 points over one period), ``tmd_setting()`` (the inertance and damping the FMUs
+apply) and ``free()``.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from .. import fmus
+from ..relations import forcing_period
+
+#: the states every rig model has: main mass x, v and the TMD's u = y - x, u'
+CORE_STATES = ("x", "v", "relative_displacement", "relative_velocity")
+
+
+def state_names(identifier: str) -> list[str]:
+    """Continuous states of an FMU, from its model description's derivatives."""
+    md = fmus.info(identifier).md
+    return [d.variable.derivative.name for d in md.derivatives]
+
+
+def fmu_tmd_setting(identifier: str, params: Mapping[str, float],
+                    cvt_ratio: float) -> tuple[float, float]:
+    """Inertance [kg] and viscous damping [N s/m] that the FMU ``identifier`` outputs
+    (``inertance``, ``damping``) once initialised with ``params`` at ``cvt_ratio``."""
+    with fmus.Instance(identifier) as inst:
+        inst.initialize({**params, "cvt_ratio": float(cvt_ratio)})
+        inertance, damping = inst.get("inertance", "damping")
+    return float(inertance), float(damping)
+
+
+class PeriodMap(ABC):
+    """z (the states at t = 0) -> P(z) (the states at t = T)."""
+
+    T: float                  # forcing period [s]
+    states: list[str]         # names of the components of z
+    evaluations: int          # restarts so far (one per period integrated)
+
+    @abstractmethod
+    def __call__(self, z: np.ndarray) -> np.ndarray:
+        """The states one period after z."""
+
+    @abstractmethod
+    def sample(self, z: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Times (m + 1,) [s] and states (m + 1, n_states) over one period from z, at about
+        n equal steps (m = n for an FMU; the pair samples on its macro-step grid)."""
+
+    def tmd_setting(self) -> tuple[float, float]:
+        """(inertance [kg], damping [N s/m]) the model applies; nan, nan without TMD."""
+        return math.nan, math.nan
+
+    @abstractmethod
+    def free(self) -> None:
+        """Release what the map owns (a second call does nothing)."""
+
+
+class FmuPeriodMap(PeriodMap):
+    """Period map of one Co-Simulation FMU instance with a periodic forcing.
+
+    ``fixed`` holds parameters and (constant) inputs applied at every restart; ``states``
+    are the FMU's continuous states, set as start values before initialization. With
+    ``owns_instance`` the instance is freed by :meth:`free`."""
+
+    def __init__(self, instance: fmus.Instance, speed_rpm: float,
+                 fixed: Mapping[str, float], states: Sequence[str], *,
+                 owns_instance: bool = False) -> None:
+        self.instance = instance
+        self.T = forcing_period(speed_rpm)
+        self.states = list(states)
+        self._owns = owns_instance
+        self._has_tmd = "cvt_ratio" in fixed
+        variables = instance.info.variables
+        groups: dict[str, tuple[list[int], list]] = {"Real": ([], []), "Integer": ([], []),
+                                                     "Boolean": ([], [])}
+        for name, value in {**fixed, "speed_rpm": speed_rpm}.items():
+            var = variables.get(name)
+            if var is None:
+                raise KeyError(f"{instance.info.md.modelName} has no variable {name!r}")
+            vrs, vals = groups[var.type]
+            vrs.append(var.valueReference)
+            vals.append(float(value) if var.type == "Real" else
+                        (bool(value) if var.type == "Boolean" else int(value)))
+        self._groups = groups
+        self._state_vrs = [instance.vr(n) for n in self.states]
+        self.evaluations = 0
+
+    def _restart(self, z: np.ndarray) -> None:
+        fmu = self.instance.fmu
+        fmu.reset()
+        fmu.setupExperiment(startTime=0.0)
+        real, integer, boolean = (self._groups[k] for k in ("Real", "Integer", "Boolean"))
+        if real[0]:
+            fmu.setReal(real[0], real[1])
+        if integer[0]:
+            fmu.setInteger(integer[0], integer[1])
+        if boolean[0]:
+            fmu.setBoolean(boolean[0], boolean[1])
+        fmu.setReal(self._state_vrs, [float(v) for v in z])
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        self.evaluations += 1
+
+    def __call__(self, z: np.ndarray) -> np.ndarray:
+        self._restart(z)
+        self.instance.fmu.doStep(0.0, self.T)
+        return np.array(self.instance.fmu.getReal(self._state_vrs))
+
+    def sample(self, z: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+        self._restart(z)
+        fmu = self.instance.fmu
+        t = self.T * np.arange(n + 1) / n          # communication points t0 + i h
+        out = np.empty((n + 1, len(self.states)))
+        out[0] = z
+        for i in range(n):
+            fmu.doStep(t[i], t[i + 1] - t[i])
+            out[i + 1] = fmu.getReal(self._state_vrs)
+        return t, out
+
+    def tmd_setting(self) -> tuple[float, float]:
+        """The FMU's ``inertance`` and ``damping`` outputs at the last evaluation (constant
+        inputs: the same at every point of the orbit)."""
+        if not self._has_tmd or self.evaluations == 0:
+            return math.nan, math.nan
+        inertance, damping = self.instance.get("inertance", "damping")
+        return float(inertance), float(damping)
+
+    def free(self) -> None:
+        if self._owns:
+            self._owns = False
+            self.instance.free()
+
+
+def cosim_pair(scheme: str | None, h: float, structure_params: Mapping[str, float],
+               tmd_params: Mapping[str, float]):
+    """The master's co-simulated MainStructure + TMDCVT pair with macro step h [s] and
+    scheme ``scheme`` (None: the master's default scheme)."""
+    from .. import master
+
+    return master.CoSimPair(master.scheme_options(scheme, h=h),
+                            structure_params=structure_params, tmd_params=tmd_params)
+
+
+class CosimPeriodMap(PeriodMap):
+    """Period map of the co-simulated pair (pyfmu_wrapper.master.CoSimPair) at a constant
+    CVT ratio. The macro step h [s] is adjusted to a whole number of steps per period;
+    ``params`` are split into MainStructure and TMDCVT parameters by name (KeyError naming
+    the ones neither has)."""
+
+    def __init__(self, speed_rpm: float, cvt_ratio: float, params: Mapping[str, float],
+                 h: float, scheme: str | None) -> None:
+        self.T = forcing_period(speed_rpm)
+        self.steps = max(1, round(self.T / h))      # whole number of macro steps per period
+        self.h = self.T / self.steps
+        structure = set(fmus.info("MainStructure").parameters())
+        tmd = set(fmus.info("TMDCVT").parameters())
+        unknown = set(params) - structure - tmd
+        if unknown:
+            raise KeyError(f"co-simulation: unknown parameter(s) {sorted(unknown)}")
+        self._sp = {k: v for k, v in params.items() if k in structure}
+        self._tp = {k: v for k, v in params.items() if k in tmd}
+        self.pair = cosim_pair(scheme, self.h, self._sp, self._tp)
+        self.speed_rpm, self.cvt_ratio = speed_rpm, cvt_ratio
+        self.states = list(CORE_STATES)
+        self.evaluations = 0
+
+    def _run(self, z: np.ndarray, record_every: int) -> dict:
+        self.pair.reset(self.speed_rpm, self.cvt_ratio,
+                        initial_state=dict(zip(self.states, map(float, z), strict=True)))
+        self.evaluations += 1
+        return self.pair.run(self.T, record_every=record_every)
+
+    def __call__(self, z: np.ndarray) -> np.ndarray:
+        rec = self._run(z, self.steps)
+        return np.array([rec[n][-1] for n in self.states])
+
+    def sample(self, z: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+        every = max(1, self.steps // max(n, 1))
+        while self.steps % every:
+            every -= 1
+        rec = self._run(z, every)
+        return np.asarray(rec["time"]), np.column_stack([rec[s] for s in self.states])
+
+    def tmd_setting(self) -> tuple[float, float]:
+        """TMDCVT's ``inertance`` and ``damping`` outputs with the pair's TMD parameters."""
+        return fmu_tmd_setting("TMDCVT", self._tp, self.cvt_ratio)
+
+    def free(self) -> None:
+        self.pair.free()

@@ -203,7 +203,7 @@ def auto_curve(speeds: np.ndarray, r: float) -> tuple[np.ndarray, float, int] | 
 def cpu_timed_batch(cvt_ratio: float, speeds: list[float]) -> float:
     """One sweep task (sweep.run_batch) on a worker; returns its process CPU time [s]."""
     t0 = time.process_time()
-    sweep.run_batch(cvt_ratio, speeds, None, {"path": "coupled", "identifier": "CoupledRig"})
+    sweep.run_batch(cvt_ratio, speeds, None, path="coupled", identifier="CoupledRig")
     return time.process_time() - t0
 
 
@@ -224,6 +224,7 @@ def rel_err(a: np.ndarray, ref: np.ndarray) -> float:
     return float(np.max(np.abs(a / ref - 1.0)))
 
 
+# long: one linear benchmark run whose sections print their numbers in the order they run
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="small grids (smoke test)")
@@ -282,12 +283,14 @@ def main(argv: list[str] | None = None) -> int:
         client, cluster = cluster_client(nw)
         start_s = time.perf_counter() - t0
         try:
-            warm = sweep.run_sweep([220.0], inertances_kg=[7.2] * nw, client=client,
-                                   progress=False, batch_speeds=1)
+            warm = sweep.run_sweep(sweep.SweepGrid([220.0], inertances_kg=[7.2] * nw),
+                                   execution=sweep.Execution(client=client, progress=False,
+                                                             batch_speeds=1))
             assert warm.converged.all()
             if nw == 2:
-                res = sweep.run_sweep(env_speeds, inertances_kg=grid, client=client,
-                                      progress=True, batch_speeds=env_speeds.size)
+                res = sweep.run_sweep(sweep.SweepGrid(env_speeds, inertances_kg=grid),
+                                      execution=sweep.Execution(
+                                          client=client, batch_speeds=env_speeds.size))
                 assert res.converged.all()
                 envelope_s = res.wall_s + start_s
                 env_cpu_s = res.cpu_s

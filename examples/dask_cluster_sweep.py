@@ -39,8 +39,10 @@ def main(argv: list[str] | None = None) -> int:
         address = cluster.scheduler_address
         print(f"started a LocalCluster at {address}")
     try:
-        res = sweep.run_sweep(speeds, inertances_kg=args.inertances, no_tmd=True,
-                              scheduler=address, out_dir=args.out, stem="sweep")
+        res = sweep.run_sweep(sweep.SweepGrid(speeds, inertances_kg=args.inertances,
+                                              no_tmd=True),
+                              execution=sweep.Execution(scheduler=address), out_dir=args.out,
+                              stem="sweep")
     finally:
         if cluster is not None:
             cluster.close()

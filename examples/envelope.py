@@ -16,8 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from pyfmu_wrapper import sweep
-from pyfmu_wrapper.analysis import frc
+from pyfmu_wrapper.analysis import frc, sweep
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -34,9 +33,10 @@ def main(argv: list[str] | None = None) -> int:
     speeds = np.arange(first, last + 1e-9, step)
     params = {} if args.crank_amplitude is None else {"crank_amplitude": args.crank_amplitude}
     grid_I = frc.inertance_grid(n=args.n_inertances)
-    res = sweep.run_sweep(speeds, inertances_kg=grid_I, no_tmd=True, params=params,
-                          n_workers=args.workers, out_dir=args.out, stem="envelope_grid")
-    env, env_I = frc.envelope(res.amplitude_m[1:], grid_I)
+    res = sweep.run_sweep(sweep.SweepGrid(speeds, inertances_kg=grid_I, no_tmd=True),
+                          params=params, execution=sweep.Execution(n_workers=args.workers),
+                          out_dir=args.out, stem="envelope_grid")
+    env, env_I = frc.envelope(res.amplitude_m[1:], res.inertances_kg[1:])   # as applied
     np.savetxt(args.out / "envelope.csv",
                np.column_stack([speeds, res.amplitude_m[0], env, env_I]), delimiter=",",
                header="speed_rpm,no_tmd_m,envelope_m,envelope_inertance_kg", comments="",

@@ -15,7 +15,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from pyfmu_wrapper import frc, relations
+from pyfmu_wrapper import relations
+from pyfmu_wrapper.analysis import frc
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -13,6 +13,8 @@ from pyfmu_wrapper.analysis import frc, sweep
 from pyfmu_wrapper.apps import paper
 from tests.reference import oracle
 
+SERIAL = sweep.Execution(n_workers=0, progress=False)
+
 
 def test_no_tmd_resonance_matches_the_analytic_peak():
     p = oracle.PAPER
@@ -20,7 +22,8 @@ def test_no_tmd_resonance_matches_the_analytic_peak():
     wn = math.sqrt(7 * K / M)
     zeta = C / (2 * math.sqrt(7 * K * M))
     w_peak = wn * math.sqrt(1 - 2 * zeta ** 2)
-    s, amp = frc.resonance(None)
+    peak = frc.resonance(None)
+    s, amp = peak.speed_rpm, peak.amplitude_m
     assert s == pytest.approx(w_peak * 30 / math.pi, abs=0.01)
     assert amp == pytest.approx(abs(oracle.linear_response(s, None)[0]), rel=3e-3)
 
@@ -44,8 +47,8 @@ def test_envelope_picks_the_minimum_and_its_inertance():
 
 def test_envelope_is_below_every_frc_and_below_no_tmd_near_resonance():
     I = frc.inertance_grid(n=5)
-    res = sweep.run_sweep([215.0, 225.5, 235.0], inertances_kg=I, no_tmd=True, n_workers=0,
-                          progress=False)
+    res = sweep.run_sweep(sweep.SweepGrid([215.0, 225.5, 235.0], inertances_kg=I, no_tmd=True),
+                          execution=SERIAL)
     env, env_I = frc.envelope(res.amplitude_m[1:], I)
     assert np.all(env[None, :] <= res.amplitude_m[1:])
     assert np.all(env < res.amplitude_m[0])           # the TMD helps around the resonance
@@ -63,9 +66,8 @@ def test_envelope_is_below_every_frc_and_below_no_tmd_near_resonance():
     (dict(speeds_rpm=[220.0]), "cvt_ratios, inertances_kg"),
 ])
 def test_bad_sweep_request_names_the_field(kw, field):
-    speeds = kw.pop("speeds_rpm")
     with pytest.raises(ValueError, match=field):
-        sweep.run_sweep(speeds, n_workers=0, progress=False, **kw)
+        sweep.run_sweep(sweep.SweepGrid(**kw), execution=SERIAL)
 
 
 @pytest.mark.parametrize("speeds,ratio,field", [
@@ -97,11 +99,12 @@ def client():
 def test_dask_sweep_is_deterministic(client, tmp_path):
     speeds = [180.0, 200.0, 220.0, 240.0]
     I = [2.4, 7.2, 12.0]
-    a = sweep.run_sweep(speeds, inertances_kg=I, no_tmd=True, client=client, batch_speeds=1,
-                        progress=True, out_dir=tmp_path, stem="a")
-    b = sweep.run_sweep(speeds, inertances_kg=I, no_tmd=True, client=client, batch_speeds=3,
-                        progress=False)
-    c = sweep.run_sweep(speeds, inertances_kg=I, no_tmd=True, n_workers=0, progress=False)
+    grid = sweep.SweepGrid(speeds, inertances_kg=I, no_tmd=True)
+    a = sweep.run_sweep(grid, execution=sweep.Execution(client=client, batch_speeds=1),
+                        out_dir=tmp_path, stem="a")
+    b = sweep.run_sweep(grid, execution=sweep.Execution(client=client, batch_speeds=3,
+                                                        progress=False))
+    c = sweep.run_sweep(grid, execution=SERIAL)
     assert a.n_workers == 2
     for f in sweep.FIELDS:
         np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
@@ -115,6 +118,16 @@ def test_dask_sweep_is_deterministic(client, tmp_path):
     doc = json.loads((tmp_path / "a.json").read_text())
     assert doc["amplitude_m"] == a.amplitude_m.tolist()
     assert doc["inertances_kg"][0] is None and doc["inertances_kg"][2] == 7.2
+
+
+def test_sweep_settings_are_the_fmus_inertance_and_damping():
+    r = [oracle.ratio_for(2.4), 1.2]
+    res = sweep.run_sweep(sweep.SweepGrid([220.0], cvt_ratios=r, no_tmd=True), execution=SERIAL)
+    assert res.cvt_ratios == [None, *r]
+    assert res.inertances_kg[0] is None and res.dampings_Ns_m[0] is None
+    for i, ratio in enumerate(r, start=1):
+        assert res.inertances_kg[i] == pytest.approx(oracle.inertance(ratio), rel=1e-12)
+        assert res.dampings_Ns_m[i] == pytest.approx(oracle.damping(ratio), rel=1e-12)
 
 
 def test_frc_verb_writes_csv_and_json(tmp_path, capsys):
@@ -131,9 +144,9 @@ def test_frc_verb_writes_csv_and_json(tmp_path, capsys):
 
 
 def test_sweep_through_the_cosimulated_pair_matches_coupledrig():
-    kw = dict(inertances_kg=[4.2, 9.3], no_tmd=True, n_workers=0, progress=False)
-    co = sweep.run_sweep([200.0, 230.0], path="cosim", **kw)
-    ref = sweep.run_sweep([200.0, 230.0], **kw)
+    grid = sweep.SweepGrid([200.0, 230.0], inertances_kg=[4.2, 9.3], no_tmd=True)
+    co = sweep.run_sweep(grid, path="cosim", execution=SERIAL)
+    ref = sweep.run_sweep(grid, execution=SERIAL)
     assert co.path == "cosim" and co.converged.all()
     np.testing.assert_allclose(co.amplitude_m, ref.amplitude_m, rtol=1e-3)
     np.testing.assert_array_equal(co.amplitude_m[0], ref.amplitude_m[0])   # no TMD: same FMU

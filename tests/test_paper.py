@@ -48,7 +48,8 @@ def numbers(rig):
     out = {}
     for conv in paper.CONVENTIONS:
         p = paper._params(conv)
-        s_res, a_res = frc.resonance(None, p)
+        peak = frc.resonance(None, p)
+        s_res, a_res = peak.speed_rpm, peak.amplitude_m
         no_tmd = {"220": frc.frc([220.0], None, p)[0], "resonance": a_res,
                   "230": frc.frc([230.0], None, p)[0]}
         env = {k: envelope_min(s, p, rig)[0]

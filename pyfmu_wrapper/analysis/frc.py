@@ -11,13 +11,20 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping, Sequence
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import minimize_scalar
 
 from .. import fmus, relations
-from .steady_state import SteadyState, steady_state
+from .steady_state import (
+    CosimOptions,
+    MethodName,
+    PathName,
+    SteadyState,
+    SteadyStateOptions,
+    steady_state,
+)
 
 PAPER_INERTANCE_RANGE_KG = (2.4, 12.0)
 PAPER_ENVELOPE_POINTS = 200
@@ -88,16 +95,18 @@ def inertance_grid(lo_kg: float = PAPER_INERTANCE_RANGE_KG[0],
 
 def frc_points(speeds_rpm: Iterable[float], cvt_ratio: float | None,
                params: Mapping[str, float] | None = None, *,
-               identifier: str = "CoupledRig", instance: fmus.Instance | None = None,
-               progress: bool = False, **kw: Any) -> list[SteadyState]:
-    """Steady states along one FRC (one FMU instance, reset between speeds). ``kw`` go to
-    steady_state (path, rtol, ...). cvt_ratio None: the no-TMD FRC (eq 14)."""
+               identifier: str | None = None, path: PathName = "coupled",
+               method: MethodName = "newton", options: SteadyStateOptions | None = None,
+               cosim: CosimOptions | None = None, instance: fmus.Instance | None = None,
+               progress: bool = False) -> list[SteadyState]:
+    """Steady states along one FRC (one FMU instance, reset between speeds; the arguments
+    as for steady_state). cvt_ratio None: the no-TMD FRC (eq 14)."""
     speeds = validate_speeds(speeds_rpm)
     if cvt_ratio is not None:
         validate_ratios([cvt_ratio], params)
-    ident = "MainStructure" if cvt_ratio is None else identifier
+    ident = "MainStructure" if cvt_ratio is None else identifier or "CoupledRig"
     own = None
-    needs_instance = cvt_ratio is None or kw.get("path", "coupled") == "coupled"
+    needs_instance = cvt_ratio is None or path == "coupled"
     if needs_instance and (instance is None or instance.info.md.modelName != ident):
         instance = own = fmus.Instance(ident)
     it: Iterable[float] = speeds
@@ -106,17 +115,23 @@ def frc_points(speeds_rpm: Iterable[float], cvt_ratio: float | None,
 
         it = tqdm(speeds, desc=f"FRC r={cvt_ratio}", unit="pt")
     try:
-        return [steady_state(float(s), cvt_ratio, params, identifier=ident,
-                             instance=instance, **kw) for s in it]
+        return [steady_state(float(s), cvt_ratio, params, identifier=identifier, path=path,
+                             method=method, options=options, cosim=cosim,
+                             instance=instance) for s in it]
     finally:
         if own is not None:
             own.free()
 
 
 def frc(speeds_rpm: Iterable[float], cvt_ratio: float | None,
-        params: Mapping[str, float] | None = None, **kw: Any) -> np.ndarray:
+        params: Mapping[str, float] | None = None, *,
+        identifier: str | None = None, path: PathName = "coupled",
+        method: MethodName = "newton", options: SteadyStateOptions | None = None,
+        cosim: CosimOptions | None = None) -> np.ndarray:
     """Main-mass amplitudes [m] along one FRC (see frc_points)."""
-    return np.array([p.amplitude_m for p in frc_points(speeds_rpm, cvt_ratio, params, **kw)])
+    pts = frc_points(speeds_rpm, cvt_ratio, params, identifier=identifier, path=path,
+                     method=method, options=options, cosim=cosim)
+    return np.array([p.amplitude_m for p in pts])
 
 
 def envelope(amplitudes: np.ndarray, inertances_kg: Sequence[float]
@@ -131,20 +146,36 @@ def envelope(amplitudes: np.ndarray, inertances_kg: Sequence[float]
     return a[k, np.arange(a.shape[1])], I[k]
 
 
+@dataclass(frozen=True)
+class Resonance:
+    """The FRC's maximum inside a speed bracket: speed [rpm], amplitude [m], and the
+    number of steady states the search computed."""
+
+    speed_rpm: float
+    amplitude_m: float
+    evaluations: int
+
+
 def resonance(cvt_ratio: float | None = None, params: Mapping[str, float] | None = None, *,
               bracket_rpm: tuple[float, float] = (215.0, 235.0), xatol_rpm: float = 1e-3,
-              **kw: Any) -> tuple[float, float]:
-    """Speed [rpm] and amplitude [m] of the FRC's maximum inside ``bracket_rpm`` (bounded
-    Brent search on steady-state amplitudes; the no-TMD peak when cvt_ratio is None)."""
-    ident = "MainStructure" if cvt_ratio is None else kw.pop("identifier", "CoupledRig")
-    inst = fmus.Instance(ident)
+              identifier: str | None = None, path: PathName = "coupled",
+              options: SteadyStateOptions | None = None, cosim: CosimOptions | None = None
+              ) -> Resonance:
+    """The maximum of the FRC inside ``bracket_rpm`` (bounded Brent search on steady-state
+    amplitudes, to ``xatol_rpm``; the no-TMD peak when cvt_ratio is None)."""
+    ident = "MainStructure" if cvt_ratio is None else identifier or "CoupledRig"
+    inst = fmus.Instance(ident) if cvt_ratio is None or path == "coupled" else None
+
+    def minus_amplitude(s: float) -> float:
+        return -steady_state(s, cvt_ratio, params, identifier=identifier, path=path,
+                             options=options, cosim=cosim, instance=inst).amplitude_m
+
     try:
-        res = minimize_scalar(
-            lambda s: -steady_state(s, cvt_ratio, params, identifier=ident, instance=inst,
-                                    **kw).amplitude_m,
-            bounds=bracket_rpm, method="bounded", options={"xatol": xatol_rpm})
+        res = minimize_scalar(minus_amplitude, bounds=bracket_rpm, method="bounded",
+                              options={"xatol": xatol_rpm})
     finally:
-        inst.free()
+        if inst is not None:
+            inst.free()
     if not math.isfinite(res.fun):
         raise RuntimeError(f"resonance search failed: {res.message}")
-    return float(res.x), float(-res.fun)
+    return Resonance(float(res.x), float(-res.fun), int(res.nfev))

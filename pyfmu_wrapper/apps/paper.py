@@ -28,7 +28,7 @@ import numpy as np
 
 from .. import fmus, relations
 from ..analysis import frc as frc_mod
-from ..analysis.sweep import SweepResult, run_sweep
+from ..analysis.sweep import Execution, SweepGrid, SweepResult, run_sweep
 
 CRANK_AMPLITUDE_M = 0.02955
 CONVENTIONS: dict[str, float] = {"as_printed": 1.0, "paper_scale": 0.5}   # x A
@@ -63,6 +63,11 @@ class Settings:
     progress: bool = True
     cosim_check: bool = True
 
+    def execution(self, client: Any, **kw: Any) -> Execution:
+        """How the sweeps run: on ``client``, with these settings' workers and progress."""
+        return Execution(client=client, n_workers=self.n_workers, progress=self.progress,
+                         **kw)
+
     @classmethod
     def default(cls, **kw: Any) -> Settings:
         return cls(speeds_rpm=np.arange(150.0, 250.0 + 1e-9, 1.0),
@@ -83,11 +88,10 @@ def summary_numbers(convention: str, inertances: np.ndarray, client: Any,
                     settings: Settings) -> tuple[dict[str, dict[str, float]], dict[str, Any]]:
     """The four dicts of one convention (keys 220 / resonance / 230) and details."""
     p = _params(convention)
-    s_res, _ = frc_mod.resonance(None, p)
+    s_res = frc_mod.resonance(None, p).speed_rpm
     speeds = np.array([220.0, s_res, 230.0])
-    res = run_sweep(speeds, inertances_kg=inertances, no_tmd=True, params=p,
-                    path=settings.path, client=client, progress=settings.progress,
-                    n_workers=settings.n_workers, batch_speeds=3)
+    res = run_sweep(SweepGrid(speeds, inertances_kg=inertances, no_tmd=True), params=p,
+                    path=settings.path, execution=settings.execution(client, batch_speeds=3))
     no_tmd = res.amplitude_m[0]
     env, env_I = frc_mod.envelope(res.amplitude_m[1:], inertances)
     out = {"no_tmd_m": dict(zip(KEYS, map(float, no_tmd), strict=True)),
@@ -164,19 +168,19 @@ def reproduce(out_dir: Path | str, settings: Settings | None = None) -> dict[str
         fig_conv = matched[0] if matched else "paper_scale"
         details["figures_convention"] = fig_conv
         p = _params(fig_conv)
-        kw = dict(params=p, path=st.path, client=client, progress=st.progress,
-                  n_workers=st.n_workers)
+        kw = dict(params=p, path=st.path, execution=st.execution(client))
 
-        grid = run_sweep(st.speeds_rpm, inertances_kg=inertances, no_tmd=True, **kw)
+        grid = run_sweep(SweepGrid(st.speeds_rpm, inertances_kg=inertances, no_tmd=True), **kw)
         grid.to_csv(out / "envelope_grid.csv")
         grid.to_json(out / "envelope_grid.json")
         no_tmd_other = {c: frc_mod.frc(st.frc_speeds_rpm, None, _params(c))
                         for c in CONVENTIONS}
         no_tmd = no_tmd_other[fig_conv]
-        six = run_sweep(st.frc_speeds_rpm, inertances_kg=fmus.PAPER_INERTANCES_KG, **kw)
+        six = run_sweep(SweepGrid(st.frc_speeds_rpm, inertances_kg=fmus.PAPER_INERTANCES_KG),
+                        **kw)
         env, env_I = frc_mod.envelope(grid.amplitude_m[1:], inertances)
         wide_p = _params(fig_conv, {"cvt_ratio_max": widened_cvt_ratio_max()})
-        wide = run_sweep(st.speeds_rpm, inertances_kg=WIDENED_INERTANCES_KG,
+        wide = run_sweep(SweepGrid(st.speeds_rpm, inertances_kg=WIDENED_INERTANCES_KG),
                          **dict(kw, params=wide_p))
         stacked = np.vstack([grid.amplitude_m[1:], wide.amplitude_m])
         all_I = np.concatenate([inertances, WIDENED_INERTANCES_KG])

@@ -27,15 +27,17 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from .. import fmus
-    from ..analysis.sweep import run_sweep
+    from ..analysis.sweep import Execution, SweepGrid, run_sweep
 
     speeds = speed_grid(args.speeds)
     params = excitation_params(args.crank_amplitude)
-    settings = {"cvt_ratios": args.ratios} if args.ratios is not None else {
-        "inertances_kg": args.inertances or list(fmus.PAPER_INERTANCES_KG)}
-    res = run_sweep(speeds, no_tmd=args.no_tmd, params=params, path=args.path,
-                    n_workers=args.workers, scheduler=args.scheduler, out_dir=args.out,
-                    **settings)
+    if args.ratios is not None:
+        grid = SweepGrid(speeds, cvt_ratios=args.ratios, no_tmd=args.no_tmd)
+    else:
+        grid = SweepGrid(speeds, inertances_kg=args.inertances or fmus.PAPER_INERTANCES_KG,
+                         no_tmd=args.no_tmd)
+    res = run_sweep(grid, params=params, path=args.path, out_dir=args.out,
+                    execution=Execution(n_workers=args.workers, scheduler=args.scheduler))
     print(f"{res.amplitude_m.size} steady states in {res.wall_s:.1f} s on {res.n_workers} "
           f"workers; all converged: {bool(res.converged.all())}; wrote {args.out}/sweep.csv, "
           "sweep.json")

@@ -10,8 +10,8 @@ response nonlinear in the excitation amplitude, so nothing is rescaled):
 
 For each: the no-TMD amplitude at 220 rpm, at the no-TMD resonance (the FRC's peak, found by
 a bounded search) and at 230 rpm; the envelope (minimum over 200 inertances in [2.4, 12] kg)
-there, the inertance achieving it, and the reduction factor no-TMD / envelope. The figures use
-the convention that matches the paper.
+there, the inertance achieving it (the FMU's ``inertance`` output at that setting), and the
+reduction factor no-TMD / envelope. The figures use the convention that matches the paper.
 """
 
 from __future__ import annotations
@@ -93,12 +93,14 @@ def summary_numbers(convention: str, inertances: np.ndarray, client: Any,
     res = run_sweep(SweepGrid(speeds, inertances_kg=inertances, no_tmd=True), params=p,
                     path=settings.path, execution=settings.execution(client, batch_speeds=3))
     no_tmd = res.amplitude_m[0]
-    env, env_I = frc_mod.envelope(res.amplitude_m[1:], inertances)
+    env, env_I = frc_mod.envelope(res.amplitude_m[1:], res.inertances_kg[1:])
+    _, env_r = frc_mod.envelope(res.amplitude_m[1:], res.cvt_ratios[1:])
     out = {"no_tmd_m": dict(zip(KEYS, map(float, no_tmd), strict=True)),
            "envelope_m": dict(zip(KEYS, map(float, env), strict=True)),
            "envelope_inertance_kg": dict(zip(KEYS, map(float, env_I), strict=True)),
            "reduction": dict(zip(KEYS, map(float, no_tmd / env), strict=True))}
     details = {"crank_amplitude_m": p["crank_amplitude"], "resonance_rpm": s_res,
+               "envelope_cvt_ratio": dict(zip(KEYS, map(float, env_r), strict=True)),
                "all_converged": bool(res.converged.all()),
                "relative_error_vs_paper": {
                    q: {k: _rel(out[q][k], PAPER[q][k]) for k in KEYS}
@@ -113,22 +115,22 @@ def matches(numbers: Mapping[str, Mapping[str, float]]) -> bool:
 
 
 def _cosim_check(convention: str, numbers: Mapping[str, Mapping[str, float]],
-                 resonance_rpm: float) -> dict[str, Any]:
-    """Envelope minima recomputed through the co-simulated pair (the main path)."""
+                 details: Mapping[str, Any]) -> dict[str, Any]:
+    """Envelope minima recomputed through the co-simulated pair (the main path), at the
+    CVT ratios of the envelope settings; the inertance is TMDCVT's output."""
     from ..analysis.steady_state import steady_state
 
     p = _params(convention)
     out: dict[str, Any] = {}
-    for key, s in zip(KEYS, (220.0, resonance_rpm, 230.0), strict=True):
-        I = numbers["envelope_inertance_kg"][key]
-        r = relations.ratio_for_inertance(I)
+    for key, s in zip(KEYS, (220.0, details["resonance_rpm"], 230.0), strict=True):
+        r = details["envelope_cvt_ratio"][key]
         t0 = time.perf_counter()
         try:
             st = steady_state(s, r, p, path="cosim")
         except Exception as exc:
             out[key] = {"error": f"{type(exc).__name__}: {exc}"}
             continue
-        out[key] = {"inertance_kg": I, "cosim_m": st.amplitude_m,
+        out[key] = {"inertance_kg": st.inertance_kg, "cvt_ratio": r, "cosim_m": st.amplitude_m,
                     "coupled_m": numbers["envelope_m"][key],
                     "relative_difference": _rel(st.amplitude_m, numbers["envelope_m"][key]),
                     "converged": st.converged, "seconds": time.perf_counter() - t0}
@@ -178,12 +180,12 @@ def reproduce(out_dir: Path | str, settings: Settings | None = None) -> dict[str
         no_tmd = no_tmd_other[fig_conv]
         six = run_sweep(SweepGrid(st.frc_speeds_rpm, inertances_kg=fmus.PAPER_INERTANCES_KG),
                         **kw)
-        env, env_I = frc_mod.envelope(grid.amplitude_m[1:], inertances)
+        env, env_I = frc_mod.envelope(grid.amplitude_m[1:], grid.inertances_kg[1:])
         wide_p = _params(fig_conv, {"cvt_ratio_max": widened_cvt_ratio_max()})
         wide = run_sweep(SweepGrid(st.speeds_rpm, inertances_kg=WIDENED_INERTANCES_KG),
                          **dict(kw, params=wide_p))
         stacked = np.vstack([grid.amplitude_m[1:], wide.amplitude_m])
-        all_I = np.concatenate([inertances, WIDENED_INERTANCES_KG])
+        all_I = np.concatenate([grid.inertances_kg[1:], wide.inertances_kg])
         wenv, wenv_I = frc_mod.envelope(stacked, all_I)
         details["grid_all_converged"] = bool(grid.converged.all() and six.converged.all()
                                              and wide.converged.all())
@@ -195,7 +197,7 @@ def reproduce(out_dir: Path | str, settings: Settings | None = None) -> dict[str
         if cluster is not None:
             cluster.close()
     if st.cosim_check:
-        details["cosim_check"] = {c: _cosim_check(c, summary[c], details[c]["resonance_rpm"])
+        details["cosim_check"] = {c: _cosim_check(c, summary[c], details[c])
                                   for c in CONVENTIONS}
 
     _write_csvs(out, st, no_tmd_other, six, grid, env, env_I, wide, wenv, wenv_I)

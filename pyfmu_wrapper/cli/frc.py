@@ -35,8 +35,12 @@ def run(args: argparse.Namespace) -> int:
     amp = np.array([p.amplitude_m for p in pts])
     np.savetxt(args.out / "frc.csv", np.column_stack([speeds, amp]), delimiter=",",
                header="speed_rpm,amplitude_m", comments="", fmt="%.10g")
-    doc = {"inertance_kg": args.inertance, "cvt_ratio": r, "params": params,
-           "path": args.path, "speeds_rpm": speeds.tolist(), "amplitude_m": amp.tolist(),
+    # the setting as the FMU applies it (its inertance and damping outputs)
+    inertance, damping = (None, None) if r is None else \
+        (pts[0].inertance_kg, pts[0].damping_Ns_m)
+    doc = {"inertance_kg": inertance, "damping_Ns_m": damping, "cvt_ratio": r,
+           "params": params, "path": args.path, "speeds_rpm": speeds.tolist(),
+           "amplitude_m": amp.tolist(),
            "all_converged": all(p.converged for p in pts)}
     (args.out / "frc.json").write_text(json.dumps(doc, indent=1))
     k = int(np.argmax(amp))

@@ -88,13 +88,15 @@ def to_json(res: dict) -> dict:
 
 
 def _label(s: tuple, params: dict | None = None) -> str:
+    """Title of a setting; with ``params``, the inertance RigEffects outputs at its ratio."""
     if s[0] == "no_tmd":
         return "no TMD"
     if params is None:
         return f"TMD, r = {s[1]:g}"
-    from ...relations import inertance_of
+    from ...analysis.period_map import fmu_tmd_setting
 
-    return f"TMD, r = {s[1]:g} (I = {inertance_of(s[1], params):.1f} kg)"
+    inertance, _ = fmu_tmd_setting("RigEffects", params, s[1])
+    return f"TMD, r = {s[1]:g} (I = {inertance:.1f} kg)"
 
 
 def _plots(res: dict, out: Path) -> None:

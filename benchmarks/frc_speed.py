@@ -46,7 +46,7 @@ import numpy as np
 from benchmarks import results
 from pyfmu_wrapper import fmus, relations
 from pyfmu_wrapper.analysis import frc, sweep
-from pyfmu_wrapper.analysis.steady_state import steady_state
+from pyfmu_wrapper.analysis.steady_state import CosimOptions, SteadyStateOptions, steady_state
 from tests.reference import oracle
 
 INERTANCE_KG = 7.2
@@ -56,8 +56,9 @@ TIGHT = {"solver_rtol": 1e-11, "solver_atol": 1e-14}
 def reference(speeds: np.ndarray, r: float) -> np.ndarray:
     inst = fmus.Instance("CoupledRig")
     try:
-        return np.array([steady_state(s, r, TIGHT, instance=inst, rtol=1e-9,
-                                      samples_per_period=192).amplitude_m for s in speeds])
+        opts = SteadyStateOptions(rtol=1e-9, samples_per_period=192)
+        return np.array([steady_state(s, r, TIGHT, instance=inst, options=opts).amplitude_m
+                         for s in speeds])
     finally:
         inst.free()
 
@@ -79,8 +80,8 @@ def coupled_points(speeds: np.ndarray, r: float) -> np.ndarray:
 
 
 def cosim_points(speeds: np.ndarray, r: float) -> np.ndarray:
-    pts = [steady_state(s, r, path="cosim", cosim_h=1e-3, cosim_scheme="gauss_seidel")
-           for s in speeds]
+    cosim = CosimOptions(h=1e-3, scheme="gauss_seidel")
+    pts = [steady_state(s, r, path="cosim", cosim=cosim) for s in speeds]
     assert all(p.converged for p in pts)
     return np.array([p.amplitude_m for p in pts])
 
@@ -195,7 +196,7 @@ def auto_curve(speeds: np.ndarray, r: float) -> tuple[np.ndarray, float, int] | 
 def cpu_timed_batch(cvt_ratio: float, speeds: list[float]) -> float:
     """One sweep task (sweep.run_batch) on a worker; returns its process CPU time [s]."""
     t0 = time.process_time()
-    sweep.run_batch(cvt_ratio, speeds, None, {"path": "coupled", "identifier": "CoupledRig"})
+    sweep.run_batch(cvt_ratio, speeds, None, path="coupled", identifier="CoupledRig")
     return time.process_time() - t0
 
 
@@ -216,6 +217,7 @@ def rel_err(a: np.ndarray, ref: np.ndarray) -> float:
     return float(np.max(np.abs(a / ref - 1.0)))
 
 
+# long: one linear benchmark run whose sections print their numbers in the order they run
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="small grids (smoke test)")
@@ -276,12 +278,14 @@ def main(argv: list[str] | None = None) -> int:
         client, cluster = cluster_client(nw)
         start_s = time.perf_counter() - t0
         try:
-            warm = sweep.run_sweep([220.0], inertances_kg=[7.2] * nw, client=client,
-                                   progress=False, batch_speeds=1)
+            warm = sweep.run_sweep(sweep.SweepGrid([220.0], inertances_kg=[7.2] * nw),
+                                   execution=sweep.Execution(client=client, progress=False,
+                                                             batch_speeds=1))
             assert warm.converged.all()
             if nw == 2:
-                res = sweep.run_sweep(env_speeds, inertances_kg=grid, client=client,
-                                      progress=True, batch_speeds=env_speeds.size)
+                res = sweep.run_sweep(sweep.SweepGrid(env_speeds, inertances_kg=grid),
+                                      execution=sweep.Execution(
+                                          client=client, batch_speeds=env_speeds.size))
                 assert res.converged.all()
                 envelope_s = res.wall_s + start_s
                 env_cpu_s = res.cpu_s

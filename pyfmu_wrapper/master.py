@@ -77,7 +77,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from ctypes import byref, c_double, c_int, c_uint, c_void_p
+from ctypes import POINTER, Structure, byref, c_double, c_int, c_uint, c_void_p, cast, pointer
 from dataclasses import dataclass
 
 import numpy as np
@@ -86,7 +86,6 @@ from . import fmus
 
 Schedule = float | Callable[[float], float]
 
-SCHEMES = ("jacobi", "gauss_seidel", "iterative")
 STATE_KEYS = ("x", "v", "relative_displacement", "relative_velocity")
 OUTPUT_KEYS = ("time", "x", "v", "a", "relative_displacement", "relative_velocity",
                "relative_force", "cvt_ratio")
@@ -95,32 +94,52 @@ DEFAULT_SCHEME = "iterative"
 # CoupledRig for the six paper settings over 150-250 rpm (benchmarks/cosim_convergence.py)
 DEFAULT_STEP = {"jacobi": 3e-3, "gauss_seidel": 4e-3, "iterative": 5e-3}
 DEFAULT_H = DEFAULT_STEP[DEFAULT_SCHEME]
-SCHEME_OPTIONS = {"extrapolation", "tol", "max_iter", "relaxation", "momentum_transfer",
-                  "refine", "restart_at_reversal"}
 
 
 class CouplingError(RuntimeError):
     """An FMU call failed or the coupling iteration did not converge."""
 
 
-@dataclass
-class CoSimStats:
-    """Counters of the last reset: macro steps, FMU steps, loop residuals."""
+SCHEMES = ("jacobi", "gauss_seidel", "iterative")
+SCHEME_OPTIONS = {"extrapolation", "tol", "max_iter", "relaxation", "momentum_transfer",
+                  "refine", "restart_at_reversal"}
 
-    macro_steps: int = 0
-    fmu_steps: int = 0
-    iterations: int = 0  # iterative scheme: total passes over (sub-)steps
-    max_iterations: int = 0
-    max_step_residual_N: float = 0.0
-    not_converged: int = 0
-    refined_steps: int = 0
-    init_residual_N: float = 0.0
+
+def _check_step(h: float) -> float:
+    h = float(h)
+    if not math.isfinite(h) or h <= 0.0:
+        raise ValueError(f"h = {h} s: the communication step must be finite and > 0")
+    return h
+
+
+# -- FMU access ----------------------------------------------------------------------------
+class _StructureOut(Structure):
+    """MainStructure outputs read at a communication point (the fmi2GetReal value array)."""
+
+    _fields_ = [("x", c_double), ("v", c_double), ("a", c_double)]
+
+
+class _TmdOut(Structure):
+    """TMDCVT outputs read at a communication point (the fmi2GetReal value array)."""
+
+    _fields_ = [("relative_displacement", c_double), ("relative_velocity", c_double),
+                ("relative_force", c_double), ("inertance", c_double),
+                ("applied_cvt_ratio", c_double)]
+
+
+class _RigOut(Structure):
+    """CoupledRig outputs recorded by simulate_coupled (the fmi2GetReal value array)."""
+
+    _fields_ = [(name, c_double) for name in (
+        "x", "v", "a", "relative_displacement", "relative_velocity", "relative_force",
+        "applied_cvt_ratio", "y")]
 
 
 class _Raw:
-    """Raw ctypes access to one FMI 2.0 CS instance: prebuilt value-reference arrays."""
+    """Raw ctypes access to one FMI 2.0 CS instance: prebuilt value-reference arrays; the
+    outputs are read into ``out``, a Structure whose fields are the output variables."""
 
-    def __init__(self, inst: fmus.Instance, outputs: tuple[str, ...], inp: str) -> None:
+    def __init__(self, inst: fmus.Instance, out_type: type[Structure], inp: str) -> None:
         self.inst = inst
         dll = inst.fmu.dll
         self.c = inst.fmu.component
@@ -132,9 +151,13 @@ class _Raw:
         self.set_state = dll.fmi2SetFMUstate
         self.free_state = dll.fmi2FreeFMUstate
         self.dd = dll.fmi2GetDirectionalDerivative
-        self.out_vr = (c_uint * len(outputs))(*[inst.vr(n) for n in outputs])
-        self.out = (c_double * len(outputs))()
-        self.n_out = len(outputs)
+        names = [name for name, _ in out_type._fields_]  # type: ignore[misc]
+        self.n_out = len(names)
+        self.out_vr = (c_uint * self.n_out)(*[inst.vr(n) for n in names])
+        self.out = out_type()
+        # the fields are consecutive doubles: the structure is the value array itself
+        self.out_ptr = cast(pointer(self.out), POINTER(c_double))
+        self.values = (c_double * self.n_out).from_buffer(self.out)
         vin = inst.vr(inp)
         self.in_vr = (c_uint * 1)(vin)
         self.in_val = (c_double * 1)()
@@ -152,7 +175,7 @@ class _Raw:
 
     # the hot path: one ctypes call each, status checked inline (no extra Python call on OK)
     def read(self) -> None:
-        rc = self.get_real(self.c, self.out_vr, self.n_out, self.out)
+        rc = self.get_real(self.c, self.out_vr, self.n_out, self.out_ptr)
         if rc > 1:
             self.check(rc, "fmi2GetReal")
 
@@ -203,6 +226,7 @@ class _Raw:
         self.inst.free()
 
 
+# -- argument checks -----------------------------------------------------------------------
 def _check_params(identifier: str, params: Mapping[str, float] | None,
                   field_name: str) -> dict[str, float]:
     known = fmus.info(identifier).parameters()
@@ -215,13 +239,6 @@ def _check_params(identifier: str, params: Mapping[str, float] | None,
             raise ValueError(f"{field_name}[{name!r}] = {value} is not finite")
         out[name] = value
     return out
-
-
-def _check_step(h: float) -> float:
-    h = float(h)
-    if not math.isfinite(h) or h <= 0.0:
-        raise ValueError(f"h = {h} s: the communication step must be finite and > 0")
-    return h
 
 
 def _check_speed(speed_rpm: float) -> float:
@@ -241,6 +258,12 @@ def _check_initial_state(initial_state: Mapping[str, float] | None) -> dict[str,
             raise ValueError(f"initial_state[{k!r}] = {val} is not finite")
         out[k] = val
     return out
+
+
+def _check_record_every(record_every: int) -> int:
+    if isinstance(record_every, bool) or int(record_every) != record_every or record_every < 1:
+        raise ValueError(f"record_every = {record_every}: must be an integer >= 1")
+    return int(record_every)
 
 
 def _ratio_function(cvt_ratio: Schedule, r_min: float, r_max: float) -> Callable[[float], float]:
@@ -265,6 +288,7 @@ def _grid_count(t_end: float, t_now: float, t0: float, h: float) -> int:
     return int(math.floor((t_end - t0) / h + 1e-9))
 
 
+# -- input polynomials ---------------------------------------------------------------------
 def _extrapolate(hist: list[float], p: int, h: float) -> tuple[float, float]:
     """Slope and curvature at t_n of the polynomial through the last p + 1 points."""
     if p <= 0:
@@ -281,6 +305,20 @@ def _interpolate(hist: list[float], end: float, p: int, h: float) -> tuple[float
     if p <= 1:
         return (end - v0) / h, 0.0
     return (end - v1) / (2.0 * h), (end - 2.0 * v0 + v1) / (h * h)
+
+
+@dataclass
+class CoSimStats:
+    """Counters of the last reset: macro steps, FMU steps, loop residuals."""
+
+    macro_steps: int = 0
+    fmu_steps: int = 0
+    iterations: int = 0  # iterative scheme: total passes over (sub-)steps
+    max_iterations: int = 0
+    max_step_residual_N: float = 0.0
+    not_converged: int = 0
+    refined_steps: int = 0
+    init_residual_N: float = 0.0
 
 
 class CoSimPair:
@@ -308,7 +346,7 @@ class CoSimPair:
             raise KeyError(f"scheme_options: unknown option(s) {sorted(unknown)}; known: "
                            f"{sorted(SCHEME_OPTIONS)}")
         self.scheme = scheme
-        self.h = _check_step(DEFAULT_STEP[scheme] if h is None else h)
+        self.h = self._h = _check_step(DEFAULT_STEP[scheme] if h is None else h)
         self.structure_params = _check_params("MainStructure", structure_params,
                                               "structure_params")
         self.tmd_params = _check_params("TMDCVT", tmd_params, "tmd_params")
@@ -325,7 +363,7 @@ class CoSimPair:
         self.relaxation = float(scheme_options.get("relaxation", 1.0))  # type: ignore
         if not 0.0 < self.relaxation <= 1.0:
             raise ValueError(f"relaxation = {self.relaxation}: must be in (0, 1]")
-        self.momentum_transfer = bool(scheme_options.get("momentum_transfer", True))
+        momentum_transfer = bool(scheme_options.get("momentum_transfer", True))
         self.refine = int(scheme_options.get("refine", 8))  # type: ignore[call-overload]
         if self.refine < 1:
             raise ValueError(f"refine = {self.refine}: must be an integer >= 1")
@@ -335,13 +373,14 @@ class CoSimPair:
         self._m = float(tp["tmd_mass"])
         self._r_min, self._r_max = float(tp["cvt_ratio_min"]), float(tp["cvt_ratio_max"])
         # reversal handling only matters when there is a friction jump (d > 0)
-        self._friction = float(tp["friction_force"]) > 0.0
-        if not bool(tp["momentum_consistent"]):
-            self.momentum_transfer = False
-        self._s = _Raw(fmus.Instance("MainStructure", "CS"), ("x", "v", "a"), "tmd_force")
-        self._t = _Raw(fmus.Instance("TMDCVT", "CS"),
-                       ("relative_displacement", "relative_velocity", "relative_force",
-                        "inertance", "applied_cvt_ratio"), "base_acceleration")
+        friction = float(tp["friction_force"]) > 0.0
+        self._refine = self.refine if friction else 1
+        self._restart = self.restart_at_reversal and friction
+        # without the momentum-consistent ratio change TMDCVT's u' does not jump
+        self.momentum_transfer = momentum_transfer and bool(tp["momentum_consistent"])
+        self._iterative = scheme == "iterative"
+        self._s = _Raw(fmus.Instance("MainStructure", "CS"), _StructureOut, "tmd_force")
+        self._t = _Raw(fmus.Instance("TMDCVT", "CS"), _TmdOut, "base_acceleration")
         self._ratio_vr = (c_uint * 1)(self._t.inst.vr("cvt_ratio"))
         self._ratio_val = (c_double * 1)()
         self._scheme_step = {"jacobi": self._step_jacobi, "gauss_seidel": self._step_gs,
@@ -378,15 +417,28 @@ class CoSimPair:
         self._Js = 1.0 / self._M
         self._Jt = t.gain("relative_force", "base_acceleration")
         self.stats = CoSimStats()
-        # initialisation exchange: Newton on the loop (exact in one step, checked by read-back)
+        a, F = self._initialisation_exchange()
+        self._a, self._F = a, F
+        self._ha = [a, a, a]
+        self._hF = [F, F, F]
+        self._nhist = 0  # number of past points beyond the current one
+        self._I_now = t.out.inertance
+        self._w = t.out.relative_velocity
+        self._pending_jump_I: tuple[float, float] | None = None
+        self._first_run = True
+        self._ready = True
+
+    def _initialisation_exchange(self) -> tuple[float, float]:
+        """Newton on the loop at t0 from zero inputs (exact in one step, checked by
+        read-back); the consistent (a, F) are set as inputs and returned."""
+        s, t = self._s, self._t
         a_in, F_in = 0.0, 0.0
         s.set_input(F_in)  # tmd_force = 0
         t.set_input(a_in)  # base_acceleration = 0
-        res = math.inf
         for _ in range(5):
             s.read()
             t.read()
-            a, F = self._loop_solve(s.out[2], t.out[2], a_in, F_in)
+            a, F = self._loop_solve(s.out.a, t.out.relative_force, a_in, F_in)
             res = abs(F - F_in) + self._M * abs(a - a_in)
             s.set_input(F)
             t.set_input(a)
@@ -395,16 +447,9 @@ class CoSimPair:
                 break
         s.read()
         t.read()
-        self.stats.init_residual_N = abs(t.out[2] - F_in) + self._M * abs(s.out[2] - a_in)
-        self._a, self._F = a_in, F_in
-        self._ha = [a_in, a_in, a_in]
-        self._hF = [F_in, F_in, F_in]
-        self._nhist = 0  # number of past points beyond the current one
-        self._I_now = t.out[3]
-        self._w = t.out[1]
-        self._pending_jump_I = None
-        self._first_run = True
-        self._ready = True
+        self.stats.init_residual_N = (abs(t.out.relative_force - F_in)
+                                      + self._M * abs(s.out.a - a_in))
+        return a_in, F_in
 
     def _loop_solve(self, a_s: float, F_t: float, a_in: float, F_in: float) -> tuple[float, float]:
         """Consistent (a, F) from outputs a_s(F_in), F_t(a_in) and the feed-through gains."""
@@ -415,7 +460,7 @@ class CoSimPair:
     @property
     def time(self) -> float:
         """Current communication point t0 + n h [s]."""
-        return self._t0 + self._n * self.h
+        return self._t0 + self._n * self._h
 
     def coupling_residual(self) -> dict[str, float]:
         """Coupling equations at the current communication point, read back from the FMUs:
@@ -424,7 +469,8 @@ class CoSimPair:
         s, t = self._s, self._t
         s.read()
         t.read()
-        return {"force_N": s.in_val[0] - t.out[2], "acceleration_m_s2": t.in_val[0] - s.out[2]}
+        return {"force_N": s.in_val[0] - t.out.relative_force,
+                "acceleration_m_s2": t.in_val[0] - s.out.a}
 
     def _require(self) -> None:
         if not self._ready:
@@ -436,72 +482,76 @@ class CoSimPair:
         recorded points (every ``record_every``-th grid point n, counted from reset; the start
         point is included on the first run after reset) as arrays keyed ``OUTPUT_KEYS``."""
         self._require()
-        if isinstance(record_every, bool) or int(record_every) != record_every \
-                or record_every < 1:
-            raise ValueError(f"record_every = {record_every}: must be an integer >= 1")
-        record_every = int(record_every)
-        h, t0 = self.h, self._t0
-        n_end = _grid_count(float(t_end), self.time, t0, h)
+        record_every = _check_record_every(record_every)
         n_start = self._n
+        n_end = _grid_count(float(t_end), self.time, self._t0, self._h)
         first = n_start if self._first_run else n_start + 1
         first_rec = -(-first // record_every) * record_every
         n_rec = max(0, (n_end - first_rec) // record_every + 1) if n_end >= first_rec else 0
         rec = np.empty((n_rec, len(OUTPUT_KEYS)))
         k = 0
-        s, t = self._s, self._t
         if self._first_run:
             if n_start % record_every == 0 and n_rec:
                 self._record(rec, k)
                 k += 1
             self._first_run = False
-        const = self._constant_ratio
-        m = self.refine if self._friction else 1
-        restart = self.restart_at_reversal and self._friction
-        iterative = self.scheme == "iterative"
-        ha, hF = self._ha, self._hF
         for n in range(n_start, n_end):
-            tn = t0 + n * h
-            f_extra = self._jump_force() if self._pending_jump_I is not None else 0.0
-            w_n = self._w
-            if m > 1 and not iterative:  # the iterative step saves the same point itself
-                s.save()
-                t.save()
-            a, F = self._advance(tn, h, ha, hF, min(self.extrapolation, self._nhist), f_extra)
-            if m > 1 and w_n * t.out[1] <= 0.0:
-                # a relative-velocity reversal inside the step: the friction force jumps by
-                # 2 d m/(m + I), which no input polynomial resolves; redo the step as m
-                # sub-steps on the grid t0 + (n m + j) h/m (integers, never accumulated)
-                s.restore()
-                t.restore()
-                hs = h / m
-                sa, sF = [ha[2]] * 3, [hF[2]] * 3
-                for j in range(m):
-                    a, F = self._advance(t0 + (n * m + j) * hs, hs, sa, sF, min(1, j), f_extra)
-                    sa[1], sa[2] = sa[2], a
-                    sF[1], sF[2] = sF[2], F
-                self.stats.refined_steps += 1
-            self._n = n + 1
-            if not const and self._set_ratio(self._r(t0 + (n + 1) * h)):
-                s.read()
-                a, F = self._loop_solve(s.out[2], t.out[2], t.in_val[0], s.in_val[0])
-                s.set_input(F)
-                t.set_input(a)
-            self._a, self._F = a, F
-            ha[0], ha[1], ha[2] = ha[1], ha[2], a
-            hF[0], hF[1], hF[2] = hF[1], hF[2], F
-            w = t.out[1]
-            if restart and w * self._w <= 0.0:
-                self._nhist = 0  # friction jump: polynomials through it would ring
-            else:
-                self._nhist = min(self._nhist + 1, 2)
-            self._w = w
+            self._macro_step(n)
             if (n + 1) % record_every == 0:
                 self._record(rec, k, fresh=True)
                 k += 1
         self.stats.macro_steps += n_end - n_start
         return {key: rec[:k, i].copy() for i, key in enumerate(OUTPUT_KEYS)}
 
-    _pending_jump_I: tuple[float, float] | None = None
+    def _macro_step(self, n: int) -> None:
+        """From t0 + n h to t0 + (n + 1) h: the scheme's step (redone in sub-steps at a
+        friction reversal), the ratio of the new point, the input history."""
+        h, t0 = self._h, self._t0
+        s, t = self._s, self._t
+        ha, hF = self._ha, self._hF
+        f_extra = self._jump_force() if self._pending_jump_I is not None else 0.0
+        refine = self._refine > 1
+        w_n = self._w
+        if refine and not self._iterative:  # the iterative step saves the same point itself
+            s.save()
+            t.save()
+        p = min(self.extrapolation, self._nhist)
+        a, F = self._advance(t0 + n * h, h, ha, hF, p, f_extra)
+        if refine and w_n * t.out.relative_velocity <= 0.0:
+            a, F = self._refined_step(n, f_extra)
+        self._n = n + 1
+        if not self._constant_ratio and self._set_ratio(self._r(t0 + (n + 1) * h)):
+            s.read()
+            a, F = self._loop_solve(s.out.a, t.out.relative_force, t.in_val[0], s.in_val[0])
+            s.set_input(F)
+            t.set_input(a)
+        self._a, self._F = a, F
+        ha[0], ha[1], ha[2] = ha[1], ha[2], a
+        hF[0], hF[1], hF[2] = hF[1], hF[2], F
+        w = t.out.relative_velocity
+        if self._restart and w * self._w <= 0.0:
+            self._nhist = 0  # friction jump: polynomials through it would ring
+        else:
+            self._nhist = min(self._nhist + 1, 2)
+        self._w = w
+
+    def _refined_step(self, n: int, f_extra: float) -> tuple[float, float]:
+        """A relative-velocity reversal inside step n: the friction force jumps by
+        2 d m/(m + I), which no input polynomial resolves. Roll back to the saved states and
+        redo the step as ``refine`` sub-steps on the grid t0 + (n refine + j) h/refine
+        (integers, never accumulated). Returns the consistent (a, F) at its end."""
+        s, t = self._s, self._t
+        s.restore()
+        t.restore()
+        m, t0 = self._refine, self._t0
+        hs = self._h / m
+        sa, sF = [self._ha[2]] * 3, [self._hF[2]] * 3
+        for j in range(m):
+            a, F = self._advance(t0 + (n * m + j) * hs, hs, sa, sF, min(1, j), f_extra)
+            sa[1], sa[2] = sa[2], a
+            sF[1], sF[2] = sF[2], F
+        self.stats.refined_steps += 1
+        return a, F
 
     def _set_ratio(self, r: float) -> bool:
         """Set cvt_ratio at the current point (outputs re-read); True if the inertance
@@ -514,7 +564,7 @@ class CoSimPair:
         self._r_now = r
         I_old = self._I_now
         t.read()
-        self._I_now = t.out[3]
+        self._I_now = t.out.inertance
         if self._I_now == I_old:
             return True
         self._Jt = t.gain("relative_force", "base_acceleration")
@@ -530,7 +580,7 @@ class CoSimPair:
         w = self._w
         m = self._m
         dw = w * ((m + I_old) / (m + I_new) - 1.0)
-        return -m * dw / self.h
+        return -m * dw / self._h
 
     def _advance(self, tn: float, hs: float, ha: list[float], hF: list[float], p: int,
                  f_extra: float) -> tuple[float, float]:
@@ -545,7 +595,7 @@ class CoSimPair:
         self._scheme_step(tn, hs, ha, hF, p)
         s.read()
         t.read()
-        a, F = self._loop_solve(s.out[2], t.out[2], t.in_val[0], s.in_val[0])
+        a, F = self._loop_solve(s.out.a, t.out.relative_force, t.in_val[0], s.in_val[0])
         s.set_input(F)
         t.set_input(a)
         return a, F
@@ -566,7 +616,7 @@ class CoSimPair:
         s.step(tn, hs)
         s.read()
         F_pred = hF[2] + d1 * hs + 0.5 * d2 * hs * hs
-        a_end = s.out[2] + self._Js * (F_pred - s.in_val[0])  # a at t+h with the predicted F
+        a_end = s.out.a + self._Js * (F_pred - s.in_val[0])  # a at t+h with the predicted F
         t.set_derivatives(*_interpolate(ha, a_end, max(p, 1), hs))
         t.step(tn, hs)
         self.stats.fmu_steps += 2
@@ -595,7 +645,7 @@ class CoSimPair:
             t.step(tn, hs)
             s.read()
             t.read()
-            a, F = self._loop_solve(s.out[2], t.out[2], a_in, F_in)
+            a, F = self._loop_solve(s.out.a, t.out.relative_force, a_in, F_in)
             res = abs(F - F_g) + M * abs(a - a_g)
             if res <= tol:
                 break
@@ -607,9 +657,9 @@ class CoSimPair:
         st.iterations += it
         if it > st.max_iterations:
             st.max_iterations = it
-        self.stats.fmu_steps += 2 * it
-        if res > self.stats.max_step_residual_N:
-            self.stats.max_step_residual_N = res
+        st.fmu_steps += 2 * it
+        if res > st.max_step_residual_N:
+            st.max_step_residual_N = res
 
     def _record(self, rec: np.ndarray, k: int, fresh: bool = False) -> None:
         """Row k: time, states (read at this point unless fresh) and the loop-solved a, F."""
@@ -617,7 +667,9 @@ class CoSimPair:
         if not fresh:
             s.read()
             t.read()
-        rec[k] = (self.time, s.out[0], s.out[1], self._a, t.out[0], t.out[1], self._F, t.out[4])
+        so, to = s.out, t.out
+        rec[k] = (self.time, so.x, so.v, self._a, to.relative_displacement,
+                  to.relative_velocity, self._F, to.applied_cvt_ratio)
 
     def free(self) -> None:
         """Free both FMU instances (and their saved states); a second call does nothing."""
@@ -662,17 +714,15 @@ def simulate_coupled(speed_rpm: float, cvt_ratio: Schedule, t_end: float, h: flo
     allp.update(p)
     r_of_t = _ratio_function(cvt_ratio, float(allp["cvt_ratio_min"]),
                              float(allp["cvt_ratio_max"]))
-    if isinstance(record_every, bool) or int(record_every) != record_every or record_every < 1:
-        raise ValueError(f"record_every = {record_every}: must be an integer >= 1")
+    record_every = _check_record_every(record_every)
     constant = not callable(cvt_ratio)
     n_end = _grid_count(float(t_end), t0, t0, h)
-    names = ("x", "v", "a", "relative_displacement", "relative_velocity", "relative_force",
-             "applied_cvt_ratio", "y")
+    names = [name for name, _ in _RigOut._fields_]
     inst = fmus.Instance("CoupledRig", "CS")
     try:
         values = dict(p, speed_rpm=speed, cvt_ratio=r_of_t(t0), **init)
         inst.initialize(values, start_time=t0)
-        raw = _Raw(inst, names, "cvt_ratio")
+        raw = _Raw(inst, _RigOut, "cvt_ratio")
         rec = np.empty((n_end // record_every + 1, len(names) + 1))
         k = 0
         r_now = raw.in_val[0] = r_of_t(t0)
@@ -686,7 +736,7 @@ def simulate_coupled(speed_rpm: float, cvt_ratio: Schedule, t_end: float, h: flo
             if n % record_every == 0:
                 raw.read()
                 rec[k, 0] = tn
-                rec[k, 1:] = raw.out
+                rec[k, 1:] = raw.values
                 k += 1
             if n < n_end:
                 raw.step(tn, h)

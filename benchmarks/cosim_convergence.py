@@ -49,7 +49,8 @@ def convergence(t_end: float = 4.0, speed_rpm: float = 220.0,
         prev = None
         for h in STEPS:
             t0 = time.perf_counter()
-            co = master.cosimulate(speed_rpm, r, t_end, h, scheme, extrapolation=p,
+            co = master.cosimulate(speed_rpm, r, t_end,
+                                   master.scheme_options(scheme, h=h, extrapolation=p),
                                    tmd_params={"friction_force": d})
             cost = time.perf_counter() - t0
             stride = int(round(h / (H_COARSE / 32)))
@@ -76,7 +77,8 @@ def steady(scheme: str, h: float, periods: int, speeds: list[float],
         init = {k: float(settle[k][-1]) for k in master.STATE_KEYS}
         t_e = t_s + periods * T
         c0 = time.perf_counter()
-        co = master.cosimulate(s, r, t_e, h, scheme, initial_state=init, t0=t_s, **options)
+        co = master.cosimulate(s, r, t_e, master.scheme_options(scheme, h=h, **options),
+                               initial_state=init, t0=t_s)
         cost = time.perf_counter() - c0
         c0 = time.perf_counter()
         ref = master.simulate_coupled(s, r, t_e, h, initial_state=init, t0=t_s)
@@ -121,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
         schemes = master.SCHEMES if args.scheme == "all" else (args.scheme,)
         summary = {}
         for scheme in schemes:
-            h = args.h or master.DEFAULT_STEP[scheme]
+            h = master.scheme_options(scheme, h=args.h).h
             rows = steady(scheme, h, args.periods, args.speeds, options)
             write(rows, args.out, f"steady_{scheme}")
             worst = max(rows, key=lambda r: abs(r["relative_difference"]))

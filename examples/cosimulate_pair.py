@@ -23,12 +23,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--speed-rpm", type=float, default=220.0, help="servo speed s [rpm]")
     ap.add_argument("--inertance", type=float, default=7.2, help="inertance I [kg]")
     ap.add_argument("--t-end", type=float, default=10.0, help="simulated time [s]")
-    ap.add_argument("--scheme", default=master.DEFAULT_SCHEME, choices=master.SCHEMES)
+    ap.add_argument("--scheme", default=master.DEFAULT_SCHEME, choices=list(master.SCHEMES))
     args = ap.parse_args(argv)
 
     r = relations.ratio_for_inertance(args.inertance)          # eq 10 inverted
-    h = master.DEFAULT_STEP[args.scheme]
-    with master.CoSimPair(scheme=args.scheme, h=h) as pair:
+    options = master.scheme_options(args.scheme)                # the scheme's default step
+    h = options.h
+    with master.CoSimPair(options) as pair:
         pair.reset(args.speed_rpm, r)                       # from rest, t0 = 0
         co = pair.run(args.t_end)
     ref = master.simulate_coupled(args.speed_rpm, r, args.t_end, h)

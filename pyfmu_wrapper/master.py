@@ -78,7 +78,8 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from ctypes import POINTER, Structure, byref, c_double, c_int, c_uint, c_void_p, cast, pointer
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -100,16 +101,127 @@ class CouplingError(RuntimeError):
     """An FMU call failed or the coupling iteration did not converge."""
 
 
-SCHEMES = ("jacobi", "gauss_seidel", "iterative")
-SCHEME_OPTIONS = {"extrapolation", "tol", "max_iter", "relaxation", "momentum_transfer",
-                  "refine", "restart_at_reversal"}
-
-
+# -- options -------------------------------------------------------------------------------
 def _check_step(h: float) -> float:
     h = float(h)
     if not math.isfinite(h) or h <= 0.0:
         raise ValueError(f"h = {h} s: the communication step must be finite and > 0")
     return h
+
+
+def _check_integer(name: str, value: object, ok: Callable[[int], bool], rule: str) -> int:
+    try:
+        i = int(value)  # type: ignore[call-overload]
+    except (TypeError, ValueError):
+        i = None
+    if i is None or i != value or not ok(i):
+        raise ValueError(f"{name} = {value}: {rule}")
+    return i
+
+
+@dataclass(frozen=True, kw_only=True)
+class SchemeOptions:
+    """Options every scheme has.
+
+    h: communication (macro) step [s].
+    extrapolation: polynomial order (0, 1, 2) of the inputs inside a step.
+    refine: sub-steps of a step containing a friction reversal (1 = no refinement).
+    restart_at_reversal: restart the input history after a friction reversal.
+    momentum_transfer: apply the reaction of a TMD momentum jump (ratio change) to the
+    structure."""
+
+    scheme: ClassVar[str]
+    h: float
+    extrapolation: int = 2
+    refine: int = 8
+    restart_at_reversal: bool = True
+    momentum_transfer: bool = True
+
+    def __post_init__(self) -> None:
+        self._set("h", _check_step(self.h))
+        self._set("extrapolation", _check_integer("extrapolation", self.extrapolation,
+                                                  lambda p: p in (0, 1, 2), "must be 0, 1 or 2"))
+        self._set("refine", _check_integer("refine", self.refine, lambda m: m >= 1,
+                                           "must be an integer >= 1"))
+        self._set("restart_at_reversal", bool(self.restart_at_reversal))
+        self._set("momentum_transfer", bool(self.momentum_transfer))
+
+    def _set(self, name: str, value: object) -> None:
+        object.__setattr__(self, name, value)  # frozen: normalised once, here
+
+
+@dataclass(frozen=True, kw_only=True)
+class JacobiOptions(SchemeOptions):
+    """Jacobi: both FMUs step in parallel on extrapolated inputs."""
+
+    scheme: ClassVar[str] = "jacobi"
+    h: float = DEFAULT_STEP["jacobi"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class GaussSeidelOptions(SchemeOptions):
+    """Gauss-Seidel: MainStructure first, TMDCVT on the interpolated acceleration."""
+
+    scheme: ClassVar[str] = "gauss_seidel"
+    h: float = DEFAULT_STEP["gauss_seidel"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class IterativeOptions(SchemeOptions):
+    """Waveform iteration of each macro step from saved FMU states.
+
+    tol: end-point tolerance [N] on |dF| + M |da|.
+    max_iter: passes per step before giving up (counted in CoSimStats.not_converged).
+    relaxation: under-relaxation factor in (0, 1] of the end-point update."""
+
+    scheme: ClassVar[str] = "iterative"
+    h: float = DEFAULT_STEP["iterative"]
+    tol: float = 1e-2
+    max_iter: int = 20
+    relaxation: float = 1.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        tol = float(self.tol)
+        if not tol > 0.0:
+            raise ValueError(f"tol = {tol}: must be > 0")
+        self._set("tol", tol)
+        self._set("max_iter", _check_integer("max_iter", self.max_iter, lambda n: n >= 1,
+                                             "must be >= 1"))
+        relaxation = float(self.relaxation)
+        if not 0.0 < relaxation <= 1.0:
+            raise ValueError(f"relaxation = {relaxation}: must be in (0, 1]")
+        self._set("relaxation", relaxation)
+
+
+SCHEMES: dict[str, type[SchemeOptions]] = {
+    "jacobi": JacobiOptions, "gauss_seidel": GaussSeidelOptions, "iterative": IterativeOptions}
+
+
+def scheme_options(scheme: str | None = None, **overrides: Any) -> SchemeOptions:
+    """The options of ``scheme`` (None: DEFAULT_SCHEME) with the given fields changed;
+    ``h=None`` keeps the scheme's DEFAULT_STEP."""
+    name = DEFAULT_SCHEME if scheme is None else scheme
+    cls = SCHEMES.get(name) if isinstance(name, str) else None
+    if cls is None:
+        raise ValueError(f"scheme = {scheme!r}: unknown; known: {', '.join(SCHEMES)}")
+    if "h" in overrides and overrides["h"] is None:
+        del overrides["h"]
+    known = [f.name for f in fields(cls)]
+    unknown = set(overrides) - set(known)
+    if unknown:
+        raise KeyError(f"scheme_options: unknown option(s) {sorted(unknown)} for {name}; "
+                       f"known: {known}")
+    return cls(**overrides)
+
+
+def _resolve_options(options: SchemeOptions | str | None) -> SchemeOptions:
+    if options is None or isinstance(options, str):
+        return scheme_options(options)
+    if type(options) not in SCHEMES.values():
+        raise TypeError(f"options = {options!r}: expected a scheme name or one of "
+                        f"{', '.join(c.__name__ for c in SCHEMES.values())}")
+    return options
 
 
 # -- FMU access ----------------------------------------------------------------------------
@@ -326,67 +438,49 @@ class CoSimPair:
 
     Parameters
     ----------
-    scheme: "jacobi", "gauss_seidel" or "iterative" (see the module docstring).
-    h: communication (macro) step [s]; None = DEFAULT_STEP[scheme].
+    options: a scheme name ("jacobi", "gauss_seidel", "iterative") or its options object
+        (``scheme_options(...)``, JacobiOptions, ...); None = ``scheme_options()``.
     structure_params, tmd_params: parameter start values by name (variables.toml).
-    extrapolation: polynomial order (0, 1, 2) of the inputs inside a step.
-    tol: iterative scheme, end-point tolerance [N] on |dF| + M |da|.
-    max_iter: iterative scheme, iterations per step before giving up (counted in stats).
-    relaxation: iterative scheme, under-relaxation factor in (0, 1] of the end-point update.
-    momentum_transfer: apply the reaction of a TMD momentum jump (ratio change) to the structure.
     """
 
-    def __init__(self, *, scheme: str = DEFAULT_SCHEME, h: float | None = None,
+    def __init__(self, options: SchemeOptions | str | None = None, *,
                  structure_params: Mapping[str, float] | None = None,
-                 tmd_params: Mapping[str, float] | None = None, **scheme_options: object) -> None:
-        if scheme not in SCHEMES:
-            raise ValueError(f"scheme = {scheme!r}: unknown; known: {', '.join(SCHEMES)}")
-        unknown = set(scheme_options) - SCHEME_OPTIONS
-        if unknown:
-            raise KeyError(f"scheme_options: unknown option(s) {sorted(unknown)}; known: "
-                           f"{sorted(SCHEME_OPTIONS)}")
-        self.scheme = scheme
-        self.h = self._h = _check_step(DEFAULT_STEP[scheme] if h is None else h)
+                 tmd_params: Mapping[str, float] | None = None) -> None:
+        self.options = _resolve_options(options)
+        self._h = self.options.h
         self.structure_params = _check_params("MainStructure", structure_params,
                                               "structure_params")
         self.tmd_params = _check_params("TMDCVT", tmd_params, "tmd_params")
-        default_p = 2
-        self.extrapolation = int(scheme_options.get("extrapolation", default_p))  # type: ignore
-        if self.extrapolation not in (0, 1, 2):
-            raise ValueError(f"extrapolation = {self.extrapolation}: must be 0, 1 or 2")
-        self.tol = float(scheme_options.get("tol", 1e-2))  # type: ignore[arg-type]
-        if not self.tol > 0.0:
-            raise ValueError(f"tol = {self.tol}: must be > 0")
-        self.max_iter = int(scheme_options.get("max_iter", 20))  # type: ignore[call-overload]
-        if self.max_iter < 1:
-            raise ValueError(f"max_iter = {self.max_iter}: must be >= 1")
-        self.relaxation = float(scheme_options.get("relaxation", 1.0))  # type: ignore
-        if not 0.0 < self.relaxation <= 1.0:
-            raise ValueError(f"relaxation = {self.relaxation}: must be in (0, 1]")
-        momentum_transfer = bool(scheme_options.get("momentum_transfer", True))
-        self.refine = int(scheme_options.get("refine", 8))  # type: ignore[call-overload]
-        if self.refine < 1:
-            raise ValueError(f"refine = {self.refine}: must be an integer >= 1")
-        self.restart_at_reversal = bool(scheme_options.get("restart_at_reversal", True))
         tp = fmus.info("TMDCVT").parameters()
         tp.update(self.tmd_params)
         self._m = float(tp["tmd_mass"])
         self._r_min, self._r_max = float(tp["cvt_ratio_min"]), float(tp["cvt_ratio_max"])
         # reversal handling only matters when there is a friction jump (d > 0)
         friction = float(tp["friction_force"]) > 0.0
-        self._refine = self.refine if friction else 1
-        self._restart = self.restart_at_reversal and friction
+        self._refine = self.options.refine if friction else 1
+        self._restart = self.options.restart_at_reversal and friction
         # without the momentum-consistent ratio change TMDCVT's u' does not jump
-        self.momentum_transfer = momentum_transfer and bool(tp["momentum_consistent"])
-        self._iterative = scheme == "iterative"
+        self._momentum_transfer = self.options.momentum_transfer and bool(
+            tp["momentum_consistent"])
+        self._iterative = isinstance(self.options, IterativeOptions)
         self._s = _Raw(fmus.Instance("MainStructure", "CS"), _StructureOut, "tmd_force")
         self._t = _Raw(fmus.Instance("TMDCVT", "CS"), _TmdOut, "base_acceleration")
         self._ratio_vr = (c_uint * 1)(self._t.inst.vr("cvt_ratio"))
         self._ratio_val = (c_double * 1)()
         self._scheme_step = {"jacobi": self._step_jacobi, "gauss_seidel": self._step_gs,
-                             "iterative": self._step_iterative}[scheme]
+                             "iterative": self._step_iterative}[self.options.scheme]
         self._ready = False
         self.stats = CoSimStats()
+
+    @property
+    def scheme(self) -> str:
+        """The coupling scheme's name."""
+        return self.options.scheme
+
+    @property
+    def h(self) -> float:
+        """Communication (macro) step [s]."""
+        return self._h
 
     # -- set-up ----------------------------------------------------------------------
     def reset(self, speed_rpm: float, cvt_ratio: Schedule,
@@ -515,7 +609,7 @@ class CoSimPair:
         if refine and not self._iterative:  # the iterative step saves the same point itself
             s.save()
             t.save()
-        p = min(self.extrapolation, self._nhist)
+        p = min(self.options.extrapolation, self._nhist)
         a, F = self._advance(t0 + n * h, h, ha, hF, p, f_extra)
         if refine and w_n * t.out.relative_velocity <= 0.0:
             a, F = self._refined_step(n, f_extra)
@@ -568,7 +662,7 @@ class CoSimPair:
         if self._I_now == I_old:
             return True
         self._Jt = t.gain("relative_force", "base_acceleration")
-        if self.momentum_transfer:
+        if self._momentum_transfer:
             self._pending_jump_I = (I_old, self._I_now)
         return True
 
@@ -632,10 +726,11 @@ class CoSimPair:
         a_g = ha[2] + da1 * hs + 0.5 * da2 * hs * hs
         F_g = hF[2] + dF1 * hs + 0.5 * dF2 * hs * hs
         pi = max(p, 1)
-        M, tol, w = self._M, self.tol, self.relaxation
+        opts: IterativeOptions = self.options  # type: ignore[assignment]
+        M, tol, w = self._M, opts.tol, opts.relaxation
         a_in, F_in = t.in_val[0], s.in_val[0]
         res = math.inf
-        for it in range(1, self.max_iter + 1):
+        for it in range(1, opts.max_iter + 1):
             if it > 1:
                 s.restore()
                 t.restore()
@@ -687,14 +782,15 @@ class CoSimPair:
         self.free()
 
 
-def cosimulate(speed_rpm: float, cvt_ratio: Schedule, t_end: float, h: float | None = None,
-               scheme: str = DEFAULT_SCHEME, *, initial_state: Mapping[str, float] | None = None,
+def cosimulate(speed_rpm: float, cvt_ratio: Schedule, t_end: float,
+               options: SchemeOptions | str | None = None, *,
+               initial_state: Mapping[str, float] | None = None,
                structure_params: Mapping[str, float] | None = None,
                tmd_params: Mapping[str, float] | None = None, t0: float = 0.0,
-               record_every: int = 1, **scheme_options: object) -> dict[str, np.ndarray]:
-    """One co-simulation of the pair from t0 to t_end [s] with step h [s]; see CoSimPair."""
-    with CoSimPair(scheme=scheme, h=h, structure_params=structure_params,
-                   tmd_params=tmd_params, **scheme_options) as pair:
+               record_every: int = 1) -> dict[str, np.ndarray]:
+    """One co-simulation of the pair from t0 to t_end [s] with ``options`` (a scheme name or
+    options object, None = the default scheme); see CoSimPair."""
+    with CoSimPair(options, structure_params=structure_params, tmd_params=tmd_params) as pair:
         pair.reset(speed_rpm, cvt_ratio, initial_state, t0=t0)
         return pair.run(t_end, record_every)
 

@@ -4,6 +4,7 @@ example script and the `rig` verb."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import subprocess
@@ -42,7 +43,7 @@ def reference() -> dict[str, np.ndarray]:
 @pytest.mark.parametrize("scheme", master.SCHEMES)
 def test_scheme_default_matches_coupledrig(scheme: str, reference: dict) -> None:
     h = master.DEFAULT_STEP[scheme]
-    co = master.cosimulate(220.0, ratio72(), 4.0, h, scheme)
+    co = master.cosimulate(220.0, ratio72(), 4.0, master.scheme_options(scheme, h=h))
     stride = int(round(h / 1e-3))
     assert np.allclose(co["time"], reference["time"][::stride], rtol=0, atol=1e-12)
     amp = np.max(np.abs(reference["x"]))
@@ -60,7 +61,8 @@ def test_no_coupling_iteration_is_worse(reference: dict) -> None:
     h = 4e-3
     errs = {}
     for p in (0, 2):
-        co = master.cosimulate(220.0, ratio72(), 4.0, h, "jacobi", extrapolation=p)
+        co = master.cosimulate(220.0, ratio72(), 4.0,
+                               master.JacobiOptions(h=h, extrapolation=p))
         errs[p] = np.max(np.abs(co["x"] - reference["x"][::4]))
     assert errs[2] * 10 < errs[0], errs
 
@@ -72,9 +74,10 @@ def test_observed_order_three_without_friction(scheme: str) -> None:
     r = ratio72()
     ref = master.simulate_coupled(220.0, r, 2.0, 1e-3, params={"friction_force": 0.0})
     errs = []
+    tight = {"tol": 1e-8} if scheme == "iterative" else {}
     for h in (4e-3, 2e-3):
-        co = master.cosimulate(220.0, r, 2.0, h, scheme, tmd_params={"friction_force": 0.0},
-                               tol=1e-8)
+        co = master.cosimulate(220.0, r, 2.0, master.scheme_options(scheme, h=h, **tight),
+                               tmd_params={"friction_force": 0.0})
         errs.append(np.max(np.abs(co["x"] - ref["x"][::int(round(h / 1e-3))])))
     assert 2.7 <= math.log2(errs[0] / errs[1]) <= 3.3, errs
 
@@ -82,8 +85,9 @@ def test_observed_order_three_without_friction(scheme: str) -> None:
 def test_substeps_at_friction_reversals_help(reference: dict) -> None:
     """Redoing the steps that contain a relative-velocity reversal as sub-steps must reduce
     the error of the iterative scheme (measured 2.5x at h = 4 ms)."""
-    errs = {m: np.max(np.abs(master.cosimulate(220.0, ratio72(), 4.0, 4e-3, "iterative",
-                                               refine=m)["x"] - reference["x"][::4]))
+    errs = {m: np.max(np.abs(master.cosimulate(220.0, ratio72(), 4.0,
+                                               master.IterativeOptions(h=4e-3, refine=m))["x"]
+                             - reference["x"][::4]))
             for m in (1, 8)}
     assert 1.5 * errs[8] < errs[1], errs
 
@@ -93,7 +97,7 @@ def test_widened_cvt_range() -> None:
     within the default tolerance of CoupledRig."""
     p = {"cvt_ratio_max": 2.48}
     ref = master.simulate_coupled(200.0, 2.48, 3.0, 1e-3, params=p)
-    co = master.cosimulate(200.0, 2.48, 3.0, None, tmd_params=p)
+    co = master.cosimulate(200.0, 2.48, 3.0, tmd_params=p)
     stride = int(round(master.DEFAULT_H / 1e-3))
     assert np.max(np.abs(co["x"] - ref["x"][::stride])) <= REL_TOL_X * np.max(np.abs(ref["x"]))
 
@@ -107,7 +111,7 @@ def test_linear_case_stays_on_analytic_steady_state() -> None:
     U = Y - X
     init = {"x": X.real, "v": (1j * w * X).real, "relative_displacement": U.real,
             "relative_velocity": (1j * w * U).real}
-    co = master.cosimulate(s, r, 1.5, None, "iterative", initial_state=init,
+    co = master.cosimulate(s, r, 1.5, "iterative", initial_state=init,
                            tmd_params={"friction_force": 0.0})
     x_exact = (X * np.exp(1j * w * co["time"])).real
     u_exact = (U * np.exp(1j * w * co["time"])).real
@@ -117,7 +121,7 @@ def test_linear_case_stays_on_analytic_steady_state() -> None:
 
 def test_iterative_converges_the_loop() -> None:
     tol = 1e-8
-    with master.CoSimPair(scheme="iterative", h=5e-3, tol=tol) as pair:
+    with master.CoSimPair(master.IterativeOptions(h=5e-3, tol=tol)) as pair:
         pair.reset(220.0, ratio72(), {"x": 0.01})
         assert pair.stats.init_residual_N <= 1e-9
         res0 = pair.coupling_residual()
@@ -132,15 +136,16 @@ def test_iterative_converges_the_loop() -> None:
         assert 0.0 < pair.stats.max_step_residual_N <= tol
         assert pair.stats.max_iterations > 1  # it did iterate
     # and a loose tolerance changes the result by little: the iteration converges to a limit
-    a = master.cosimulate(220.0, ratio72(), 2.0, 5e-3, "iterative", tol=1e-8)
-    b = master.cosimulate(220.0, ratio72(), 2.0, 5e-3, "iterative", tol=1e-3)
+    a = master.cosimulate(220.0, ratio72(), 2.0, master.IterativeOptions(h=5e-3, tol=1e-8))
+    b = master.cosimulate(220.0, ratio72(), 2.0, master.IterativeOptions(h=5e-3, tol=1e-3))
     assert np.max(np.abs(a["x"] - b["x"])) <= 1e-6
 
 
 def test_initialisation_exchange_is_consistent() -> None:
     """At t0 the recorded force must equal CoupledRig's (loop solved, not zero/delayed)."""
     init = {"x": 0.02, "v": -0.1, "relative_displacement": -0.01, "relative_velocity": 0.05}
-    co = master.cosimulate(220.0, ratio72(), 0.0, 5e-3, initial_state=init)
+    co = master.cosimulate(220.0, ratio72(), 0.0, master.scheme_options(h=5e-3),
+                           initial_state=init)
     ref = master.simulate_coupled(220.0, ratio72(), 0.0, 5e-3, initial_state=init)
     assert co["time"].shape == (1,)
     assert co["relative_force"][0] == pytest.approx(ref["relative_force"][0], rel=1e-12)
@@ -155,7 +160,7 @@ def schedule(t: float) -> float:
 def test_time_varying_ratio_schedule() -> None:
     h = 2e-3
     ref = master.simulate_coupled(220.0, schedule, 3.0, h)
-    co = master.cosimulate(220.0, schedule, 3.0, h, "iterative")
+    co = master.cosimulate(220.0, schedule, 3.0, master.IterativeOptions(h=h))
     assert np.allclose(co["cvt_ratio"], [schedule(t) for t in co["time"]], rtol=0, atol=1e-14)
     assert np.allclose(ref["cvt_ratio"], co["cvt_ratio"], rtol=0, atol=1e-14)
     amp = np.max(np.abs(ref["x"]))
@@ -163,14 +168,15 @@ def test_time_varying_ratio_schedule() -> None:
     assert err <= REL_TOL_X * amp
     # without the momentum transfer the structure misses the reaction of the TMD's
     # momentum-consistent jumps, and the total momentum drifts away from CoupledRig's
-    co_nt = master.cosimulate(220.0, schedule, 3.0, h, "iterative", momentum_transfer=False)
+    co_nt = master.cosimulate(220.0, schedule, 3.0,
+                              master.IterativeOptions(h=h, momentum_transfer=False))
     err_nt = np.max(np.abs(co_nt["x"] - ref["x"]))
     assert 5 * err < err_nt  # measured 1.3e-3 vs 2.3e-2 of the amplitude
 
 
 def test_communication_points_are_t0_plus_n_h() -> None:
     t0, h = 0.7, 0.1 / 3.0
-    with master.CoSimPair(scheme="jacobi", h=h) as pair:
+    with master.CoSimPair(master.JacobiOptions(h=h)) as pair:
         pair.reset(200.0, ratio72(), t0=t0)
         first = pair.run(t0 + 10 * h)
         second = pair.run(t0 + 25 * h + 0.5 * h, record_every=5)  # not on the grid: floor
@@ -178,7 +184,7 @@ def test_communication_points_are_t0_plus_n_h() -> None:
     assert np.array_equal(first["time"], t0 + np.arange(11) * h)
     assert np.array_equal(second["time"], t0 + np.array([15, 20, 25]) * h)
     # reset returns to t0 without re-instantiation and reproduces the run exactly
-    with master.CoSimPair(scheme="iterative") as pair:
+    with master.CoSimPair("iterative") as pair:
         pair.reset(230.0, ratio72())
         a = pair.run(0.5)
         pair.reset(230.0, ratio72())
@@ -188,29 +194,53 @@ def test_communication_points_are_t0_plus_n_h() -> None:
 
 
 @pytest.mark.parametrize("call, exc, field", [
-    (lambda: master.CoSimPair(h=0.0), ValueError, "h"),
-    (lambda: master.CoSimPair(h=-1e-3), ValueError, "h"),
-    (lambda: master.CoSimPair(scheme="newmark"), ValueError, "scheme"),
+    (lambda: master.CoSimPair(master.scheme_options(h=0.0)), ValueError, "h"),
+    (lambda: master.CoSimPair(master.scheme_options(h=-1e-3)), ValueError, "h"),
+    (lambda: master.CoSimPair("newmark"), ValueError, "scheme"),
     (lambda: master.CoSimPair(structure_params={"no_such_param": 1.0}), KeyError,
      "no_such_param"),
     (lambda: master.CoSimPair(tmd_params={"main_mass": 1.0}), KeyError, "main_mass"),
-    (lambda: master.CoSimPair(extrapolation=3), ValueError, "extrapolation"),
-    (lambda: master.CoSimPair(bogus_option=1), KeyError, "bogus_option"),
+    (lambda: master.CoSimPair(master.scheme_options(extrapolation=3)), ValueError,
+     "extrapolation"),
+    (lambda: master.CoSimPair(master.scheme_options(bogus_option=1)), KeyError,
+     "bogus_option"),
+    (lambda: master.scheme_options("jacobi", tol=1e-3), KeyError, "tol"),
+    (lambda: master.IterativeOptions(tol=0.0), ValueError, "tol"),
+    (lambda: master.IterativeOptions(max_iter=0), ValueError, "max_iter"),
+    (lambda: master.IterativeOptions(relaxation=1.5), ValueError, "relaxation"),
+    (lambda: master.GaussSeidelOptions(refine=0), ValueError, "refine"),
+    (lambda: master.CoSimPair(3e-3), TypeError, "options"),  # type: ignore[arg-type]
     (lambda: master.simulate_coupled(220.0, 1.0, 1.0, 0.0), ValueError, "h"),
     (lambda: master.simulate_coupled(220.0, 1.0, 1.0, 1e-3, params={"nope": 1}), KeyError,
      "nope"),
-    (lambda: master.cosimulate(220.0, 5.0, 1.0, 1e-3), ValueError, "cvt_ratio"),
-    (lambda: master.cosimulate(-5.0, 1.0, 1.0, 1e-3), ValueError, "speed_rpm"),
-    (lambda: master.cosimulate(220.0, 1.0, 1.0, 1e-3, initial_state={"y": 0.0}), KeyError,
-     "y"),
+    (lambda: master.cosimulate(220.0, 5.0, 1.0, master.scheme_options(h=1e-3)), ValueError,
+     "cvt_ratio"),
+    (lambda: master.cosimulate(-5.0, 1.0, 1.0, master.scheme_options(h=1e-3)), ValueError,
+     "speed_rpm"),
+    (lambda: master.cosimulate(220.0, 1.0, 1.0, master.scheme_options(h=1e-3),
+                               initial_state={"y": 0.0}), KeyError, "y"),
 ])
 def test_bad_arguments(call, exc, field) -> None:
     with pytest.raises(exc, match=field):
         call()
 
 
+def test_scheme_options() -> None:
+    for name, cls in master.SCHEMES.items():
+        opts = master.scheme_options(name)
+        assert type(opts) is cls and opts.scheme == name and opts.h == master.DEFAULT_STEP[name]
+        assert master.scheme_options(name, h=None) == opts
+    assert master.scheme_options() == master.IterativeOptions()
+    assert master.scheme_options("gauss_seidel", h=2e-3, refine=4) == \
+        master.GaussSeidelOptions(h=2e-3, refine=4)
+    with master.CoSimPair(master.scheme_options("jacobi", h=2e-3)) as pair:
+        assert (pair.scheme, pair.h) == ("jacobi", 2e-3)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        opts.h = 1e-3  # type: ignore[misc]
+
+
 def test_bad_run_arguments() -> None:
-    with master.CoSimPair(scheme="jacobi") as pair:
+    with master.CoSimPair("jacobi") as pair:
         with pytest.raises(RuntimeError, match="reset"):
             pair.run(1.0)
         pair.reset(220.0, 1.0)

@@ -192,8 +192,8 @@ class CosimPeriodMap:
         unknown = set(params) - structure - tmd
         if unknown:
             raise KeyError(f"co-simulation: unknown parameter(s) {sorted(unknown)}")
-        kw = {} if scheme is None else {"scheme": scheme}
-        self.pair = master.CoSimPair(h=self.h, structure_params=sp, tmd_params=tp, **kw)
+        self.pair = master.CoSimPair(master.scheme_options(scheme, h=self.h),
+                                     structure_params=sp, tmd_params=tp)
         self.speed_rpm, self.cvt_ratio = speed_rpm, cvt_ratio
         self.states = list(CORE_STATES)
         self.evaluations = 0

@@ -169,7 +169,8 @@ def run_fixed_coupled(sc: Scenario, ratio: float) -> Run:
 
 
 def _pair(sc: Scenario) -> master.CoSimPair:
-    return master.CoSimPair(h=sc.h, structure_params=sc.main_structure_params(),
+    return master.CoSimPair(master.scheme_options(h=sc.h),
+                            structure_params=sc.main_structure_params(),
                             tmd_params=dict(sc.tmd_params))
 
 

@@ -27,13 +27,11 @@ def run(args: argparse.Namespace) -> int:
     from .. import master, plots, relations
 
     r = relations.ratio_for_inertance(args.inertance)
-    scheme = args.scheme or master.DEFAULT_SCHEME
-    if scheme not in master.SCHEMES:
-        raise ValueError(f"--scheme {scheme!r}: unknown; known: {', '.join(master.SCHEMES)}")
-    h = args.step if args.step is not None else master.DEFAULT_STEP[scheme]
+    options = master.scheme_options(args.scheme, h=args.step)  # None: the defaults
+    scheme, h = options.scheme, options.h
     args.out.mkdir(parents=True, exist_ok=True)
-    co = master.cosimulate(speed_rpm=args.speed_rpm, cvt_ratio=r, t_end=args.t_end, h=h,
-                           scheme=scheme)
+    co = master.cosimulate(speed_rpm=args.speed_rpm, cvt_ratio=r, t_end=args.t_end,
+                           options=options)
     ref = master.simulate_coupled(speed_rpm=args.speed_rpm, cvt_ratio=r, t_end=args.t_end, h=h)
     err = float(np.max(np.abs(co["x"] - ref["x"])))
     header = "time,x_cosim,x_coupled,relative_force_cosim"

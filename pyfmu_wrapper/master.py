@@ -83,7 +83,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from . import fmus
+from . import fmus, relations
 
 Schedule = float | Callable[[float], float]
 
@@ -668,13 +668,13 @@ class CoSimPair:
 
     def _jump_force(self) -> float:
         """Force [N] over the coming step that gives the structure the reaction -m du' of the
-        TMD's momentum-consistent velocity jump (m + I_old) u' = (m + I_new) u'_new."""
+        TMD's momentum-consistent velocity jump, with the inertances TMDCVT reported."""
         I_old, I_new = self._pending_jump_I  # type: ignore[misc]
         self._pending_jump_I = None
-        w = self._w
         m = self._m
-        dw = w * ((m + I_old) / (m + I_new) - 1.0)
-        return -m * dw / self._h
+        # the jump is linear in u': the factor q = u'_new / u' (u' = 1), then du' = u' (q - 1)
+        q = relations.momentum_consistent_velocity(1.0, m, I_old, I_new)
+        return -m * (self._w * (q - 1.0)) / self._h
 
     def _advance(self, tn: float, hs: float, ha: list[float], hF: list[float], p: int,
                  f_extra: float) -> tuple[float, float]:

@@ -1,4 +1,7 @@
-"""Regenerate the CVTController's speed -> best-ratio table from the envelope sweep.
+"""The CVTController's speed -> best-ratio table: its lookup and its regeneration.
+
+``table_ratio`` is the lookup the FMU does with the table parameters (C ctl_table_ratio); the
+table is regenerated from the envelope sweep by
 
     python -m build_tools.controller_table [--points 26] [--lo 150] [--hi 250] [--grid 41]
 
@@ -21,9 +24,14 @@ import argparse
 import json
 import re
 import sys
+from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .tables import FMU_SRC
+
+if TYPE_CHECKING:
+    import numpy as np
 
 MODEL_DIR = FMU_SRC / "cvt_controller"
 TABLE_JSON = MODEL_DIR / "ratio_table.json"
@@ -133,6 +141,23 @@ def toml_block(speeds_rpm: list[float], ratios: list[float]) -> str:
                 f'main-mass amplitude at ratio_table_speed_{i:02d} (envelope sweep)"', ""]
     out.append(END)
     return "\n".join(out)
+
+
+def table_ratio(speed_rpm: float | np.ndarray, parameters: Mapping[str, float]) -> np.ndarray:
+    """Ratio [-] of the table at servo speed(s) [rpm]: linear between the first
+    ``ratio_table_points`` nodes ``ratio_table_speed_NN`` / ``ratio_table_ratio_NN`` of the
+    CVTController ``parameters``, constant outside them.
+
+    The FMU looks its table up the same way (ctl_table_ratio, same result up to rounding) but
+    only at its own speed estimate, behind the jump guard; it has no input or parameter to
+    evaluate the table at a chosen speed, so this is the reference for the callers that need
+    one (the run-up's starting ratio, plots of the table)."""
+    import numpy as np
+
+    n = int(parameters["ratio_table_points"])
+    s = np.array([parameters[f"ratio_table_speed_{i:02d}"] for i in range(n)], dtype=float)
+    r = np.array([parameters[f"ratio_table_ratio_{i:02d}"] for i in range(n)], dtype=float)
+    return np.interp(speed_rpm, s, r)
 
 
 def table_file() -> Path:

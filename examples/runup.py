@@ -20,7 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pyfmu_wrapper import runup
+from build_tools.controller_table import table_ratio
+from pyfmu_wrapper.apps import runup
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -52,7 +53,8 @@ def main(argv: list[str] | None = None) -> int:
         a1.plot(run.speed_rpm, run.cvt_ratio, label=label)
         a2.plot(run.speed_rpm, runup.running_envelope(run) * 1e3, label=label)
     s = np.linspace(sc.speed_start_rpm, sc.speed_end_rpm, 400)
-    a1.plot(s, runup.table_ratio(s), "k--", lw=0.8, label="table (steady-state optimum)")
+    table = table_ratio(s, runup.controller_parameters(controller))
+    a1.plot(s, table, "k--", lw=0.8, label="table (steady-state optimum)")
     a1.set_ylabel("CVT ratio [-]")
     a2.set_ylabel("envelope of x [mm]")
     a2.set_xlabel("servo speed [rpm]")

@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from build_tools.controller_table import table_ratio
 from pyfmu_wrapper import fmus
 from pyfmu_wrapper.analysis.steady_state import steady_state
 
@@ -57,8 +58,8 @@ def test_estimate_and_table_ratio(ctrl: fmus.Instance, speed: float) -> None:
     ctrl.initialize({"signal_lowpass": 0.05, "signal_baseline": 0.05})
     out = drive(ctrl, sine(speed, 0.01, 0.05, 2e-4), 12.0)
     assert abs(out["estimated_speed_rpm"][-1] - speed) < 0.2  # 0.1 %
-    s, r = table(ctrl)
-    assert out["cvt_ratio"][-1] == pytest.approx(np.interp(speed, s, r), abs=0.011)
+    assert out["cvt_ratio"][-1] == pytest.approx(table_ratio(speed, ctrl.info.parameters()),
+                                                 abs=0.011)
 
 
 def test_rate_limit_deadband_and_no_chatter(ctrl: fmus.Instance) -> None:
@@ -77,8 +78,8 @@ def test_rate_limit_deadband_and_no_chatter(ctrl: fmus.Instance) -> None:
     assert np.max(dr) >= rate * H * 0.999  # it did move at full rate
     assert -np.min(dr) <= rate_down * H * (1 + 1e-9)
     assert -np.min(dr) >= rate_down * H * 0.999
-    s, r = table(ctrl)
-    assert out["cvt_ratio"][-1] == pytest.approx(np.interp(230, s, r), abs=0.011)
+    assert out["cvt_ratio"][-1] == pytest.approx(table_ratio(230, ctrl.info.parameters()),
+                                                 abs=0.011)
     # once settled, constant forcing with noise: the command does not move at all
     noisy = drive(ctrl, lambda t: sig(t) + 3e-4 * math.sin(997.0 * t), 40.0, 20.0)
     assert np.ptp(noisy["cvt_ratio"]) == 0.0
@@ -146,7 +147,7 @@ def test_generated_table_matches_json_and_minimises_amplitude(ctrl: fmus.Instanc
     inst = fmus.Instance("CoupledRig")
     try:
         for speed, ratio in [(170.0, None), (214.0, None), (242.0, None)]:
-            ratio = float(np.interp(speed, s, r))
+            ratio = float(table_ratio(speed, ctrl.info.parameters()))
             a0 = steady_state(speed, ratio, instance=inst).amplitude_m
             for dr in (-0.03, 0.03):
                 rr = min(max(ratio + dr, lo), hi)
@@ -175,8 +176,8 @@ def test_energy_gate_lowers_the_ratio_only_near_tmd_turning_points(ctrl: fmus.In
             vel_at_decrease.append(abs(vel))
             n_dec += 1
         r_prev = r
-    s, rr = table(ctrl)
-    assert r_prev == pytest.approx(np.interp(240, s, rr), abs=0.011)  # it still got there
+    # it still got there
+    assert r_prev == pytest.approx(table_ratio(240, ctrl.info.parameters()), abs=0.011)
     if gate:
         assert max(vel_at_decrease) < gate * 0.5
     else:

@@ -1,4 +1,4 @@
-"""Run-up and run-down of the rig with automatic CVT ratio control (issue 6).
+"""Run-up and run-down of the rig with automatic CVT ratio control.
 
 Three FMUs are co-simulated on one communication grid t_n = n h:
 
@@ -37,6 +37,8 @@ from pathlib import Path
 
 import numpy as np
 from scipy.optimize import minimize_scalar
+
+from build_tools.controller_table import table_ratio
 
 from .. import fmus, master
 from ..analysis.steady_state import hermite_extrema, steady_state
@@ -182,16 +184,11 @@ def run_fixed(sc: Scenario, ratio: float) -> Run:
     return Run(out["time"], sc.speed(out["time"]), out["x"], out["v"], out["cvt_ratio"])
 
 
-def table_ratio(speed_rpm: float | np.ndarray,
-                controller: Mapping[str, float] | None = None) -> np.ndarray:
-    """The controller's table: best ratio [-] at servo speed(s) [rpm] (linear
-    interpolation of the CVTController parameters ratio_table_*)."""
+def controller_parameters(controller: Mapping[str, float] | None = None) -> dict[str, float]:
+    """CVTController parameter values: the FMU's start values with ``controller`` applied."""
     p = dict(fmus.info("CVTController").parameters())
     p.update(controller or {})
-    n = int(p["ratio_table_points"])
-    s = np.array([p[f"ratio_table_speed_{i:02d}"] for i in range(n)])
-    r = np.array([p[f"ratio_table_ratio_{i:02d}"] for i in range(n)])
-    return np.interp(speed_rpm, s, r)
+    return p
 
 
 def run_adaptive(sc: Scenario, progress: bool = False,
@@ -206,7 +203,7 @@ def run_adaptive(sc: Scenario, progress: bool = False,
     if not (math.isfinite(sensor_noise_m) and sensor_noise_m >= 0.0):
         raise ValueError(f"sensor_noise_m = {sensor_noise_m!r} must be finite and >= 0")
     rng = np.random.default_rng(seed)
-    r0 = float(table_ratio(sc.speed_start_rpm, sc.controller))
+    r0 = float(table_ratio(sc.speed_start_rpm, controller_parameters(sc.controller)))
     init = _initial_state(sc, r0)
     n_end = _steps(sc)
     rec = np.empty((n_end + 1, 7))
@@ -338,7 +335,7 @@ def steady_envelope() -> dict[str, list[float]]:
 
 def write_outputs(out_dir: Path, results: dict, runs: dict[str, dict[str, Run]],
                   scenario: Scenario, decimate: int = 4) -> list[Path]:
-    """runup.json (exactly the issue's schema), runup_details.json (everything, with the
+    """runup.json (the summary per direction and case), runup_details.json (everything, with the
     scenario and the CoupledRig replays), runup_<dir>.csv and the two plots (PNG)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []

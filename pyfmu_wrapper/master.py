@@ -6,71 +6,34 @@ Connections (paper eqs 12-13 split at the TMD's attachment point):
     TMDCVT.relative_force        -> MainStructure.tmd_force    (N)
     cvt_ratio (constant or r(t)) -> TMDCVT.cvt_ratio           (1)
 
-Both connections have direct feed-through (a depends on tmd_force with gain 1/M; the force
-depends on a with gain F1 = -m I/(m + I) through the inerter), so the pair is an algebraic loop
-at every communication point. Both outputs are affine in the inputs, and the two gains are read
-from the FMUs' analytic directional derivatives, so one Newton step (a closed-form 2x2 solve)
-makes the coupling values consistent: ``a* = (a_s + J_s (F_t - J_t a_in - F_in))/(1 - J_s J_t)``,
-``F* = F_t + J_t (a* - a_in)``. This "loop solve" is done at the initialisation exchange and
-at every communication point of every scheme; the schemes differ in what the FMUs see *inside*
-a macro step:
+Communication points are t0 + n h (integer n, never accumulated). Both connections have
+direct feed-through, so the pair is an algebraic loop; both outputs are affine in the inputs,
+and at the initialisation exchange and at every communication point the loop is solved in
+closed form with the feed-through gains read from the FMUs' directional derivatives (the
+"loop solve"): the coupling values are consistent at every point of every scheme.
+
+Inside a macro step (options: JacobiOptions, GaussSeidelOptions, IterativeOptions):
 
 ``jacobi``
-    Both FMUs step in parallel; each input follows the polynomial extrapolated from the
-    consistent coupling values at the last ``extrapolation + 1`` communication points
-    (order 0, 1 or 2, passed with fmi2SetRealInputDerivatives).
+    both FMUs step in parallel; each input follows the polynomial of order ``extrapolation``
+    through the last consistent values (fmi2SetRealInputDerivatives).
 ``gauss_seidel``
-    MainStructure steps first with the extrapolated force (its a at t+h, corrected to the
-    predicted force, is the end point), then TMDCVT steps with base_acceleration
-    interpolated through that end point (order ``extrapolation``).
+    MainStructure steps first on the extrapolated force; TMDCVT then steps with
+    base_acceleration interpolated through MainStructure's end point.
 ``iterative``
-    Both FMU states are saved (fmi2GetFMUstate into reused buffers); the step is repeated
-    from the saved states with input polynomials interpolating the current end-point guess,
-    the end point is re-solved (Newton with the feed-through Jacobian), and the iteration
-    stops when the end-point update is below ``tol`` (force units: |dF| + M |da| <= tol N),
-    with optional relaxation. This is a waveform iteration of the whole macro step; it
-    converges fast because the direct feed-through is removed by the Newton loop solve and
-    only the O((h omega)^2) dynamic coupling over one step remains.
+    the step is repeated from saved FMU states with inputs interpolating the end-point guess,
+    the end point is loop-solved again, until it moves by less than ``tol`` (|dF| + M |da|, N).
 
-Friction reversals: the dry-friction force (eq 7) jumps by 2 d m/(m + I) whenever the relative
-velocity u' changes sign, which no input polynomial resolves. When d > 0 every scheme therefore
-(option ``refine``, default 8) saves both FMU states before each macro step (fmi2GetFMUstate into
-one reused buffer per FMU) and, if u' changed sign over the step, rolls back and redoes the step as
-``refine`` sub-steps on the grid t0 + (n refine + j) h/refine; the input history is restarted
-after a reversal (``restart_at_reversal``) so no polynomial is fitted through the jump.
+Friction reversals (``refine``): where the TMD's relative velocity changes sign over a step
+(the dry-friction force jumps there), the step is rolled back and redone as ``refine``
+sub-steps, and the input history restarts after it (``restart_at_reversal``).
 
-What the input derivatives buy (benchmarks/cosim_convergence.py, 220 rpm, I = 7.2 kg, 4 s from
-rest, max |x - x_CoupledRig|): without friction (d = 0) the observed orders are 1, 2, 3 for
-input polynomials of order 0, 1, 2 (fmi2SetRealInputDerivatives orders 1 and 2) for jacobi and
-gauss_seidel, 2 and 3 for iterative; at h = 4 ms order 2 is 160x (jacobi) more accurate than
-held inputs. With the paper's friction the reversals cap the orders at ~2, and order 2 is still
-49x (jacobi), 74x (gauss_seidel) better than held inputs at h = 4 ms.
+Momentum transfer (``momentum_transfer``): a ratio schedule is sampled at the communication
+points and held over each step. When the inertance changes, TMDCVT keeps (m + I) u'; the
+master applies the reaction -m du' to the structure as a force over the next step, so the
+total momentum (M + m) x' + m u' is conserved as in CoupledRig.
 
-Communication points are t0 + n h with integer n (never accumulated). A cvt_ratio schedule is
-sampled at the communication points and held over each step (as the FMUs do); when the ratio
-changes, TMDCVT keeps its generalized momentum (m + I) u' with the base held, which creates
-linear momentum m du'; with ``momentum_transfer=True`` (default) the master applies the
-opposite impulse to the structure as a force over the step, so the total momentum
-(M + m) x' + m u' is conserved as in CoupledRig (for a 1.2 +- 0.6 ratio sweep: x error 0.13 %
-of the amplitude instead of 2.3 % without it).
-
-Defaults (``DEFAULT_STEP``, each scheme's step): the steady-state amplitude max|x| of the
-co-simulation vs CoupledRig, started from the same CoupledRig state after 150 periods and run
-60 periods, for the six paper settings x 21 speeds 150:5:250 rpm (``python
-benchmarks/cosim_convergence.py --steady --scheme S --h H --speeds ...``), worst case:
-
-    scheme        h [ms]  worst |dA/A|               cost / CoupledRig on the same grid
-    iterative       5     1.7e-3 (2.4 kg, 245 rpm)   5.7x  (tol 1e-2 N: ~2 passes per step)
-    gauss_seidel    4     2.5e-3 (4.2 kg, 200 rpm)   2.9x
-    jacobi          3     2.7e-3 (4.2 kg, 200 rpm)   3.1x
-    (10 speeds only: jacobi 2 ms 0.9e-3; gauss_seidel 5 ms 6.7e-3 and iterative 8 ms
-    5.3e-3 exceed 0.5 %)
-
-Absolute cost per simulated second on this shared 2-core machine, lightly loaded: iterative
-~11 ms, gauss_seidel ~6.5 ms, jacobi ~8 ms (CoupledRig ~2-3 ms); under a load of ~10 these
-become 30, 10 and 16 ms. gauss_seidel at 4 ms is the cheapest setting inside 0.5 %; the default
-scheme is ``iterative`` at 5 ms, which solves the loop over every macro step and has the
-largest margin.
+Method, defaults and measured accuracy: docs/cosimulation.md.
 """
 
 from __future__ import annotations
@@ -91,8 +54,8 @@ STATE_KEYS = ("x", "v", "relative_displacement", "relative_velocity")
 OUTPUT_KEYS = ("time", "x", "v", "a", "relative_displacement", "relative_velocity",
                "relative_force", "cvt_ratio")
 DEFAULT_SCHEME = "iterative"
-# macro step [s] per scheme chosen so that steady-state amplitudes are within 0.5 % of
-# CoupledRig for the six paper settings over 150-250 rpm (benchmarks/cosim_convergence.py)
+# macro step [s] per scheme: steady-state amplitudes within 0.5 % of CoupledRig for the six
+# paper settings over 150-250 rpm (docs/cosimulation.md, benchmarks/cosim_convergence.py)
 DEFAULT_STEP = {"jacobi": 3e-3, "gauss_seidel": 4e-3, "iterative": 5e-3}
 DEFAULT_H = DEFAULT_STEP[DEFAULT_SCHEME]
 

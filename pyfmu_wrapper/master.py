@@ -72,9 +72,9 @@ def _check_step(h: float) -> float:
     return h
 
 
-def _check_integer(name: str, value: object, ok: Callable[[int], bool], rule: str) -> int:
+def _check_integer(name: str, value: Any, ok: Callable[[int], bool], rule: str) -> int:
     try:
-        i = int(value)  # type: ignore[call-overload]
+        i = int(value)
     except (TypeError, ValueError):
         i = None
     if i is None or i != value or not ok(i):
@@ -226,7 +226,7 @@ class _Raw:
         self.set_state = dll.fmi2SetFMUstate
         self.free_state = dll.fmi2FreeFMUstate
         self.dd = dll.fmi2GetDirectionalDerivative
-        names = [name for name, _ in out_type._fields_]  # type: ignore[misc]
+        names = [field[0] for field in out_type._fields_]
         self.n_out = len(names)
         self.out_vr = (c_uint * self.n_out)(*[inst.vr(n) for n in names])
         self.out = out_type()
@@ -426,6 +426,9 @@ class CoSimPair:
         self._momentum_transfer = self.options.momentum_transfer and bool(
             tp["momentum_consistent"])
         self._iterative = isinstance(self.options, IterativeOptions)
+        if isinstance(self.options, IterativeOptions):
+            self._tol, self._max_iter = self.options.tol, self.options.max_iter
+            self._relaxation = self.options.relaxation
         self._s = _Raw(fmus.Instance("MainStructure", "CS"), _StructureOut, "tmd_force")
         self._t = _Raw(fmus.Instance("TMDCVT", "CS"), _TmdOut, "base_acceleration")
         self._ratio_vr = (c_uint * 1)(self._t.inst.vr("cvt_ratio"))
@@ -566,7 +569,10 @@ class CoSimPair:
         h, t0 = self._h, self._t0
         s, t = self._s, self._t
         ha, hF = self._ha, self._hF
-        f_extra = self._jump_force() if self._pending_jump_I is not None else 0.0
+        f_extra = 0.0
+        if self._pending_jump_I is not None:
+            f_extra = self._jump_force(*self._pending_jump_I)
+            self._pending_jump_I = None
         refine = self._refine > 1
         w_n = self._w
         if refine and not self._iterative:  # the iterative step saves the same point itself
@@ -629,11 +635,9 @@ class CoSimPair:
             self._pending_jump_I = (I_old, self._I_now)
         return True
 
-    def _jump_force(self) -> float:
+    def _jump_force(self, I_old: float, I_new: float) -> float:
         """Force [N] over the coming step that gives the structure the reaction -m du' of the
-        TMD's momentum-consistent velocity jump, with the inertances TMDCVT reported."""
-        I_old, I_new = self._pending_jump_I  # type: ignore[misc]
-        self._pending_jump_I = None
+        TMD's momentum-consistent velocity jump, with the inertances [kg] TMDCVT reported."""
         m = self._m
         # the jump is linear in u': the factor q = u'_new / u' (u' = 1), then du' = u' (q - 1)
         q = relations.momentum_consistent_velocity(1.0, m, I_old, I_new)
@@ -689,11 +693,10 @@ class CoSimPair:
         a_g = ha[2] + da1 * hs + 0.5 * da2 * hs * hs
         F_g = hF[2] + dF1 * hs + 0.5 * dF2 * hs * hs
         pi = max(p, 1)
-        opts: IterativeOptions = self.options  # type: ignore[assignment]
-        M, tol, w = self._M, opts.tol, opts.relaxation
+        M, tol, w = self._M, self._tol, self._relaxation
         a_in, F_in = t.in_val[0], s.in_val[0]
         res = math.inf
-        for it in range(1, opts.max_iter + 1):
+        for it in range(1, self._max_iter + 1):
             if it > 1:
                 s.restore()
                 t.restore()
@@ -776,7 +779,7 @@ def simulate_coupled(speed_rpm: float, cvt_ratio: Schedule, t_end: float, h: flo
     record_every = _check_record_every(record_every)
     constant = not callable(cvt_ratio)
     n_end = _grid_count(float(t_end), t0, t0, h)
-    names = [name for name, _ in _RigOut._fields_]
+    names = [field[0] for field in _RigOut._fields_]
     inst = fmus.Instance("CoupledRig", "CS")
     try:
         values = dict(p, speed_rpm=speed, cvt_ratio=r_of_t(t0), **init)

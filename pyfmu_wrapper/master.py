@@ -555,48 +555,53 @@ class CoSimPair:
                 self._record(rec, k)
                 k += 1
             self._first_run = False
-        for n in range(n_start, n_end):
-            self._macro_step(n)
-            if (n + 1) % record_every == 0:
-                self._record(rec, k, fresh=True)
-                k += 1
+        k = self._macro_steps(n_start, n_end, record_every, rec, k)
         self.stats.macro_steps += n_end - n_start
         return {key: rec[:k, i].copy() for i, key in enumerate(OUTPUT_KEYS)}
 
-    def _macro_step(self, n: int) -> None:
-        """From t0 + n h to t0 + (n + 1) h: the scheme's step (redone in sub-steps at a
-        friction reversal), the ratio of the new point, the input history."""
+    def _macro_steps(self, n_start: int, n_end: int, record_every: int, rec: np.ndarray,
+                     k: int) -> int:
+        """Macro steps from t0 + n_start h to t0 + n_end h, each: the scheme's step (redone
+        in sub-steps at a friction reversal), the ratio of the new point, the input history;
+        every ``record_every``-th point goes into rec from row k. Returns the next row."""
         h, t0 = self._h, self._t0
         s, t = self._s, self._t
         ha, hF = self._ha, self._hF
-        f_extra = 0.0
-        if self._pending_jump_I is not None:
-            f_extra = self._jump_force(*self._pending_jump_I)
-            self._pending_jump_I = None
+        const, restart = self._constant_ratio, self._restart
         refine = self._refine > 1
-        w_n = self._w
-        if refine and not self._iterative:  # the iterative step saves the same point itself
-            s.save()
-            t.save()
-        p = min(self.options.extrapolation, self._nhist)
-        a, F = self._advance(t0 + n * h, h, ha, hF, p, f_extra)
-        if refine and w_n * t.out.relative_velocity <= 0.0:
-            a, F = self._refined_step(n, f_extra)
-        self._n = n + 1
-        if not self._constant_ratio and self._set_ratio(self._r(t0 + (n + 1) * h)):
-            s.read()
-            a, F = self._loop_solve(s.out.a, t.out.relative_force, t.in_val[0], s.in_val[0])
-            s.set_input(F)
-            t.set_input(a)
-        self._a, self._F = a, F
-        ha[0], ha[1], ha[2] = ha[1], ha[2], a
-        hF[0], hF[1], hF[2] = hF[1], hF[2], F
-        w = t.out.relative_velocity
-        if self._restart and w * self._w <= 0.0:
-            self._nhist = 0  # friction jump: polynomials through it would ring
-        else:
-            self._nhist = min(self._nhist + 1, 2)
-        self._w = w
+        save = refine and not self._iterative  # the iterative step saves the same point itself
+        p_max = self.options.extrapolation
+        for n in range(n_start, n_end):
+            f_extra = 0.0
+            if self._pending_jump_I is not None:
+                f_extra = self._jump_force(*self._pending_jump_I)
+                self._pending_jump_I = None
+            w_n = self._w
+            if save:
+                s.save()
+                t.save()
+            a, F = self._advance(t0 + n * h, h, ha, hF, min(p_max, self._nhist), f_extra)
+            if refine and w_n * t.out.relative_velocity <= 0.0:
+                a, F = self._refined_step(n, f_extra)
+            self._n = n + 1
+            if not const and self._set_ratio(self._r(t0 + (n + 1) * h)):
+                s.read()
+                a, F = self._loop_solve(s.out.a, t.out.relative_force, t.in_val[0], s.in_val[0])
+                s.set_input(F)
+                t.set_input(a)
+            self._a, self._F = a, F
+            ha[0], ha[1], ha[2] = ha[1], ha[2], a
+            hF[0], hF[1], hF[2] = hF[1], hF[2], F
+            w = t.out.relative_velocity
+            if restart and w * self._w <= 0.0:
+                self._nhist = 0  # friction jump: polynomials through it would ring
+            else:
+                self._nhist = min(self._nhist + 1, 2)
+            self._w = w
+            if (n + 1) % record_every == 0:
+                self._record(rec, k, fresh=True)
+                k += 1
+        return k
 
     def _refined_step(self, n: int, f_extra: float) -> tuple[float, float]:
         """A relative-velocity reversal inside step n: the friction force jumps by

@@ -6,121 +6,215 @@ Connections (paper eqs 12-13 split at the TMD's attachment point):
     TMDCVT.relative_force        -> MainStructure.tmd_force    (N)
     cvt_ratio (constant or r(t)) -> TMDCVT.cvt_ratio           (1)
 
-Both connections have direct feed-through (a depends on tmd_force with gain 1/M; the force
-depends on a with gain F1 = -m I/(m + I) through the inerter), so the pair is an algebraic loop
-at every communication point. Both outputs are affine in the inputs, and the two gains are read
-from the FMUs' analytic directional derivatives, so one Newton step (a closed-form 2x2 solve)
-makes the coupling values consistent: ``a* = (a_s + J_s (F_t - J_t a_in - F_in))/(1 - J_s J_t)``,
-``F* = F_t + J_t (a* - a_in)``. This "loop solve" is done at the initialisation exchange and
-at every communication point of every scheme; the schemes differ in what the FMUs see *inside*
-a macro step:
+Communication points are t0 + n h (integer n, never accumulated). Both connections have
+direct feed-through, so the pair is an algebraic loop; both outputs are affine in the inputs,
+and at the initialisation exchange and at every communication point the loop is solved in
+closed form with the feed-through gains read from the FMUs' directional derivatives (the
+"loop solve"): the coupling values are consistent at every point of every scheme.
+
+Inside a macro step (options: JacobiOptions, GaussSeidelOptions, IterativeOptions):
 
 ``jacobi``
-    Both FMUs step in parallel; each input follows the polynomial extrapolated from the
-    consistent coupling values at the last ``extrapolation + 1`` communication points
-    (order 0, 1 or 2, passed with fmi2SetRealInputDerivatives).
+    both FMUs step in parallel; each input follows the polynomial of order ``extrapolation``
+    through the last consistent values (fmi2SetRealInputDerivatives).
 ``gauss_seidel``
-    MainStructure steps first with the extrapolated force (its a at t+h, corrected to the
-    predicted force, is the end point), then TMDCVT steps with base_acceleration
-    interpolated through that end point (order ``extrapolation``).
+    MainStructure steps first on the extrapolated force; TMDCVT then steps with
+    base_acceleration interpolated through MainStructure's end point.
 ``iterative``
-    Both FMU states are saved (fmi2GetFMUstate into reused buffers); the step is repeated
-    from the saved states with input polynomials interpolating the current end-point guess,
-    the end point is re-solved (Newton with the feed-through Jacobian), and the iteration
-    stops when the end-point update is below ``tol`` (force units: |dF| + M |da| <= tol N),
-    with optional relaxation. This is a waveform iteration of the whole macro step; it
-    converges fast because the direct feed-through is removed by the Newton loop solve and
-    only the O((h omega)^2) dynamic coupling over one step remains.
+    the step is repeated from saved FMU states with inputs interpolating the end-point guess,
+    the end point is loop-solved again, until it moves by less than ``tol`` (|dF| + M |da|, N).
 
-Friction reversals: the dry-friction force (eq 7) jumps by 2 d m/(m + I) whenever the relative
-velocity u' changes sign, which no input polynomial resolves. When d > 0 every scheme therefore
-(option ``refine``, default 8) saves both FMU states before each macro step (fmi2GetFMUstate into
-one reused buffer per FMU) and, if u' changed sign over the step, rolls back and redoes the step as
-``refine`` sub-steps on the grid t0 + (n refine + j) h/refine; the input history is restarted
-after a reversal (``restart_at_reversal``) so no polynomial is fitted through the jump.
+Friction reversals (``refine``): where the TMD's relative velocity changes sign over a step
+(the dry-friction force jumps there), the step is rolled back and redone as ``refine``
+sub-steps, and the input history restarts after it (``restart_at_reversal``).
 
-What the input derivatives buy (benchmarks/cosim_convergence.py, 220 rpm, I = 7.2 kg, 4 s from
-rest, max |x - x_CoupledRig|): without friction (d = 0) the observed orders are 1, 2, 3 for
-input polynomials of order 0, 1, 2 (fmi2SetRealInputDerivatives orders 1 and 2) for jacobi and
-gauss_seidel, 2 and 3 for iterative; at h = 4 ms order 2 is 160x (jacobi) more accurate than
-held inputs. With the paper's friction the reversals cap the orders at ~2, and order 2 is still
-49x (jacobi), 74x (gauss_seidel) better than held inputs at h = 4 ms.
+Momentum transfer (``momentum_transfer``): a ratio schedule is sampled at the communication
+points and held over each step. When the inertance changes, TMDCVT keeps (m + I) u'; the
+master applies the reaction -m du' to the structure as a force over the next step, so the
+total momentum (M + m) x' + m u' is conserved as in CoupledRig.
 
-Communication points are t0 + n h with integer n (never accumulated). A cvt_ratio schedule is
-sampled at the communication points and held over each step (as the FMUs do); when the ratio
-changes, TMDCVT keeps its generalized momentum (m + I) u' with the base held, which creates
-linear momentum m du'; with ``momentum_transfer=True`` (default) the master applies the
-opposite impulse to the structure as a force over the step, so the total momentum
-(M + m) x' + m u' is conserved as in CoupledRig (for a 1.2 +- 0.6 ratio sweep: x error 0.13 %
-of the amplitude instead of 2.3 % without it).
-
-Defaults (``DEFAULT_STEP``, each scheme's step): the steady-state amplitude max|x| of the
-co-simulation vs CoupledRig, started from the same CoupledRig state after 150 periods and run
-60 periods, for the six paper settings x 21 speeds 150:5:250 rpm (``python
-benchmarks/cosim_convergence.py --steady --scheme S --h H --speeds ...``), worst case:
-
-    scheme        h [ms]  worst |dA/A|               cost / CoupledRig on the same grid
-    iterative       5     1.7e-3 (2.4 kg, 245 rpm)   5.7x  (tol 1e-2 N: ~2 passes per step)
-    gauss_seidel    4     2.5e-3 (4.2 kg, 200 rpm)   2.9x
-    jacobi          3     2.7e-3 (4.2 kg, 200 rpm)   3.1x
-    (10 speeds only: jacobi 2 ms 0.9e-3; gauss_seidel 5 ms 6.7e-3 and iterative 8 ms
-    5.3e-3 exceed 0.5 %)
-
-Absolute cost per simulated second on this shared 2-core machine, lightly loaded: iterative
-~11 ms, gauss_seidel ~6.5 ms, jacobi ~8 ms (CoupledRig ~2-3 ms); under a load of ~10 these
-become 30, 10 and 16 ms. gauss_seidel at 4 ms is the cheapest setting inside 0.5 %; the default
-scheme is ``iterative`` at 5 ms, which solves the loop over every macro step and has the
-largest margin.
+Method, defaults and measured accuracy: docs/cosimulation.md.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from ctypes import byref, c_double, c_int, c_uint, c_void_p
-from dataclasses import dataclass
+from ctypes import POINTER, Structure, byref, c_double, c_int, c_uint, c_void_p, cast, pointer
+from dataclasses import dataclass, fields
+from typing import Any, ClassVar
 
 import numpy as np
 
-from . import fmus
+from . import fmus, relations
 
 Schedule = float | Callable[[float], float]
 
-SCHEMES = ("jacobi", "gauss_seidel", "iterative")
 STATE_KEYS = ("x", "v", "relative_displacement", "relative_velocity")
 OUTPUT_KEYS = ("time", "x", "v", "a", "relative_displacement", "relative_velocity",
                "relative_force", "cvt_ratio")
 DEFAULT_SCHEME = "iterative"
-# macro step [s] per scheme chosen so that steady-state amplitudes are within 0.5 % of
-# CoupledRig for the six paper settings over 150-250 rpm (benchmarks/cosim_convergence.py)
+# macro step [s] per scheme: steady-state amplitudes within 0.5 % of CoupledRig for the six
+# paper settings over 150-250 rpm (docs/cosimulation.md, benchmarks/cosim_convergence.py)
 DEFAULT_STEP = {"jacobi": 3e-3, "gauss_seidel": 4e-3, "iterative": 5e-3}
 DEFAULT_H = DEFAULT_STEP[DEFAULT_SCHEME]
-SCHEME_OPTIONS = {"extrapolation", "tol", "max_iter", "relaxation", "momentum_transfer",
-                  "refine", "restart_at_reversal"}
 
 
 class CouplingError(RuntimeError):
     """An FMU call failed or the coupling iteration did not converge."""
 
 
-@dataclass
-class CoSimStats:
-    """Counters of the last reset: macro steps, FMU steps, loop residuals."""
+# -- options -------------------------------------------------------------------------------
+def _check_step(h: float) -> float:
+    h = float(h)
+    if not math.isfinite(h) or h <= 0.0:
+        raise ValueError(f"h = {h} s: the communication step must be finite and > 0")
+    return h
 
-    macro_steps: int = 0
-    fmu_steps: int = 0
-    iterations: int = 0  # iterative scheme: total passes over (sub-)steps
-    max_iterations: int = 0
-    max_step_residual_N: float = 0.0
-    not_converged: int = 0
-    refined_steps: int = 0
-    init_residual_N: float = 0.0
+
+def _check_integer(name: str, value: Any, ok: Callable[[int], bool], rule: str) -> int:
+    try:
+        i = int(value)
+    except (TypeError, ValueError):
+        i = None
+    if i is None or i != value or not ok(i):
+        raise ValueError(f"{name} = {value}: {rule}")
+    return i
+
+
+@dataclass(frozen=True, kw_only=True)
+class SchemeOptions:
+    """Options every scheme has.
+
+    h: communication (macro) step [s].
+    extrapolation: polynomial order (0, 1, 2) of the inputs inside a step.
+    refine: sub-steps of a step containing a friction reversal (1 = no refinement).
+    restart_at_reversal: restart the input history after a friction reversal.
+    momentum_transfer: apply the reaction of a TMD momentum jump (ratio change) to the
+    structure."""
+
+    scheme: ClassVar[str]
+    h: float
+    extrapolation: int = 2
+    refine: int = 8
+    restart_at_reversal: bool = True
+    momentum_transfer: bool = True
+
+    def __post_init__(self) -> None:
+        self._set("h", _check_step(self.h))
+        self._set("extrapolation", _check_integer("extrapolation", self.extrapolation,
+                                                  lambda p: p in (0, 1, 2), "must be 0, 1 or 2"))
+        self._set("refine", _check_integer("refine", self.refine, lambda m: m >= 1,
+                                           "must be an integer >= 1"))
+        self._set("restart_at_reversal", bool(self.restart_at_reversal))
+        self._set("momentum_transfer", bool(self.momentum_transfer))
+
+    def _set(self, name: str, value: object) -> None:
+        object.__setattr__(self, name, value)  # frozen: normalised once, here
+
+
+@dataclass(frozen=True, kw_only=True)
+class JacobiOptions(SchemeOptions):
+    """Jacobi: both FMUs step in parallel on extrapolated inputs."""
+
+    scheme: ClassVar[str] = "jacobi"
+    h: float = DEFAULT_STEP["jacobi"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class GaussSeidelOptions(SchemeOptions):
+    """Gauss-Seidel: MainStructure first, TMDCVT on the interpolated acceleration."""
+
+    scheme: ClassVar[str] = "gauss_seidel"
+    h: float = DEFAULT_STEP["gauss_seidel"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class IterativeOptions(SchemeOptions):
+    """Waveform iteration of each macro step from saved FMU states.
+
+    tol: end-point tolerance [N] on |dF| + M |da|.
+    max_iter: passes per step before giving up (counted in CoSimStats.not_converged).
+    relaxation: under-relaxation factor in (0, 1] of the end-point update."""
+
+    scheme: ClassVar[str] = "iterative"
+    h: float = DEFAULT_STEP["iterative"]
+    tol: float = 1e-2
+    max_iter: int = 20
+    relaxation: float = 1.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        tol = float(self.tol)
+        if not tol > 0.0:
+            raise ValueError(f"tol = {tol}: must be > 0")
+        self._set("tol", tol)
+        self._set("max_iter", _check_integer("max_iter", self.max_iter, lambda n: n >= 1,
+                                             "must be >= 1"))
+        relaxation = float(self.relaxation)
+        if not 0.0 < relaxation <= 1.0:
+            raise ValueError(f"relaxation = {relaxation}: must be in (0, 1]")
+        self._set("relaxation", relaxation)
+
+
+SCHEMES: dict[str, type[SchemeOptions]] = {
+    "jacobi": JacobiOptions, "gauss_seidel": GaussSeidelOptions, "iterative": IterativeOptions}
+
+
+def scheme_options(scheme: str | None = None, **overrides: Any) -> SchemeOptions:
+    """The options of ``scheme`` (None: DEFAULT_SCHEME) with the given fields changed;
+    ``h=None`` keeps the scheme's DEFAULT_STEP."""
+    name = DEFAULT_SCHEME if scheme is None else scheme
+    cls = SCHEMES.get(name) if isinstance(name, str) else None
+    if cls is None:
+        raise ValueError(f"scheme = {scheme!r}: unknown; known: {', '.join(SCHEMES)}")
+    if "h" in overrides and overrides["h"] is None:
+        del overrides["h"]
+    known = [f.name for f in fields(cls)]
+    unknown = set(overrides) - set(known)
+    if unknown:
+        raise KeyError(f"scheme_options: unknown option(s) {sorted(unknown)} for {name}; "
+                       f"known: {known}")
+    return cls(**overrides)
+
+
+def _resolve_options(options: SchemeOptions | str | None) -> SchemeOptions:
+    if options is None or isinstance(options, str):
+        return scheme_options(options)
+    if type(options) not in SCHEMES.values():
+        raise TypeError(f"options = {options!r}: expected a scheme name or one of "
+                        f"{', '.join(c.__name__ for c in SCHEMES.values())}")
+    return options
+
+
+# -- FMU access ----------------------------------------------------------------------------
+class _StructureOut(Structure):
+    """MainStructure outputs read at a communication point (the fmi2GetReal value array)."""
+
+    _fields_ = [("x", c_double), ("v", c_double), ("a", c_double)]
+
+
+class _TmdOut(Structure):
+    """TMDCVT outputs read at a communication point (the fmi2GetReal value array)."""
+
+    _fields_ = [("relative_displacement", c_double), ("relative_velocity", c_double),
+                ("relative_force", c_double), ("inertance", c_double),
+                ("applied_cvt_ratio", c_double)]
+
+
+class _RigOut(Structure):
+    """CoupledRig outputs recorded by simulate_coupled (the fmi2GetReal value array)."""
+
+    _fields_ = [(name, c_double) for name in (
+        "x", "v", "a", "relative_displacement", "relative_velocity", "relative_force",
+        "applied_cvt_ratio", "y")]
 
 
 class _Raw:
-    """Raw ctypes access to one FMI 2.0 CS instance: prebuilt value-reference arrays."""
+    """Raw ctypes access to one FMI 2.0 CS instance: prebuilt value-reference arrays; the
+    outputs are read into ``out``, a Structure whose fields are the output variables."""
 
-    def __init__(self, inst: fmus.Instance, outputs: tuple[str, ...], inp: str) -> None:
+    def __init__(self, inst: fmus.Instance, out_type: type[Structure], inp: str) -> None:
         self.inst = inst
         dll = inst.fmu.dll
         self.c = inst.fmu.component
@@ -132,9 +226,13 @@ class _Raw:
         self.set_state = dll.fmi2SetFMUstate
         self.free_state = dll.fmi2FreeFMUstate
         self.dd = dll.fmi2GetDirectionalDerivative
-        self.out_vr = (c_uint * len(outputs))(*[inst.vr(n) for n in outputs])
-        self.out = (c_double * len(outputs))()
-        self.n_out = len(outputs)
+        names = [field[0] for field in out_type._fields_]
+        self.n_out = len(names)
+        self.out_vr = (c_uint * self.n_out)(*[inst.vr(n) for n in names])
+        self.out = out_type()
+        # the fields are consecutive doubles: the structure is the value array itself
+        self.out_ptr = cast(pointer(self.out), POINTER(c_double))
+        self.values = (c_double * self.n_out).from_buffer(self.out)
         vin = inst.vr(inp)
         self.in_vr = (c_uint * 1)(vin)
         self.in_val = (c_double * 1)()
@@ -152,7 +250,7 @@ class _Raw:
 
     # the hot path: one ctypes call each, status checked inline (no extra Python call on OK)
     def read(self) -> None:
-        rc = self.get_real(self.c, self.out_vr, self.n_out, self.out)
+        rc = self.get_real(self.c, self.out_vr, self.n_out, self.out_ptr)
         if rc > 1:
             self.check(rc, "fmi2GetReal")
 
@@ -203,6 +301,7 @@ class _Raw:
         self.inst.free()
 
 
+# -- argument checks -----------------------------------------------------------------------
 def _check_params(identifier: str, params: Mapping[str, float] | None,
                   field_name: str) -> dict[str, float]:
     known = fmus.info(identifier).parameters()
@@ -215,13 +314,6 @@ def _check_params(identifier: str, params: Mapping[str, float] | None,
             raise ValueError(f"{field_name}[{name!r}] = {value} is not finite")
         out[name] = value
     return out
-
-
-def _check_step(h: float) -> float:
-    h = float(h)
-    if not math.isfinite(h) or h <= 0.0:
-        raise ValueError(f"h = {h} s: the communication step must be finite and > 0")
-    return h
 
 
 def _check_speed(speed_rpm: float) -> float:
@@ -241,6 +333,12 @@ def _check_initial_state(initial_state: Mapping[str, float] | None) -> dict[str,
             raise ValueError(f"initial_state[{k!r}] = {val} is not finite")
         out[k] = val
     return out
+
+
+def _check_record_every(record_every: int) -> int:
+    if isinstance(record_every, bool) or int(record_every) != record_every or record_every < 1:
+        raise ValueError(f"record_every = {record_every}: must be an integer >= 1")
+    return int(record_every)
 
 
 def _ratio_function(cvt_ratio: Schedule, r_min: float, r_max: float) -> Callable[[float], float]:
@@ -265,6 +363,7 @@ def _grid_count(t_end: float, t_now: float, t0: float, h: float) -> int:
     return int(math.floor((t_end - t0) / h + 1e-9))
 
 
+# -- input polynomials ---------------------------------------------------------------------
 def _extrapolate(hist: list[float], p: int, h: float) -> tuple[float, float]:
     """Slope and curvature at t_n of the polynomial through the last p + 1 points."""
     if p <= 0:
@@ -283,71 +382,71 @@ def _interpolate(hist: list[float], end: float, p: int, h: float) -> tuple[float
     return (end - v1) / (2.0 * h), (end - 2.0 * v0 + v1) / (h * h)
 
 
+@dataclass
+class CoSimStats:
+    """Counters of the last reset: macro steps, FMU steps, loop residuals."""
+
+    macro_steps: int = 0
+    fmu_steps: int = 0
+    iterations: int = 0  # iterative scheme: total passes over (sub-)steps
+    max_iterations: int = 0
+    max_step_residual_N: float = 0.0
+    not_converged: int = 0
+    refined_steps: int = 0
+    init_residual_N: float = 0.0
+
+
 class CoSimPair:
     """MainStructure and TMDCVT coupled by a fixed-step co-simulation master.
 
     Parameters
     ----------
-    scheme: "jacobi", "gauss_seidel" or "iterative" (see the module docstring).
-    h: communication (macro) step [s]; None = DEFAULT_STEP[scheme].
+    options: a scheme name ("jacobi", "gauss_seidel", "iterative") or its options object
+        (``scheme_options(...)``, JacobiOptions, ...); None = ``scheme_options()``.
     structure_params, tmd_params: parameter start values by name (variables.toml).
-    extrapolation: polynomial order (0, 1, 2) of the inputs inside a step.
-    tol: iterative scheme, end-point tolerance [N] on |dF| + M |da|.
-    max_iter: iterative scheme, iterations per step before giving up (counted in stats).
-    relaxation: iterative scheme, under-relaxation factor in (0, 1] of the end-point update.
-    momentum_transfer: apply the reaction of a TMD momentum jump (ratio change) to the structure.
     """
 
-    def __init__(self, *, scheme: str = DEFAULT_SCHEME, h: float | None = None,
+    def __init__(self, options: SchemeOptions | str | None = None, *,
                  structure_params: Mapping[str, float] | None = None,
-                 tmd_params: Mapping[str, float] | None = None, **scheme_options: object) -> None:
-        if scheme not in SCHEMES:
-            raise ValueError(f"scheme = {scheme!r}: unknown; known: {', '.join(SCHEMES)}")
-        unknown = set(scheme_options) - SCHEME_OPTIONS
-        if unknown:
-            raise KeyError(f"scheme_options: unknown option(s) {sorted(unknown)}; known: "
-                           f"{sorted(SCHEME_OPTIONS)}")
-        self.scheme = scheme
-        self.h = _check_step(DEFAULT_STEP[scheme] if h is None else h)
+                 tmd_params: Mapping[str, float] | None = None) -> None:
+        self.options = _resolve_options(options)
+        self._h = self.options.h
         self.structure_params = _check_params("MainStructure", structure_params,
                                               "structure_params")
         self.tmd_params = _check_params("TMDCVT", tmd_params, "tmd_params")
-        default_p = 2
-        self.extrapolation = int(scheme_options.get("extrapolation", default_p))  # type: ignore
-        if self.extrapolation not in (0, 1, 2):
-            raise ValueError(f"extrapolation = {self.extrapolation}: must be 0, 1 or 2")
-        self.tol = float(scheme_options.get("tol", 1e-2))  # type: ignore[arg-type]
-        if not self.tol > 0.0:
-            raise ValueError(f"tol = {self.tol}: must be > 0")
-        self.max_iter = int(scheme_options.get("max_iter", 20))  # type: ignore[call-overload]
-        if self.max_iter < 1:
-            raise ValueError(f"max_iter = {self.max_iter}: must be >= 1")
-        self.relaxation = float(scheme_options.get("relaxation", 1.0))  # type: ignore
-        if not 0.0 < self.relaxation <= 1.0:
-            raise ValueError(f"relaxation = {self.relaxation}: must be in (0, 1]")
-        self.momentum_transfer = bool(scheme_options.get("momentum_transfer", True))
-        self.refine = int(scheme_options.get("refine", 8))  # type: ignore[call-overload]
-        if self.refine < 1:
-            raise ValueError(f"refine = {self.refine}: must be an integer >= 1")
-        self.restart_at_reversal = bool(scheme_options.get("restart_at_reversal", True))
         tp = fmus.info("TMDCVT").parameters()
         tp.update(self.tmd_params)
         self._m = float(tp["tmd_mass"])
         self._r_min, self._r_max = float(tp["cvt_ratio_min"]), float(tp["cvt_ratio_max"])
         # reversal handling only matters when there is a friction jump (d > 0)
-        self._friction = float(tp["friction_force"]) > 0.0
-        if not bool(tp["momentum_consistent"]):
-            self.momentum_transfer = False
-        self._s = _Raw(fmus.Instance("MainStructure", "CS"), ("x", "v", "a"), "tmd_force")
-        self._t = _Raw(fmus.Instance("TMDCVT", "CS"),
-                       ("relative_displacement", "relative_velocity", "relative_force",
-                        "inertance", "applied_cvt_ratio"), "base_acceleration")
+        friction = float(tp["friction_force"]) > 0.0
+        self._refine = self.options.refine if friction else 1
+        self._restart = self.options.restart_at_reversal and friction
+        # without the momentum-consistent ratio change TMDCVT's u' does not jump
+        self._momentum_transfer = self.options.momentum_transfer and bool(
+            tp["momentum_consistent"])
+        self._iterative = isinstance(self.options, IterativeOptions)
+        if isinstance(self.options, IterativeOptions):
+            self._tol, self._max_iter = self.options.tol, self.options.max_iter
+            self._relaxation = self.options.relaxation
+        self._s = _Raw(fmus.Instance("MainStructure", "CS"), _StructureOut, "tmd_force")
+        self._t = _Raw(fmus.Instance("TMDCVT", "CS"), _TmdOut, "base_acceleration")
         self._ratio_vr = (c_uint * 1)(self._t.inst.vr("cvt_ratio"))
         self._ratio_val = (c_double * 1)()
         self._scheme_step = {"jacobi": self._step_jacobi, "gauss_seidel": self._step_gs,
-                             "iterative": self._step_iterative}[scheme]
+                             "iterative": self._step_iterative}[self.options.scheme]
         self._ready = False
         self.stats = CoSimStats()
+
+    @property
+    def scheme(self) -> str:
+        """The coupling scheme's name."""
+        return self.options.scheme
+
+    @property
+    def h(self) -> float:
+        """Communication (macro) step [s]."""
+        return self._h
 
     # -- set-up ----------------------------------------------------------------------
     def reset(self, speed_rpm: float, cvt_ratio: Schedule,
@@ -378,15 +477,28 @@ class CoSimPair:
         self._Js = 1.0 / self._M
         self._Jt = t.gain("relative_force", "base_acceleration")
         self.stats = CoSimStats()
-        # initialisation exchange: Newton on the loop (exact in one step, checked by read-back)
+        a, F = self._initialisation_exchange()
+        self._a, self._F = a, F
+        self._ha = [a, a, a]
+        self._hF = [F, F, F]
+        self._nhist = 0  # number of past points beyond the current one
+        self._I_now = t.out.inertance
+        self._w = t.out.relative_velocity
+        self._pending_jump_I: tuple[float, float] | None = None
+        self._first_run = True
+        self._ready = True
+
+    def _initialisation_exchange(self) -> tuple[float, float]:
+        """Newton on the loop at t0 from zero inputs (exact in one step, checked by
+        read-back); the consistent (a, F) are set as inputs and returned."""
+        s, t = self._s, self._t
         a_in, F_in = 0.0, 0.0
         s.set_input(F_in)  # tmd_force = 0
         t.set_input(a_in)  # base_acceleration = 0
-        res = math.inf
         for _ in range(5):
             s.read()
             t.read()
-            a, F = self._loop_solve(s.out[2], t.out[2], a_in, F_in)
+            a, F = self._loop_solve(s.out.a, t.out.relative_force, a_in, F_in)
             res = abs(F - F_in) + self._M * abs(a - a_in)
             s.set_input(F)
             t.set_input(a)
@@ -395,16 +507,9 @@ class CoSimPair:
                 break
         s.read()
         t.read()
-        self.stats.init_residual_N = abs(t.out[2] - F_in) + self._M * abs(s.out[2] - a_in)
-        self._a, self._F = a_in, F_in
-        self._ha = [a_in, a_in, a_in]
-        self._hF = [F_in, F_in, F_in]
-        self._nhist = 0  # number of past points beyond the current one
-        self._I_now = t.out[3]
-        self._w = t.out[1]
-        self._pending_jump_I = None
-        self._first_run = True
-        self._ready = True
+        self.stats.init_residual_N = (abs(t.out.relative_force - F_in)
+                                      + self._M * abs(s.out.a - a_in))
+        return a_in, F_in
 
     def _loop_solve(self, a_s: float, F_t: float, a_in: float, F_in: float) -> tuple[float, float]:
         """Consistent (a, F) from outputs a_s(F_in), F_t(a_in) and the feed-through gains."""
@@ -415,7 +520,7 @@ class CoSimPair:
     @property
     def time(self) -> float:
         """Current communication point t0 + n h [s]."""
-        return self._t0 + self._n * self.h
+        return self._t0 + self._n * self._h
 
     def coupling_residual(self) -> dict[str, float]:
         """Coupling equations at the current communication point, read back from the FMUs:
@@ -424,7 +529,8 @@ class CoSimPair:
         s, t = self._s, self._t
         s.read()
         t.read()
-        return {"force_N": s.in_val[0] - t.out[2], "acceleration_m_s2": t.in_val[0] - s.out[2]}
+        return {"force_N": s.in_val[0] - t.out.relative_force,
+                "acceleration_m_s2": t.in_val[0] - s.out.a}
 
     def _require(self) -> None:
         if not self._ready:
@@ -436,60 +542,57 @@ class CoSimPair:
         recorded points (every ``record_every``-th grid point n, counted from reset; the start
         point is included on the first run after reset) as arrays keyed ``OUTPUT_KEYS``."""
         self._require()
-        if isinstance(record_every, bool) or int(record_every) != record_every \
-                or record_every < 1:
-            raise ValueError(f"record_every = {record_every}: must be an integer >= 1")
-        record_every = int(record_every)
-        h, t0 = self.h, self._t0
-        n_end = _grid_count(float(t_end), self.time, t0, h)
+        record_every = _check_record_every(record_every)
         n_start = self._n
+        n_end = _grid_count(float(t_end), self.time, self._t0, self._h)
         first = n_start if self._first_run else n_start + 1
         first_rec = -(-first // record_every) * record_every
         n_rec = max(0, (n_end - first_rec) // record_every + 1) if n_end >= first_rec else 0
         rec = np.empty((n_rec, len(OUTPUT_KEYS)))
         k = 0
-        s, t = self._s, self._t
         if self._first_run:
             if n_start % record_every == 0 and n_rec:
                 self._record(rec, k)
                 k += 1
             self._first_run = False
-        const = self._constant_ratio
-        m = self.refine if self._friction else 1
-        restart = self.restart_at_reversal and self._friction
-        iterative = self.scheme == "iterative"
+        k = self._macro_steps(n_start, n_end, record_every, rec, k)
+        self.stats.macro_steps += n_end - n_start
+        return {key: rec[:k, i].copy() for i, key in enumerate(OUTPUT_KEYS)}
+
+    def _macro_steps(self, n_start: int, n_end: int, record_every: int, rec: np.ndarray,
+                     k: int) -> int:
+        """Macro steps from t0 + n_start h to t0 + n_end h, each: the scheme's step (redone
+        in sub-steps at a friction reversal), the ratio of the new point, the input history;
+        every ``record_every``-th point goes into rec from row k. Returns the next row."""
+        h, t0 = self._h, self._t0
+        s, t = self._s, self._t
         ha, hF = self._ha, self._hF
+        const, restart = self._constant_ratio, self._restart
+        refine = self._refine > 1
+        save = refine and not self._iterative  # the iterative step saves the same point itself
+        p_max = self.options.extrapolation
         for n in range(n_start, n_end):
-            tn = t0 + n * h
-            f_extra = self._jump_force() if self._pending_jump_I is not None else 0.0
+            f_extra = 0.0
+            if self._pending_jump_I is not None:
+                f_extra = self._jump_force(*self._pending_jump_I)
+                self._pending_jump_I = None
             w_n = self._w
-            if m > 1 and not iterative:  # the iterative step saves the same point itself
+            if save:
                 s.save()
                 t.save()
-            a, F = self._advance(tn, h, ha, hF, min(self.extrapolation, self._nhist), f_extra)
-            if m > 1 and w_n * t.out[1] <= 0.0:
-                # a relative-velocity reversal inside the step: the friction force jumps by
-                # 2 d m/(m + I), which no input polynomial resolves; redo the step as m
-                # sub-steps on the grid t0 + (n m + j) h/m (integers, never accumulated)
-                s.restore()
-                t.restore()
-                hs = h / m
-                sa, sF = [ha[2]] * 3, [hF[2]] * 3
-                for j in range(m):
-                    a, F = self._advance(t0 + (n * m + j) * hs, hs, sa, sF, min(1, j), f_extra)
-                    sa[1], sa[2] = sa[2], a
-                    sF[1], sF[2] = sF[2], F
-                self.stats.refined_steps += 1
+            a, F = self._advance(t0 + n * h, h, ha, hF, min(p_max, self._nhist), f_extra)
+            if refine and w_n * t.out.relative_velocity <= 0.0:
+                a, F = self._refined_step(n, f_extra)
             self._n = n + 1
             if not const and self._set_ratio(self._r(t0 + (n + 1) * h)):
                 s.read()
-                a, F = self._loop_solve(s.out[2], t.out[2], t.in_val[0], s.in_val[0])
+                a, F = self._loop_solve(s.out.a, t.out.relative_force, t.in_val[0], s.in_val[0])
                 s.set_input(F)
                 t.set_input(a)
             self._a, self._F = a, F
             ha[0], ha[1], ha[2] = ha[1], ha[2], a
             hF[0], hF[1], hF[2] = hF[1], hF[2], F
-            w = t.out[1]
+            w = t.out.relative_velocity
             if restart and w * self._w <= 0.0:
                 self._nhist = 0  # friction jump: polynomials through it would ring
             else:
@@ -498,10 +601,25 @@ class CoSimPair:
             if (n + 1) % record_every == 0:
                 self._record(rec, k, fresh=True)
                 k += 1
-        self.stats.macro_steps += n_end - n_start
-        return {key: rec[:k, i].copy() for i, key in enumerate(OUTPUT_KEYS)}
+        return k
 
-    _pending_jump_I: tuple[float, float] | None = None
+    def _refined_step(self, n: int, f_extra: float) -> tuple[float, float]:
+        """A relative-velocity reversal inside step n: the friction force jumps by
+        2 d m/(m + I), which no input polynomial resolves. Roll back to the saved states and
+        redo the step as ``refine`` sub-steps on the grid t0 + (n refine + j) h/refine
+        (integers, never accumulated). Returns the consistent (a, F) at its end."""
+        s, t = self._s, self._t
+        s.restore()
+        t.restore()
+        m, t0 = self._refine, self._t0
+        hs = self._h / m
+        sa, sF = [self._ha[2]] * 3, [self._hF[2]] * 3
+        for j in range(m):
+            a, F = self._advance(t0 + (n * m + j) * hs, hs, sa, sF, min(1, j), f_extra)
+            sa[1], sa[2] = sa[2], a
+            sF[1], sF[2] = sF[2], F
+        self.stats.refined_steps += 1
+        return a, F
 
     def _set_ratio(self, r: float) -> bool:
         """Set cvt_ratio at the current point (outputs re-read); True if the inertance
@@ -514,23 +632,21 @@ class CoSimPair:
         self._r_now = r
         I_old = self._I_now
         t.read()
-        self._I_now = t.out[3]
+        self._I_now = t.out.inertance
         if self._I_now == I_old:
             return True
         self._Jt = t.gain("relative_force", "base_acceleration")
-        if self.momentum_transfer:
+        if self._momentum_transfer:
             self._pending_jump_I = (I_old, self._I_now)
         return True
 
-    def _jump_force(self) -> float:
+    def _jump_force(self, I_old: float, I_new: float) -> float:
         """Force [N] over the coming step that gives the structure the reaction -m du' of the
-        TMD's momentum-consistent velocity jump (m + I_old) u' = (m + I_new) u'_new."""
-        I_old, I_new = self._pending_jump_I  # type: ignore[misc]
-        self._pending_jump_I = None
-        w = self._w
+        TMD's momentum-consistent velocity jump, with the inertances [kg] TMDCVT reported."""
         m = self._m
-        dw = w * ((m + I_old) / (m + I_new) - 1.0)
-        return -m * dw / self.h
+        # the jump is linear in u': the factor q = u'_new / u' (u' = 1), then du' = u' (q - 1)
+        q = relations.momentum_consistent_velocity(1.0, m, I_old, I_new)
+        return -m * (self._w * (q - 1.0)) / self._h
 
     def _advance(self, tn: float, hs: float, ha: list[float], hF: list[float], p: int,
                  f_extra: float) -> tuple[float, float]:
@@ -545,7 +661,7 @@ class CoSimPair:
         self._scheme_step(tn, hs, ha, hF, p)
         s.read()
         t.read()
-        a, F = self._loop_solve(s.out[2], t.out[2], t.in_val[0], s.in_val[0])
+        a, F = self._loop_solve(s.out.a, t.out.relative_force, t.in_val[0], s.in_val[0])
         s.set_input(F)
         t.set_input(a)
         return a, F
@@ -566,7 +682,7 @@ class CoSimPair:
         s.step(tn, hs)
         s.read()
         F_pred = hF[2] + d1 * hs + 0.5 * d2 * hs * hs
-        a_end = s.out[2] + self._Js * (F_pred - s.in_val[0])  # a at t+h with the predicted F
+        a_end = s.out.a + self._Js * (F_pred - s.in_val[0])  # a at t+h with the predicted F
         t.set_derivatives(*_interpolate(ha, a_end, max(p, 1), hs))
         t.step(tn, hs)
         self.stats.fmu_steps += 2
@@ -582,10 +698,10 @@ class CoSimPair:
         a_g = ha[2] + da1 * hs + 0.5 * da2 * hs * hs
         F_g = hF[2] + dF1 * hs + 0.5 * dF2 * hs * hs
         pi = max(p, 1)
-        M, tol, w = self._M, self.tol, self.relaxation
+        M, tol, w = self._M, self._tol, self._relaxation
         a_in, F_in = t.in_val[0], s.in_val[0]
         res = math.inf
-        for it in range(1, self.max_iter + 1):
+        for it in range(1, self._max_iter + 1):
             if it > 1:
                 s.restore()
                 t.restore()
@@ -595,7 +711,7 @@ class CoSimPair:
             t.step(tn, hs)
             s.read()
             t.read()
-            a, F = self._loop_solve(s.out[2], t.out[2], a_in, F_in)
+            a, F = self._loop_solve(s.out.a, t.out.relative_force, a_in, F_in)
             res = abs(F - F_g) + M * abs(a - a_g)
             if res <= tol:
                 break
@@ -607,9 +723,9 @@ class CoSimPair:
         st.iterations += it
         if it > st.max_iterations:
             st.max_iterations = it
-        self.stats.fmu_steps += 2 * it
-        if res > self.stats.max_step_residual_N:
-            self.stats.max_step_residual_N = res
+        st.fmu_steps += 2 * it
+        if res > st.max_step_residual_N:
+            st.max_step_residual_N = res
 
     def _record(self, rec: np.ndarray, k: int, fresh: bool = False) -> None:
         """Row k: time, states (read at this point unless fresh) and the loop-solved a, F."""
@@ -617,7 +733,9 @@ class CoSimPair:
         if not fresh:
             s.read()
             t.read()
-        rec[k] = (self.time, s.out[0], s.out[1], self._a, t.out[0], t.out[1], self._F, t.out[4])
+        so, to = s.out, t.out
+        rec[k] = (self.time, so.x, so.v, self._a, to.relative_displacement,
+                  to.relative_velocity, self._F, to.applied_cvt_ratio)
 
     def free(self) -> None:
         """Free both FMU instances (and their saved states); a second call does nothing."""
@@ -635,14 +753,15 @@ class CoSimPair:
         self.free()
 
 
-def cosimulate(speed_rpm: float, cvt_ratio: Schedule, t_end: float, h: float | None = None,
-               scheme: str = DEFAULT_SCHEME, *, initial_state: Mapping[str, float] | None = None,
+def cosimulate(speed_rpm: float, cvt_ratio: Schedule, t_end: float,
+               options: SchemeOptions | str | None = None, *,
+               initial_state: Mapping[str, float] | None = None,
                structure_params: Mapping[str, float] | None = None,
                tmd_params: Mapping[str, float] | None = None, t0: float = 0.0,
-               record_every: int = 1, **scheme_options: object) -> dict[str, np.ndarray]:
-    """One co-simulation of the pair from t0 to t_end [s] with step h [s]; see CoSimPair."""
-    with CoSimPair(scheme=scheme, h=h, structure_params=structure_params,
-                   tmd_params=tmd_params, **scheme_options) as pair:
+               record_every: int = 1) -> dict[str, np.ndarray]:
+    """One co-simulation of the pair from t0 to t_end [s] with ``options`` (a scheme name or
+    options object, None = the default scheme); see CoSimPair."""
+    with CoSimPair(options, structure_params=structure_params, tmd_params=tmd_params) as pair:
         pair.reset(speed_rpm, cvt_ratio, initial_state, t0=t0)
         return pair.run(t_end, record_every)
 
@@ -662,17 +781,15 @@ def simulate_coupled(speed_rpm: float, cvt_ratio: Schedule, t_end: float, h: flo
     allp.update(p)
     r_of_t = _ratio_function(cvt_ratio, float(allp["cvt_ratio_min"]),
                              float(allp["cvt_ratio_max"]))
-    if isinstance(record_every, bool) or int(record_every) != record_every or record_every < 1:
-        raise ValueError(f"record_every = {record_every}: must be an integer >= 1")
+    record_every = _check_record_every(record_every)
     constant = not callable(cvt_ratio)
     n_end = _grid_count(float(t_end), t0, t0, h)
-    names = ("x", "v", "a", "relative_displacement", "relative_velocity", "relative_force",
-             "applied_cvt_ratio", "y")
+    names = [field[0] for field in _RigOut._fields_]
     inst = fmus.Instance("CoupledRig", "CS")
     try:
         values = dict(p, speed_rpm=speed, cvt_ratio=r_of_t(t0), **init)
         inst.initialize(values, start_time=t0)
-        raw = _Raw(inst, names, "cvt_ratio")
+        raw = _Raw(inst, _RigOut, "cvt_ratio")
         rec = np.empty((n_end // record_every + 1, len(names) + 1))
         k = 0
         r_now = raw.in_val[0] = r_of_t(t0)
@@ -686,7 +803,7 @@ def simulate_coupled(speed_rpm: float, cvt_ratio: Schedule, t_end: float, h: flo
             if n % record_every == 0:
                 raw.read()
                 rec[k, 0] = tn
-                rec[k, 1:] = raw.out
+                rec[k, 1:] = raw.values
                 k += 1
             if n < n_end:
                 raw.step(tn, h)

@@ -1,4 +1,7 @@
-"""Regenerate the CVTController's speed -> best-ratio table from the envelope sweep.
+"""The CVTController's speed -> best-ratio table: its lookup and its regeneration.
+
+``table_ratio`` is the lookup the FMU does with the table parameters (C ctl_table_ratio); the
+table is regenerated from the envelope sweep by
 
     python -m pyfmu_wrapper.apps.controller_table [--points 26] [--lo 150] [--hi 250] [--grid 41]
 
@@ -23,9 +26,14 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from build_tools import tables
+
+if TYPE_CHECKING:
+    import numpy as np
 
 MODEL_DIR = tables.FMU_SRC / "cvt_controller"
 TABLE_JSON = MODEL_DIR / "ratio_table.json"
@@ -120,6 +128,23 @@ def write(result: dict, path: Path = TABLE_JSON) -> Path:
     if not 2 <= n <= n_max or len(result["cvt_ratio"]) != n:
         raise ValueError(f"{n} table points: need 2..{n_max} speeds and as many ratios")
     path.write_text(json.dumps(result, indent=1) + "\n")
+
+
+def table_ratio(speed_rpm: float | np.ndarray, parameters: Mapping[str, float]) -> np.ndarray:
+    """Ratio [-] of the table at servo speed(s) [rpm]: linear between the first
+    ``ratio_table_points`` nodes ``ratio_table_speed_NN`` / ``ratio_table_ratio_NN`` of the
+    CVTController ``parameters``, constant outside them.
+
+    The FMU looks its table up the same way (ctl_table_ratio, same result up to rounding) but
+    only at its own speed estimate, behind the jump guard; it has no input or parameter to
+    evaluate the table at a chosen speed, so this is the reference for the callers that need
+    one (the run-up's starting ratio, plots of the table)."""
+    import numpy as np
+
+    n = int(parameters["ratio_table_points"])
+    s = np.array([parameters[f"ratio_table_speed_{i:02d}"] for i in range(n)], dtype=float)
+    r = np.array([parameters[f"ratio_table_ratio_{i:02d}"] for i in range(n)], dtype=float)
+    return np.interp(speed_rpm, s, r)
     return path
 
 

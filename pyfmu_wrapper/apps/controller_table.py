@@ -128,6 +128,7 @@ def write(result: dict, path: Path = TABLE_JSON) -> Path:
     if not 2 <= n <= n_max or len(result["cvt_ratio"]) != n:
         raise ValueError(f"{n} table points: need 2..{n_max} speeds and as many ratios")
     path.write_text(json.dumps(result, indent=1) + "\n")
+    return path
 
 
 def table_ratio(speed_rpm: float | np.ndarray, parameters: Mapping[str, float]) -> np.ndarray:
@@ -145,7 +146,6 @@ def table_ratio(speed_rpm: float | np.ndarray, parameters: Mapping[str, float]) 
     s = np.array([parameters[f"ratio_table_speed_{i:02d}"] for i in range(n)], dtype=float)
     r = np.array([parameters[f"ratio_table_ratio_{i:02d}"] for i in range(n)], dtype=float)
     return np.interp(speed_rpm, s, r)
-    return path
 
 
 def main(argv: list[str] | None = None) -> int:

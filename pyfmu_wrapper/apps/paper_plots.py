@@ -26,6 +26,15 @@ def _save(fig: plt.Figure, path: Path) -> Path:
     return path
 
 
+def _frc_axes(*axes: plt.Axes) -> None:
+    """Labels, grid and legend of FRC panels (speed s on x, main-mass amplitude on y)."""
+    for ax in axes:
+        ax.set_xlabel("s [rpm]")
+        ax.set_ylabel("amplitude of x [m]")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+
+
 def fig4(path: Path, speeds: np.ndarray, no_tmd: Mapping[str, np.ndarray],
          convention: str, zoom_max_m: float = 0.06) -> Path:
     """Fig 4: no-TMD FRC (eq 14), (a) full, (b) zoom on amplitudes reachable on the rig."""
@@ -76,11 +85,7 @@ def fig6(path: Path, six: SweepResult, frc_speeds: np.ndarray, no_tmd: np.ndarra
         b.annotate(f"x{numbers['reduction'][key]:.0f}", (s, numbers["envelope_m"][key]),
                    textcoords="offset points", xytext=(3, -12), fontsize=8)
     b.set_title("(b) without TMD vs envelope")
-    for ax in (a, b):
-        ax.set_xlabel("s [rpm]")
-        ax.set_ylabel("amplitude of x [m]")
-        ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=8)
+    _frc_axes(a, b)
     return _save(fig, path)
 
 
@@ -103,9 +108,5 @@ def fig7(path: Path, six: SweepResult, wide: SweepResult, frc_speeds: np.ndarray
     b.semilogy(frc_speeds, no_tmd, "k-", lw=1.2, label="without TMD")
     b.semilogy(speeds, wenv, "r:", lw=2.2, label="with widened TMD")
     b.set_title("(b) without TMD vs widened envelope")
-    for ax in (a, b):
-        ax.set_xlabel("s [rpm]")
-        ax.set_ylabel("amplitude of x [m]")
-        ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=8)
+    _frc_axes(a, b)
     return _save(fig, path)

@@ -29,7 +29,6 @@ import argparse
 import csv
 import json
 import math
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -37,6 +36,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from benchmarks import results
 from pyfmu_wrapper import fmus, master, plots, relations
 
 H_COARSE = 0.032
@@ -166,16 +166,9 @@ def write(rows: list[dict], out: Path, stem: str) -> None:
 
 
 def provenance(argv: list[str]) -> dict:
-    """The command and the git commit of the code it ran (and whether the code differed)."""
-    def git(*args: str) -> subprocess.CompletedProcess:
-        return subprocess.run(["git", "-C", str(fmus.REPO), *args], capture_output=True,
-                              text=True)
-
-    commit = git("rev-parse", "--short", "HEAD").stdout.strip() or "unknown"
-    modified = git("diff", "--quiet", "HEAD", "--", "pyfmu_wrapper", "benchmarks",
-                   "fmu_src").returncode != 0
-    return {"commit": commit, "code_modified_since_commit": modified,
-            "command": " ".join(["python -m benchmarks.cosim_convergence", *argv])}
+    """The command and the git commit it ran on (benchmarks.results)."""
+    return {"commit": results.commit(), "worktree_clean": results.worktree_clean(),
+            "command": results.command("cosim_convergence", argv)}
 
 
 def update_results(path: Path, key: str, entry: dict, sub: str | None = None) -> None:

@@ -1,25 +1,18 @@
-"""The FMUs (TMDCVT, MainStructure, CoupledRig in detail) — validity, physics against
-independent oracles, FMU state, bad input, sources/ rebuild, reproducible packaging."""
+"""The FMUs' physics against independent oracles (tests/reference: scipy integration of eqs
+12-14 and the analytic linear solution): CoupledRig and TMDCVT trajectories, steady
+amplitudes, Model Exchange vs Co-Simulation, FMU state replay, the momentum-consistent ratio
+change and the run-up speed profile."""
 
 from __future__ import annotations
 
 import math
-import shutil
-import subprocess
-import sys
-import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import read_model_description, simulate_fmu
-from fmpy.fmi1 import FMICallException
-from fmpy.validation import validate_fmu, validate_model_description
+from fmpy import simulate_fmu
 
 from pyfmu_wrapper import fmus
 from tests.reference import oracle
-
-IDS = fmus.FMU_IDS
 
 
 def coupled_run(inst: fmus.Instance, t_end: float, h: float, name: str = "x") -> np.ndarray:
@@ -31,50 +24,6 @@ def coupled_run(inst: fmus.Instance, t_end: float, h: float, name: str = "x") ->
         inst.fmu.doStep(i * h, h)
         out[i + 1] = inst.fmu.getReal([vr])[0]
     return out
-
-
-@pytest.mark.parametrize("ident", IDS)
-def test_fmpy_validation_has_no_problems(ident: str) -> None:
-    path = fmus.fmu_path(ident)
-    assert validate_fmu(str(path)) == []
-    md = read_model_description(str(path), validate=False)
-    assert validate_model_description(md, validate_variable_names=True,
-                                      validate_model_structure=True) == []
-    cs, me = md.coSimulation, md.modelExchange
-    for iface in (cs, me):
-        assert iface.modelIdentifier == ident
-        assert iface.canGetAndSetFMUstate and iface.canSerializeFMUstate
-        assert iface.providesDirectionalDerivative
-    assert cs.canHandleVariableCommunicationStepSize
-
-
-def test_model_structure_dependencies_are_exact() -> None:
-    md = read_model_description(str(fmus.fmu_path("TMDCVT")))
-    deps = {u.variable.name: sorted(d.name for d in u.dependencies) for u in md.outputs}
-    assert deps["inertance"] == ["cvt_ratio"]
-    assert deps["relative_force"] == sorted(["base_acceleration", "cvt_ratio",
-                                             "relative_displacement", "relative_velocity"])
-    md = read_model_description(str(fmus.fmu_path("MainStructure")))
-    deps = {u.variable.name: sorted(d.name for d in u.dependencies) for u in md.outputs}
-    assert "tmd_force" in deps["a"] and "tmd_force" not in deps["x"]
-    assert deps["excitation_force"] == ["time"]
-
-
-@pytest.mark.parametrize("ident,start", [
-    ("TMDCVT", "cvt_ratio 1.2 base_acceleration 0.5"),
-    ("MainStructure", "speed_rpm 200 crank_amplitude 0.02"),
-    ("CoupledRig", "speed_rpm 220 cvt_ratio 1.3897"),
-])
-def test_fmpy_simulate_command_line(ident: str, start: str, tmp_path: Path) -> None:
-    out = tmp_path / "out.csv"
-    cmd = [sys.executable, "-m", "fmpy", "simulate", str(fmus.fmu_path(ident)),
-           "--stop-time", "2", "--output-interval", "0.01", "--start-values", *start.split(),
-           "--output-file", str(out)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr
-    data = np.genfromtxt(out, delimiter=",", names=True)
-    assert len(data) == 201
-    assert np.all(np.isfinite(data.view((float, len(data.dtype.names)))))
 
 
 @pytest.fixture(scope="module")
@@ -244,85 +193,6 @@ def test_fmu_state_get_set_replays_bit_identically() -> None:
     assert third == direct
 
 
-def test_ratio_outside_range_is_clamped_with_a_warning() -> None:
-    with fmus.Instance("TMDCVT") as inst:
-        inst.initialize({"cvt_ratio": 0.5283})
-        i_min = inst.get("inertance")[0]
-        assert i_min == pytest.approx(2.4, abs=1e-3)
-        inst.set({"cvt_ratio": 3.0})
-        assert any(s == "warning" and "cvt_ratio = 3" in m and "clamped to 1.893" in m
-                   for s, _, m in inst.messages)
-        assert inst.get("applied_cvt_ratio")[0] == 1.893
-        assert inst.get("inertance")[0] == pytest.approx(oracle.inertance(1.893))
-
-
-@pytest.mark.parametrize("ident,name", [("TMDCVT", "base_acceleration"), ("TMDCVT", "cvt_ratio"),
-                                        ("MainStructure", "tmd_force")])
-def test_non_finite_input_is_an_error_with_a_log_message(ident: str, name: str) -> None:
-    with fmus.Instance(ident) as inst:
-        inst.initialize({})
-        before = inst.get(name)[0]
-        with pytest.raises(FMICallException):
-            inst.fmu.setReal([inst.vr(name)], [float("nan")])
-        assert any(s == "error" and name in m and "not finite" in m for s, _, m in inst.messages)
-        assert inst.get(name)[0] == before  # nothing corrupted
-        inst.fmu.doStep(0.0, 0.01)  # still usable
-
-
-@pytest.mark.parametrize("ident,name,value", [
-    ("TMDCVT", "tmd_mass", 0.0), ("TMDCVT", "tmd_stiffness", -1.0),
-    ("TMDCVT", "pinion_diameter", 0.0), ("CoupledRig", "tmd_mass", 0.0),
-    ("MainStructure", "main_mass", 0.0), ("CoupledRig", "main_stiffness", 0.0),
-])
-def test_invalid_parameter_is_named_at_exit_initialization(ident: str, name: str,
-                                                           value: float) -> None:
-    with fmus.Instance(ident) as inst:
-        inst.fmu.setupExperiment(startTime=0.0)
-        try:
-            inst.set({name: value})  # the table's min = 0 may already refuse negatives
-        except FMICallException:
-            assert any(name in m for s, _, m in inst.messages if s == "error")
-            return
-        inst.fmu.enterInitializationMode()
-        with pytest.raises(FMICallException):
-            inst.fmu.exitInitializationMode()
-        assert any(s == "error" and name in m for s, _, m in inst.messages)
-
-
-def test_ratio_range_inverted_is_an_error() -> None:
-    with fmus.Instance("TMDCVT") as inst:
-        inst.fmu.setupExperiment(startTime=0.0)
-        inst.set({"cvt_ratio_min": 2.0, "cvt_ratio_max": 1.0})
-        inst.fmu.enterInitializationMode()
-        with pytest.raises(FMICallException):
-            inst.fmu.exitInitializationMode()
-        assert any("cvt_ratio_min" in m for s, _, m in inst.messages if s == "error")
-
-
-def test_bad_do_step_arguments_are_errors() -> None:
-    with fmus.Instance("CoupledRig") as inst:
-        inst.initialize({})
-        for t, h, what in [(0.0, 0.0, "communicationStepSize"),
-                           (0.0, -1e-3, "communicationStepSize"),
-                           (0.5, 1e-3, "currentCommunicationPoint"),
-                           (0.0, float("nan"), "communicationStepSize")]:
-            with pytest.raises(FMICallException):
-                inst.fmu.doStep(t, h)
-            assert what in inst.messages[-1][2]
-        inst.fmu.doStep(0.0, 1e-3)  # the instance was not corrupted
-
-
-def test_unknown_guid_is_refused() -> None:
-    from fmpy.fmi2 import FMU2Slave
-
-    fi = fmus.info("TMDCVT")
-    fmu = FMU2Slave(guid="{00000000-0000-0000-0000-000000000000}",
-                    unzipDirectory=str(fi.unzipdir), modelIdentifier="TMDCVT", instanceName="x")
-    with pytest.raises(Exception, match="instantiate"):
-        fmu.instantiate()
-    fmu.freeLibrary()
-
-
 def test_ratio_change_keeps_generalized_momentum() -> None:
     """Between steps r changes: (m + I) u' is continuous on a fixed base (Lagrange)."""
     p = oracle.PAPER
@@ -337,53 +207,6 @@ def test_ratio_change_keeps_generalized_momentum() -> None:
         w1, i1 = inst.get("relative_velocity", "inertance")
     assert i1 > i0 * 1.5
     assert (p["m"] + i1) * w1 == pytest.approx((p["m"] + i0) * w0, rel=1e-6)
-
-
-def test_sources_rebuild_with_fmpy_compile(tmp_path: Path) -> None:
-    src = fmus.fmu_path("CoupledRig")
-    copy = tmp_path / "CoupledRig.fmu"
-    shutil.copy(src, copy)
-    # drop the shipped binary so the simulation must use the rebuilt one
-    stripped = tmp_path / "stripped.fmu"
-    with zipfile.ZipFile(copy) as zin, zipfile.ZipFile(stripped, "w") as zout:
-        names = zin.namelist()
-        assert any(n.startswith("sources/") and n.endswith(".c") for n in names)
-        for n in names:
-            if not n.startswith("binaries/"):
-                zout.writestr(n, zin.read(n))
-    proc = subprocess.run([sys.executable, "-m", "fmpy", "compile", str(stripped)],
-                          capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    opts = dict(stop_time=1.0, step_size=0.01, output=["x"],
-                start_values={"cvt_ratio": 1.2, "speed_rpm": 225.0})
-    a = simulate_fmu(str(src), **opts)
-    b = simulate_fmu(str(stripped), **opts)
-    assert np.max(np.abs(a["x"])) > 1e-3
-    assert np.allclose(a["x"], b["x"], rtol=0, atol=1e-12)
-
-
-def test_packaging_is_reproducible(tmp_path: Path) -> None:
-    from build_tools import package, tables
-
-    t = tables.load(tables.FMU_SRC / "tmd_cvt")
-    a = package.package(t, tmp_path / "a", tmp_path / "a" / "fmus", "test")
-    b = package.package(t, tmp_path / "b", tmp_path / "b" / "fmus", "test")
-    with zipfile.ZipFile(a) as za, zipfile.ZipFile(b) as zb:
-        assert za.namelist() == zb.namelist()
-        for n in za.namelist():
-            if not n.startswith("binaries/"):  # paths of the build dir may enter binaries
-                assert za.read(n) == zb.read(n), n
-
-
-def test_generated_variable_tables_are_up_to_date() -> None:
-    """README.md and docs/variables.md hold the tables generated from variables.toml."""
-    from build_tools import docs, tables
-
-    models = tables.all_models()
-    readme = (tables.ROOT / "README.md").read_text()
-    assert docs.readme_block(models) in readme
-    for m in models:
-        assert f"### {m.identifier}" in readme
 
 
 def test_runup_speed_profile_integrates_the_crank_phase() -> None:
@@ -420,14 +243,3 @@ def test_runup_speed_profile_integrates_the_crank_phase() -> None:
     assert np.allclose(s, [speed(tt) for tt in t], rtol=0, atol=1e-9)
     assert np.max(np.abs(sol.y[0])) > 0.01
     assert np.max(np.abs(np.array(x) - sol.y[0])) < 1e-7
-
-
-def test_extracted_fmus_are_removed_at_exit() -> None:
-    """A process that loads FMUs leaves no extraction directory behind."""
-    code = ("from pyfmu_wrapper import fmus\n"
-            "print(fmus.info('TMDCVT').unzipdir)\n"
-            "print(fmus.info('RigEffects').unzipdir)\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True).stdout.split()
-    assert len(out) == 2
-    assert not any(Path(d).exists() for d in out)

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Literal
 
 from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Model,
     FMU2Slave,
@@ -42,6 +43,49 @@ _cache: dict[Path, FmuInfo] = {}
 
 class FmuError(RuntimeError):
     """An FMU could not be found, built or driven; the message says which and why."""
+
+
+class FmuCallError(FmuError, FMICallException):
+    """A failed FMI call; the message holds the FMU's own error messages. Also an fmpy
+    ``FMICallException`` (``function``, ``status``) for callers that catch that."""
+
+    def __init__(self, function: str, status: int, message: str) -> None:
+        Exception.__init__(self, message)
+        self.function = function
+        self.status = status
+
+
+MAX_MESSAGES = 1000
+
+
+class MessageLog(list):
+    """The log messages ``(status, category, message)`` of one instance, bounded: a message
+    identical to the previous one is counted in ``repeats`` instead of stored again, and
+    only the last ``maxlen`` distinct entries are kept (``dropped`` counts the others)."""
+
+    def __init__(self, maxlen: int = MAX_MESSAGES) -> None:
+        super().__init__()
+        self.maxlen = maxlen
+        self.repeats = 0
+        self.dropped = 0
+
+    def append(self, item: tuple[str, str, str]) -> None:
+        if self and self[-1] == item:
+            self.repeats += 1
+            return
+        super().append(item)
+        if len(self) > self.maxlen:
+            n = len(self) - self.maxlen
+            del self[:n]
+            self.dropped += n
+
+    def clear(self) -> None:
+        super().clear()
+        self.repeats = self.dropped = 0
+
+    def errors(self) -> list[str]:
+        """The messages with status error or fatal, oldest first."""
+        return [m for s, _, m in self if s in ("error", "fatal")]
 
 
 def build_dir() -> Path:
@@ -143,7 +187,7 @@ class Instance:
                  name: str | None = None, logging_on: bool = False) -> None:
         self.info = info(identifier)
         self.kind = kind
-        self.messages: list[tuple[str, str, str]] = []  # (status, category, message)
+        self.messages = MessageLog()  # (status, category, message), bounded
         cls = FMU2Slave if kind == "CS" else FMU2Model
         md = self.info.md
         model_identifier = (md.coSimulation if kind == "CS" else md.modelExchange).modelIdentifier
@@ -167,6 +211,18 @@ class Instance:
         text = (message or b"").decode(errors="replace").replace("%%", "%").replace("##", "#")
         self.messages.append((label, (category or b"").decode(errors="replace"), text))
 
+    def call(self, fn, *args, **kw):
+        """``fn(*args, **kw)`` of the fmpy instance; an FMI call that fails raises FmuError
+        carrying the FMU's own error messages (fmpy's exception names only the function)."""
+        try:
+            return fn(*args, **kw)
+        except FMICallException as exc:
+            errors = self.messages.errors()
+            detail = "; ".join(errors[-3:]) if errors else "no message from the FMU"
+            raise FmuCallError(exc.function, exc.status,
+                               f"{self.info.md.modelName}: {exc.function} failed: {detail}"
+                               ) from None
+
     # -- values by name --------------------------------------------------------------
     def vr(self, name: str) -> int:
         return self.info.vr(name)
@@ -182,11 +238,11 @@ class Instance:
                 if not math.isfinite(value):
                     raise ValueError(f"{self.info.md.modelName}.{name}: value {value} is not "
                                      "finite")
-                self.fmu.setReal([var.valueReference], [value])
+                self.call(self.fmu.setReal, [var.valueReference], [value])
             elif var.type == "Integer":
-                self.fmu.setInteger([var.valueReference], [int(value)])
+                self.call(self.fmu.setInteger, [var.valueReference], [int(value)])
             elif var.type == "Boolean":
-                self.fmu.setBoolean([var.valueReference], [bool(value)])
+                self.call(self.fmu.setBoolean, [var.valueReference], [bool(value)])
             else:
                 raise KeyError(f"{name}: unsupported type {var.type}")
 
@@ -199,8 +255,8 @@ class Instance:
         self.fmu.setupExperiment(startTime=start_time)
         if values:
             self.set(values)
-        self.fmu.enterInitializationMode()
-        self.fmu.exitInitializationMode()
+        self.call(self.fmu.enterInitializationMode)
+        self.call(self.fmu.exitInitializationMode)
         self.time = start_time
 
     def reset(self) -> None:

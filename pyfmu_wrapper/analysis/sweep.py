@@ -17,7 +17,6 @@ and JSON.
 from __future__ import annotations
 
 import csv
-import json
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -27,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from ..outputs import json_text
 from . import frc as frc_mod
 from .steady_state import CosimOptions, PathName, SteadyStateOptions
 
@@ -86,7 +86,7 @@ class SweepResult:
                "wall_s": self.wall_s, "n_workers": self.n_workers, "cpu_s": self.cpu_s}
         for f in FIELDS:
             doc[f] = [[_json(v) for v in row] for row in getattr(self, f).tolist()]
-        path.write_text(json.dumps(doc, indent=1))
+        path.write_text(json_text(doc, indent=1))
         return path
 
 

@@ -16,7 +16,6 @@ reduction factor no-TMD / envelope. The figures use the convention that matches 
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Mapping
@@ -29,6 +28,7 @@ import numpy as np
 from .. import fmus, relations
 from ..analysis import frc as frc_mod
 from ..analysis.sweep import Execution, SweepGrid, SweepResult, run_sweep
+from ..outputs import json_text
 
 CRANK_AMPLITUDE_M = 0.02955
 CONVENTIONS: dict[str, float] = {"as_printed": 1.0, "paper_scale": 0.5}   # x A
@@ -209,8 +209,8 @@ def reproduce(out_dir: Path | str, settings: Settings | None = None) -> dict[str
     paper_plots.fig7(out / "fig7_widened.png", six, wide, st.frc_speeds_rpm, no_tmd,
                      st.speeds_rpm, env, wenv)
     details["wall_s"] = time.perf_counter() - t_start
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    (out / "details.json").write_text(json.dumps(details, indent=2))
+    (out / "summary.json").write_text(json_text(summary, indent=2))
+    (out / "details.json").write_text(json_text(details, indent=2))
     return summary
 
 

@@ -40,6 +40,7 @@ from scipy.optimize import minimize_scalar
 
 from .. import fmus, master
 from ..analysis.steady_state import hermite_extrema, steady_state
+from ..outputs import json_text
 from ..relations import forcing_frequency
 from .controller_table import table_ratio
 
@@ -343,13 +344,13 @@ def write_outputs(out_dir: Path, results: dict, runs: dict[str, dict[str, Run]],
     summary = {d: {case: {k: res[case][k] for k in ks} for case, ks in keys.items()}
                for d, res in results.items()}
     p = out_dir / "runup.json"
-    p.write_text(json.dumps(summary, indent=1) + "\n")
+    p.write_text(json_text(summary, indent=1) + "\n")
     written.append(p)
     doc = dict(results)
     sc = asdict(scenario)
     doc["scenario"] = {k: (dict(v) if isinstance(v, Mapping) else v) for k, v in sc.items()}
     p = out_dir / "runup_details.json"
-    p.write_text(json.dumps(doc, indent=1) + "\n")
+    p.write_text(json_text(doc, indent=1) + "\n")
     written.append(p)
     for d, rs in runs.items():
         cols = {"time_s": rs["no_tmd"].time, "speed_rpm": rs["no_tmd"].speed_rpm}

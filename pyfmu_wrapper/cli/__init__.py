@@ -10,6 +10,8 @@ import argparse
 import importlib
 import sys
 
+from ..fmus import FmuError
+
 # verb -> its module, which provides register(subparsers) setting defaults(func=...)
 VERBS: dict[str, str] = {verb: f"pyfmu_wrapper.cli.{verb}" for verb in (
     "rig", "paper", "frc", "sweep", "linearise", "runup", "diagnose", "build")}
@@ -33,9 +35,28 @@ def main(argv: list[str] | None = None) -> int:
         return 0 if args.verb is None else 2
     try:
         return int(args.func(args) or 0)
-    except (ValueError, KeyError, FileNotFoundError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    except (ValueError, KeyError, OSError, FmuError) as exc:
+        print(f"error: {message(exc)}", file=sys.stderr)
         return 2
+    except Exception as exc:
+        if type(exc).__name__ != "KilledWorker":   # distributed.scheduler.KilledWorker
+            raise
+        print(f"error: {message(exc)}", file=sys.stderr)
+        return 2
+
+
+def message(exc: BaseException) -> str:
+    """The one-line text of an error the CLI reports (exit status 2)."""
+    if type(exc).__name__ == "KilledWorker":
+        task = getattr(exc, "task", None)
+        return (f"a dask worker died while computing task {task!r} (it crashed or ran out "
+                "of memory); rerun with --workers 0 to see the failing point's error")
+    if isinstance(exc, OSError) and exc.strerror:
+        where = f"{exc.filename}: " if exc.filename is not None else ""
+        return f"{where}{exc.strerror}"
+    if isinstance(exc, KeyError) and len(exc.args) == 1 and isinstance(exc.args[0], str):
+        return exc.args[0]
+    return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
 
 
 if __name__ == "__main__":

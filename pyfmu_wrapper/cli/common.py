@@ -1,10 +1,12 @@
-"""Argument helpers shared by several verbs."""
+"""Argument helpers shared by several verbs; the valid ranges are in pyfmu_wrapper.limits."""
 
 from __future__ import annotations
 
 import argparse
 
 import numpy as np
+
+from .. import limits
 
 
 def add_speed_grid(p: argparse.ArgumentParser) -> None:
@@ -13,14 +15,22 @@ def add_speed_grid(p: argparse.ArgumentParser) -> None:
                    metavar=("FIRST", "LAST", "STEP"), help="speed grid [rpm]")
 
 
+def add_overwrite(p: argparse.ArgumentParser) -> None:
+    """``--overwrite``: replace the outputs of an earlier run in the output folder."""
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace existing outputs (default: refuse a non-empty output folder)")
+
+
 def speed_grid(speeds: tuple[float, float, float]) -> np.ndarray:
-    """FIRST, FIRST + STEP, ... up to LAST [rpm]; ValueError naming --speeds if STEP <= 0."""
-    first, last, step = speeds
-    if step <= 0:
-        raise ValueError(f"--speeds STEP {step} must be > 0")
-    return np.arange(first, last + 1e-9 * abs(step), step)
+    """FIRST, FIRST + STEP, ... up to LAST [rpm]; ValueError naming --speeds if a value lies
+    outside limits.SPEED_RPM, STEP <= 0 or the grid exceeds limits.MAX_GRID_POINTS."""
+    return limits.speed_grid(*speeds)
 
 
 def excitation_params(crank_amplitude: float | None) -> dict[str, float]:
-    """FMU parameters from ``--crank-amplitude`` (empty: the FMU's default)."""
-    return {} if crank_amplitude is None else {"crank_amplitude": crank_amplitude}
+    """FMU parameters from ``--crank-amplitude`` (empty: the FMU's default); ValueError
+    outside limits.AMPLITUDE_M."""
+    if crank_amplitude is None:
+        return {}
+    return {"crank_amplitude": limits.check("--crank-amplitude", crank_amplitude,
+                                            limits.AMPLITUDE_M)}

@@ -6,6 +6,8 @@ import argparse
 import time
 from pathlib import Path
 
+from .common import add_overwrite
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     ap = sub.add_parser("diagnose", help="diagnose the sim-to-real gap of rig data",
@@ -16,14 +18,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     ap.add_argument("--out", type=Path, required=True, help="output directory")
     ap.add_argument("--workers", type=int, default=2,
                     help="dask worker processes (0 = serial; default 2)")
+    add_overwrite(ap)
     ap.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from .. import limits, outputs
     from ..apps.diagnosis import report
+    from ..apps.diagnosis.data import read_dataset
 
     t0 = time.perf_counter()
-    js = report.run(args.data, args.out, workers=args.workers)
+    limits.check_workers("--workers", args.workers)
+    read_dataset(args.data)       # a malformed file is reported before anything runs
+    outputs.check_out_dir(args.out, args.overwrite)
+    with outputs.staged_dir(args.out, args.overwrite) as tmp:
+        js = report.run(args.data, tmp, workers=args.workers)
     v = js["verdict"]
     print(f"verdict: {v['effect']}  held-out RMS log {js['gap']['rms_log']:.4f} -> "
           f"{v['heldout_rms_log_after']:.4f} (noise floor {js['noise_floor_rms_log']:.4f})")

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
-from .common import add_speed_grid, excitation_params, speed_grid
+from .common import add_overwrite, add_speed_grid, excitation_params, speed_grid
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -18,31 +17,42 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="crank amplitude A [m] (default: the FMU's, 0.02955)")
     q.add_argument("--path", choices=("coupled", "cosim"), default="coupled")
     q.add_argument("--out", type=Path, default=Path("out/frc"), help="output folder")
+    add_overwrite(q)
     q.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from .. import relations
+    from .. import outputs, relations
     from ..analysis.frc import frc_points
 
     speeds = speed_grid(args.speeds)
     params = excitation_params(args.crank_amplitude)
     r = None if args.inertance is None else relations.ratio_for_inertance(args.inertance)
+    outputs.check_out_dir(args.out, args.overwrite)
     pts = frc_points(speeds, r, params, path=args.path, progress=True)
-    args.out.mkdir(parents=True, exist_ok=True)
     amp = np.array([p.amplitude_m for p in pts])
-    np.savetxt(args.out / "frc.csv", np.column_stack([speeds, amp]), delimiter=",",
+    with outputs.staged_dir(args.out, args.overwrite) as tmp:
+        _write(tmp, speeds, amp, pts, r, params, args.path)
+    k = int(np.argmax(amp))
+    print(f"max amplitude {amp[k]:.6g} m at {speeds[k]:g} rpm; wrote {args.out}")
+    return 0
+
+
+def _write(out: Path, speeds, amp, pts: list, r: float | None, params: dict,
+           path: str) -> None:
+    import numpy as np
+
+    from .. import outputs
+
+    np.savetxt(out / "frc.csv", np.column_stack([speeds, amp]), delimiter=",",
                header="speed_rpm,amplitude_m", comments="", fmt="%.10g")
     # the setting as the FMU applies it (its inertance and damping outputs)
     inertance, damping = (None, None) if r is None else \
         (pts[0].inertance_kg, pts[0].damping_Ns_m)
     doc = {"inertance_kg": inertance, "damping_Ns_m": damping, "cvt_ratio": r,
-           "params": params, "path": args.path, "speeds_rpm": speeds.tolist(),
+           "params": params, "path": path, "speeds_rpm": speeds.tolist(),
            "amplitude_m": amp.tolist(),
            "all_converged": all(p.converged for p in pts)}
-    (args.out / "frc.json").write_text(json.dumps(doc, indent=1))
-    k = int(np.argmax(amp))
-    print(f"max amplitude {amp[k]:.6g} m at {speeds[k]:g} rpm; wrote {args.out}")
-    return 0
+    (out / "frc.json").write_text(outputs.json_text(doc, indent=1))

@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 from dataclasses import asdict
 from pathlib import Path
+
+from .common import add_overwrite
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -27,7 +28,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="override the FMU's cvt_ratio_max (2.48: the paper's Fig 7 range)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.add_argument("--plot", type=Path, default=None,
-                   help="PNG file for omega_TMD vs I; numbers go to .csv/.json beside it")
+                   help="PNG file for omega_TMD vs I; numbers go to .csv/.json beside it "
+                        "(its folder must exist)")
+    add_overwrite(p)
     p.set_defaults(func=run)
 
 
@@ -38,17 +41,26 @@ def result(rows: list) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    from .. import outputs
     from ..analysis import linearise
 
+    if not 2 <= args.n_ratios <= 10_000:
+        raise ValueError(f"--n-ratios {args.n_ratios}: must be 2 .. 10000")
+    if args.plot is not None:
+        if args.plot.suffix.lower() != ".png":
+            raise ValueError(f"--plot {args.plot}: the plot file must end in .png")
+        outputs.check_out_file(args.plot, args.overwrite, "--plot", (".csv", ".json"))
     params: dict[str, float] = {"damping_model": args.damping_model}
     if args.cvt_ratio_max is not None:
         params["cvt_ratio_max"] = args.cvt_ratio_max
     rows = linearise.tmd_frequency_check(args.n_ratios, params, method=args.method)
     out = result(rows)
     if args.plot is not None:
-        plot(args.plot, rows, linearise.tmd_parameters(params))
+        with outputs.staged_files(args.plot, args.overwrite, "--plot",
+                                  (".csv", ".json")) as staged:
+            plot(staged, rows, linearise.tmd_parameters(params))
     if args.json:
-        print(json.dumps(out))
+        print(outputs.json_text(out))
     else:
         print(f"{len(rows)} ratios, method {args.method}, damping_model {args.damping_model}: "
               f"max |omega_fmu - omega_formula|/omega_formula = {out['max_rel_error']:.3g}, "
@@ -67,11 +79,13 @@ def plot(path: Path, rows: list, params: dict[str, float]) -> None:
     import numpy as np
 
     from .. import fmus
+    from ..outputs import json_text
 
     path = Path(path)
     if path.suffix.lower() != ".png":
         raise ValueError(f"--plot {path}: the plot file must end in .png")
-    path.parent.mkdir(parents=True, exist_ok=True)
+    if not path.parent.is_dir():
+        raise ValueError(f"--plot {path}: folder {path.parent} does not exist")
     ms = fmus.info("MainStructure").parameters()
     omega_n = math.sqrt(7.0 * ms["main_stiffness"] / ms["main_mass"])
     k, m = params["tmd_stiffness"], params["tmd_mass"]
@@ -109,4 +123,4 @@ def plot(path: Path, rows: list, params: dict[str, float]) -> None:
     doc["omega_n_main_rad_s"] = omega_n
     doc["paper_inertances_kg"] = list(fmus.PAPER_INERTANCES_KG)
     doc["tmd_stiffness_N_m"], doc["tmd_mass_kg"] = k, m
-    path.with_suffix(".json").write_text(json.dumps(doc, indent=2))
+    path.with_suffix(".json").write_text(json_text(doc, indent=2))

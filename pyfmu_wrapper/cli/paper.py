@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
+
+from .common import add_overwrite
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -22,22 +23,32 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-cosim-check", action="store_true",
                    help="skip recomputing the envelope minima through the co-simulated pair")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    add_overwrite(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    import numpy as np
-
+    from .. import limits, outputs
     from ..apps.paper import Settings, reproduce
 
-    if args.speed_step <= 0:
-        raise ValueError(f"--speed-step {args.speed_step} must be > 0")
-    st = Settings(speeds_rpm=np.arange(150.0, 250.0 + 1e-9, args.speed_step),
-                  frc_speeds_rpm=np.arange(150.0, 250.0 + 1e-9, min(0.5, args.speed_step)),
+    speeds = limits.speed_grid(150.0, 250.0, args.speed_step, option="--speed-step")
+    frc_speeds = limits.speed_grid(150.0, 250.0, min(0.5, args.speed_step),
+                                   option="--speed-step")
+    if args.scheduler is None:
+        limits.check_workers("--workers", args.workers, minimum=1)
+    if not 2 <= args.n_inertances <= limits.MAX_GRID_POINTS:
+        raise ValueError(f"--n-inertances {args.n_inertances}: must be 2 .. "
+                         f"{limits.MAX_GRID_POINTS}")
+    if (args.n_inertances + 1) * speeds.size > limits.MAX_SWEEP_POINTS:
+        n = (args.n_inertances + 1) * speeds.size
+        raise ValueError(f"--n-inertances x --speed-step: {n} steady states, more than the "
+                         f"maximum sweep size {limits.MAX_SWEEP_POINTS}")
+    st = Settings(speeds_rpm=speeds, frc_speeds_rpm=frc_speeds,
                   n_inertances=args.n_inertances, n_workers=args.workers,
                   scheduler=args.scheduler, path=args.path, progress=not args.quiet,
                   cosim_check=not args.no_cosim_check)
-    summary = reproduce(args.out, st)
-    print(json.dumps(summary, indent=2))
+    with outputs.staged_dir(args.out, args.overwrite) as tmp:
+        summary = reproduce(tmp, st)
+    print(outputs.json_text(summary, indent=2))
     print(f"matched convention: {summary['matched_convention']}; wrote {args.out}")
     return 0

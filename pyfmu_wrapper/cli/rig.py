@@ -4,8 +4,9 @@ write time series (CSV) and a plot (PNG) into --out."""
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
+
+from .common import add_overwrite
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -18,30 +19,40 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scheme", default=None, help="coupling scheme: jacobi, gauss_seidel or "
                    "iterative (default: master.DEFAULT_SCHEME)")
     p.add_argument("--out", type=Path, default=Path("out/rig"), help="output folder")
+    add_overwrite(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    import numpy as np
+    from .. import limits, master, outputs, relations
 
-    from .. import master, plots, relations
-
+    limits.check("--speed-rpm", args.speed_rpm, limits.SPEED_RPM)
     r = relations.ratio_for_inertance(args.inertance)
     options = master.scheme_options(args.scheme, h=args.step)  # None: the defaults
+    limits.check_time(args.t_end, options.h)
+    with outputs.staged_dir(args.out, args.overwrite) as tmp:
+        summary = _write(tmp, args, options, r)
+    print(outputs.json_text(summary))
+    return 0
+
+
+def _write(out: Path, args: argparse.Namespace, options, r: float) -> dict:
+    import numpy as np
+
+    from .. import master, outputs, plots
+
     scheme, h = options.scheme, options.h
-    args.out.mkdir(parents=True, exist_ok=True)
     co = master.cosimulate(speed_rpm=args.speed_rpm, cvt_ratio=r, t_end=args.t_end,
                            options=options)
     ref = master.simulate_coupled(speed_rpm=args.speed_rpm, cvt_ratio=r, t_end=args.t_end, h=h)
     err = float(np.max(np.abs(co["x"] - ref["x"])))
     header = "time,x_cosim,x_coupled,relative_force_cosim"
     data = np.column_stack([co["time"], co["x"], ref["x"], co["relative_force"]])
-    np.savetxt(args.out / "rig.csv", data, delimiter=",", header=header, comments="")
-    plots.time_series(args.out / "rig.png", co["time"], {"co-simulation": co["x"],
+    np.savetxt(out / "rig.csv", data, delimiter=",", header=header, comments="")
+    plots.time_series(out / "rig.png", co["time"], {"co-simulation": co["x"],
                       "CoupledRig": ref["x"]}, ylabel="main mass x [m]",
                       title=f"s = {args.speed_rpm:g} rpm, I = {args.inertance:g} kg")
     summary = {"speed_rpm": args.speed_rpm, "inertance_kg": args.inertance, "cvt_ratio": r,
                "scheme": scheme, "max_abs_error_m": err, "communication_step_s": h}
-    (args.out / "rig.json").write_text(json.dumps(summary, indent=2))
-    print(json.dumps(summary))
-    return 0
+    (out / "rig.json").write_text(outputs.json_text(summary, indent=2))
+    return summary

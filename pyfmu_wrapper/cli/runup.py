@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
+
+from .common import add_overwrite
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -32,12 +33,28 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "|u'| < FRACTION of its amplitude (energy_gate_fraction), at "
                         "actuator_rate_decrease 0.5/s (measured best: 0.1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_overwrite(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from .. import limits, outputs
     from ..apps import runup
 
+    limits.check("--lo", args.lo, limits.SPEED_RPM)
+    limits.check("--hi", args.hi, limits.SPEED_RPM)
+    if args.lo >= args.hi:
+        raise ValueError(f"--lo {args.lo:g} must be < --hi {args.hi:g}")
+    limits.check("--duration", args.duration, limits.DURATION_S)
+    limits.check("--hold", args.hold, limits.HOLD_S)
+    limits.check("--tail", args.tail, limits.HOLD_S)
+    limits.check_time(args.hold + args.duration + args.tail, args.h,
+                      "--hold + --duration + --tail", "--h")
+    for option, v in (("--actuator-rate", args.actuator_rate),
+                      ("--energy-gate", args.energy_gate)):
+        if v is not None and not (v > 0 and v < float("inf")):
+            raise ValueError(f"{option} {v:g}: must be a finite number > 0")
+    outputs.check_out_dir(args.out, args.overwrite)
     ctrl: dict[str, float] = {}
     if args.actuator_rate is not None:
         ctrl["actuator_rate"] = args.actuator_rate
@@ -46,14 +63,16 @@ def run(args: argparse.Namespace) -> int:
     scenarios = runup.scenario_pair(args.duration, args.h, ctrl, args.lo, args.hi,
                                     args.hold, args.tail)
     results, runs = runup.run_all(scenarios, progress=not args.no_progress)
-    paths = runup.write_outputs(args.out, results, runs, scenarios["up"])
+    with outputs.staged_dir(args.out, args.overwrite) as tmp:
+        paths = [args.out / p.relative_to(tmp)
+                 for p in runup.write_outputs(tmp, results, runs, scenarios["up"])]
     for d in results:
         r = results[d]
         print(f"run-{d}: peak no TMD {r['no_tmd']['peak_m'] * 1e3:.2f} mm, best fixed "
               f"(r = {r['best_fixed']['cvt_ratio']:.4f}) {r['best_fixed']['peak_m'] * 1e3:.2f} "
               f"mm, controller {r['adaptive']['peak_m'] * 1e3:.2f} mm "
               f"(x{r['peak_reduction_vs_best_fixed']:.3f} lower than best fixed)")
-    print(json.dumps({d: results[d]["adaptive"] for d in results}))
+    print(outputs.json_text({d: results[d]["adaptive"] for d in results}))
     for p in paths:
         print(f"wrote {p}")
     return 0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .common import add_speed_grid, excitation_params, speed_grid
+from .common import add_overwrite, add_speed_grid, excitation_params, speed_grid
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -22,22 +22,32 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="LocalCluster workers (0: serial, no dask)")
     w.add_argument("--scheduler", default=None, help="address of an existing dask scheduler")
     w.add_argument("--out", type=Path, default=Path("out/sweep"), help="output folder")
+    add_overwrite(w)
     w.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from .. import fmus
+    from .. import fmus, limits, outputs
     from ..analysis.sweep import Execution, SweepGrid, run_sweep
 
     speeds = speed_grid(args.speeds)
     params = excitation_params(args.crank_amplitude)
+    limits.check_workers("--workers", args.workers)
     if args.ratios is not None:
         grid = SweepGrid(speeds, cvt_ratios=args.ratios, no_tmd=args.no_tmd)
     else:
         grid = SweepGrid(speeds, inertances_kg=args.inertances or fmus.PAPER_INERTANCES_KG,
                          no_tmd=args.no_tmd)
-    res = run_sweep(grid, params=params, path=args.path, out_dir=args.out,
+    n = len(grid.settings(params)) * speeds.size
+    if n > limits.MAX_SWEEP_POINTS:
+        raise ValueError(f"--speeds x settings: {n} steady states, more than the maximum "
+                         f"sweep size {limits.MAX_SWEEP_POINTS}")
+    outputs.check_out_dir(args.out, args.overwrite)
+    res = run_sweep(grid, params=params, path=args.path,
                     execution=Execution(n_workers=args.workers, scheduler=args.scheduler))
+    with outputs.staged_dir(args.out, args.overwrite) as tmp:
+        res.to_csv(tmp / "sweep.csv")
+        res.to_json(tmp / "sweep.json")
     print(f"{res.amplitude_m.size} steady states in {res.wall_s:.1f} s on {res.n_workers} "
           f"workers; all converged: {bool(res.converged.all())}; wrote {args.out}/sweep.csv, "
           "sweep.json")

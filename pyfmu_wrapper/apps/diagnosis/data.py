@@ -11,6 +11,7 @@ values) and :func:`build_dataset` (rows -> points, duplicates, the non-empty che
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 from collections.abc import Iterable, Iterator, Mapping
@@ -18,10 +19,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TextIO
 
+from ... import limits
+
 REQUIRED = ("config", "ratio", "speed_rpm", "amplitude_m")
 OPTIONAL = ("tmd_amplitude_m", "repeat", "direction")
 CONFIGS = ("no_tmd", "tmd")
 DIRECTIONS = ("", "up", "down")
+MAX_FIELD_CHARS = 1000          # no valid cell is longer; a longer one is reported, not read
+# sidecar parameters that are amplitudes [m]: limits.AMPLITUDE_M
+AMPLITUDE_PARAMS = ("crank_amplitude",)
 
 
 class DataError(ValueError):
@@ -101,14 +107,19 @@ def sidecar_path(csv_path: Path) -> Path | None:
     return None
 
 
-def read_sidecar(csv_path: Path, known_params: Mapping[str, float]) -> Sidecar:
+def read_sidecar(csv_path: Path, known_params: Mapping[str, float],
+                 bounds: Mapping[str, tuple[float | None, float | None]] | None = None
+                 ) -> Sidecar:
     """The sidecar of ``csv_path`` (none: no overrides). Its keys must be known parameters,
-    its values finite numbers."""
+    its values finite numbers within ``bounds`` (the model's min, max; None: unbounded)
+    and, for amplitudes, within limits.AMPLITUDE_M."""
     side = sidecar_path(csv_path)
     if side is None:
         return Sidecar(None)
+    if side.is_dir():
+        raise DataError(f"{side}: is a folder, not a JSON sidecar")
     try:
-        raw = json.loads(side.read_text())
+        raw = json.loads(_decode(side.read_bytes(), side))
     except json.JSONDecodeError as exc:
         raise DataError(f"{side}: line {exc.lineno}, column {exc.colno}: invalid JSON: "
                         f"{exc.msg}") from None
@@ -121,11 +132,32 @@ def read_sidecar(csv_path: Path, known_params: Mapping[str, float]) -> Sidecar:
                             f"{', '.join(sorted(known_params))}")
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
             raise DataError(f"{side}: key '{k}': {v!r} is not a finite number")
+        if k in AMPLITUDE_PARAMS and not limits.AMPLITUDE_M.contains(v):
+            raise DataError(f"{side}: key '{k}': {v!r} is outside the valid range "
+                            f"{limits.AMPLITUDE_M.text()}")
+        lo, hi = (bounds or {}).get(k, (None, None))
+        if (lo is not None and v < lo) or (hi is not None and v > hi):
+            raise DataError(f"{side}: key '{k}': {v!r} is outside the model's range "
+                            f"[{'-inf' if lo is None else f'{lo:g}'}, "
+                            f"{'inf' if hi is None else f'{hi:g}'}]")
         params[k] = float(v)
     return Sidecar(side, params)
 
 
 # -- CSV rows --------------------------------------------------------------------------------
+
+def _decode(raw: bytes, path: Path) -> str:
+    """UTF-8 text (a leading byte-order mark, as spreadsheet programs write it, is dropped);
+    DataError naming line and column of the first byte that is not UTF-8."""
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        start = 3 if raw.startswith(b"\xef\xbb\xbf") else 0
+        before = raw[start:exc.start]
+        line = before.count(b"\n") + 1
+        col = len(before[before.rfind(b"\n") + 1:].decode("utf-8", errors="replace")) + 1
+        raise DataError(f"{path}: line {line}, column {col}: byte 0x{raw[exc.start]:02x} "
+                        "is not UTF-8 text (save the file as UTF-8)") from None
 
 def _check_header(header: list[str], path: Path) -> None:
     """Every required column present; no unknown or duplicate column."""
@@ -151,14 +183,31 @@ def read_rows(f: TextIO, path: Path) -> Iterator[Row]:
     except StopIteration:
         raise DataError(f"{path}: line 1: empty file, expected header "
                         f"{','.join(REQUIRED)}") from None
+    except csv.Error as exc:
+        raise DataError(f"{path}: line 1: {exc}") from None
+    if header:
+        header[0] = header[0].lstrip("\ufeff")   # a BOM that survived decoding
     _check_header(header, path)
     idx = {c: header.index(c) for c in header}
-    for lineno, row in enumerate(reader, start=2):
+    rows = iter(reader)
+    lineno = 1
+    while True:
+        try:
+            row = next(rows)
+        except StopIteration:
+            return
+        except csv.Error as exc:
+            raise DataError(f"{path}: line {reader.line_num}: {exc}") from None
+        lineno += 1
         if not row or all(not c.strip() for c in row):
             continue
         if len(row) != len(header):
             raise DataError(f"{path}: line {lineno}: {len(row)} fields, header has "
                             f"{len(header)}")
+        for c, i in idx.items():
+            if len(row[i]) > MAX_FIELD_CHARS:
+                raise DataError(f"{path}: line {lineno}, column '{c}': field of "
+                                f"{len(row[i])} characters, more than {MAX_FIELD_CHARS}")
         yield Row(lineno, {c: row[i].strip() for c, i in idx.items()})
 
 
@@ -225,10 +274,16 @@ def parse_row(row: Row, path: Path, rng: RatioRange) -> Point:
     speed = _float(cell["speed_rpm"], where, "speed_rpm")
     if speed <= 0:
         raise DataError(f"{where}, column 'speed_rpm': {speed} must be > 0")
+    if not limits.SPEED_RPM.contains(speed):
+        raise DataError(f"{where}, column 'speed_rpm': {speed:g} is outside the valid range "
+                        f"{limits.SPEED_RPM.text()}")
     amp = _float(cell["amplitude_m"], where, "amplitude_m")
     if amp <= 0:
         raise DataError(f"{where}, column 'amplitude_m': {amp} must be > 0 "
                         "(negative or zero amplitude)")
+    if not limits.AMPLITUDE_M.contains(amp):
+        raise DataError(f"{where}, column 'amplitude_m': {amp:g} is outside the valid range "
+                        f"{limits.AMPLITUDE_M.text()}")
     tmd_amp, repeat, direction = _optional_cells(cell, where)
     return Point(config, ratio, speed, amp, row.line, tmd_amp, repeat, direction)
 
@@ -255,6 +310,13 @@ def build_dataset(rows: Iterable[Row], path: Path, params: dict[str, float],
     return Dataset(points, params, path)
 
 
+def _bound(v: object) -> float | None:
+    try:
+        return None if v is None else float(v)
+    except (TypeError, ValueError):
+        return None
+
+
 def read_dataset(path: str | Path, known_params: Mapping[str, float] | None = None
                  ) -> Dataset:
     """Read and validate a rig data CSV (and its sidecar). ``known_params``: the model's
@@ -263,12 +325,18 @@ def read_dataset(path: str | Path, known_params: Mapping[str, float] | None = No
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such data file")
+    if path.is_dir():
+        raise DataError(f"{path}: is a folder, not a data file (CSV)")
+    bounds = None
     if known_params is None:
         from ... import fmus
 
-        known_params = fmus.info("RigEffects").parameters()
-    side = read_sidecar(path, known_params)
+        fi = fmus.info("RigEffects")
+        known_params = fi.parameters()
+        bounds = {n: (_bound(v.min), _bound(v.max)) for n, v in fi.variables.items()}
+    side = read_sidecar(path, known_params, bounds)
     p = {**known_params, **side.params}
     rng = RatioRange(p["cvt_ratio_min"], p["cvt_ratio_max"])
-    with path.open(newline="") as f:
-        return build_dataset(read_rows(f, path), path, side.params, rng)
+    text = _decode(path.read_bytes(), path)
+    return build_dataset(read_rows(io.StringIO(text, newline=""), path), path, side.params,
+                         rng)

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ...outputs import json_text
 from . import fitting
 from .data import Dataset, read_dataset
 from .effects import EFFECTS
@@ -218,12 +219,14 @@ def _markdown(res: dict, js: dict) -> str:
 
 def write_outputs(res: dict, out: Path) -> dict:
     """Write diagnosis.json, report.md, frc_overlays.png, residual_map.png into ``out``."""
-    out.mkdir(parents=True, exist_ok=True)
     js = to_json(res)
+    text = json_text(js, indent=2)      # strict JSON; fails before any file is written
+    markdown = _markdown(res, js)
+    out.mkdir(parents=True, exist_ok=True)
     _plots(res, out)
-    (out / "report.md").write_text(_markdown(res, js))
-    (out / "diagnosis.json").write_text(json.dumps(js, indent=2))
-    return js
+    (out / "report.md").write_text(markdown)
+    (out / "diagnosis.json").write_text(text)
+    return json.loads(text)
 
 
 def run(csv_path: str | Path, out: str | Path, workers: int = 2,

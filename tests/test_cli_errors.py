@@ -198,6 +198,21 @@ def test_existing_outputs_need_overwrite(tmp_path: Path, capsys) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ["frc"]     # no staging folder left
 
 
+@pytest.mark.parametrize("speed,params,word", [
+    (1e-300, None, "speed_rpm = 1e-300 is outside the valid range [10, 2500] rpm"),
+    (1e9, None, "speed_rpm = 1e+09 is outside"),
+    (200.0, {"crank_amplitude": -0.02}, "crank_amplitude = -0.02 is outside the valid range"),
+])
+def test_the_python_api_checks_the_same_limits(speed, params, word) -> None:
+    from pyfmu_wrapper.analysis import frc, steady_state
+
+    with pytest.raises(ValueError, match=word.replace("+", r"\+").replace("[", r"\[")):
+        steady_state.steady_state(speed, None, params)
+    if params is None:
+        with pytest.raises(ValueError, match="speeds_rpm"):
+            frc.frc_points([200.0, speed], None)
+
+
 def test_limits_state_the_paper_range() -> None:
     assert limits.SPEED_RPM.contains(150.0) and limits.SPEED_RPM.contains(250.0)
     assert not limits.AMPLITUDE_M.contains(0.0) and not limits.AMPLITUDE_M.contains(1.0)

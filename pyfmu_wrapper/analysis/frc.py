@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from .. import fmus, relations
+from .. import fmus, limits, relations
 from .steady_state import (
     CosimOptions,
     MethodName,
@@ -38,8 +38,8 @@ def _params_with_defaults(params: Mapping[str, float] | None,
 
 
 def validate_speeds(speeds_rpm: Iterable[float]) -> np.ndarray:
-    """Speeds as a float array; ValueError naming ``speeds_rpm`` if empty, non-finite or
-    not > 0."""
+    """Speeds as a float array; ValueError naming ``speeds_rpm`` if empty, non-finite,
+    not > 0 or outside limits.SPEED_RPM."""
     try:
         s = np.atleast_1d(np.asarray(list(speeds_rpm), dtype=float))
     except (TypeError, ValueError) as exc:
@@ -49,6 +49,10 @@ def validate_speeds(speeds_rpm: Iterable[float]) -> np.ndarray:
     bad = s[~np.isfinite(s) | (s <= 0)]
     if bad.size:
         raise ValueError(f"speeds_rpm: every speed must be finite and > 0 rpm; got {bad[:5]}")
+    out = s[(s < limits.SPEED_RPM.lo) | (s > limits.SPEED_RPM.hi)]
+    if out.size:
+        raise ValueError(f"speeds_rpm: {out[:5]} outside the valid range "
+                         f"{limits.SPEED_RPM.text()}")
     return s
 
 

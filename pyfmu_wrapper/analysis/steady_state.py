@@ -51,7 +51,7 @@ from typing import Literal
 
 import numpy as np
 
-from .. import fmus
+from .. import fmus, limits
 from ..relations import forcing_frequency, linear_steady_state
 from .period_map import CORE_STATES, CosimPeriodMap, FmuPeriodMap, PeriodMap, state_names
 
@@ -179,11 +179,19 @@ class SolverResult:
 
 def validate_point(speed_rpm: float, cvt_ratio: float | None,
                    params: Mapping[str, float]) -> None:
-    """Raise ValueError naming the bad field: speed_rpm must be finite and > 0, cvt_ratio
+    """Raise ValueError naming the bad field: speed_rpm must be finite, > 0 and within
+    limits.SPEED_RPM, crank_amplitude (if given) within limits.AMPLITUDE_M, cvt_ratio
     within [cvt_ratio_min, cvt_ratio_max]."""
     if not (isinstance(speed_rpm, int | float | np.floating | np.integer)
             and math.isfinite(speed_rpm) and speed_rpm > 0):
         raise ValueError(f"speed_rpm = {speed_rpm!r} must be a finite number > 0 [rpm]")
+    if not limits.SPEED_RPM.contains(float(speed_rpm)):
+        raise ValueError(f"speed_rpm = {float(speed_rpm):g} is outside the valid range "
+                         f"{limits.SPEED_RPM.text()}")
+    amp = params.get("crank_amplitude")
+    if amp is not None and not limits.AMPLITUDE_M.contains(float(amp)):
+        raise ValueError(f"crank_amplitude = {float(amp):g} is outside the valid range "
+                         f"{limits.AMPLITUDE_M.text()}")
     if cvt_ratio is not None:
         lo, hi = params["cvt_ratio_min"], params["cvt_ratio_max"]
         if not (math.isfinite(cvt_ratio) and lo - 1e-12 <= cvt_ratio <= hi + 1e-12):

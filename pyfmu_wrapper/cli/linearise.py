@@ -29,7 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.add_argument("--plot", type=Path, default=None,
                    help="PNG file for omega_TMD vs I; numbers go to .csv/.json beside it "
-                        "(its folder must exist)")
+                        "(missing folders are created inside the current folder only)")
     add_overwrite(p)
     p.set_defaults(func=run)
 

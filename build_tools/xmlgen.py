@@ -5,6 +5,13 @@ dependencies; what differs is listed once per version (:data:`FMI2`, :data:`FMI3
 carries a variable's attributes (FMI 2.0: a type child of ``ScalarVariable``; FMI 3.0: the
 typed element itself), how other variables are referred to (FMI 2.0: 1-based index; FMI
 3.0: valueReference), the ModelStructure element names and the interface elements.
+
+Value references: FMI 2.0 uses the table's (time = 0, then table order). FMI 3.0 numbers
+the variables by their 1-based position (time = 1; :attr:`Flavour.vr_offset`, matched by
+VR3_OFFSET in fmi3_plumbing.c), so that every valueReference equals the variable's
+FMI 2.0-style index: a ModelStructure dependency names the same variable whether an
+importer reads it as a value reference (the standard) or as an index (OMSimulator 3.0).
+See docs/compliance.md.
 """
 
 from __future__ import annotations
@@ -99,9 +106,13 @@ class Flavour:
     derivatives: tuple[str | None, str]
     initial_unknowns: tuple[str | None, str]
     interfaces: Callable[[ET.Element, ModelTable, list[str]], None]
+    vr_offset: int = 0                   # added to the table's value references
+
+    def vr(self, v: Variable) -> int:
+        return v.vr + self.vr_offset
 
     def ref(self, v: Variable) -> str:
-        return str(v.index if self.reference == "index" else v.vr)
+        return str(v.index if self.reference == "index" else self.vr(v))
 
 
 FMI2 = Flavour("2.0", "guid", {"numberOfEventIndicators": "0"}, None, "index",
@@ -110,7 +121,7 @@ FMI2 = Flavour("2.0", "guid", {"numberOfEventIndicators": "0"}, None, "index",
 FMI3 = Flavour("3.0", "instantiationToken", {},
                {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}, "valueReference",
                (None, "Output"), (None, "ContinuousStateDerivative"),
-               (None, "InitialUnknown"), _interfaces_fmi3)
+               (None, "InitialUnknown"), _interfaces_fmi3, vr_offset=1)
 
 
 def add_common_sections(root: ET.Element, t: ModelTable) -> None:
@@ -134,7 +145,7 @@ def add_common_sections(root: ET.Element, t: ModelTable) -> None:
 
 def add_variable(mv: ET.Element, t: ModelTable, v: Variable, f: Flavour) -> None:
     """One variable: its attributes, then those of its type (unit, derivative, range, start)."""
-    attrs = {"name": v.name, "valueReference": str(v.vr), "causality": v.causality,
+    attrs = {"name": v.name, "valueReference": str(f.vr(v)), "causality": v.causality,
              "variability": v.variability}
     if v.description:
         attrs["description"] = v.description

@@ -383,7 +383,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
     CHECK_ARRAY("fmi2GetDirectionalDerivative", vKnown_ref, nKnown);
     CHECK_ARRAY("fmi2GetDirectionalDerivative", dvKnown, nKnown);
     CHECK_ARRAY("fmi2GetDirectionalDerivative", dvUnknown, nUnknown);
-    return core_directional_derivative(comp, "fmi2GetDirectionalDerivative", vUnknown_ref,
+    return core_directional_derivative(comp, "fmi2GetDirectionalDerivative", 0, vUnknown_ref,
                                        nUnknown, vKnown_ref, nKnown, dvKnown, dvUnknown);
 }
 

@@ -196,6 +196,24 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
 
 /* ---------- get / set ---------- */
 
+/* FMI 3.0 value references are the variables' 1-based positions in ModelVariables (time = 1),
+ * the internal ones (VAR_INFO, model_vars.h) start at 0: the interface adds VR3_OFFSET
+ * (build_tools/xmlgen.py writes the same offset into modelDescription.xml). A
+ * ModelStructure dependency then names the same variable whether it is read as a value
+ * reference (FMI 3.0) or as an FMI 2.0-style index. */
+#define VR3_OFFSET 1u
+
+/* the internal value reference of vr, or 0 (logged) if vr names no variable */
+static int internal_vr(const ModelInstance *comp, const char *fn, fmi3ValueReference vr,
+                       unsigned *out) {
+    if (vr < VR3_OFFSET || vr - VR3_OFFSET >= N_VARIABLES) {
+        fmu_error(comp, "%s: unknown value reference %u", fn, (unsigned)vr);
+        return 0;
+    }
+    *out = (unsigned)(vr - VR3_OFFSET);
+    return 1;
+}
+
 static int values_dirty(const ModelInstance *comp) {
     return comp->s.life & (ST_INITIALIZATION | ST_STEP_COMPLETE);
 }
@@ -210,7 +228,9 @@ static fmi3Status get_values(ModelInstance *comp, const char *fn, VarType type,
                                      fn, n_values, nvr);
     if (type == VT_REAL && values_dirty(comp)) model_update(comp);
     for (size_t i = 0; i < nvr; i++) {
-        const VarInfo *vi = core_lookup(comp, fn, vr[i], type);
+        unsigned k;
+        if (!internal_vr(comp, fn, vr[i], &k)) return fmi3Error;
+        const VarInfo *vi = core_lookup(comp, fn, k, type);
         if (!vi) return fmi3Error;
         const void *p = core_field(comp, vi);
         if (type == VT_REAL) ((fmi3Float64 *)values)[i] = *(const fmi2Real *)p;
@@ -234,11 +254,14 @@ static fmi3Status set_values(ModelInstance *comp, const char *fn, VarType type,
     if (n_values != nvr)
         return (fmi3Status)fmu_error(comp, "%s: nValues = %zu, expected %zu (scalars only)",
                                      fn, n_values, nvr);
+    unsigned k;
     for (size_t i = 0; i < nvr; i++)
-        if (!core_check_set(comp, fn, vr[i], type, value_at(type, values, i))) return fmi3Error;
+        if (!internal_vr(comp, fn, vr[i], &k) ||
+            !core_check_set(comp, fn, k, type, value_at(type, values, i)))
+            return fmi3Error;
     int input_changed = 0;
     for (size_t i = 0; i < nvr; i++)
-        input_changed |= core_store(comp, vr[i], value_at(type, values, i));
+        input_changed |= core_store(comp, vr[i] - VR3_OFFSET, value_at(type, values, i));
     if (input_changed && comp->s.life == ST_STEP_COMPLETE)
         return (fmi3Status)model_check_inputs(comp, 0);
     return fmi3OK;
@@ -458,9 +481,20 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance,
     if (nSeed != nKnowns || nSensitivity != nUnknowns)
         return (fmi3Status)fmu_error(comp, "fmi3GetDirectionalDerivative: nSeed/nSensitivity "
                                            "must equal nKnowns/nUnknowns (scalars only)");
-    return (fmi3Status)core_directional_derivative(comp, "fmi3GetDirectionalDerivative",
-                                                   unknowns, nUnknowns, knowns, nKnowns, seed,
-                                                   sensitivity);
+    unsigned *u = malloc((nUnknowns + nKnowns + 1) * sizeof *u);
+    if (!u) return (fmi3Status)fmu_error(comp, "fmi3GetDirectionalDerivative: out of memory");
+    unsigned *k = u + nUnknowns;
+    fmi3Status st = fmi3OK;
+    for (size_t i = 0; i < nUnknowns && st == fmi3OK; i++)
+        if (!internal_vr(comp, "fmi3GetDirectionalDerivative", unknowns[i], &u[i])) st = fmi3Error;
+    for (size_t j = 0; j < nKnowns && st == fmi3OK; j++)
+        if (!internal_vr(comp, "fmi3GetDirectionalDerivative", knowns[j], &k[j])) st = fmi3Error;
+    if (st == fmi3OK)
+        st = (fmi3Status)core_directional_derivative(comp, "fmi3GetDirectionalDerivative",
+                                                     VR3_OFFSET, u, nUnknowns, k, nKnowns,
+                                                     seed, sensitivity);
+    free(u);
+    return st;
 }
 
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[],

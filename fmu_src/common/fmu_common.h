@@ -130,7 +130,10 @@ void core_gather_states(const ModelInstance *comp, double *x);
 void core_scatter_states(ModelInstance *comp, const double *x);
 int core_state_belongs(const ModelInstance *comp, const InstanceState *st);
 fmi2Status core_do_step(ModelInstance *comp, const char *fn, double t0, double h);
-fmi2Status core_directional_derivative(ModelInstance *comp, const char *fn,
+/* Directional derivative of the unknowns (state derivatives, Real outputs) for the seed of
+ * the knowns (time, states, Real inputs), internal value references; vr_base is added to
+ * the value references that messages print (the interface's numbering). */
+fmi2Status core_directional_derivative(ModelInstance *comp, const char *fn, unsigned vr_base,
                                        const unsigned unknown[], size_t n_unknown,
                                        const unsigned known[], size_t n_known,
                                        const double seed[], double out[]);

@@ -267,25 +267,72 @@ fmi2Status core_do_step(ModelInstance *comp, const char *fn, double t0, double h
     return st;
 }
 
-fmi2Status core_directional_derivative(ModelInstance *comp, const char *fn,
+/* Value of the Jacobian row r (derivatives then real outputs) at time t, inputs held at their
+ * current values: the row's variable after model_update at that time. */
+static double row_value_at(ModelInstance *comp, int r, double t) {
+    comp->s.time = t;
+    comp->s.v.time = t;
+    model_update(comp);
+    unsigned vr = r < N_STATES ? DERIVATIVE_VRS[r] : 0;
+    if (r >= N_STATES)
+        for (unsigned k = 0; k < N_VARIABLES; k++)
+            if (JAC_ROW_OF_VR[k] == r) vr = k;
+    return *(const double *)((const char *)&comp->s.v + VAR_INFO[vr].offset);
+}
+
+/* Partial derivatives of the Jacobian rows with respect to time (the independent variable),
+ * states and inputs held: the derivative rows from the right-hand side's df/dt (the one the
+ * Co-Simulation solver uses), the output rows by a central difference of model_update in
+ * time (outputs that do not depend on time give exactly 0). */
+static void time_column(ModelInstance *comp, double *dt_col) {
+    InstanceState saved = comp->s;
+    for (int k = 0; k < N_REAL_INPUTS; k++) comp->s.input_der[k][0] = comp->s.input_der[k][1] = 0.0;
+    comp->s.step_start = comp->s.time;
+    const double t = comp->s.time;
+    if (N_STATES > 0) {
+        double x[N_STATES > 0 ? N_STATES : 1], dx[N_STATES > 0 ? N_STATES : 1];
+        core_gather_states(comp, x);
+        model_rhs(comp, t, x, dx, NULL, dt_col);
+    }
+    const double h = 1e-6 * fmax(1.0, fabs(t));
+    for (int r = N_STATES; r < N_JAC_ROWS; r++) {
+        const double up = row_value_at(comp, r, t + h);
+        const double down = row_value_at(comp, r, t - h);
+        dt_col[r] = (up - down) / (2.0 * h);
+    }
+    comp->s = saved;
+}
+
+fmi2Status core_directional_derivative(ModelInstance *comp, const char *fn, unsigned vr_base,
                                        const unsigned unknown[], size_t n_unknown,
                                        const unsigned known[], size_t n_known,
                                        const double seed[], double out[]) {
     for (size_t i = 0; i < n_unknown; i++)
         if (unknown[i] >= N_VARIABLES || JAC_ROW_OF_VR[unknown[i]] < 0)
             return fmu_error(comp, "%s: value reference %u is not a state derivative or a "
-                                   "Real output", fn, unknown[i]);
-    for (size_t j = 0; j < n_known; j++)
+                                   "Real output", fn, unknown[i] + vr_base);
+    int with_time = 0;
+    for (size_t j = 0; j < n_known; j++) {
+        if (known[j] < N_VARIABLES && VAR_INFO[known[j]].causality == CAUS_INDEPENDENT) {
+            with_time = 1;
+            continue;
+        }
         if (known[j] >= N_VARIABLES || JAC_COL_OF_VR[known[j]] < 0)
-            return fmu_error(comp, "%s: value reference %u is not a state or a Real input", fn,
-                             known[j]);
+            return fmu_error(comp, "%s: value reference %u is not time, a state or a Real "
+                                   "input", fn, known[j] + vr_base);
+    }
     double J[N_JAC_ROWS * N_JAC_COLS];
+    double dt_col[N_JAC_ROWS > 0 ? N_JAC_ROWS : 1];
+    if (with_time) time_column(comp, dt_col);
     model_update(comp);
     model_jacobian(comp, J);
     for (size_t i = 0; i < n_unknown; i++) {
         int r = JAC_ROW_OF_VR[unknown[i]];
         double acc = 0.0;
-        for (size_t j = 0; j < n_known; j++) acc += J[r * N_JAC_COLS + JAC_COL_OF_VR[known[j]]] * seed[j];
+        for (size_t j = 0; j < n_known; j++) {
+            int c = JAC_COL_OF_VR[known[j]];
+            acc += (c < 0 ? dt_col[r] : J[r * N_JAC_COLS + c]) * seed[j];
+        }
         out[i] = acc;
     }
     return fmi2OK;

@@ -103,16 +103,22 @@ double ctl_median(const double *x, int n) {
 void ctl_start(ModelVariables *v) {
     v->ctl_started = 0.0;
     v->ctl_trigger_side = 0.0;
-    v->ctl_up_candidate = v->ctl_down_candidate = NAN;
-    v->ctl_last_up = v->ctl_last_down = NAN;
+    /* a time that is not known yet is 0 with its *_valid flag 0 (no variable holds NaN:
+     * importers record every variable) */
+    v->ctl_up_candidate = v->ctl_down_candidate = 0.0;
+    v->ctl_up_candidate_valid = v->ctl_down_candidate_valid = 0.0;
+    v->ctl_last_up = v->ctl_last_down = 0.0;
+    v->ctl_last_up_valid = v->ctl_last_down_valid = 0.0;
     v->ctl_period_count = v->ctl_period_next = 0.0;
     for (int i = 0; i < CTL_MAX_PERIODS; i++) v->ctl_period[i] = 0.0;
-    v->ctl_lookup_speed = NAN;
+    v->ctl_lookup_speed = 0.0;
+    v->ctl_lookup_valid = 0.0;
     v->ctl_moving = 0.0;
     v->ctl_rejected = 0.0;
     v->ctl_trend = 0.0;
     v->ctl_jump_side = 0.0;
-    v->ctl_jump_time = NAN;
+    v->ctl_jump_time = 0.0;
+    v->ctl_jump_valid = 0.0;
     v->ctl_amplitude = 0.0;
     v->ctl_velocity_amplitude = 0.0;
     v->cvt_ratio = clampd(v->initial_cvt_ratio, v->cvt_ratio_min, v->cvt_ratio_max);
@@ -160,9 +166,11 @@ static double guard_jump(ModelVariables *v, double t, double s) {
     if (v->ctl_jump_side == 0.0) {
         v->ctl_jump_side = side_now;
     } else if (side_now != v->ctl_jump_side &&
-               !(t - v->ctl_jump_time < v->jump_hold_time)) {  /* NaN time: allowed */
+               (v->ctl_jump_valid == 0.0 || !(t - v->ctl_jump_time < v->jump_hold_time))) {
+        /* the first crossing is always allowed */
         v->ctl_jump_side = side_now;
         v->ctl_jump_time = t;
+        v->ctl_jump_valid = 1.0;
     }
     return v->ctl_jump_side > 0.0 ? fmax(s, s_hi) : fmin(s, s_lo);
 }
@@ -183,30 +191,40 @@ void ctl_sample(ModelVariables *v, double t, double y, double w) {
     v->ctl_velocity_amplitude = fmax(fabs(w), v->ctl_velocity_amplitude * decay);
     const double thr = fmax(v->trigger_min, v->trigger_fraction * v->ctl_amplitude);
     /* zero crossings, timed by linear interpolation between the samples */
-    if (y0 <= 0.0 && y > 0.0) v->ctl_up_candidate = t0 + dt * (-y0) / (y - y0);
-    if (y0 >= 0.0 && y < 0.0) v->ctl_down_candidate = t0 + dt * y0 / (y0 - y);
+    if (y0 <= 0.0 && y > 0.0) {
+        v->ctl_up_candidate = t0 + dt * (-y0) / (y - y0);
+        v->ctl_up_candidate_valid = 1.0;
+    }
+    if (y0 >= 0.0 && y < 0.0) {
+        v->ctl_down_candidate = t0 + dt * y0 / (y0 - y);
+        v->ctl_down_candidate_valid = 1.0;
+    }
     /* Schmitt trigger: a crossing counts once the signal has gone beyond the threshold */
-    if (v->ctl_trigger_side <= 0.0 && y > thr && isfinite(v->ctl_up_candidate)) {
+    if (v->ctl_trigger_side <= 0.0 && y > thr && v->ctl_up_candidate_valid != 0.0) {
         v->ctl_trigger_side = 1.0;
-        if (isfinite(v->ctl_last_up)) push_period(v, v->ctl_up_candidate - v->ctl_last_up);
+        if (v->ctl_last_up_valid != 0.0)
+            push_period(v, v->ctl_up_candidate - v->ctl_last_up);
         v->ctl_last_up = v->ctl_up_candidate;
-        v->ctl_up_candidate = NAN;
-    } else if (v->ctl_trigger_side >= 0.0 && y < -thr && isfinite(v->ctl_down_candidate)) {
+        v->ctl_last_up_valid = 1.0;
+        v->ctl_up_candidate = v->ctl_up_candidate_valid = 0.0;
+    } else if (v->ctl_trigger_side >= 0.0 && y < -thr && v->ctl_down_candidate_valid != 0.0) {
         v->ctl_trigger_side = -1.0;
-        if (isfinite(v->ctl_last_down))
+        if (v->ctl_last_down_valid != 0.0)
             push_period(v, v->ctl_down_candidate - v->ctl_last_down);
         v->ctl_last_down = v->ctl_down_candidate;
-        v->ctl_down_candidate = NAN;
+        v->ctl_last_down_valid = 1.0;
+        v->ctl_down_candidate = v->ctl_down_candidate_valid = 0.0;
     }
     v->ctl_prev_time = t;
     v->ctl_prev_signal = y;
     /* no confirmed crossing for two of the longest plausible periods: signal lost */
-    const double last = fmax(isfinite(v->ctl_last_up) ? v->ctl_last_up : -INFINITY,
-                             isfinite(v->ctl_last_down) ? v->ctl_last_down : -INFINITY);
+    const double last = fmax(v->ctl_last_up_valid != 0.0 ? v->ctl_last_up : -INFINITY,
+                             v->ctl_last_down_valid != 0.0 ? v->ctl_last_down : -INFINITY);
     if (v->locked && t - last > 2.0 * 60.0 / v->speed_min_rpm) {
         v->locked = fmi2False;
         v->ctl_period_count = v->ctl_period_next = 0.0;
-        v->ctl_last_up = v->ctl_last_down = NAN;
+        v->ctl_last_up = v->ctl_last_down = 0.0;
+        v->ctl_last_up_valid = v->ctl_last_down_valid = 0.0;
     }
     const int n = (int)fmin(v->ctl_period_count, (double)CTL_MAX_PERIODS);
     if (n >= (int)v->period_window) {
@@ -232,7 +250,10 @@ void ctl_sample(ModelVariables *v, double t, double y, double w) {
         /* play (backlash) between the look-ahead estimate and the looked-up speed */
         const double b = v->speed_hysteresis_rpm;
         const double s = v->estimated_speed_rpm + v->ctl_trend * v->lag_compensation;
-        if (!isfinite(v->ctl_lookup_speed)) v->ctl_lookup_speed = s;
+        if (v->ctl_lookup_valid == 0.0) {
+            v->ctl_lookup_speed = s;
+            v->ctl_lookup_valid = 1.0;
+        }
         else if (s > v->ctl_lookup_speed + b) v->ctl_lookup_speed = s - b;
         else if (s < v->ctl_lookup_speed - b) v->ctl_lookup_speed = s + b;
         v->target_cvt_ratio = clampd(ctl_table_ratio(v, guard_jump(v, t, v->ctl_lookup_speed)),

@@ -61,6 +61,7 @@ def header(t: ModelTable) -> str:
         f"#define N_REAL_INPUTS {len(t.real_inputs)}",
         f"#define N_JAC_ROWS {len(t.jac_rows)}",
         f"#define N_JAC_COLS {len(t.jac_cols)}",
+        *(["#define MODEL_TIME_EVENTS 1"] if t.time_events else []),
         "",
         "typedef struct {",
     ]
@@ -114,6 +115,8 @@ def source(t: ModelTable) -> str:
         )
     lines.append("};")
     lines.append(f"const unsigned STATE_VRS[] = {arr([v.vr for v in t.states])};")
+    nominals = ", ".join(repr(float(v.nominal)) for v in t.states) or "1.0"
+    lines.append(f"const double STATE_NOMINALS[] = {{{nominals}}};")
     lines.append(f"const unsigned DERIVATIVE_VRS[] = {arr([v.vr for v in t.derivatives])};")
     lines.append(f"const unsigned INPUT_VRS[] = {arr([v.vr for v in t.real_inputs])};")
     rows = {v.vr: i for i, v in enumerate(t.jac_rows)}

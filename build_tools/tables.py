@@ -9,6 +9,8 @@ order, e.g. ``["blocks/tmd_physics.c", "blocks/ratio_input.c", "tmd_cvt/model.c"
 shared physics blocks live in ``fmu_src/blocks/``, each model folder holds its
 ``variables.toml`` and ``model.c``. The header next to a listed ``.c`` goes with it. Inside
 the FMU the sources are stored flat (``sources/<name>``), so the file names must be unique.
+``[model] time_events = true``: the model has time events in Model Exchange (its model.c
+implements ``model_time_event``, see fmu_common.h).
 
 Array parameters. A ``[[variables]]`` entry with ``size = N`` is an array: the loader expands
 it into N scalar FMI variables ``<name>_<i>`` (i zero-padded to the digits of N - 1, so
@@ -72,6 +74,7 @@ class Variable:
     min: float | None = None
     max: float | None = None
     state: bool = False
+    nominal: float | None = None   # Real only; states: sets the importer's absolute tolerance
     derivative_of: str | None = None
     dependencies: list[str] | None = None
     vr: int = -1
@@ -105,6 +108,7 @@ class ModelTable:
     directory: Path
     sources: list[str]
     variables: list[Variable] = field(default_factory=list)
+    time_events: bool = False   # [model] time_events: model.c implements model_time_event
 
     @property
     def source_paths(self) -> list[Path]:
@@ -167,6 +171,8 @@ def _variable(raw: dict, where: str) -> Variable:
         raise TableError(f"{where}: causality {v.causality!r} not one of {CAUSALITIES}")
     if v.variability not in VARIABILITIES:
         raise TableError(f"{where}: variability {v.variability!r}")
+    if v.nominal is not None and (v.type != "Real" or not v.nominal > 0):
+        raise TableError(f"{where}: nominal must be a positive number of a Real variable")
     if v.causality in ("parameter", "input") and v.start is None:
         raise TableError(f"{where}: {v.causality} {v.name} needs a start value")
     return v
@@ -286,6 +292,7 @@ def load(directory: Path) -> ModelTable:
         directory=directory,
         sources=list(model.get("sources", [])),
         variables=[time, *variables],
+        time_events=bool(model.get("time_events", False)),
     )
     for vr, v in enumerate(table.variables):
         v.vr = vr
@@ -332,6 +339,10 @@ def check(table: ModelTable) -> None:
                 raise TableError(f"{table.identifier}: {v.name} depends on {d!r}, which is "
                                  "not an input, a state or time")
     for s in table.states:
+        if s.nominal is None:
+            raise TableError(f"{table.identifier}: state {s.name} must declare a nominal "
+                             "(its typical magnitude: importers scale the absolute tolerance "
+                             "by it)")
         if not any(v.derivative_of == s.name for v in table.variables):
             raise TableError(f"{table.identifier}: state {s.name} has no derivative variable")
 

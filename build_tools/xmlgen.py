@@ -156,6 +156,8 @@ def add_variable(mv: ET.Element, t: ModelTable, v: Variable, f: Flavour) -> None
         ta["unit"] = v.unit
     if v.derivative_of:
         ta["derivative"] = f.ref(t.by_name(v.derivative_of))
+    if v.nominal is not None:
+        ta["nominal"] = _fmt(v.nominal, v.type)
     if v.min is not None:
         ta["min"] = _fmt(v.min, v.type)
     if v.max is not None:

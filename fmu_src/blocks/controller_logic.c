@@ -22,6 +22,8 @@ const char *ctl_invalid_parameter(const ModelVariables *v, char *why, size_t n) 
     if (v->initial_cvt_ratio < v->cvt_ratio_min || v->initial_cvt_ratio > v->cvt_ratio_max)
         BAD("initial_cvt_ratio", "initial_cvt_ratio = %g is outside [%g, %g]",
             v->initial_cvt_ratio, v->cvt_ratio_min, v->cvt_ratio_max);
+    if (!(v->sample_period > 0.0))
+        BAD("sample_period", "sample_period = %g must be > 0", v->sample_period);
     if (!(v->actuator_rate > 0.0))
         BAD("actuator_rate", "actuator_rate = %g must be > 0", v->actuator_rate);
     if (!(v->actuator_rate_decrease >= 0.0))

@@ -404,6 +404,10 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
     info->valuesOfContinuousStatesChanged = fmi2False;
     info->nextEventTimeDefined = fmi2False;
     info->nextEventTime = 0.0;
+#ifdef MODEL_TIME_EVENTS
+    info->nextEventTime = model_time_event(comp);
+    info->nextEventTimeDefined = fmi2True;
+#endif
     return fmi2OK;
 }
 
@@ -486,7 +490,7 @@ fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal
         return fmu_error(comp, "fmi2GetNominalsOfContinuousStates: nx = %zu, the model has %d "
                                "states", nx, N_STATES);
     CHECK_ARRAY("fmi2GetNominalsOfContinuousStates", x_nominal, nx);
-    for (size_t i = 0; i < nx; i++) x_nominal[i] = 1.0;
+    for (size_t i = 0; i < nx; i++) x_nominal[i] = STATE_NOMINALS[i];
     return fmi2OK;
 }
 

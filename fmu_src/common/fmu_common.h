@@ -29,6 +29,7 @@ typedef struct {
 /* generated in model_vars.c */
 extern const VarInfo VAR_INFO[N_VARIABLES];
 extern const unsigned STATE_VRS[N_STATES > 0 ? N_STATES : 1];
+extern const double STATE_NOMINALS[N_STATES > 0 ? N_STATES : 1]; /* nominal attributes */
 extern const unsigned DERIVATIVE_VRS[N_STATES > 0 ? N_STATES : 1];
 extern const unsigned INPUT_VRS[N_REAL_INPUTS > 0 ? N_REAL_INPUTS : 1];
 extern const int JAC_ROW_OF_VR[N_VARIABLES]; /* derivative or real output -> row, else -1 */
@@ -153,5 +154,11 @@ void model_update(ModelInstance *comp);
 /* Full Jacobian, N_JAC_ROWS x N_JAC_COLS row-major: rows = derivatives then real outputs,
  * columns = states then real inputs (layout in model_vars.h). */
 void model_jacobian(const ModelInstance *comp, double *J);
+#ifdef MODEL_TIME_EVENTS
+/* Model Exchange time events ([model] time_events in variables.toml): called by
+ * fmi2NewDiscreteStates; performs what is due at comp->s.time and returns the time of the
+ * next time event. */
+double model_time_event(ModelInstance *comp);
+#endif
 
 #endif

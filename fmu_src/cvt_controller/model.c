@@ -3,7 +3,8 @@
  * Sampled part (controller_logic.c): at the start of every Co-Simulation step the band-passed
  * signal is sampled and the command updated; the command is the output for the next step
  * (a sampled controller: no direct feed-through, ModelStructure dependencies are empty).
- * In Model Exchange only the filter runs and cvt_ratio stays at initial_cvt_ratio. */
+ * In Model Exchange the same sampling happens at time events every sample_period, the
+ * first at the event that ends initialization (model_time_event). */
 #include <math.h>
 
 #include "fmu_common.h"
@@ -26,6 +27,20 @@ fmi2Status model_check_inputs(ModelInstance *comp, int cosim_step) {
                    v->tmd_relative_velocity);
     }
     return fmi2OK;
+}
+
+double model_time_event(ModelInstance *comp) {
+    ModelVariables *v = &comp->s.v;
+    const double t = comp->s.time;
+    const double tol = 1e-9 * fmax(1.0, fabs(t));
+    if (v->ctl_started == 0.0 || t >= v->ctl_next_sample - tol) {
+        const double base = v->ctl_started == 0.0 ? t : v->ctl_next_sample;
+        ctl_sample(v, t, v->signal_lowpass - v->signal_baseline, v->tmd_relative_velocity);
+        /* on the grid base + k sample_period, the first point after t */
+        double k = floor((t + tol - base) / v->sample_period) + 1.0;
+        v->ctl_next_sample = base + k * v->sample_period;
+    }
+    return v->ctl_next_sample;
 }
 
 void model_rhs(const ModelInstance *comp, double t, const double *x, double *dx, double *J,

@@ -1,5 +1,11 @@
 """Compile the C sources of a model and package them as an FMU (with sources/).
 
+sources/ holds every C file and header of the model but not the FMI standard headers (the
+importer supplies those: fmpy compile, for instance, adds its own), plus
+sources/buildDescription.xml (required by FMI 3.0, allowed by FMI 2.0.4) listing the files
+to compile and the preprocessor definitions (FMU_FMI3 for FMI 3.0: the core then needs no
+FMI 2.0 header, see fmu_src/common/fmu_types.h).
+
 One packaging path for FMI 2.0 (Model Exchange + Co-Simulation) and FMI 3.0
 (Co-Simulation): the model sources and the generated variable code are the same, what
 differs per version is listed once in :data:`FMI_VERSIONS`."""
@@ -19,10 +25,8 @@ from .tables import FMU_SRC, ModelTable
 
 CORE_SOURCES = ["common/fmu_core.c", "common/rosenbrock.c"]
 # headers shipped with every model (a model source's own header goes with it)
-SHARED_HEADERS = ["common/fmu_common.h", "common/rosenbrock.h", "blocks/constants.h",
-                  "blocks/param_check.h"]
-FMI2_HEADERS = ["fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"]
-FMI3_HEADERS = ["fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"]
+SHARED_HEADERS = ["common/fmu_common.h", "common/fmu_types.h", "common/rosenbrock.h",
+                  "blocks/constants.h", "blocks/param_check.h"]
 CFLAGS = ["-std=c99", "-O2", "-fPIC", "-fvisibility=hidden",
           "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
 SANITIZE_FLAGS = ["-O1", "-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined",
@@ -39,7 +43,7 @@ class FmiVersion:
     """What an FMU of one FMI version is built from and where its parts go."""
 
     plumbing: str                  # the FMI API over fmu_core.c (path under fmu_src/)
-    headers: tuple[str, ...]       # standard headers (from fmpy) shipped in sources/
+    definitions: dict[str, str]    # preprocessor definitions (compiler and buildDescription)
     platforms: dict[str, str]      # platform_dir() -> folder under binaries/
     lib_dir: str                   # build subfolder of the compiled library
     xml: xmlgen.Flavour            # how modelDescription.xml is written
@@ -49,11 +53,11 @@ class FmiVersion:
 
 
 FMI_VERSIONS: dict[int, FmiVersion] = {
-    2: FmiVersion("common/fmi2_plumbing.c", tuple(FMI2_HEADERS),
+    2: FmiVersion("common/fmi2_plumbing.c", {},
                   {p: p for p in ("linux32", "linux64", "darwin64", "win32", "win64")}, "lib",
                   xmlgen.FMI2),
-    # the FMI 3.0 headers include fmi3PlatformTypes.h; the plumbing also uses fmi2 types
-    3: FmiVersion("common/fmi3_plumbing.c", tuple(FMI2_HEADERS + FMI3_HEADERS),
+    # FMU_FMI3: the core's fmi2 scalar types from fmu_types.h, no FMI 2.0 header needed
+    3: FmiVersion("common/fmi3_plumbing.c", {"FMU_FMI3": "1"},
                   {"linux64": "x86_64-linux", "darwin64": "x86_64-darwin",
                    "win64": "x86_64-windows", "win32": "x86-windows"}, "lib3", xmlgen.FMI3),
 }
@@ -117,7 +121,8 @@ def compile_model(t: ModelTable, gen_dir: Path, out: Path, sanitize: bool = Fals
     files = model_files(t, fmi_version)
     include_dirs = sorted({str(f.parent) for f in files} | {str(gen_dir), str(fmi_header_dir())})
     sources = [str(f) for f in files if f.suffix == ".c"] + [str(gen_dir / "model_vars.c")]
-    cmd = [cc, *CFLAGS, *(SANITIZE_FLAGS if sanitize else []), "-shared",
+    defs = [f"-D{k}={v}" for k, v in FMI_VERSIONS[fmi_version].definitions.items()]
+    cmd = [cc, *CFLAGS, *(SANITIZE_FLAGS if sanitize else []), *defs, "-shared",
            *[f"-I{d}" for d in include_dirs], *sources, "-o", str(out), "-lm"]
     out.parent.mkdir(parents=True, exist_ok=True)
     proc = subprocess.run(cmd, capture_output=True, text=True)
@@ -150,8 +155,8 @@ def package(t: ModelTable, build_dir: Path, fmu_dir: Path, version: str,
     }
     for f in [*model_files(t, fmi_version), *generated]:
         entries[f"sources/{f.name}"] = f.read_bytes()
-    for h in fv.headers:
-        entries[f"sources/{h}"] = (fmi_header_dir() / h).read_bytes()
+    entries["sources/buildDescription.xml"] = xmlgen.build_description(t, source_files,
+                                                                      fv.definitions)
     fmu_dir.mkdir(parents=True, exist_ok=True)
     fmu = fmu_dir / f"{t.identifier}.fmu"
     tmp = fmu.with_suffix(".fmu.tmp")

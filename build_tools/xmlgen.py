@@ -218,3 +218,18 @@ def model_description(t: ModelTable, version: str, f: Flavour = FMI2,
     add_model_structure(root, t, f)
     ET.indent(root, space="  ")
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
+
+
+def build_description(t: ModelTable, source_files: list[str],
+                      definitions: dict[str, str]) -> bytes:
+    """sources/buildDescription.xml (the FMI 3.0 format; FMI 2.0.4 allows the same file):
+    the C files to compile, in sources/, and the preprocessor definitions."""
+    root = ET.Element("fmiBuildDescription", {"fmiVersion": "3.0"})
+    bc = ET.SubElement(root, "BuildConfiguration", {"modelIdentifier": t.identifier})
+    sfs = ET.SubElement(bc, "SourceFileSet", {"language": "C99"})
+    for s in source_files:
+        ET.SubElement(sfs, "SourceFile", {"name": s})
+    for name, value in definitions.items():
+        ET.SubElement(sfs, "PreprocessorDefinition", {"name": name, "value": value})
+    ET.indent(root, space="  ")
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")

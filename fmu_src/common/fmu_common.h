@@ -6,7 +6,7 @@
 #define FMU_COMMON_H
 
 #include <stddef.h>
-#include "fmi2Functions.h"
+#include "fmu_types.h"
 #include "model_vars.h"
 
 typedef enum { VT_REAL, VT_INTEGER, VT_BOOLEAN } VarType;

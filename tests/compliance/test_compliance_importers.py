@@ -1,5 +1,6 @@
-"""Third-party importers: libcosim (libcosimpy), fmpy's simulate_ssp, `fmpy simulate`, and
-the FMI 3.0 variants against the FMI 2.0 build (fmpy validate, fmutool, identical results)."""
+"""Third-party importers: libcosim (libcosimpy), fmpy's simulate_ssp, `fmpy simulate`, the
+FMI 3.0 variants against the FMI 2.0 build (fmpy validate, fmutool, identical results), and,
+where they are installed, OMSimulator 3.0, fmusim and fmuCheck."""
 
 from __future__ import annotations
 
@@ -198,3 +199,111 @@ def test_fmucontainer_pair_matches_coupled_rig(reference: dict[float, float],
         sel = t >= t[-1] - WINDOW
         amp = 0.5 * (x[sel].max() - x[sel].min())
         assert amp == pytest.approx(reference[speed], rel=0.01), (speed, amp, reference[speed])
+
+
+# ---- native third-party importers: OMSimulator 3.0, fmusim, fmuCheck ------------------------
+# None of them has a wheel; they are built from source (docs/compliance.md) and found through
+# OMSIMULATOR_PREFIX (install prefix), FMUSIM and FMUCHECK (executables). Skipped when unset.
+
+ALL_FMUS = [(i, 2) for i in FMU_IDS] + [(i, 3) for i in PAPER3]
+
+OMS_RUN = """
+import sys
+from OMSimulator import SSP, CRef
+path, result, d = sys.argv[1:4]
+if path.endswith(".ssp"):
+    model = SSP(path, temp_dir=d)
+else:
+    name = path.rsplit("/", 1)[-1][:-4]
+    model = SSP(temp_dir=d)
+    model.addResource(path, new_name=f"resources/{name}.fmu")
+    model.addComponent(CRef("default", name), f"resources/{name}.fmu")
+inst = model.instantiate()
+inst.setResultFile(result)
+inst.setStopTime(2.0)
+inst.initialize()
+inst.simulate()
+inst.terminate()
+inst.delete()
+"""
+
+
+def _tool(var: str) -> str:
+    import os
+
+    value = os.environ.get(var)
+    if not value:
+        pytest.skip(f"{var} not set (a native importer built from source)")
+    return value
+
+
+def _csv_rows(path: Path) -> int:
+    return max(0, len(path.read_text().splitlines()) - 1) if path.exists() else 0
+
+
+@check("OMSimulator 3.0")
+@pytest.mark.parametrize("ident,version", [*ALL_FMUS, ("CoupledRig.ssp", 0)])
+def test_omsimulator_runs_without_errors(ident: str, version: int, tmp_path: Path) -> None:
+    """One FMU (or the SSP) per process: no `error:` line in the log, a result with rows."""
+    import os
+
+    prefix = Path(_tool("OMSIMULATOR_PREFIX"))
+    path = str(ssp_path()) if version == 0 else fmu_file(ident, version)
+    env = {**os.environ, "PYTHONPATH": str(prefix / "lib" / "x86_64-linux-gnu")}
+    result = tmp_path / "result.csv"
+    proc = subprocess.run([sys.executable, "-c", OMS_RUN, path, str(result), str(tmp_path)],
+                          capture_output=True, text=True, timeout=600, env=env)
+    log = proc.stdout + proc.stderr
+    errors = [line for line in log.splitlines() if "error:" in line]
+    assert proc.returncode == 0 and not errors, (len(errors), log[-3000:])
+    assert _csv_rows(result) > 1000
+
+
+@check("fmusim")
+@pytest.mark.parametrize("ident,version", ALL_FMUS)
+def test_fmusim_matches_fmpy(ident: str, version: int, tmp_path: Path) -> None:
+    """FMI 2.0 CS and ME (CVode), FMI 3.0 CS: no error, CS identical to fmpy's CS run."""
+    import csv
+
+    from fmpy import read_model_description
+
+    exe = _tool("FMUSIM")
+    path = fmu_file(ident, version)
+    md = read_model_description(path)
+    outs = [v.name for v in md.modelVariables
+            if v.causality == "output" and v.type in ("Real", "Float64")]
+    ref = simulate_fmu(path, stop_time=2.0, step_size=1e-3, output_interval=1e-3, output=outs)
+    for kind in ("cs", "me") if version == 2 else ("cs",):
+        out = tmp_path / f"{kind}.csv"
+        cmd = [exe, "--interface-type", kind, "--stop-time", "2", "--output-interval", "1e-3",
+               "--output-file", str(out), "--log-level", "warning"]
+        proc = subprocess.run([*cmd, *(["--solver", "cvode"] if kind == "me" else []), path],
+                              capture_output=True, text=True, timeout=600)
+        log = proc.stdout + proc.stderr
+        assert proc.returncode == 0 and "error" not in log.lower(), log[-3000:]
+        rows = list(csv.reader(out.read_text().splitlines()))
+        head = [h.strip('"') for h in rows[0]]
+        data = np.array([[float(x) for x in r] for r in rows[1:]])
+        assert np.all(np.isfinite(data))
+        if kind == "cs":
+            for n in outs:
+                y = data[:, head.index(n)]
+                assert np.allclose(y, ref[n], rtol=1e-9, atol=1e-12), n
+
+
+@check("fmuCheck")
+@pytest.mark.parametrize("ident", FMU_IDS)
+@pytest.mark.parametrize("kind", ["me", "cs"])
+def test_fmucheck_reports_no_errors(ident: str, kind: str, tmp_path: Path) -> None:
+    """fmuCheck exits 0 even with errors: count its [ERROR]/[FATAL] lines; all variables
+    (-f) stay finite."""
+    exe = _tool("FMUCHECK")
+    out, log = tmp_path / "out.csv", tmp_path / "log.txt"
+    (tmp_path / "unzip").mkdir()
+    proc = subprocess.run([exe, "-k", kind, "-f", "-s", "2", "-h", "1e-3", "-l", "3", "-o",
+                           str(out), "-e", str(log), "-t", str(tmp_path / "unzip"),
+                           fmu_file(ident)], capture_output=True, text=True, timeout=600)
+    text = proc.stdout + proc.stderr + (log.read_text() if log.exists() else "")
+    bad = [line for line in text.splitlines() if "[ERROR]" in line or "[FATAL]" in line]
+    assert not bad, bad[:20]
+    assert _csv_rows(out) > 100 and "nan" not in out.read_text().lower()

@@ -6,7 +6,7 @@
 #define FMU_COMMON_H
 
 #include <stddef.h>
-#include "fmi2Functions.h"
+#include "fmu_types.h"
 #include "model_vars.h"
 
 typedef enum { VT_REAL, VT_INTEGER, VT_BOOLEAN } VarType;
@@ -29,6 +29,7 @@ typedef struct {
 /* generated in model_vars.c */
 extern const VarInfo VAR_INFO[N_VARIABLES];
 extern const unsigned STATE_VRS[N_STATES > 0 ? N_STATES : 1];
+extern const double STATE_NOMINALS[N_STATES > 0 ? N_STATES : 1]; /* nominal attributes */
 extern const unsigned DERIVATIVE_VRS[N_STATES > 0 ? N_STATES : 1];
 extern const unsigned INPUT_VRS[N_REAL_INPUTS > 0 ? N_REAL_INPUTS : 1];
 extern const int JAC_ROW_OF_VR[N_VARIABLES]; /* derivative or real output -> row, else -1 */
@@ -130,7 +131,10 @@ void core_gather_states(const ModelInstance *comp, double *x);
 void core_scatter_states(ModelInstance *comp, const double *x);
 int core_state_belongs(const ModelInstance *comp, const InstanceState *st);
 fmi2Status core_do_step(ModelInstance *comp, const char *fn, double t0, double h);
-fmi2Status core_directional_derivative(ModelInstance *comp, const char *fn,
+/* Directional derivative of the unknowns (state derivatives, Real outputs) for the seed of
+ * the knowns (time, states, Real inputs), internal value references; vr_base is added to
+ * the value references that messages print (the interface's numbering). */
+fmi2Status core_directional_derivative(ModelInstance *comp, const char *fn, unsigned vr_base,
                                        const unsigned unknown[], size_t n_unknown,
                                        const unsigned known[], size_t n_known,
                                        const double seed[], double out[]);
@@ -150,5 +154,11 @@ void model_update(ModelInstance *comp);
 /* Full Jacobian, N_JAC_ROWS x N_JAC_COLS row-major: rows = derivatives then real outputs,
  * columns = states then real inputs (layout in model_vars.h). */
 void model_jacobian(const ModelInstance *comp, double *J);
+#ifdef MODEL_TIME_EVENTS
+/* Model Exchange time events ([model] time_events in variables.toml): called by
+ * fmi2NewDiscreteStates; performs what is due at comp->s.time and returns the time of the
+ * next time event. */
+double model_time_event(ModelInstance *comp);
+#endif
 
 #endif

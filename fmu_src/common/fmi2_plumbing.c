@@ -291,36 +291,30 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     if (!st) {
         st = comp->cb->allocateMemory(1, sizeof(InstanceState));
         if (!st) return fmu_error(comp, "fmi2GetFMUstate: out of memory");
-    } else if (st->magic != STATE_MAGIC) {
-        return fmu_error(comp, "fmi2GetFMUstate: FMUstate is not a state of this FMU");
+    } else if (!core_state_is_ours(comp, "fmi2GetFMUstate", st)) {
+        return fmi2Error;
     }
     memcpy(st, &comp->s, sizeof *st);
     *FMUstate = st;
     return fmi2OK;
 }
 
-static fmi2Status restore(ModelInstance *comp, const char *fn, const InstanceState *st) {
-    if (st->magic != STATE_MAGIC || st->size != sizeof(InstanceState) ||
-        strncmp(st->guid, MODEL_GUID, sizeof st->guid) != 0)
-        return fmu_error(comp, "%s: state does not belong to this FMU", fn);
-    /* core_state_belongs() also checks the interface kind, reported separately here */
-    if (st->is_cosim != comp->s.is_cosim)
-        return fmu_error(comp, "%s: state was taken from a %s instance", fn,
-                         st->is_cosim ? "Co-Simulation" : "Model Exchange");
-    memcpy(&comp->s, st, sizeof comp->s);
-    return fmi2OK;
-}
-
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     CHECK("fmi2SetFMUstate", STATE_MASK, BOTH);
     if (!FMUstate) return fmu_error(comp, "fmi2SetFMUstate: FMUstate is NULL");
-    return restore(comp, "fmi2SetFMUstate", (const InstanceState *)FMUstate);
+    const InstanceState *st = (const InstanceState *)FMUstate;
+    if (!core_state_is_ours(comp, "fmi2SetFMUstate", st) ||
+        !core_state_valid(comp, "fmi2SetFMUstate", st))
+        return fmi2Error;
+    memcpy(&comp->s, st, sizeof comp->s);
+    return fmi2OK;
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     CHECK("fmi2FreeFMUstate", STATE_MASK, BOTH);
     if (!FMUstate) return fmu_error(comp, "fmi2FreeFMUstate: FMUstate is NULL");
     if (*FMUstate) {
+        if (!core_state_is_ours(comp, "fmi2FreeFMUstate", *FMUstate)) return fmi2Error;
         ((InstanceState *)*FMUstate)->magic = 0;
         comp->cb->freeMemory(*FMUstate);
     }
@@ -331,6 +325,7 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
     CHECK("fmi2SerializedFMUstateSize", STATE_MASK, BOTH);
     if (!FMUstate || !size) return fmu_error(comp, "fmi2SerializedFMUstateSize: NULL argument");
+    if (!core_state_is_ours(comp, "fmi2SerializedFMUstateSize", FMUstate)) return fmi2Error;
     *size = sizeof(InstanceState);
     return fmi2OK;
 }
@@ -339,16 +334,16 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
                                  size_t size) {
     CHECK("fmi2SerializeFMUstate", STATE_MASK, BOTH);
     if (!FMUstate || !bytes) return fmu_error(comp, "fmi2SerializeFMUstate: NULL argument");
+    if (!core_state_is_ours(comp, "fmi2SerializeFMUstate", FMUstate)) return fmi2Error;
     if (size < sizeof(InstanceState))
         return fmu_error(comp, "fmi2SerializeFMUstate: buffer of %zu bytes, need %zu", size,
                          sizeof(InstanceState));
-    const InstanceState *st = (const InstanceState *)FMUstate;
-    if (st->magic != STATE_MAGIC)
-        return fmu_error(comp, "fmi2SerializeFMUstate: not a state of this FMU");
-    memcpy(bytes, st, sizeof *st);
+    memcpy(bytes, FMUstate, sizeof(InstanceState));
     return fmi2OK;
 }
 
+/* The bytes are validated field by field (core_state_valid) before a state is made of them;
+ * a rejected call leaves *FMUstate unchanged. */
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[],
                                    size_t size, fmi2FMUstate *FMUstate) {
     CHECK("fmi2DeSerializeFMUstate", STATE_MASK, BOTH);
@@ -359,10 +354,11 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
                          sizeof(InstanceState));
     InstanceState tmp;
     memcpy(&tmp, serializedState, sizeof tmp);
-    if (tmp.magic != STATE_MAGIC || tmp.size != sizeof(InstanceState) ||
-        strncmp(tmp.guid, MODEL_GUID, sizeof tmp.guid) != 0)
-        return fmu_error(comp, "fmi2DeSerializeFMUstate: bytes are not a state of this FMU");
+    if (!core_state_is_ours(comp, "fmi2DeSerializeFMUstate", &tmp) ||
+        !core_state_valid(comp, "fmi2DeSerializeFMUstate", &tmp))
+        return fmi2Error;
     InstanceState *st = (InstanceState *)*FMUstate;
+    if (st && !core_state_is_ours(comp, "fmi2DeSerializeFMUstate", st)) return fmi2Error;
     if (!st) {
         st = comp->cb->allocateMemory(1, sizeof(InstanceState));
         if (!st) return fmu_error(comp, "fmi2DeSerializeFMUstate: out of memory");

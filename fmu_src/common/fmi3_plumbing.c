@@ -367,9 +367,8 @@ fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     if (!st) {
         st = calloc(1, sizeof(InstanceState));
         if (!st) return (fmi3Status)fmu_error(comp, "fmi3GetFMUState: out of memory");
-    } else if (st->magic != STATE_MAGIC) {
-        return (fmi3Status)fmu_error(comp, "fmi3GetFMUState: FMUState is not a state of "
-                                           "this FMU");
+    } else if (!core_state_is_ours(comp, "fmi3GetFMUState", st)) {
+        return fmi3Error;
     }
     memcpy(st, &comp->s, sizeof *st);
     *FMUState = st;
@@ -380,9 +379,9 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
     CHECK("fmi3SetFMUState", ALL_STATES);
     if (!FMUState) return (fmi3Status)fmu_error(comp, "fmi3SetFMUState: FMUState is NULL");
     const InstanceState *st = (const InstanceState *)FMUState;
-    if (!core_state_belongs(comp, st))
-        return (fmi3Status)fmu_error(comp, "fmi3SetFMUState: state does not belong to this "
-                                           "FMU");
+    if (!core_state_is_ours(comp, "fmi3SetFMUState", st) ||
+        !core_state_valid(comp, "fmi3SetFMUState", st))
+        return fmi3Error;
     memcpy(&comp->s, st, sizeof comp->s);
     return fmi3OK;
 }
@@ -391,6 +390,7 @@ fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     CHECK("fmi3FreeFMUState", ALL_STATES);
     if (!FMUState) return (fmi3Status)fmu_error(comp, "fmi3FreeFMUState: FMUState is NULL");
     if (*FMUState) {
+        if (!core_state_is_ours(comp, "fmi3FreeFMUState", *FMUState)) return fmi3Error;
         ((InstanceState *)*FMUState)->magic = 0;
         free(*FMUState);
     }
@@ -403,6 +403,7 @@ fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUSta
     CHECK("fmi3SerializedFMUStateSize", ALL_STATES);
     if (!FMUState || !size)
         return (fmi3Status)fmu_error(comp, "fmi3SerializedFMUStateSize: NULL argument");
+    if (!core_state_is_ours(comp, "fmi3SerializedFMUStateSize", FMUState)) return fmi3Error;
     *size = sizeof(InstanceState);
     return fmi3OK;
 }
@@ -412,16 +413,16 @@ fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
     CHECK("fmi3SerializeFMUState", ALL_STATES);
     if (!FMUState || !serializedState)
         return (fmi3Status)fmu_error(comp, "fmi3SerializeFMUState: NULL argument");
+    if (!core_state_is_ours(comp, "fmi3SerializeFMUState", FMUState)) return fmi3Error;
     if (size < sizeof(InstanceState))
         return (fmi3Status)fmu_error(comp, "fmi3SerializeFMUState: buffer of %zu bytes, need "
                                            "%zu", size, sizeof(InstanceState));
-    const InstanceState *st = (const InstanceState *)FMUState;
-    if (st->magic != STATE_MAGIC)
-        return (fmi3Status)fmu_error(comp, "fmi3SerializeFMUState: not a state of this FMU");
-    memcpy(serializedState, st, sizeof *st);
+    memcpy(serializedState, FMUState, sizeof(InstanceState));
     return fmi3OK;
 }
 
+/* The bytes are validated field by field (core_state_valid) before a state is made of them;
+ * a rejected call leaves *FMUState unchanged. */
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[],
                                    size_t size, fmi3FMUState *FMUState) {
     CHECK("fmi3DeserializeFMUState", ALL_STATES);
@@ -432,10 +433,11 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte seriali
                                      size, sizeof(InstanceState));
     InstanceState tmp;
     memcpy(&tmp, serializedState, sizeof tmp);
-    if (!core_state_belongs(comp, &tmp))
-        return (fmi3Status)fmu_error(comp, "fmi3DeserializeFMUState: bytes are not a state of "
-                                           "this FMU");
+    if (!core_state_is_ours(comp, "fmi3DeserializeFMUState", &tmp) ||
+        !core_state_valid(comp, "fmi3DeserializeFMUState", &tmp))
+        return fmi3Error;
     InstanceState *st = (InstanceState *)*FMUState;
+    if (st && !core_state_is_ours(comp, "fmi3DeserializeFMUState", st)) return fmi3Error;
     if (!st) {
         st = calloc(1, sizeof(InstanceState));
         if (!st) return (fmi3Status)fmu_error(comp, "fmi3DeserializeFMUState: out of memory");

@@ -128,7 +128,20 @@ int core_check_set(const ModelInstance *comp, const char *fn, unsigned vr, VarTy
 int core_store(ModelInstance *comp, unsigned vr, double x); /* 1 if an input changed */
 void core_gather_states(const ModelInstance *comp, double *x);
 void core_scatter_states(ModelInstance *comp, const double *x);
-int core_state_belongs(const ModelInstance *comp, const InstanceState *st);
+/* 1 if state (an FMUstate pointer handed in by the importer) is a state of this model:
+ * magic, size and GUID of the header; else 0, logged naming fn */
+int core_state_is_ours(const ModelInstance *comp, const char *fn, const void *state);
+/* 1 if every field of st (a state of this model, e.g. deserialized bytes) is valid for comp:
+ * interface kind, life-cycle state, finite times and input derivatives, variables finite
+ * and within their declared ranges, the model's own fields (model_validate_state); else 0,
+ * logged naming fn and the field */
+int core_state_valid(const ModelInstance *comp, const char *fn, const InstanceState *st);
+/* 1 if variable vr must always hold a finite value: a Real that is not a local, a state or
+ * a state derivative (locals may use NaN for "not set") */
+int core_must_be_finite(unsigned vr);
+/* value reference of the first Real output, state or derivative of comp that is not
+ * finite, or -1 */
+int core_first_nonfinite(const ModelInstance *comp);
 fmi2Status core_do_step(ModelInstance *comp, const char *fn, double t0, double h);
 fmi2Status core_directional_derivative(ModelInstance *comp, const char *fn,
                                        const unsigned unknown[], size_t n_unknown,
@@ -150,5 +163,10 @@ void model_update(ModelInstance *comp);
 /* Full Jacobian, N_JAC_ROWS x N_JAC_COLS row-major: rows = derivatives then real outputs,
  * columns = states then real inputs (layout in model_vars.h). */
 void model_jacobian(const ModelInstance *comp, double *J);
+/* Check the model's own fields of a state before it is accepted (set or deserialized):
+ * discrete fields used as counts or indices, fields with a fixed set of values, parameter
+ * relations once initialized. Return the name of the first bad field (reason written to
+ * why) or NULL. The generic checks of core_state_valid() have passed. */
+const char *model_validate_state(const InstanceState *st, char *why, size_t n);
 
 #endif

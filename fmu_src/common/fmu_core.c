@@ -218,10 +218,121 @@ void core_scatter_states(ModelInstance *comp, const double *x) {
         *(double *)((char *)&comp->s.v + VAR_INFO[STATE_VRS[i]].offset) = x[i];
 }
 
-int core_state_belongs(const ModelInstance *comp, const InstanceState *st) {
-    return st->magic == STATE_MAGIC && st->size == sizeof(InstanceState) &&
-           strncmp(st->guid, MODEL_GUID, sizeof st->guid) == 0 &&
-           st->is_cosim == comp->s.is_cosim;
+/* ---- FMU states: identity and validation ---- */
+
+/* The header is read field by field so that a block of another model (all models share
+ * STATE_MAGIC, the sizes differ) is never read beyond its size field before the size
+ * matches ours. */
+int core_state_is_ours(const ModelInstance *comp, const char *fn, const void *state) {
+    const InstanceState *st = (const InstanceState *)state;
+    if (st->magic != STATE_MAGIC) {
+        fmu_error(comp, "%s: FMUstate is not an FMU state (freed or foreign memory)", fn);
+        return 0;
+    }
+    if (st->size != sizeof(InstanceState)) {
+        fmu_error(comp, "%s: FMUstate of %u bytes belongs to another model (this model's "
+                        "states have %zu bytes)", fn, st->size, sizeof(InstanceState));
+        return 0;
+    }
+    if (strncmp(st->guid, MODEL_GUID, sizeof st->guid) != 0) {
+        fmu_error(comp, "%s: FMUstate belongs to another model (GUID %.39s, expected %s)", fn,
+                  st->guid, MODEL_GUID);
+        return 0;
+    }
+    return 1;
+}
+
+static int is_state_vr(unsigned vr) {
+    for (int i = 0; i < N_STATES; i++)
+        if (STATE_VRS[i] == vr || DERIVATIVE_VRS[i] == vr) return 1;
+    return 0;
+}
+
+int core_must_be_finite(unsigned vr) {
+    const VarInfo *vi = &VAR_INFO[vr];
+    return vi->type == VT_REAL && (vi->causality != CAUS_LOCAL || is_state_vr(vr));
+}
+
+static int life_valid(int life, int is_cosim) {
+    const int me = ST_INSTANTIATED | ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS |
+                   ST_TERMINATED | ST_ERROR;
+    const int cs = ST_INSTANTIATED | ST_INITIALIZATION | ST_STEP_COMPLETE | ST_TERMINATED |
+                   ST_ERROR;
+    /* exactly one bit, and one of the interface's states */
+    return life > 0 && (life & (life - 1)) == 0 && (life & (is_cosim ? cs : me)) != 0;
+}
+
+int core_state_valid(const ModelInstance *comp, const char *fn, const InstanceState *st) {
+#define BAD(...) do { fmu_error(comp, __VA_ARGS__); return 0; } while (0)
+    if (st->is_cosim != comp->s.is_cosim)
+        BAD("%s: state was taken from a %s instance", fn,
+            st->is_cosim ? "Co-Simulation" : "Model Exchange");
+    if (!life_valid(st->life, st->is_cosim))
+        BAD("%s: state field life = %d is not a life-cycle state of a %s instance", fn,
+            st->life, st->is_cosim ? "Co-Simulation" : "Model Exchange");
+    if (!isfinite(st->time)) BAD("%s: state field time = %g is not finite", fn, st->time);
+    if (!isfinite(st->step_start))
+        BAD("%s: state field step_start = %g is not finite", fn, st->step_start);
+    if (!isfinite(st->h_solver) || st->h_solver < 0.0)
+        BAD("%s: state field h_solver = %g must be finite and >= 0", fn, st->h_solver);
+    for (int k = 0; k < N_REAL_INPUTS; k++)
+        for (int d = 0; d < 2; d++)
+            if (!isfinite(st->input_der[k][d]))
+                BAD("%s: state field input_der[%d][%d] = %g is not finite", fn, k, d,
+                    st->input_der[k][d]);
+    for (int i = 0; i < MODEL_MEMORY; i++)
+        if (isinf(st->memory[i]))  /* NaN: not set */
+            BAD("%s: state field memory[%d] = %g is infinite", fn, i, st->memory[i]);
+    if (st->n_solver_steps < 0 || st->n_solver_rejected < 0)
+        BAD("%s: state field n_solver_steps/n_solver_rejected is negative", fn);
+    for (unsigned vr = 0; vr < N_VARIABLES; vr++) {
+        const VarInfo *vi = &VAR_INFO[vr];
+        const void *p = (const char *)&st->v + vi->offset;
+        if (vi->type == VT_REAL) {
+            const double x = *(const double *)p;
+            if (core_must_be_finite(vr) ? !isfinite(x) : isinf(x))
+                BAD("%s: state variable %s = %g is not finite", fn, vi->name, x);
+            /* settable variables keep the range their setters enforce */
+            if (vi->causality == CAUS_PARAMETER || vi->causality == CAUS_INPUT) {
+                if (vi->has_min && x < vi->min)
+                    BAD("%s: state variable %s = %g is below its minimum %g", fn, vi->name, x,
+                        vi->min);
+                if (vi->has_max && x > vi->max)
+                    BAD("%s: state variable %s = %g is above its maximum %g", fn, vi->name, x,
+                        vi->max);
+            }
+        } else if (vi->type == VT_INTEGER) {
+            const fmi2Integer x = *(const fmi2Integer *)p;
+            if ((vi->has_min && x < vi->min) || (vi->has_max && x > vi->max))
+                BAD("%s: state variable %s = %d is outside its range [%g, %g]", fn, vi->name,
+                    (int)x, vi->has_min ? vi->min : -2147483648.0,
+                    vi->has_max ? vi->max : 2147483647.0);
+        } else {
+            const fmi2Boolean x = *(const fmi2Boolean *)p;
+            if (x != fmi2True && x != fmi2False)
+                BAD("%s: state variable %s = %d is not a Boolean", fn, vi->name, (int)x);
+        }
+    }
+    if (!isfinite(st->v.time) || st->v.time != st->time)
+        BAD("%s: state variable time = %g differs from the state's time %g", fn, st->v.time,
+            st->time);
+    char why[256];
+    const char *bad = model_validate_state(st, why, sizeof why);
+    if (bad) BAD("%s: state field %s: %s", fn, bad, why);
+#undef BAD
+    return 1;
+}
+
+/* The first Real output, state or derivative that is not finite, or -1. */
+int core_first_nonfinite(const ModelInstance *comp) {
+    for (unsigned vr = 0; vr < N_VARIABLES; vr++) {
+        if (!core_must_be_finite(vr) || VAR_INFO[vr].causality == CAUS_PARAMETER ||
+            VAR_INFO[vr].causality == CAUS_INPUT)
+            continue;
+        if (!isfinite(*(const double *)((const char *)&comp->s.v + VAR_INFO[vr].offset)))
+            return (int)vr;
+    }
+    return -1;
 }
 
 typedef struct { const ModelInstance *comp; } RhsCtx;

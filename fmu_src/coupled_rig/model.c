@@ -127,3 +127,9 @@ void model_jacobian(const ModelInstance *comp, double *J) {
 #undef SET_ROW5
 #undef SETJ
 }
+
+const char *model_validate_state(const InstanceState *st, char *why, size_t n) {
+    /* no discrete fields: the generic checks of core_state_valid() cover every field */
+    (void)st; (void)why; (void)n;
+    return NULL;
+}

@@ -5,6 +5,7 @@
  * (a sampled controller: no direct feed-through, ModelStructure dependencies are empty).
  * In Model Exchange only the filter runs and cvt_ratio stays at initial_cvt_ratio. */
 #include <math.h>
+#include <stdio.h>
 
 #include "fmu_common.h"
 #include "controller_logic.h"
@@ -69,4 +70,41 @@ void model_jacobian(const ModelInstance *comp, double *J) {
     SETJ(filtered_displacement, signal_baseline, -1.0);
 #undef SETJ
     /* cvt_ratio, target_cvt_ratio, estimated_speed_rpm: sampled, no dependencies */
+}
+
+/* ctl_* fields drive counts and indices of ctl_period and the ratio table */
+const char *model_validate_state(const InstanceState *st, char *why, size_t n) {
+    const ModelVariables *v = &st->v;
+#define BAD(name, ...) do { snprintf(why, n, __VA_ARGS__); return name; } while (0)
+    const double w = (double)v->period_window; /* in [1, CTL_MAX_PERIODS]: checked by range */
+    if (!(v->ctl_period_count >= 0.0 && v->ctl_period_count <= w &&
+          v->ctl_period_count == floor(v->ctl_period_count)))
+        BAD("ctl_period_count", "%g is not a count in [0, %g]", v->ctl_period_count, w);
+    if (!(v->ctl_period_next >= 0.0 && v->ctl_period_next < w &&
+          v->ctl_period_next == floor(v->ctl_period_next)))
+        BAD("ctl_period_next", "%g is not an index in [0, %g)", v->ctl_period_next, w);
+    for (int i = 0; i < CTL_MAX_PERIODS; i++)
+        if (!(isfinite(v->ctl_period[i]) && v->ctl_period[i] >= 0.0))
+            BAD("ctl_period", "ctl_period_%d = %g must be finite and >= 0", i, v->ctl_period[i]);
+    if (!(v->ctl_rejected >= 0.0 && v->ctl_rejected <= (double)v->reacquire_count &&
+          v->ctl_rejected == floor(v->ctl_rejected)))
+        BAD("ctl_rejected", "%g is not a count in [0, reacquire_count]", v->ctl_rejected);
+    if (v->ctl_started != 0.0 && v->ctl_started != 1.0)
+        BAD("ctl_started", "%g is neither 0 nor 1", v->ctl_started);
+    if (v->ctl_moving != 0.0 && v->ctl_moving != 1.0)
+        BAD("ctl_moving", "%g is neither 0 nor 1", v->ctl_moving);
+    if (v->ctl_trigger_side != 0.0 && fabs(v->ctl_trigger_side) != 1.0)
+        BAD("ctl_trigger_side", "%g is not -1, 0 or 1", v->ctl_trigger_side);
+    if (v->ctl_jump_side != 0.0 && fabs(v->ctl_jump_side) != 1.0)
+        BAD("ctl_jump_side", "%g is not -1, 0 or 1", v->ctl_jump_side);
+    if (!(v->ctl_amplitude >= 0.0) || !(v->ctl_velocity_amplitude >= 0.0))
+        BAD("ctl_amplitude", "amplitudes %g, %g must be >= 0", v->ctl_amplitude,
+            v->ctl_velocity_amplitude);
+    if (st->life & (ST_EVENT | ST_CONTINUOUS | ST_STEP_COMPLETE | ST_TERMINATED)) {
+        /* initialized: the parameters passed exitInitializationMode */
+        const char *bad = ctl_invalid_parameter(v, why, n);
+        if (bad) return bad;
+    }
+#undef BAD
+    return NULL;
 }

@@ -396,3 +396,9 @@ void model_jacobian(const ModelInstance *comp, double *J) {
             J[r * N_JAC_COLS + c] = (plus[r] - minus[r]) / (2.0 * h);
     }
 }
+
+const char *model_validate_state(const InstanceState *st, char *why, size_t n) {
+    /* no discrete fields: the generic checks of core_state_valid() cover every field */
+    (void)st; (void)why; (void)n;
+    return NULL;
+}

@@ -83,3 +83,9 @@ void model_jacobian(const ModelInstance *comp, double *J) {
     SETJ(applied_cvt_ratio, cvt_ratio, inside ? 1.0 : 0.0);
 #undef SETJ
 }
+
+const char *model_validate_state(const InstanceState *st, char *why, size_t n) {
+    /* no discrete fields: the generic checks of core_state_valid() cover every field */
+    (void)st; (void)why; (void)n;
+    return NULL;
+}

@@ -1,0 +1,189 @@
+"""Hostile inputs to the FMU-state functions, non-finite results and communication points,
+through the raw FMI 2.0 functions (fmi2_driver): states of another model, crafted serialized
+states (counts, indices, life-cycle state, non-finite values), parameters and states that
+overflow, communication points that are not the FMU's time. Every case must be answered
+with fmi2Error (or fmi2Discard) and a log message naming the cause, and leave the instance
+usable. test_compliance_fuzz.py runs this module against the ASan+UBSan build too."""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import struct
+from ctypes import byref, c_int, c_size_t, c_uint, c_void_p
+
+import pytest
+from compliance_common import FMU_IDS, check
+from fmi2_driver import DISCARD, ERROR, OK, Library, Raw
+
+LIFE_OFFSET = 48  # InstanceState: magic, size, guid[40], life
+
+
+@pytest.fixture(scope="module")
+def libs() -> dict[str, Library]:
+    return {i: Library.load(i) for i in FMU_IDS}
+
+
+def _errors(raw: Raw) -> list[str]:
+    return [m for s, _, m in raw.messages if s >= DISCARD]
+
+
+def _get_state(raw: Raw) -> c_void_p:
+    s = c_void_p()
+    assert raw.call("fmi2GetFMUstate", byref(s)) == OK
+    return s
+
+
+def _serialize(raw: Raw, s: c_void_p) -> bytes:
+    n = c_size_t()
+    assert raw.call("fmi2SerializedFMUstateSize", s, byref(n)) == OK
+    buf = (ctypes.c_char * n.value)()
+    assert raw.call("fmi2SerializeFMUstate", s, buf, n) == OK
+    return bytes(buf)
+
+
+def _deserialize(raw: Raw, data: bytes) -> tuple[int, c_void_p]:
+    s = c_void_p()
+    buf = (ctypes.c_char * len(data)).from_buffer_copy(data)
+    return raw.call("fmi2DeSerializeFMUstate", buf, len(data), byref(s)), s
+
+
+def _set_integer(raw: Raw, vr: int, value: int) -> int:
+    return raw.call("fmi2SetInteger", (c_uint * 1)(vr), 1, (c_int * 1)(value))
+
+
+def _offset_by_diff(a: bytes, b: bytes) -> int:
+    """The first byte where two otherwise equal serializations differ, aligned to 4."""
+    assert len(a) == len(b)
+    diff = [i for i in range(len(a)) if a[i] != b[i]]
+    assert diff, "the serializations do not differ"
+    return diff[0] & ~3
+
+
+# ---- finding: states of another model ----------------------------------------------------
+
+def _pairs() -> list[str]:
+    """"A<-B": B's state handed to A; each FMU is A twice and B at least once."""
+    ids = list(FMU_IDS)
+    return [f"{a}<-{ids[(k + d) % len(ids)]}" for k, a in enumerate(ids) for d in (1, 2)
+            if len(ids) > d]
+
+
+@check("foreign FMU state rejected")
+@pytest.mark.parametrize("pair", _pairs())
+def test_foreign_state_rejected(libs: dict[str, Library], pair: str) -> None:
+    a, b = (Raw(libs[i], "CS") for i in pair.split("<-"))
+    try:
+        a.drive("stepComplete")
+        b.drive("stepComplete")
+        foreign = _get_state(b)
+        data = _serialize(b, foreign)
+        for name, args in [("fmi2GetFMUstate", (byref(c_void_p(foreign.value)),)),
+                           ("fmi2SetFMUstate", (foreign,)),
+                           ("fmi2SerializedFMUstateSize", (foreign, byref(c_size_t()))),
+                           ("fmi2SerializeFMUstate", (foreign, (ctypes.c_char * 65536)(),
+                                                      65536)),
+                           ("fmi2FreeFMUstate", (byref(c_void_p(foreign.value)),))]:
+            n = len(a.messages)
+            assert a.call(name, *args) == ERROR, name
+            assert any("another model" in m or "not an FMU state" in m
+                       for _, _, m in a.messages[n:]), (name, a.messages[n:])
+        st, _ = _deserialize(a, data)
+        assert st == ERROR
+        # the foreign state is intact and still B's
+        assert b.call("fmi2SetFMUstate", foreign) == OK
+        assert b.call("fmi2FreeFMUstate", byref(foreign)) == OK
+        assert a.do_step(1e-3) == OK
+    finally:
+        a.free()
+        b.free()
+
+
+# ---- finding: crafted serialized states --------------------------------------------------
+
+def _crafted_cases(raw: Raw, lib: Library) -> list[tuple[str, bytes, str]]:
+    """(description, bytes, field the message must name) for CVTController."""
+    s = _get_state(raw)
+    base = _serialize(raw, s)
+    raw.call("fmi2FreeFMUstate", byref(s))
+    cases = [("life = 0", base[:LIFE_OFFSET] + struct.pack("<i", 0) + base[LIFE_OFFSET + 4:],
+              "life"),
+             ("life = 3 (two bits)", base[:LIFE_OFFSET] + struct.pack("<i", 3) +
+              base[LIFE_OFFSET + 4:], "life")]
+    # field offsets: a fresh instance's state with one variable changed
+    probe = Raw(lib, "CS")
+    try:
+        s0 = _serialize(probe, _get_state(probe))
+        for name, value, bad in [("ratio_table_points", 1_000_000, "ratio_table_points"),
+                                 ("period_window", -3, "period_window")]:
+            vr = lib.vr(name)
+            start = int(next(v.start for v in lib.md.modelVariables if v.name == name))
+            assert _set_integer(probe, vr, start - 1) == OK
+            off = _offset_by_diff(s0, _serialize(probe, _get_state(probe)))
+            assert _set_integer(probe, vr, start) == OK
+            cases.append((f"{name} = {value}", base[:off] + struct.pack("<i", value) +
+                          base[off + 4:], bad))
+    finally:
+        probe.free()
+    # a double output: located by its value in the stepped state
+    vr = lib.vr("estimated_speed_rpm")
+    st, (speed,) = raw.get_real(vr)
+    assert st == OK and speed > 0.0, "the controller did not lock"
+    packed = struct.pack("<d", speed)
+    assert base.count(packed) >= 1
+    off = base.index(packed)
+    for bad_value in (math.nan, math.inf):
+        cases.append((f"estimated_speed_rpm = {bad_value}",
+                      base[:off] + struct.pack("<d", bad_value) + base[off + 8:],
+                      "estimated_speed_rpm"))
+    return cases
+
+
+@check("crafted FMU state rejected")
+def test_crafted_cvtcontroller_states_rejected(libs: dict[str, Library]) -> None:
+    if "CVTController" not in libs:
+        pytest.skip("no CVTController FMU")
+    lib = libs["CVTController"]
+    raw = Raw(lib, "CS")
+    try:
+        raw.drive("stepComplete")
+        vr_in = lib.vr("main_displacement")
+        for _ in range(400):  # a 2 Hz displacement: the estimate locks
+            assert raw.set_real({vr_in: 0.01 * math.sin(4.0 * math.pi * raw.time)}) == OK
+            assert raw.do_step(5e-3) == OK
+        before = _serialize(raw, _get_state(raw))
+        for what, data, name in _crafted_cases(raw, lib):
+            n = len(raw.messages)
+            st, s = _deserialize(raw, data)
+            assert st == ERROR, what
+            assert not s.value, what
+            assert any(name in m for m in _errors(raw)[-3:]) and len(raw.messages) > n, \
+                (what, raw.messages[n:])
+            # the instance is unchanged and still steps
+            assert _serialize(raw, _get_state(raw)) == before, what
+        assert raw.do_step(5e-3) == OK
+        assert raw.call("fmi2Reset") == OK
+    finally:
+        raw.free()
+
+
+@check("crafted FMU state rejected")
+@pytest.mark.parametrize("fmu", FMU_IDS)
+def test_state_memory_tampered_rejected_by_set(libs: dict[str, Library], fmu: str) -> None:
+    """A state block altered in memory (life-cycle state 0) is refused by SetFMUstate and
+    the instance can still be reset."""
+    raw = Raw(libs[fmu], "CS")
+    try:
+        raw.drive("stepComplete")
+        s = _get_state(raw)
+        ctypes.memmove(s.value + LIFE_OFFSET, struct.pack("<i", 0), 4)
+        assert raw.call("fmi2SetFMUstate", s) == ERROR
+        assert any("life" in m for m in _errors(raw))
+        assert raw.call("fmi2FreeFMUstate", byref(s)) == OK
+        assert raw.call("fmi2Reset") == OK
+    finally:
+        raw.free()
+
+
+def test_pairs_cover_every_fmu() -> None:
+    assert {i for p in _pairs() for i in p.split("<-")} == set(FMU_IDS)

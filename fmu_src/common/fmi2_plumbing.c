@@ -194,6 +194,9 @@ static fmi2Status get_values(ModelInstance *comp, const char *fn, VarType type,
         const VarInfo *vi = core_lookup(comp, fn, vr[i], type);
         if (!vi) return fmi2Error;
         const void *p = field(comp, vi);
+        if (core_must_be_finite(vr[i]) && !isfinite(*(const fmi2Real *)p))
+            return fmu_error(comp, "%s: %s = %g is not finite", fn, vi->name,
+                             *(const fmi2Real *)p);
         if (type == VT_REAL) ((fmi2Real *)values)[i] = *(const fmi2Real *)p;
         else if (type == VT_INTEGER) ((fmi2Integer *)values)[i] = *(const fmi2Integer *)p;
         else ((fmi2Boolean *)values)[i] = *(const fmi2Boolean *)p;
@@ -452,6 +455,10 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx
     double x[N_STATES > 0 ? N_STATES : 1];
     core_gather_states(comp, x);
     model_rhs(comp, comp->s.time, x, derivatives, NULL, NULL);
+    for (size_t i = 0; i < nx; i++)
+        if (!isfinite(derivatives[i]))
+            return fmu_error(comp, "fmi2GetDerivatives: %s = %g is not finite",
+                             VAR_INFO[DERIVATIVE_VRS[i]].name, derivatives[i]);
     return fmi2OK;
 }
 

@@ -213,6 +213,9 @@ static fmi3Status get_values(ModelInstance *comp, const char *fn, VarType type,
         const VarInfo *vi = core_lookup(comp, fn, vr[i], type);
         if (!vi) return fmi3Error;
         const void *p = core_field(comp, vi);
+        if (core_must_be_finite(vr[i]) && !isfinite(*(const fmi2Real *)p))
+            return (fmi3Status)fmu_error(comp, "%s: %s = %g is not finite", fn, vi->name,
+                             *(const fmi2Real *)p);
         if (type == VT_REAL) ((fmi3Float64 *)values)[i] = *(const fmi2Real *)p;
         else if (type == VT_INTEGER) ((fmi3Int32 *)values)[i] = *(const fmi2Integer *)p;
         else ((fmi3Boolean *)values)[i] = *(const fmi2Boolean *)p != 0;

@@ -373,6 +373,13 @@ fmi2Status core_do_step(ModelInstance *comp, const char *fn, double t0, double h
     for (int k = 0; k < N_REAL_INPUTS; k++) comp->s.input_der[k][0] = comp->s.input_der[k][1] = 0.0;
     comp->s.step_start = comp->s.time;
     model_update(comp);
+    const int bad = core_first_nonfinite(comp);
+    if (bad >= 0) {
+        comp->s.life = ST_ERROR;
+        return fmu_error(comp, "%s: %s = %g at t = %g is not finite", fn, VAR_INFO[bad].name,
+                         *(const double *)((const char *)&comp->s.v + VAR_INFO[bad].offset),
+                         comp->s.time);
+    }
     fmu_log(comp, fmi2OK, "logSolver", "doStep t=%g h=%g: %ld steps, %ld rejected", t0, h,
             opt.n_steps, opt.n_rejected);
     return st;

@@ -10,11 +10,11 @@ from __future__ import annotations
 import ctypes
 import math
 import struct
-from ctypes import byref, c_int, c_size_t, c_uint, c_void_p
+from ctypes import byref, c_double, c_int, c_size_t, c_uint, c_void_p
 
 import pytest
 from compliance_common import FMU_IDS, check
-from fmi2_driver import DISCARD, ERROR, OK, Library, Raw
+from fmi2_driver import DISCARD, ERROR, OK, WARNING, Library, Raw
 
 LIFE_OFFSET = 48  # InstanceState: magic, size, guid[40], life
 
@@ -181,6 +181,57 @@ def test_state_memory_tampered_rejected_by_set(libs: dict[str, Library], fmu: st
         assert any("life" in m for m in _errors(raw))
         assert raw.call("fmi2FreeFMUstate", byref(s)) == OK
         assert raw.call("fmi2Reset") == OK
+    finally:
+        raw.free()
+
+
+# ---- finding: non-finite results ---------------------------------------------------------
+
+@check("non-finite results are errors")
+def test_overflowing_parameter_is_not_ok(libs: dict[str, Library]) -> None:
+    if "TMDCVT" not in libs:
+        pytest.skip("no TMDCVT FMU")
+    lib = libs["TMDCVT"]
+    raw = Raw(lib, "CS")
+    try:
+        assert raw.set_real({lib.vr("tmd_mass"): 1e308}) == OK
+        raw.drive("initializationMode")
+        assert raw.call("fmi2ExitInitializationMode") <= WARNING
+        outs = [v.valueReference for v in lib.variables(causality="output")
+                if v.type == "Real"]
+        for _ in range(5):
+            st = raw.do_step(1e-3)
+            if st != OK:
+                break
+            st_get, values = raw.get_real(*outs)
+            assert st_get != OK or all(map(math.isfinite, values)), values
+        assert st in (ERROR, DISCARD)
+        assert any("not finite" in m for m in _errors(raw)), raw.messages[-3:]
+    finally:
+        raw.free()
+
+
+@check("non-finite results are errors")
+@pytest.mark.parametrize("fmu", FMU_IDS)
+def test_overflowing_me_states_give_no_ok_non_finite(libs: dict[str, Library],
+                                                     fmu: str) -> None:
+    raw = Raw(libs[fmu], "ME")
+    try:
+        raw.drive("continuousTimeMode")
+        nx = raw.nx
+        for value in (1e308, -1e308):
+            x = (c_double * nx)(*[value] * nx)
+            assert raw.call("fmi2SetContinuousStates", x, nx) == OK
+            dx = (c_double * nx)()
+            st = raw.call("fmi2GetDerivatives", dx, nx)
+            if st <= WARNING:
+                assert all(map(math.isfinite, dx)), list(dx)
+            else:
+                assert st == ERROR and any("not finite" in m for m in _errors(raw))
+            outs = [v.valueReference for v in raw.lib.variables(causality="output")
+                    if v.type == "Real"]
+            st, values = raw.get_real(*outs)
+            assert st != OK or all(map(math.isfinite, values)), values
     finally:
         raw.free()
 

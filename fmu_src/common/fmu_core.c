@@ -3,6 +3,7 @@
  * variables, the Co-Simulation step through the internal solver, directional derivatives.
  * Logging: fmu_log/fmu_error/fmu_warning filter and format here; each plumbing file
  * delivers the text through fmu_emit(), because the FMI 2.0 and 3.0 loggers differ. */
+#include <float.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -344,9 +345,15 @@ static void cs_rhs(const void *ctx, double t, const double *y, double *f, double
 fmi2Status core_do_step(ModelInstance *comp, const char *fn, double t0, double h) {
     if (!isfinite(h) || !(h > 0.0))
         return fmu_error(comp, "%s: communicationStepSize %g must be > 0", fn, h);
-    if (!isfinite(t0) || fabs(t0 - comp->s.time) > 1e-9 * fmax(1.0, fabs(comp->s.time)))
+    /* t0 must be the FMU's time up to rounding of the importer's time sum: a fraction of
+     * the step size (a gap of that size would go un-integrated) or a few ulps of t */
+    const double tol = fmax(1e-9 * h, 8.0 * DBL_EPSILON * fabs(comp->s.time));
+    if (!isfinite(t0) || !(fabs(t0 - comp->s.time) <= tol))
         return fmu_error(comp, "%s: currentCommunicationPoint %.17g does not match the "
                                "FMU time %.17g", fn, t0, comp->s.time);
+    if (!isfinite(t0 + h) || !(t0 + h > t0))
+        return fmu_error(comp, "%s: communicationStepSize %g does not advance the time %.17g "
+                               "in double precision", fn, h, t0);
     fmi2Status st = model_check_inputs(comp, 1);
     if (st > fmi2Warning) return st;
     comp->s.step_start = t0;

@@ -236,5 +236,44 @@ def test_overflowing_me_states_give_no_ok_non_finite(libs: dict[str, Library],
         raw.free()
 
 
+# ---- finding: communication points ------------------------------------------------------
+
+def _at(lib: Library, t0: float) -> Raw:
+    raw = Raw(lib, "CS")
+    from ctypes import c_double as d
+    assert raw.call("fmi2SetupExperiment", 0, d(0.0), d(t0), 0, d(0.0)) == OK
+    assert raw.call("fmi2EnterInitializationMode") == OK
+    assert raw.call("fmi2ExitInitializationMode") <= WARNING
+    raw.time = t0
+    return raw
+
+
+@check("communication point checked")
+@pytest.mark.parametrize("fmu", FMU_IDS)
+def test_communication_point_gap_rejected(libs: dict[str, Library], fmu: str) -> None:
+    raw = _at(libs[fmu], 1e7)
+    try:
+        # a 5 ms gap at t = 1e7 is not rounding
+        st = raw.call("fmi2DoStep", c_double(1e7 + 5e-3), c_double(1e-3), 1)
+        assert st == ERROR and any("does not match" in m for m in _errors(raw))
+        # rounding of the importer's time sum (one ulp) is accepted
+        assert raw.call("fmi2DoStep", c_double(math.nextafter(1e7, 2e7)), c_double(1e-3),
+                        1) == OK
+    finally:
+        raw.free()
+
+
+@check("communication point checked")
+@pytest.mark.parametrize("fmu", FMU_IDS)
+def test_step_that_cannot_advance_time_rejected(libs: dict[str, Library], fmu: str) -> None:
+    raw = _at(libs[fmu], 1e300)
+    try:
+        st = raw.call("fmi2DoStep", c_double(1e300), c_double(1e-3), 1)
+        assert st == ERROR and any("does not advance" in m for m in _errors(raw))
+        assert raw.call("fmi2Reset") == OK
+    finally:
+        raw.free()
+
+
 def test_pairs_cover_every_fmu() -> None:
     assert {i for p in _pairs() for i in p.split("<-")} == set(FMU_IDS)

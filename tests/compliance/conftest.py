@@ -3,11 +3,26 @@ the end of the pytest run (check -> result per FMU)."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from collections import defaultdict
+from pathlib import Path
 
 import pytest
 
 _RESULTS: dict[tuple[str, str], list[str]] = defaultdict(list)
+
+
+@pytest.fixture(scope="session")
+def asan_build(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """ASan+UBSan FMUs built from the current sources (checks that --sanitize works), shared
+    by the sanitizer tests of every module."""
+    out = tmp_path_factory.mktemp("asan")
+    proc = subprocess.run([sys.executable, "-m", "build_tools", "--out", str(out),
+                           "--sanitize"], capture_output=True, text=True,
+                          cwd=Path(__file__).resolve().parents[2])
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return out
 
 
 def pytest_configure(config: pytest.Config) -> None:

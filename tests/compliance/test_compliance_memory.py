@@ -1,6 +1,7 @@
 """Memory checks: the C harness (.ci/harness/fmu_harness.c) under valgrind memcheck against
 the normal FMUs, and under ASan+UBSan against the sanitizer build (build_tools --sanitize),
-plus the Python call-sequence suite run in a subprocess against the sanitizer build."""
+plus the Python call-sequence suite run in a subprocess against the sanitizer build
+(the asan_build fixture is in conftest.py)."""
 
 from __future__ import annotations
 
@@ -55,16 +56,6 @@ def _unpack(fmu: Path, into: Path) -> tuple[Path, str]:
 @pytest.fixture(scope="module")
 def harness(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return _compile(tmp_path_factory.mktemp("harness") / "fmu_harness", sanitize=False)
-
-
-@pytest.fixture(scope="module")
-def asan_build(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """ASan+UBSan FMUs built from the current sources (checks that --sanitize works)."""
-    out = tmp_path_factory.mktemp("asan")
-    proc = subprocess.run([sys.executable, "-m", "build_tools", "--out", str(out),
-                           "--sanitize"], capture_output=True, text=True, cwd=REPO)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    return out
 
 
 @check("valgrind 1000 cycles")

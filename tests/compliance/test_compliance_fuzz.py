@@ -3,8 +3,9 @@
 doubles such as nan/inf/1e308/-1 and integers such as -1/0/1e6, truncation and extension)
 and deserializes, sets, steps, reads and re-serializes each; it also runs random call
 sequences and hands states of one model to another. One child process per FMU and mode,
-each well under a minute. The hardening tests (test_compliance_hardening.py) run against
-the same build in a Python child with the sanitizer runtime preloaded. Zero crashes, zero
+each well under a minute. The hardening tests (test_compliance_hardening.py) and the
+hypothesis call-sequence state machines (test_compliance_random.py, derandomized) run
+against the same build in a Python child with the sanitizer runtime preloaded. Zero crashes, zero
 sanitizer reports and zero fmi2OK/fmi3OK answers with a non-finite value are required."""
 
 from __future__ import annotations
@@ -115,9 +116,10 @@ def test_foreign_state_under_asan(fuzzer: Path, asan_build: Path, fmu: str, fmi:
 
 
 @pytest.mark.slow
-@check("ASan hardening tests")
-def test_hardening_tests_under_asan(asan_build: Path, tmp_path: Path) -> None:
-    """test_compliance_hardening.py in a Python child against the ASan FMUs."""
+@check("ASan hardening + hypothesis")
+def test_hardening_and_random_tests_under_asan(asan_build: Path, tmp_path: Path) -> None:
+    """test_compliance_hardening.py and test_compliance_random.py in a Python child against
+    the ASan FMUs."""
     libs = [subprocess.run([_tool("gcc"), f"-print-file-name={name}"], capture_output=True,
                            text=True).stdout.strip() for name in ("libasan.so", "libubsan.so")]
     assert all(Path(p).exists() for p in libs), libs
@@ -128,7 +130,8 @@ def test_hardening_tests_under_asan(asan_build: Path, tmp_path: Path) -> None:
            # CPython itself is not leak-clean; memory errors still abort the run
            "ASAN_OPTIONS": "detect_leaks=0:halt_on_error=1:exitcode=97"}
     proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                           str(Path(__file__).parent / "test_compliance_hardening.py")],
+                           str(Path(__file__).parent / "test_compliance_hardening.py"),
+                           str(Path(__file__).parent / "test_compliance_random.py")],
                           capture_output=True, text=True, timeout=300, env=env, cwd=REPO)
     out = proc.stdout[-4000:] + proc.stderr[-4000:]
     assert proc.returncode == 0, out

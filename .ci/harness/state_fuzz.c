@@ -23,6 +23,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "fmi2Functions.h"
 #include "fmi3Functions.h"
@@ -359,6 +360,7 @@ static int run_states(Fmu *f, Stats *st, long mutations, uint64_t seed) {
         if (!b) return 1;
         memcpy(b, sd->b, n);
         mutate(&r, &b, &n);
+        const clock_t c0 = clock();
         void *s = NULL;
         int status = deserialize(g, b, n, &s);
         status_ok(st, status, "deserialize");
@@ -371,8 +373,10 @@ static int run_states(Fmu *f, Stats *st, long mutations, uint64_t seed) {
                 status = get_real(g, 0, &t);
                 read_all(g, st);
                 if (!g->me) {
-                    status_ok(st, do_step(g, t, 1e-3), "do step");
-                    status_ok(st, do_step(g, t + 1e-3, 1e-3), "do step");
+                    /* short steps: a mutated parameter may make the model legally stiff or
+                     * fast (e.g. a belt mode of 1e9 rad/s), the solver then resolves it */
+                    status_ok(st, do_step(g, t, 1e-5), "do step");
+                    status_ok(st, do_step(g, t + 1e-5, 1e-5), "do step");
                 } else {
                     me_use(g, st, t);
                 }
@@ -388,6 +392,14 @@ static int run_states(Fmu *f, Stats *st, long mutations, uint64_t seed) {
                 }
             }
             status_ok(st, free_state(g, &s), "free state");
+        }
+        const double secs = (double)(clock() - c0) / CLOCKS_PER_SEC;
+        if (secs > 0.5) {
+            /* slow but legal (e.g. a stiff parameter): reported, not a failure */
+            fprintf(stderr, "mutation %ld took %.1f s; differing bytes:", m, secs);
+            for (size_t i = 0; i < n && i < sd->n; i++)
+                if (b[i] != sd->b[i]) fprintf(stderr, " %zu", i);
+            fprintf(stderr, "\n");
         }
         free(b);
         if (m % 16 == 15) {

@@ -3,18 +3,21 @@ through the raw FMI 2.0 functions (fmi2_driver): states of another model, crafte
 states (counts, indices, life-cycle state, non-finite values), parameters and states that
 overflow, communication points that are not the FMU's time. Every case must be answered
 with fmi2Error (or fmi2Discard) and a log message naming the cause, and leave the instance
-usable. test_compliance_fuzz.py runs this module against the ASan+UBSan build too."""
+usable; the FMI 3.0 variants get the time, life-cycle and foreign-state cases.
+test_compliance_fuzz.py runs this module against the ASan+UBSan build too."""
 
 from __future__ import annotations
 
 import ctypes
 import math
 import struct
-from ctypes import byref, c_double, c_int, c_size_t, c_uint, c_void_p
+from ctypes import byref, c_bool, c_double, c_int, c_size_t, c_uint, c_void_p
+from pathlib import Path
 
 import pytest
-from compliance_common import FMU_IDS, check
+from compliance_common import FMU_IDS, check, fmu_file
 from fmi2_driver import DISCARD, ERROR, OK, WARNING, Library, Raw
+from test_compliance_fmi3 import Fmu3
 
 LIFE_OFFSET = 48  # InstanceState: magic, size, guid[40], life
 
@@ -277,3 +280,81 @@ def test_step_that_cannot_advance_time_rejected(libs: dict[str, Library], fmu: s
 
 def test_pairs_cover_every_fmu() -> None:
     assert {i for p in _pairs() for i in p.split("<-")} == set(FMU_IDS)
+
+
+# ---- the same through the FMI 3.0 variants ----------------------------------------------
+
+def _fmi3_ids() -> list[str]:
+    return [i for i in FMU_IDS if Path(fmu_file(i, 3)).exists()]
+
+
+def _fmi3_at(fmu: str, t0: float) -> Fmu3:
+    f = Fmu3(fmu)
+    f.instantiate()
+    c = f.slave.component
+    assert f.f["fmi3EnterInitializationMode"](c, False, 0.0, t0, False, 0.0) == OK
+    assert f.f["fmi3ExitInitializationMode"](c) <= WARNING
+    return f
+
+
+def _fmi3_step(f: Fmu3, t0: float, h: float) -> int:
+    b1, b2, b3, t = c_bool(), c_bool(), c_bool(), c_double()
+    return f.f["fmi3DoStep"](f.slave.component, c_double(t0), c_double(h), True, byref(b1),
+                             byref(b2), byref(b3), byref(t))
+
+
+@check("FMI 3.0 hardening")
+@pytest.mark.parametrize("fmu", _fmi3_ids())
+def test_fmi3_communication_points_and_states(fmu: str) -> None:
+    f = _fmi3_at(fmu, 1e7)
+    try:
+        assert _fmi3_step(f, 1e7 + 5e-3, 1e-3) == ERROR
+        assert any("does not match" in m for _, m in f.messages)
+        assert _fmi3_step(f, 1e7, 1e-3) == OK
+        c = f.slave.component
+        s = c_void_p()
+        assert f.f["fmi3GetFMUState"](c, byref(s)) == OK
+        n = c_size_t()
+        assert f.f["fmi3SerializedFMUStateSize"](c, s, byref(n)) == OK
+        buf = (ctypes.c_uint8 * n.value)()
+        assert f.f["fmi3SerializeFMUState"](c, s, buf, n) == OK
+        data = bytes(buf)
+        for off, value, name in [(LIFE_OFFSET, 0, "life"), (LIFE_OFFSET, 1 << 3, "life")]:
+            bad = data[:off] + struct.pack("<i", value) + data[off + 4:]
+            s2 = c_void_p()
+            assert f.f["fmi3DeserializeFMUState"](
+                c, (ctypes.c_uint8 * len(bad)).from_buffer_copy(bad), len(bad),
+                byref(s2)) == ERROR
+            assert not s2.value and any(name in m for _, m in f.messages[-2:])
+        assert f.f["fmi3FreeFMUState"](c, byref(s)) == OK
+    finally:
+        f.slave.freeInstance()
+    f = _fmi3_at(fmu, 1e300)
+    try:
+        assert _fmi3_step(f, 1e300, 1e-3) == ERROR
+        assert any("does not advance" in m for _, m in f.messages)
+    finally:
+        f.slave.freeInstance()
+
+
+@check("FMI 3.0 hardening")
+def test_fmi3_foreign_state_rejected() -> None:
+    ids = _fmi3_ids()
+    if len(ids) < 2:
+        pytest.skip("fewer than two FMI 3.0 FMUs")
+    a, b = _fmi3_at(ids[0], 0.0), _fmi3_at(ids[1], 0.0)
+    try:
+        ca, cb = a.slave.component, b.slave.component
+        foreign = c_void_p()
+        assert b.f["fmi3GetFMUState"](cb, byref(foreign)) == OK
+        assert a.f["fmi3GetFMUState"](ca, byref(c_void_p(foreign.value))) == ERROR
+        assert a.f["fmi3SetFMUState"](ca, foreign) == ERROR
+        assert a.f["fmi3SerializedFMUStateSize"](ca, foreign, byref(c_size_t())) == ERROR
+        assert a.f["fmi3SerializeFMUState"](ca, foreign, (ctypes.c_uint8 * 65536)(),
+                                            65536) == ERROR
+        assert a.f["fmi3FreeFMUState"](ca, byref(c_void_p(foreign.value))) == ERROR
+        assert any("another model" in m for _, m in a.messages)
+        assert b.f["fmi3FreeFMUState"](cb, byref(foreign)) == OK
+    finally:
+        a.slave.freeInstance()
+        b.slave.freeInstance()

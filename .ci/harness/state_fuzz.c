@@ -257,6 +257,10 @@ static size_t rnd(uint64_t *s, size_t n) { return n ? (size_t)(rng_next(s) % n) 
 
 static const double DOUBLES[] = {NAN, INFINITY, -INFINITY, 1e308, -1e308, -1.0, 0.0, 1.0,
                                  1e6, -1e6, 1e-308, 5e-324, 0.5, 2.0, 1e300, -0.0};
+/* value reference of time: 0 in FMI 2, 1 in FMI 3 (value references are the 1-based
+ * positions there); the first variable of the table follows it */
+static unsigned vr_time(const Fmu *f) { return f->fmi3 ? 1u : 0u; }
+
 static const int32_t INTS[] = {-1, 0, 1, 2, 3, 7, 8, 9, 31, 32, 33, 64, 1000000, -1000000,
                                INT32_MAX, INT32_MIN};
 static const unsigned char BYTES[] = {0x00, 0xFF, 0x7F, 0x80, 0x01, 0xFE, 0x40, 0x20};
@@ -273,12 +277,12 @@ static int make_seeds(Fmu *f, Seed *seeds, int *n_seeds) {
         for (int phase = 0; phase < 4 && *n_seeds < N_SEEDS; phase++) {
             if (phase == 1 && init(f) > 1) return 0;
             if (phase >= 2 && !f->me) {
-                /* steps with a sine on the first input (value reference 1): the sampled
+                /* steps with a sine on the first input (the variable after time): the sampled
                  * logic of CVTController locks, the mechanical models move */
                 double t = 0.0;
-                get_real(f, 0, &t);
+                get_real(f, vr_time(f), &t);
                 for (int i = 0; i < (phase == 2 ? 20 : 400); i++) {
-                    set_real(f, 1, 0.01 * sin(4.0 * 3.141592653589793 * t));
+                    set_real(f, vr_time(f) + 1, 0.01 * sin(4.0 * 3.141592653589793 * t));
                     if (do_step(f, t, 5e-3) > 1) return 0;
                     t += 5e-3;
                 }
@@ -449,7 +453,7 @@ static int run_calls(Fmu *f, Stats *st, long calls, uint64_t seed) {
             case 9: status_ok(st, get_state(f, &states[k]), "get state"); break;
             case 10:
                 if (states[k]) status_ok(st, set_state(f, states[k]), "set state");
-                get_real(f, 0, &t);
+                get_real(f, vr_time(f), &t);
                 break;
             case 11: status_ok(st, free_state(f, &states[k]), "free state"); break;
             case 12: {

@@ -233,7 +233,7 @@ static fmi3Status get_values(ModelInstance *comp, const char *fn, VarType type,
         const VarInfo *vi = core_lookup(comp, fn, k, type);
         if (!vi) return fmi3Error;
         const void *p = core_field(comp, vi);
-        if (core_must_be_finite(vr[i]) && !isfinite(*(const fmi2Real *)p))
+        if (core_must_be_finite(k) && !isfinite(*(const fmi2Real *)p))
             return (fmi3Status)fmu_error(comp, "%s: %s = %g is not finite", fn, vi->name,
                              *(const fmi2Real *)p);
         if (type == VT_REAL) ((fmi3Float64 *)values)[i] = *(const fmi2Real *)p;

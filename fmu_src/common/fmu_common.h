@@ -137,11 +137,11 @@ int core_state_is_ours(const ModelInstance *comp, const char *fn, const void *st
  * and within their declared ranges, the model's own fields (model_validate_state); else 0,
  * logged naming fn and the field */
 int core_state_valid(const ModelInstance *comp, const char *fn, const InstanceState *st);
-/* 1 if variable vr must always hold a finite value: a Real that is not a local, a state or
- * a state derivative (locals may use NaN for "not set") */
+/* 1 if variable vr must always hold a finite value: every Real (no variable uses NaN as a
+ * marker; importers treat a NaN from getReal as an error) */
 int core_must_be_finite(unsigned vr);
-/* value reference of the first Real output, state or derivative of comp that is not
- * finite, or -1 */
+/* value reference of the first Real of comp that is not a parameter or an input and is
+ * not finite, or -1 */
 int core_first_nonfinite(const ModelInstance *comp);
 fmi2Status core_do_step(ModelInstance *comp, const char *fn, double t0, double h);
 /* Directional derivative of the unknowns (state derivatives, Real outputs) for the seed of

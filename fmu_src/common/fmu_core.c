@@ -243,15 +243,8 @@ int core_state_is_ours(const ModelInstance *comp, const char *fn, const void *st
     return 1;
 }
 
-static int is_state_vr(unsigned vr) {
-    for (int i = 0; i < N_STATES; i++)
-        if (STATE_VRS[i] == vr || DERIVATIVE_VRS[i] == vr) return 1;
-    return 0;
-}
-
 int core_must_be_finite(unsigned vr) {
-    const VarInfo *vi = &VAR_INFO[vr];
-    return vi->type == VT_REAL && (vi->causality != CAUS_LOCAL || is_state_vr(vr));
+    return VAR_INFO[vr].type == VT_REAL;   /* no variable holds NaN as a marker */
 }
 
 static int life_valid(int life, int is_cosim) {
@@ -324,7 +317,8 @@ int core_state_valid(const ModelInstance *comp, const char *fn, const InstanceSt
     return 1;
 }
 
-/* The first Real output, state or derivative that is not finite, or -1. */
+/* The first Real that is not a parameter or an input (outputs, states, derivatives,
+ * locals) and is not finite, or -1. */
 int core_first_nonfinite(const ModelInstance *comp) {
     for (unsigned vr = 0; vr < N_VARIABLES; vr++) {
         if (!core_must_be_finite(vr) || VAR_INFO[vr].causality == CAUS_PARAMETER ||

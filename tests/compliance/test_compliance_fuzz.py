@@ -51,12 +51,8 @@ def _target(asan_build: Path, fmu: str, fmi: int) -> tuple[str, str, str]:
     md = read_model_description(str(path), validate=False)
     lib = asan_build / ("lib3-asan" if fmi == 3 else "lib-asan") / (fmu + shared_lib_suffix())
     assert lib.exists(), lib
-    # Reals that must be finite: everything but locals, plus states and derivatives
-    # (locals of the sampled controller use NaN for "not set")
-    vrs = {v.valueReference for v in md.modelVariables
-           if v.type in ("Real", "Float64") and v.causality != "local"}
-    for d in md.derivatives:
-        vrs |= {d.variable.valueReference, d.variable.derivative.valueReference}
+    # every Real must read as a finite number (no variable holds NaN as a marker)
+    vrs = {v.valueReference for v in md.modelVariables if v.type in ("Real", "Float64")}
     token = md.guid if fmi == 2 else md.instantiationToken
     return str(lib), token, ",".join(map(str, sorted(vrs)))
 

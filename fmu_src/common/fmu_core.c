@@ -452,6 +452,9 @@ fmi2Status core_directional_derivative(ModelInstance *comp, const char *fn, unsi
             int c = JAC_COL_OF_VR[known[j]];
             acc += (c < 0 ? dt_col[r] : J[r * N_JAC_COLS + c]) * seed[j];
         }
+        if (!isfinite(acc))
+            return fmu_error(comp, "%s: the derivative of %s is not finite (%g)", fn,
+                             VAR_INFO[unknown[i]].name, acc);
         out[i] = acc;
     }
     return fmi2OK;

@@ -239,6 +239,31 @@ def test_overflowing_me_states_give_no_ok_non_finite(libs: dict[str, Library],
         raw.free()
 
 
+@check("non-finite results are errors")
+@pytest.mark.parametrize("fmu", FMU_IDS)
+def test_overflowing_directional_derivative_is_an_error(libs: dict[str, Library],
+                                                        fmu: str) -> None:
+    """A seed of 1e308 on every state overflows the directional derivative of a state
+    derivative that depends on several states: never OK with a non-finite value."""
+    raw = Raw(libs[fmu], "ME")
+    try:
+        raw.drive("continuousTimeMode")
+        md = raw.lib.md
+        unknown = [d.variable.valueReference for d in md.derivatives]
+        known = [d.variable.derivative.valueReference for d in md.derivatives]
+        n, m = len(unknown), len(known)
+        seed = (c_double * m)(*[1e308] * m)
+        out = (c_double * n)()
+        st = raw.call("fmi2GetDirectionalDerivative", (c_uint * n)(*unknown), n,
+                      (c_uint * m)(*known), m, seed, out)
+        if st <= WARNING:
+            assert all(map(math.isfinite, out)), list(out)
+        else:
+            assert st == ERROR and any("not finite" in m for m in _errors(raw)), raw.messages
+    finally:
+        raw.free()
+
+
 # ---- finding: communication points ------------------------------------------------------
 
 def _at(lib: Library, t0: float) -> Raw:

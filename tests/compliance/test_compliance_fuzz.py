@@ -111,11 +111,15 @@ def test_foreign_state_under_asan(fuzzer: Path, asan_build: Path, fmu: str, fmi:
     assert "rc 0" in out, out
 
 
+ASAN_MODULES = ("test_compliance_hardening.py", "test_compliance_random.py",
+                "test_directional_time.py", "test_finite_values.py", "test_model_exchange.py")
+
+
 @pytest.mark.slow
 @check("ASan hardening + hypothesis")
 def test_hardening_and_random_tests_under_asan(asan_build: Path, tmp_path: Path) -> None:
-    """test_compliance_hardening.py and test_compliance_random.py in a Python child against
-    the ASan FMUs."""
+    """The hardening, random-sequence, directional-derivative, finite-value and Model Exchange
+    tests in a Python child against the ASan FMUs."""
     libs = [subprocess.run([_tool("gcc"), f"-print-file-name={name}"], capture_output=True,
                            text=True).stdout.strip() for name in ("libasan.so", "libubsan.so")]
     assert all(Path(p).exists() for p in libs), libs
@@ -126,8 +130,7 @@ def test_hardening_and_random_tests_under_asan(asan_build: Path, tmp_path: Path)
            # CPython itself is not leak-clean; memory errors still abort the run
            "ASAN_OPTIONS": "detect_leaks=0:halt_on_error=1:exitcode=97"}
     proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                           str(Path(__file__).parent / "test_compliance_hardening.py"),
-                           str(Path(__file__).parent / "test_compliance_random.py")],
+                           *(str(Path(__file__).parent / name) for name in ASAN_MODULES)],
                           capture_output=True, text=True, timeout=300, env=env, cwd=REPO)
     out = proc.stdout[-4000:] + proc.stderr[-4000:]
     assert proc.returncode == 0, out

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import numpy as np
 
@@ -19,6 +20,17 @@ def add_overwrite(p: argparse.ArgumentParser) -> None:
     """``--overwrite``: replace the outputs of an earlier run in the output folder."""
     p.add_argument("--overwrite", action="store_true",
                    help="replace existing outputs (default: refuse a non-empty output folder)")
+
+
+def add_steady_outputs(p: argparse.ArgumentParser, default_out: str) -> None:
+    """The options of the steady-state verbs after their settings: ``--crank-amplitude``,
+    ``--path``, ``--out`` and ``--overwrite``."""
+    p.add_argument("--crank-amplitude", type=float, default=None,
+                   help="crank amplitude A [m] (default: the FMU's, 0.02955)")
+    p.add_argument("--path", choices=("coupled", "cosim"), default="coupled",
+                   help="CoupledRig or the co-simulated MainStructure + TMDCVT pair")
+    p.add_argument("--out", type=Path, default=Path(default_out), help="output folder")
+    add_overwrite(p)
 
 
 def speed_grid(speeds: tuple[float, float, float]) -> np.ndarray:

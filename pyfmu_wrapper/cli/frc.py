@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .common import add_overwrite, add_speed_grid, excitation_params, speed_grid
+from .common import add_speed_grid, add_steady_outputs, excitation_params, speed_grid
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -13,11 +13,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--inertance", type=float, default=None,
                    help="inertance I [kg] (eq 10); omit for the structure without TMD")
     add_speed_grid(q)
-    q.add_argument("--crank-amplitude", type=float, default=None,
-                   help="crank amplitude A [m] (default: the FMU's, 0.02955)")
-    q.add_argument("--path", choices=("coupled", "cosim"), default="coupled")
-    q.add_argument("--out", type=Path, default=Path("out/frc"), help="output folder")
-    add_overwrite(q)
+    add_steady_outputs(q, "out/frc")
     q.set_defaults(func=run)
 
 

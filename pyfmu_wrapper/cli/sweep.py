@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from .common import add_overwrite, add_speed_grid, excitation_params, speed_grid
+from .common import add_speed_grid, add_steady_outputs, excitation_params, speed_grid
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -16,13 +15,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="CVT settings as inertances I [kg] (default: the paper's six)")
     g.add_argument("--ratios", type=float, nargs="+", default=None, help="CVT ratios r [-]")
     w.add_argument("--no-tmd", action="store_true", help="add the structure without TMD")
-    w.add_argument("--crank-amplitude", type=float, default=None, help="A [m]")
-    w.add_argument("--path", choices=("coupled", "cosim"), default="coupled")
     w.add_argument("--workers", type=int, default=2,
                    help="LocalCluster workers (0: serial, no dask)")
     w.add_argument("--scheduler", default=None, help="address of an existing dask scheduler")
-    w.add_argument("--out", type=Path, default=Path("out/sweep"), help="output folder")
-    add_overwrite(w)
+    add_steady_outputs(w, "out/sweep")
     w.set_defaults(func=run)
 
 

@@ -67,6 +67,14 @@ def _run(fuzzer: Path, *args: str) -> str:
     return proc.stdout
 
 
+def _summary(out: str) -> tuple[int, ...]:
+    """The fuzzer's summary line as integers (runs, accepted, calls, bad statuses, non-finite
+    OKs, failed resets, return code)."""
+    m = SUMMARY.search(out)
+    assert m, out
+    return tuple(map(int, m.groups()))
+
+
 def _cases() -> list[tuple[str, int]]:
     return [(f, 2) for f in FMU_IDS] + [(f, 3) for f in FMI3_IDS]
 
@@ -77,9 +85,7 @@ def _cases() -> list[tuple[str, int]]:
 def test_state_mutation_fuzz(fuzzer: Path, asan_build: Path, fmu: str, fmi: int) -> None:
     lib, token, vrs = _target(asan_build, fmu, fmi)
     out = _run(fuzzer, "states", str(fmi), lib, token, vrs, str(MUTATIONS), str(SEED))
-    m = SUMMARY.search(out)
-    assert m, out
-    n, accepted, calls, bad, nonfinite, resets, rc = map(int, m.groups())
+    n, accepted, calls, bad, nonfinite, resets, rc = _summary(out)
     assert n == MUTATIONS and (bad, nonfinite, resets, rc) == (0, 0, 0, 0), out
     # the mutations must reach the model (not all rejected by the header check)
     assert 0 < accepted < MUTATIONS, out
@@ -91,9 +97,7 @@ def test_state_mutation_fuzz(fuzzer: Path, asan_build: Path, fmu: str, fmi: int)
 def test_call_sequence_fuzz(fuzzer: Path, asan_build: Path, fmu: str, fmi: int) -> None:
     lib, token, vrs = _target(asan_build, fmu, fmi)
     out = _run(fuzzer, "calls", str(fmi), lib, token, vrs, str(CALLS), str(SEED))
-    m = SUMMARY.search(out)
-    assert m, out
-    n, _, calls, bad, nonfinite, resets, rc = map(int, m.groups())
+    n, _, calls, bad, nonfinite, resets, rc = _summary(out)
     assert calls > CALLS and (bad, nonfinite, resets, rc) == (0, 0, 0, 0), out
 
 

@@ -12,8 +12,6 @@ from pathlib import Path
 from . import docs, package, ssp, tables
 
 VERSION = "0.1.0"
-# models that also get an FMI 3.0 Co-Simulation FMU: the three FMUs of the paper rig
-FMI3_MODELS = ("TMDCVT", "MainStructure", "CoupledRig")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -40,10 +38,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"built {fmu}")
         if not args.no_fmi3:
             for m in models:
-                if m.identifier in FMI3_MODELS:
-                    fmu = package.package(m, args.out, fmu_dir / "fmi3", VERSION,
-                                          sanitize=args.sanitize, fmi_version=3)
-                    print(f"built {fmu}")
+                fmu = package.package(m, args.out, fmu_dir / "fmi3", VERSION,
+                                      sanitize=args.sanitize, fmi_version=3)
+                print(f"built {fmu}")
             if not args.sanitize and {"MainStructure", "TMDCVT"} <= {m.identifier
                                                                      for m in models}:
                 print(f"wrote {ssp.write(models, fmu_dir, args.out / 'CoupledRig.ssp')}")

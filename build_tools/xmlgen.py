@@ -1,4 +1,4 @@
-"""Generate modelDescription.xml from a ModelTable: FMI 2.0 (ME + CS) and FMI 3.0 (CS only).
+"""Generate modelDescription.xml from a ModelTable: FMI 2.0 and FMI 3.0, both ME + CS.
 
 Both versions describe the same variables, value references, units, start values and
 dependencies; what differs is listed once per version (:data:`FMI2`, :data:`FMI3`): the element that
@@ -81,12 +81,16 @@ def _interfaces_fmi2(root: ET.Element, t: ModelTable, source_files: list[str]) -
 
 
 def _interfaces_fmi3(root: ET.Element, t: ModelTable, source_files: list[str]) -> None:
-    del source_files  # FMI 3.0 lists sources in buildDescription.xml (not written)
-    ET.SubElement(root, "CoSimulation", {
+    del source_files  # FMI 3.0 lists sources in sources/buildDescription.xml
+    caps = {
         "modelIdentifier": t.identifier,
         "canGetAndSetFMUState": "true",
         "canSerializeFMUState": "true",
         "providesDirectionalDerivatives": "true",
+    }
+    ET.SubElement(root, "ModelExchange", {**caps, "needsCompletedIntegratorStep": "false"})
+    ET.SubElement(root, "CoSimulation", {
+        **caps,
         "canHandleVariableCommunicationStepSize": "true",
         "hasEventMode": "false",
         "maxOutputDerivativeOrder": "0",

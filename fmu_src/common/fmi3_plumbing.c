@@ -1,10 +1,12 @@
-/* FMI 3.0 Co-Simulation functions for every model, from the same model hooks and the same
- * interface-independent core (fmu_core.c) as the FMI 2.0 build; only this file differs.
- * Model Exchange and Scheduled Execution are not provided: their functions exist (an
- * importer may look them up) and answer fmi3Error / NULL with a log line.
+/* FMI 3.0 Model Exchange and Co-Simulation functions for every model, from the same model
+ * hooks and the same interface-independent core (fmu_core.c) as the FMI 2.0 build; only
+ * this file differs. Scheduled Execution, clocks and the Co-Simulation Event Mode are not
+ * provided: their functions exist (an importer may look them up) and answer fmi3Error /
+ * NULL with a log line.
  * FMI 2.0 types in the model hooks (fmi2Status, fmi2Real, fmi2Integer, fmi2Boolean) map
  * one to one: fmi3Status has the same values for OK..Fatal, Float64 = double,
- * Int32 = int, Boolean is converted. Step Mode is kept as ST_STEP_COMPLETE. */
+ * Int32 = int, Boolean is converted. Step Mode is kept as ST_STEP_COMPLETE, Event Mode and
+ * Continuous-Time Mode (Model Exchange) as ST_EVENT and ST_CONTINUOUS. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -23,14 +25,27 @@ void fmu_emit(const ModelInstance *comp, fmi2Status status, const char *category
     logger(comp->env3, (fmi3Status)status, category, msg);
 }
 
-/* ---------- state masks (FMI 3.0 sec 4.2, Co-Simulation without Event Mode) ---------- */
+/* ---------- state masks (FMI 3.0 sec 3.2 Model Exchange, sec 4.2 Co-Simulation without
+ * Event Mode) ---------- */
 
-#define ALL_STATES (ST_INSTANTIATED | ST_INITIALIZATION | ST_STEP_COMPLETE | ST_TERMINATED | \
-                    ST_ERROR)
-#define AFTER_INIT (ST_INITIALIZATION | ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR)
+#define ALL_STATES (ST_INSTANTIATED | ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS | \
+                    ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR)
+#define AFTER_INIT (ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS | ST_STEP_COMPLETE | \
+                    ST_TERMINATED | ST_ERROR)
 
-static int allowed(const ModelInstance *comp, const char *fn, int mask) {
+enum { ME_ONLY = 1, CS_ONLY = 2, BOTH = 3 };
+
+/* Validate instance pointer, interface kind and life state. */
+static int allowed_kind(const ModelInstance *comp, const char *fn, int mask, int kinds) {
     if (!comp || comp->s.magic != STATE_MAGIC) return 0;
+    if (kinds == ME_ONLY && comp->s.is_cosim) {
+        fmu_error(comp, "%s: not available, instance was instantiated for Co-Simulation", fn);
+        return 0;
+    }
+    if (kinds == CS_ONLY && !comp->s.is_cosim) {
+        fmu_error(comp, "%s: not available, instance was instantiated for Model Exchange", fn);
+        return 0;
+    }
     if (!(comp->s.life & mask)) {
         fmu_error(comp, "%s: illegal call in state %s", fn, core_life_name(comp->s.life));
         return 0;
@@ -38,9 +53,13 @@ static int allowed(const ModelInstance *comp, const char *fn, int mask) {
     return 1;
 }
 
-#define CHECK(fn, mask)                                     \
+#define CHECK_KIND(fn, mask, kinds)                         \
     ModelInstance *comp = (ModelInstance *)instance;        \
-    if (!allowed(comp, fn, mask)) return fmi3Error
+    if (!allowed_kind(comp, fn, mask, kinds)) return fmi3Error
+
+#define CHECK(fn, mask) CHECK_KIND(fn, mask, BOTH)
+#define CHECK_ME(fn, mask) CHECK_KIND(fn, mask, ME_ONLY)
+#define CHECK_CS(fn, mask) CHECK_KIND(fn, mask, CS_ONLY)
 
 #define CHECK_ARRAY(fn, ptr, n) \
     if ((n) > 0 && !(ptr)) return (fmi3Status)fmu_error(comp, "%s: NULL array", fn)
@@ -65,56 +84,22 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn,
     return fmi3OK;
 }
 
-fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String token,
-                                          fmi3String resourcePath, fmi3Boolean visible,
-                                          fmi3Boolean loggingOn,
-                                          fmi3InstanceEnvironment instanceEnvironment,
-                                          fmi3LogMessageCallback logMessage) {
-    (void)instanceName; (void)token; (void)resourcePath; (void)visible; (void)loggingOn;
-    if (logMessage)
-        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                   "fmi3InstantiateModelExchange: this FMU provides Co-Simulation only");
-    return NULL;
-}
-
-fmi3Instance fmi3InstantiateScheduledExecution(
-    fmi3String instanceName, fmi3String token, fmi3String resourcePath, fmi3Boolean visible,
-    fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
-    fmi3LogMessageCallback logMessage, fmi3ClockUpdateCallback clockUpdate,
-    fmi3LockPreemptionCallback lockPreemption, fmi3UnlockPreemptionCallback unlockPreemption) {
-    (void)instanceName; (void)token; (void)resourcePath; (void)visible; (void)loggingOn;
-    (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
-    if (logMessage)
-        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                   "fmi3InstantiateScheduledExecution: this FMU provides Co-Simulation only");
-    return NULL;
-}
-
-fmi3Instance fmi3InstantiateCoSimulation(
-    fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
-    fmi3Boolean visible, fmi3Boolean loggingOn, fmi3Boolean eventModeUsed,
-    fmi3Boolean earlyReturnAllowed, const fmi3ValueReference requiredIntermediateVariables[],
-    size_t nRequiredIntermediateVariables, fmi3InstanceEnvironment instanceEnvironment,
-    fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate) {
-    (void)resourcePath; (void)visible; (void)earlyReturnAllowed;
-    (void)requiredIntermediateVariables; (void)intermediateUpdate;
+/* The checks and the allocation both interfaces share; NULL (logged) if the arguments are
+ * refused. reject: a reason to refuse the interface's own arguments, or NULL. */
+static ModelInstance *instantiate(const char *fn, fmi3String instanceName, fmi3String token,
+                                  fmi3Boolean loggingOn, fmi3InstanceEnvironment env,
+                                  fmi3LogMessageCallback logMessage, int is_cosim,
+                                  const char *reject) {
     ModelInstance tmp;
     memset(&tmp, 0, sizeof tmp);
-    tmp.env3 = instanceEnvironment;
+    tmp.env3 = env;
     tmp.logger3 = (void (*)(void))logMessage;
     tmp.logging_on = 1;
     tmp.s.magic = STATE_MAGIC;
-    if (!core_instantiate_check(&tmp, "fmi3InstantiateCoSimulation", instanceName,
-                                "instantiationToken", instantiationToken))
+    if (!core_instantiate_check(&tmp, fn, instanceName, "instantiationToken", token))
         return NULL;
-    if (eventModeUsed) {
-        fmu_error(&tmp, "fmi3InstantiateCoSimulation: Event Mode is not supported "
-                        "(hasEventMode = false)");
-        return NULL;
-    }
-    if (nRequiredIntermediateVariables > 0) {
-        fmu_error(&tmp, "fmi3InstantiateCoSimulation: intermediate variable access is not "
-                        "supported");
+    if (reject) {
+        fmu_error(&tmp, "%s: %s", fn, reject);
         return NULL;
     }
     ModelInstance *comp = calloc(1, sizeof(ModelInstance));
@@ -126,13 +111,54 @@ fmi3Instance fmi3InstantiateCoSimulation(
         return NULL;
     }
     memcpy(comp->instance_name, instanceName, len);
-    comp->env3 = instanceEnvironment;
+    comp->env3 = env;
     comp->logger3 = (void (*)(void))logMessage;
     comp->logging_on = loggingOn ? 1 : 0;
-    comp->s.is_cosim = 1;
+    comp->s.is_cosim = is_cosim;
     core_reset(comp);
-    fmu_log(comp, fmi2OK, "logAll", "instantiated %s for Co-Simulation (FMI 3.0)", MODEL_NAME);
+    fmu_log(comp, fmi2OK, "logAll", "instantiated %s for %s (FMI 3.0)", MODEL_NAME,
+            is_cosim ? "Co-Simulation" : "Model Exchange");
     return comp;
+}
+
+fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String token,
+                                          fmi3String resourcePath, fmi3Boolean visible,
+                                          fmi3Boolean loggingOn,
+                                          fmi3InstanceEnvironment instanceEnvironment,
+                                          fmi3LogMessageCallback logMessage) {
+    (void)resourcePath; (void)visible;
+    return instantiate("fmi3InstantiateModelExchange", instanceName, token, loggingOn,
+                       instanceEnvironment, logMessage, 0, NULL);
+}
+
+fmi3Instance fmi3InstantiateScheduledExecution(
+    fmi3String instanceName, fmi3String token, fmi3String resourcePath, fmi3Boolean visible,
+    fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
+    fmi3LogMessageCallback logMessage, fmi3ClockUpdateCallback clockUpdate,
+    fmi3LockPreemptionCallback lockPreemption, fmi3UnlockPreemptionCallback unlockPreemption) {
+    (void)instanceName; (void)token; (void)resourcePath; (void)visible; (void)loggingOn;
+    (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
+    if (logMessage)
+        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                   "fmi3InstantiateScheduledExecution: not supported (Model Exchange and "
+                   "Co-Simulation only)");
+    return NULL;
+}
+
+fmi3Instance fmi3InstantiateCoSimulation(
+    fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
+    fmi3Boolean visible, fmi3Boolean loggingOn, fmi3Boolean eventModeUsed,
+    fmi3Boolean earlyReturnAllowed, const fmi3ValueReference requiredIntermediateVariables[],
+    size_t nRequiredIntermediateVariables, fmi3InstanceEnvironment instanceEnvironment,
+    fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate) {
+    (void)resourcePath; (void)visible; (void)earlyReturnAllowed;
+    (void)requiredIntermediateVariables; (void)intermediateUpdate;
+    const char *reject =
+        eventModeUsed ? "Event Mode is not supported (hasEventMode = false)"
+        : nRequiredIntermediateVariables > 0 ? "intermediate variable access is not supported"
+                                             : NULL;
+    return instantiate("fmi3InstantiateCoSimulation", instanceName, instantiationToken,
+                       loggingOn, instanceEnvironment, logMessage, 1, reject);
 }
 
 void fmi3FreeInstance(fmi3Instance instance) {
@@ -174,16 +200,19 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
     if (st2 > fmi2Warning) return (fmi3Status)st2;
     model_update(comp);
     comp->s.step_start = comp->s.time;
-    comp->s.life = ST_STEP_COMPLETE;
+    comp->s.life = comp->s.is_cosim ? ST_STEP_COMPLETE : ST_EVENT;
     return (fmi3Status)(st > st2 ? st : st2);
 }
 
+/* Model Exchange only: the Co-Simulation interface has hasEventMode = false. */
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
-    UNSUPPORTED("fmi3EnterEventMode", "hasEventMode = false");
+    CHECK_ME("fmi3EnterEventMode", ST_EVENT | ST_CONTINUOUS);
+    comp->s.life = ST_EVENT;
+    return fmi3OK;
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance) {
-    CHECK("fmi3Terminate", ST_STEP_COMPLETE);
+    CHECK("fmi3Terminate", ST_EVENT | ST_CONTINUOUS | ST_STEP_COMPLETE);
     comp->s.life = ST_TERMINATED;
     return fmi3OK;
 }
@@ -215,7 +244,7 @@ static int internal_vr(const ModelInstance *comp, const char *fn, fmi3ValueRefer
 }
 
 static int values_dirty(const ModelInstance *comp) {
-    return comp->s.life & (ST_INITIALIZATION | ST_STEP_COMPLETE);
+    return comp->s.life & (ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS | ST_STEP_COMPLETE);
 }
 
 static fmi3Status get_values(ModelInstance *comp, const char *fn, VarType type,
@@ -265,7 +294,7 @@ static fmi3Status set_values(ModelInstance *comp, const char *fn, VarType type,
     int input_changed = 0;
     for (size_t i = 0; i < nvr; i++)
         input_changed |= core_store(comp, vr[i] - VR3_OFFSET, value_at(type, values, i));
-    if (input_changed && comp->s.life == ST_STEP_COMPLETE)
+    if (input_changed && (comp->s.life & (ST_EVENT | ST_CONTINUOUS | ST_STEP_COMPLETE)))
         return (fmi3Status)model_check_inputs(comp, 0);
     return fmi3OK;
 }
@@ -289,11 +318,12 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
     return get_values(comp, "fmi3GetBoolean", VT_BOOLEAN, vr, nvr, values, nValues);
 }
 
-#define SETTABLE (ST_INSTANTIATED | ST_INITIALIZATION | ST_STEP_COMPLETE)
+/* where values may be set (Float64, the type of the inputs, also in Continuous-Time Mode) */
+#define SETTABLE (ST_INSTANTIATED | ST_INITIALIZATION | ST_EVENT | ST_STEP_COMPLETE)
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                           const fmi3Float64 values[], size_t nValues) {
-    CHECK("fmi3SetFloat64", SETTABLE);
+    CHECK("fmi3SetFloat64", SETTABLE | ST_CONTINUOUS);
     return set_values(comp, "fmi3SetFloat64", VT_REAL, vr, nvr, values, nValues);
 }
 
@@ -574,7 +604,7 @@ fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference 
 }
 
 fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) {
-    UNSUPPORTED("fmi3EvaluateDiscreteStates", "no discrete states");
+    UNSUPPORTED("fmi3EvaluateDiscreteStates", "providesEvaluateDiscreteStates = false");
 }
 
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
@@ -583,64 +613,130 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
                                     fmi3Boolean *valuesOfContinuousStatesChanged,
                                     fmi3Boolean *nextEventTimeDefined,
                                     fmi3Float64 *nextEventTime) {
-    (void)discreteStatesNeedUpdate; (void)terminateSimulation;
-    (void)nominalsOfContinuousStatesChanged; (void)valuesOfContinuousStatesChanged;
-    (void)nextEventTimeDefined; (void)nextEventTime;
-    UNSUPPORTED("fmi3UpdateDiscreteStates", "hasEventMode = false");
+    CHECK_ME("fmi3UpdateDiscreteStates", ST_EVENT);
+    if (!discreteStatesNeedUpdate || !terminateSimulation ||
+        !nominalsOfContinuousStatesChanged || !valuesOfContinuousStatesChanged ||
+        !nextEventTimeDefined || !nextEventTime)
+        return (fmi3Status)fmu_error(comp, "fmi3UpdateDiscreteStates: NULL argument");
+    *discreteStatesNeedUpdate = fmi3False;
+    *terminateSimulation = fmi3False;
+    *nominalsOfContinuousStatesChanged = fmi3False;
+    *valuesOfContinuousStatesChanged = fmi3False;
+    *nextEventTimeDefined = fmi3False;
+    *nextEventTime = 0.0;
+#ifdef MODEL_TIME_EVENTS
+    *nextEventTime = model_time_event(comp);
+    *nextEventTimeDefined = fmi3True;
+#endif
+    return fmi3OK;
 }
 
-/* ---------- Model Exchange (not provided) ---------- */
+/* ---------- Model Exchange ---------- */
 
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
-    UNSUPPORTED("fmi3EnterContinuousTimeMode", "Co-Simulation only");
+    CHECK_ME("fmi3EnterContinuousTimeMode", ST_EVENT);
+    comp->s.life = ST_CONTINUOUS;
+    return fmi3OK;
 }
 
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
                                        fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi3Boolean *enterEventMode,
                                        fmi3Boolean *terminateSimulation) {
-    (void)noSetFMUStatePriorToCurrentPoint; (void)enterEventMode; (void)terminateSimulation;
-    UNSUPPORTED("fmi3CompletedIntegratorStep", "Co-Simulation only");
+    CHECK_ME("fmi3CompletedIntegratorStep", ST_CONTINUOUS);
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (!enterEventMode || !terminateSimulation)
+        return (fmi3Status)fmu_error(comp, "fmi3CompletedIntegratorStep: NULL argument");
+    *enterEventMode = fmi3False;
+    *terminateSimulation = fmi3False;
+    return fmi3OK;
 }
 
 fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
-    (void)time;
-    UNSUPPORTED("fmi3SetTime", "Co-Simulation only");
+    CHECK_ME("fmi3SetTime", ST_EVENT | ST_CONTINUOUS);
+    if (!isfinite(time))
+        return (fmi3Status)fmu_error(comp, "fmi3SetTime: time %g is not finite", time);
+    comp->s.time = time;
+    comp->s.step_start = time;
+    comp->s.v.time = time;
+    return fmi3OK;
 }
 
+/* nx must be the number of continuous states, with a message naming the function */
+static int check_nx(const ModelInstance *comp, const char *fn, size_t nx) {
+    if (nx == N_STATES) return 1;
+    fmu_error(comp, "%s: nContinuousStates = %zu, the model has %d states", fn, nx, N_STATES);
+    return 0;
+}
+
+#define STATE_GETTABLE (ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS | ST_TERMINATED | ST_ERROR)
+
 fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 x[], size_t n) {
-    (void)x; (void)n;
-    UNSUPPORTED("fmi3SetContinuousStates", "Co-Simulation only");
+    CHECK_ME("fmi3SetContinuousStates", ST_CONTINUOUS);
+    if (!check_nx(comp, "fmi3SetContinuousStates", n)) return fmi3Error;
+    CHECK_ARRAY("fmi3SetContinuousStates", x, n);
+    for (size_t i = 0; i < n; i++)
+        if (!isfinite(x[i]))
+            return (fmi3Status)fmu_error(comp, "fmi3SetContinuousStates: state %s = %g is "
+                                               "not finite", VAR_INFO[STATE_VRS[i]].name, x[i]);
+    core_scatter_states(comp, x);
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 d[], size_t n) {
-    (void)d; (void)n;
-    UNSUPPORTED("fmi3GetContinuousStateDerivatives", "Co-Simulation only");
+    CHECK_ME("fmi3GetContinuousStateDerivatives", STATE_GETTABLE);
+    if (!check_nx(comp, "fmi3GetContinuousStateDerivatives", n)) return fmi3Error;
+    CHECK_ARRAY("fmi3GetContinuousStateDerivatives", d, n);
+    double x[N_STATES > 0 ? N_STATES : 1];
+    core_gather_states(comp, x);
+    model_rhs(comp, comp->s.time, x, d, NULL, NULL);
+    for (size_t i = 0; i < n; i++)
+        if (!isfinite(d[i]))
+            return (fmi3Status)fmu_error(comp, "fmi3GetContinuousStateDerivatives: %s = %g is "
+                                               "not finite", VAR_INFO[DERIVATIVE_VRS[i]].name,
+                                         d[i]);
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 e[], size_t n) {
-    (void)e; (void)n;
-    UNSUPPORTED("fmi3GetEventIndicators", "Co-Simulation only");
+    CHECK_ME("fmi3GetEventIndicators", STATE_GETTABLE);
+    (void)e;
+    if (n != 0)
+        return (fmi3Status)fmu_error(comp, "fmi3GetEventIndicators: nEventIndicators = %zu, "
+                                           "the model has none", n);
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 x[], size_t n) {
-    (void)x; (void)n;
-    UNSUPPORTED("fmi3GetContinuousStates", "Co-Simulation only");
+    CHECK_ME("fmi3GetContinuousStates", STATE_GETTABLE);
+    if (!check_nx(comp, "fmi3GetContinuousStates", n)) return fmi3Error;
+    CHECK_ARRAY("fmi3GetContinuousStates", x, n);
+    core_gather_states(comp, x);
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 x[], size_t n) {
-    (void)x; (void)n;
-    UNSUPPORTED("fmi3GetNominalsOfContinuousStates", "Co-Simulation only");
+    CHECK_ME("fmi3GetNominalsOfContinuousStates",
+             ST_INSTANTIATED | ST_EVENT | ST_CONTINUOUS | ST_TERMINATED | ST_ERROR);
+    if (!check_nx(comp, "fmi3GetNominalsOfContinuousStates", n)) return fmi3Error;
+    CHECK_ARRAY("fmi3GetNominalsOfContinuousStates", x, n);
+    for (size_t i = 0; i < n; i++) x[i] = STATE_NOMINALS[i];
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *n) {
-    (void)n;
-    UNSUPPORTED("fmi3GetNumberOfEventIndicators", "Co-Simulation only");
+    CHECK_ME("fmi3GetNumberOfEventIndicators", ALL_STATES);
+    if (!n) return (fmi3Status)fmu_error(comp, "fmi3GetNumberOfEventIndicators: NULL argument");
+    *n = 0;
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *n) {
-    (void)n;
-    UNSUPPORTED("fmi3GetNumberOfContinuousStates", "Co-Simulation only");
+    CHECK_ME("fmi3GetNumberOfContinuousStates", ALL_STATES);
+    if (!n)
+        return (fmi3Status)fmu_error(comp, "fmi3GetNumberOfContinuousStates: NULL argument");
+    *n = N_STATES;
+    return fmi3OK;
 }
 
 /* ---------- Co-Simulation ---------- */
@@ -652,7 +748,7 @@ fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
 fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference vr[],
                                     size_t nvr, const fmi3Int32 orders[], fmi3Float64 values[],
                                     size_t nValues) {
-    CHECK("fmi3GetOutputDerivatives", ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR);
+    CHECK_CS("fmi3GetOutputDerivatives", ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR);
     (void)vr; (void)orders; (void)values; (void)nValues;
     if (nvr > 0)
         return (fmi3Status)fmu_error(comp, "fmi3GetOutputDerivatives: not supported "
@@ -665,7 +761,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
                       fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                       fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
                       fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
-    CHECK("fmi3DoStep", ST_STEP_COMPLETE);
+    CHECK_CS("fmi3DoStep", ST_STEP_COMPLETE);
     (void)noSetFMUStatePriorToCurrentPoint;
     if (!eventHandlingNeeded || !terminateSimulation || !earlyReturn || !lastSuccessfulTime)
         return (fmi3Status)fmu_error(comp, "fmi3DoStep: NULL output argument");
@@ -681,5 +777,5 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
 fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference,
                                       fmi3Float64 activationTime) {
     (void)clockReference; (void)activationTime;
-    UNSUPPORTED("fmi3ActivateModelPartition", "Co-Simulation only");
+    UNSUPPORTED("fmi3ActivateModelPartition", "no Scheduled Execution");
 }

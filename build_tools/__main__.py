@@ -1,15 +1,19 @@
-"""python -m build_tools [--out build] [--sanitize] [--only ID ...]
+"""python -m build_tools [--out build] [--sanitize] [--only ID ...] [--cross-check DIR]
 
-Builds every model in fmu_src/ into build/fmus/<ModelIdentifier>.fmu (offline,
-reproducible: same sources -> byte-identical FMUs on the same compiler)."""
+Builds every model in fmu_src/ into build/fmus/<ModelIdentifier>.fmu (FMI 2.0) and
+build/fmus/fmi3/<ModelIdentifier>.fmu (FMI 3.0), both Model Exchange + Co-Simulation
+(offline, reproducible: same sources -> byte-identical FMUs on the same compiler).
+--cross-check DIR also writes the FMI 2.0 FMUs in the layout of the FMI cross-check
+repository under DIR (build_tools/crosscheck.py)."""
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
-from . import docs, package, ssp, tables
+from . import crosscheck, docs, package, ssp, tables
 
 VERSION = "0.1.0"
 
@@ -24,6 +28,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", nargs="*", default=None, help="model identifiers to build")
     ap.add_argument("--no-fmi3", action="store_true",
                     help="skip the FMI 3.0 variants (<out>/fmus/fmi3/) and <out>/CoupledRig.ssp")
+    ap.add_argument("--cross-check", type=Path, default=None, metavar="DIR",
+                    help="also export the FMI 2.0 FMUs in the FMI cross-check layout under "
+                         "DIR (fmus/2.0/{cs,me}/<platform>/tmd-cvt/<version>/<model>/)")
+    ap.add_argument("--fmucheck", default=os.environ.get("FMUCHECK"), metavar="EXE",
+                    help="FMI Compliance Checker for --cross-check (default: $FMUCHECK; "
+                         "without it no _cc.log is written)")
     ap.add_argument("--docs", action="store_true",
                     help="also rewrite the generated variable tables "
                          "(docs/variables.md, README.md)")
@@ -44,10 +54,19 @@ def main(argv: list[str] | None = None) -> int:
             if not args.sanitize and {"MainStructure", "TMDCVT"} <= {m.identifier
                                                                      for m in models}:
                 print(f"wrote {ssp.write(models, fmu_dir, args.out / 'CoupledRig.ssp')}")
+        if args.cross_check is not None:
+            if args.sanitize:
+                raise package.BuildError("--cross-check exports the regular FMUs, not the "
+                                         "--sanitize build")
+            done = crosscheck.export(fmu_dir, args.cross_check, VERSION, args.fmucheck,
+                                     models=[m.identifier for m in models])
+            failed = [f"{m.fmi_type}/{m.model}" for m in done.models if m.import_problem]
+            print(f"wrote {len(done.models)} cross-check folders under {args.cross_check}"
+                  + (f"; import failed: {', '.join(failed)}" if failed else ""))
         if args.docs:
             print(f"wrote {docs.write(tables.all_models())}")
             print(f"updated {docs.update_readme(tables.all_models())}")
-    except (tables.TableError, package.BuildError) as exc:
+    except (tables.TableError, package.BuildError, ValueError) as exc:
         print(f"build_tools: error: {exc}", file=sys.stderr)
         return 1
     return 0

@@ -26,6 +26,8 @@ def _fmus_in_build() -> tuple[str, ...]:
 
 
 FMU_IDS = _fmus_in_build()
+# every model also has an FMI 3.0 variant (Model Exchange + Co-Simulation)
+FMI3_IDS = tuple(i for i in FMU_IDS if (fmus.build_dir() / "fmus" / "fmi3" / f"{i}.fmu").exists())
 
 
 def check(name: str) -> Callable[[F], F]:

@@ -1,18 +1,25 @@
-"""FMI 3.0 Co-Simulation variants (build/fmus/fmi3/): call sequences against the FMI 3.0
-state table, instantiation token, Model Exchange refusal, FMU state replay."""
+"""FMI 3.0 variants (build/fmus/fmi3/) of every model: Co-Simulation and Model Exchange call
+sequences against the FMI 3.0 state tables, instantiation token, Scheduled Execution
+refusal, FMU state replay."""
 
 from __future__ import annotations
 
-from ctypes import byref, c_bool, c_double, c_uint, c_void_p
+from ctypes import byref, c_bool, c_double, c_size_t, c_uint, c_void_p
 
 import numpy as np
 import pytest
-from compliance_common import check, fmu_file
-from fmpy.fmi3 import FMU3Slave, fmi3LogMessageCallback
+from compliance_common import FMI3_IDS, check, fmu_file
+from fmpy.fmi3 import (
+    FMU3Model,
+    FMU3Slave,
+    fmi3ClockUpdateCallback,
+    fmi3LockPreemptionCallback,
+    fmi3LogMessageCallback,
+    fmi3UnlockPreemptionCallback,
+)
 
 from pyfmu_wrapper import fmus
 
-PAPER3 = ("TMDCVT", "MainStructure", "CoupledRig")
 OK, ERROR = 0, 3
 STATES = ("instantiated", "initializationMode", "stepMode", "terminated")
 # FMI 3.0 sec 4.2 (Co-Simulation, no Event Mode): function -> states where it is allowed
@@ -95,7 +102,7 @@ class Fmu3:
 
 
 @check("FMI 3.0 call sequence")
-@pytest.mark.parametrize("fmu", PAPER3)
+@pytest.mark.parametrize("fmu", FMI3_IDS)
 def test_fmi3_call_sequences(fmu: str) -> None:
     failures = []
     for state in STATES:
@@ -115,21 +122,227 @@ def test_fmi3_call_sequences(fmu: str) -> None:
 
 
 @check("FMI 3.0 call sequence")
-@pytest.mark.parametrize("fmu", PAPER3)
-def test_fmi3_wrong_token_and_model_exchange_are_refused(fmu: str) -> None:
+@pytest.mark.parametrize("fmu", FMI3_IDS)
+def test_fmi3_wrong_token_and_scheduled_execution_are_refused(fmu: str) -> None:
     inst = Fmu3(fmu, token="{00000000-0000-0000-0000-000000000000}")
     with pytest.raises(Exception, match="instantiate"):
         inst.instantiate()
     assert any(m[0] == ERROR and "instantiationToken" in m[1] for m in inst.messages)
-    me = inst.f["fmi3InstantiateModelExchange"]
     msgs: list[bytes] = []
     cb = fmi3LogMessageCallback(lambda env, st, cat, msg: msgs.append(msg))
-    assert not me(b"x", inst.md.guid.encode(), b"", False, False, None, cb)
-    assert msgs and b"Co-Simulation only" in msgs[0]
+    me = inst.f["fmi3InstantiateModelExchange"]
+    assert not me(b"x", b"{00000000-0000-0000-0000-000000000000}", b"", False, False, None,
+                  cb)
+    assert msgs and b"instantiationToken" in msgs[-1]
+    se = inst.f["fmi3InstantiateScheduledExecution"]
+    assert not se(b"x", inst.md.guid.encode(), b"", False, False, None, cb,
+                  fmi3ClockUpdateCallback(), fmi3LockPreemptionCallback(),
+                  fmi3UnlockPreemptionCallback())
+    assert b"not supported" in msgs[-1]
+
+
+# ---- Model Exchange ---------------------------------------------------------------------
+
+ME_STATES = ("instantiated", "initializationMode", "eventMode", "continuousTimeMode",
+             "terminated")
+# FMI 3.0 sec 3.2 (Model Exchange): function -> states where it is allowed
+SPEC3_ME = {
+    "fmi3EnterInitializationMode": {"instantiated"},
+    "fmi3ExitInitializationMode": {"initializationMode"},
+    "fmi3EnterEventMode": {"eventMode", "continuousTimeMode"},
+    "fmi3UpdateDiscreteStates": {"eventMode"},
+    "fmi3EnterContinuousTimeMode": {"eventMode"},
+    "fmi3CompletedIntegratorStep": {"continuousTimeMode"},
+    "fmi3SetTime": {"eventMode", "continuousTimeMode"},
+    "fmi3SetContinuousStates": {"continuousTimeMode"},
+    "fmi3GetContinuousStateDerivatives": {"initializationMode", "eventMode",
+                                          "continuousTimeMode", "terminated"},
+    "fmi3GetContinuousStates": {"initializationMode", "eventMode", "continuousTimeMode",
+                                "terminated"},
+    "fmi3GetNominalsOfContinuousStates": {"instantiated", "eventMode", "continuousTimeMode",
+                                          "terminated"},
+    "fmi3GetNumberOfContinuousStates": set(ME_STATES),
+    "fmi3Terminate": {"eventMode", "continuousTimeMode"},
+    "fmi3GetDirectionalDerivative": {"initializationMode", "eventMode", "continuousTimeMode",
+                                     "terminated"},
+    "fmi3SetFloat64": {"instantiated", "initializationMode", "eventMode",
+                       "continuousTimeMode"},
+    "fmi3GetFMUState": set(ME_STATES),
+    "fmi3Reset": set(ME_STATES),
+    "fmi3DoStep": set(),                   # Co-Simulation only: never in an ME instance
+}
+
+
+class Fmu3Me:
+    """An FMI 3.0 Model Exchange instance driven through the raw functions."""
+
+    def __init__(self, fmu: str) -> None:
+        fi = fmus.info(fmu_file(fmu, 3))
+        self.md = fi.md
+        self.messages: list[tuple[int, str]] = []
+        self.model = FMU3Model(guid=fi.md.guid, unzipDirectory=str(fi.unzipdir),
+                               modelIdentifier=fi.md.modelExchange.modelIdentifier,
+                               instanceName="compliance3me")
+        self.f = self.model._functions
+        self.model.instantiate(logMessage=self.log)
+        self.n = len(self.md.derivatives)
+
+    def log(self, env, status, category, message) -> None:
+        self.messages.append((status, message.decode(errors="replace")))
+
+    def drive(self, state: str) -> None:
+        if state == "instantiated":
+            return
+        self.model.enterInitializationMode(startTime=0.0)
+        if state == "initializationMode":
+            return
+        self.model.exitInitializationMode()
+        self.model.updateDiscreteStates()
+        if state == "eventMode":
+            return
+        self.model.enterContinuousTimeMode()
+        if state == "terminated":
+            self.model.terminate()
+
+    def call(self, name: str) -> int:
+        c = self.model.component
+        f = self.f[name]
+        out = [v for v in self.md.modelVariables if v.causality == "output"][0]
+        inp = [v for v in self.md.modelVariables if v.causality == "input"][0]
+        xs = (c_double * max(self.n, 1))()
+        b = [c_bool() for _ in range(6)]
+        if name == "fmi3EnterInitializationMode":
+            return f(c, False, 0.0, 0.0, False, 0.0)
+        if name in ("fmi3ExitInitializationMode", "fmi3EnterEventMode",
+                    "fmi3EnterContinuousTimeMode", "fmi3Terminate", "fmi3Reset"):
+            return f(c)
+        if name == "fmi3UpdateDiscreteStates":
+            t = c_double()
+            return f(c, byref(b[0]), byref(b[1]), byref(b[2]), byref(b[3]), byref(b[4]),
+                     byref(t))
+        if name == "fmi3CompletedIntegratorStep":
+            return f(c, True, byref(b[0]), byref(b[1]))
+        if name == "fmi3SetTime":
+            return f(c, 0.0)
+        if name == "fmi3SetContinuousStates":
+            self.f["fmi3GetNominalsOfContinuousStates"](c, xs, self.n)  # finite values
+            return f(c, xs, self.n)
+        if name in ("fmi3GetContinuousStateDerivatives", "fmi3GetContinuousStates",
+                    "fmi3GetNominalsOfContinuousStates"):
+            return f(c, xs, self.n)
+        if name == "fmi3GetNumberOfContinuousStates":
+            n = c_size_t()
+            st = f(c, byref(n))
+            assert st != OK or n.value == self.n
+            return st
+        if name == "fmi3GetDirectionalDerivative":
+            res = (c_double * 1)()
+            return f(c, (c_uint * 1)(out.valueReference), 1, (c_uint * 1)(inp.valueReference),
+                     1, (c_double * 1)(1.0), 1, res, 1)
+        if name == "fmi3SetFloat64":
+            return f(c, (c_uint * 1)(inp.valueReference), 1, (c_double * 1)(float(inp.start)), 1)
+        if name == "fmi3GetFMUState":
+            s = c_void_p()
+            st = f(c, byref(s))
+            if s.value:
+                self.f["fmi3FreeFMUState"](c, byref(s))
+            return st
+        if name == "fmi3DoStep":
+            t = c_double()
+            return f(c, 0.0, 1e-3, True, byref(b[0]), byref(b[1]), byref(b[2]), byref(t))
+        raise KeyError(name)
+
+    def free(self) -> None:
+        self.model.freeInstance()
+
+
+@check("FMI 3.0 ME call sequence")
+@pytest.mark.parametrize("fmu", FMI3_IDS)
+def test_fmi3_model_exchange_call_sequences(fmu: str) -> None:
+    failures = []
+    for state in ME_STATES:
+        for name, allowed in SPEC3_ME.items():
+            inst = Fmu3Me(fmu)
+            inst.drive(state)
+            n = len(inst.messages)
+            st = inst.call(name)
+            new = inst.messages[n:]
+            if state in allowed and st != OK:
+                failures.append(f"{name} in {state}: {st} {new}")
+            if state not in allowed and (st != ERROR or not any(m[0] == ERROR for m in new)):
+                failures.append(f"{name} in {state}: expected fmi3Error + message, got {st}")
+            inst.free()
+    assert not failures, "\n".join(failures)
+
+
+@check("FMI 3.0 ME call sequence")
+@pytest.mark.parametrize("fmu", FMI3_IDS)
+def test_fmi3_model_exchange_rejects_bad_state_vectors(fmu: str) -> None:
+    inst = Fmu3Me(fmu)
+    inst.drive("continuousTimeMode")
+    c, n = inst.model.component, inst.n
+    xs = (c_double * (n + 1))()
+    for name in ("fmi3GetContinuousStates", "fmi3GetContinuousStateDerivatives",
+                 "fmi3SetContinuousStates", "fmi3GetNominalsOfContinuousStates"):
+        assert inst.f[name](c, xs, n + 1) == ERROR, name
+        assert "nContinuousStates" in inst.messages[-1][1]
+    xs[0] = float("nan")
+    assert inst.f["fmi3SetContinuousStates"](c, xs, n) == ERROR
+    assert "not finite" in inst.messages[-1][1]
+    assert inst.f["fmi3GetEventIndicators"](c, xs, 1) == ERROR
+    assert inst.f["fmi3GetEventIndicators"](c, xs, 0) == OK
+    ni = c_size_t(7)
+    assert inst.f["fmi3GetNumberOfEventIndicators"](c, byref(ni)) == OK and ni.value == 0
+    inst.free()
+
+
+@check("FMI 3.0 ME == FMI 2.0 ME")
+@pytest.mark.parametrize("fmu", FMI3_IDS)
+def test_fmi3_model_exchange_matches_fmi2_derivatives(fmu: str) -> None:
+    """Same states and inputs -> bit-identical derivatives and outputs in both versions, at
+    perturbed states (not only at the start)."""
+    from fmpy.fmi2 import FMU2Model
+
+    fi2 = fmus.info(fmu_file(fmu, 2))
+    m2 = FMU2Model(guid=fi2.md.guid, unzipDirectory=str(fi2.unzipdir),
+                   modelIdentifier=fi2.md.modelExchange.modelIdentifier, instanceName="m2")
+    m2.instantiate()
+    m2.setupExperiment(startTime=0.0)
+    m2.enterInitializationMode()
+    m2.exitInitializationMode()
+    m2.newDiscreteStates()
+    m2.enterContinuousTimeMode()
+    m3 = Fmu3Me(fmu)
+    m3.drive("continuousTimeMode")
+    n = m3.n
+    rng = np.random.default_rng(3)
+    buf = (c_double * n)()
+    m3.model.getNominalsOfContinuousStates(buf, n)
+    nominal = np.array(buf)
+    out2 = [v.valueReference for v in fi2.md.modelVariables
+            if v.causality == "output" and v.type == "Real"]
+    out3 = [v.valueReference for v in m3.md.modelVariables
+            if v.causality == "output" and v.type == "Float64"]
+    for _ in range(5):
+        x = (c_double * n)(*(rng.normal(0.0, 1.0, n) * nominal))
+        t = float(rng.uniform(0.0, 2.0))
+        for m in (m2, m3.model):
+            m.setTime(t)
+            m.setContinuousStates(x, n)
+        dx2, dx3 = (c_double * n)(), (c_double * n)()
+        assert m2.getDerivatives(dx2, n) == OK and m3.model.getContinuousStateDerivatives(
+            dx3, n) == OK
+        d2, d3 = np.array(dx2), np.array(dx3)
+        assert np.array_equal(d2, d3), (d2, d3)
+        assert np.array_equal(m2.getReal(out2), m3.model.getFloat64(out3))
+    assert np.ptp(d2) > 0 or n == 0
+    m2.terminate()
+    m2.freeInstance()
+    m3.free()
 
 
 @check("FMI 3.0 state replay")
-@pytest.mark.parametrize("fmu", PAPER3)
+@pytest.mark.parametrize("fmu", FMI3_IDS)
 def test_fmi3_serialized_state_replays_bit_identically(fmu: str) -> None:
     def run(inst: Fmu3, t0: float, n: int) -> np.ndarray:
         vrs = [v.valueReference for v in inst.md.modelVariables
@@ -239,7 +452,7 @@ def _fmi3_machine(fmu: str):
 
 
 @check("FMI 3.0 random call sequences")
-@pytest.mark.parametrize("fmu", PAPER3)
+@pytest.mark.parametrize("fmu", FMI3_IDS)
 def test_fmi3_random_call_sequences(fmu: str) -> None:
     from hypothesis import HealthCheck, settings
     from hypothesis.stateful import run_state_machine_as_test

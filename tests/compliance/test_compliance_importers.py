@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from compliance_common import FMU_IDS, check, fmu_file
+from compliance_common import FMI3_IDS, FMU_IDS, check, fmu_file
 from fmpy import simulate_fmu
 from fmpy.ssp.simulation import simulate_ssp
 from fmpy.ssp.ssd import read_ssd, read_ssv
@@ -21,7 +21,6 @@ from test_compliance_validate import fmutool_check
 
 from pyfmu_wrapper import fmus, relations
 
-PAPER3 = ("TMDCVT", "MainStructure", "CoupledRig")
 SPEEDS = (210.0, 220.0, 235.0)
 INERTANCE = 7.2           # the SSP's setting
 H_JACOBI = 5e-4           # libcosim macro step: Jacobi delay error < 0.4 % here (1e-3: 0.7 %)
@@ -123,25 +122,36 @@ def test_fmpy_simulate_cli_with_start_values(fmu: str, tmp_path: Path) -> None:
 
 
 @check("FMI 3.0 validate + fmutool")
-@pytest.mark.parametrize("fmu", PAPER3)
+@pytest.mark.parametrize("fmu", FMI3_IDS)
 def test_fmi3_validates(fmu: str) -> None:
     assert validate_fmu(fmu_file(fmu, 3)) == []
     assert "compliant with FMI-3.0" in fmutool_check(fmu_file(fmu, 3))
 
 
+# start values that make every model move (the controller: a displacement to filter)
+FMI3_START = {"TMDCVT": {"cvt_ratio": 1.2, "base_acceleration": 0.7},
+              "CoupledRig": {"cvt_ratio": 1.2}, "RigEffects": {"cvt_ratio": 1.2},
+              "MainStructure": {"tmd_force": 3.0}, "CVTController": {"main_displacement": 0.01}}
+
+
 @check("FMI 3.0 == FMI 2.0")
-@pytest.mark.parametrize("fmu", PAPER3)
-def test_fmi3_results_identical_to_fmi2(fmu: str) -> None:
-    start = {"TMDCVT": {"cvt_ratio": 1.2, "base_acceleration": 0.7},
-             "CoupledRig": {"cvt_ratio": 1.2}, "MainStructure": {"tmd_force": 3.0}}[fmu]
-    kw = dict(stop_time=2.0, output_interval=1e-3, start_values=start)
-    a = simulate_fmu(fmu_file(fmu), fmi_type="CoSimulation", **kw)
+@pytest.mark.parametrize("kind", ["CoSimulation", "ModelExchange"])
+@pytest.mark.parametrize("fmu", FMI3_IDS)
+def test_fmi3_results_identical_to_fmi2(fmu: str, kind: str) -> None:
+    """fmpy simulate of the FMI 3.0 and the FMI 2.0 FMU, both interfaces: CS bit for bit
+    (same solver inside), ME with CVode to 1e-12 relative (the same right-hand side)."""
+    kw = dict(stop_time=2.0, output_interval=1e-3, start_values=FMI3_START.get(fmu, {}),
+              fmi_type=kind)
+    if kind == "ModelExchange":
+        kw["relative_tolerance"] = 1e-8
+    a = simulate_fmu(fmu_file(fmu), **kw)
     b = simulate_fmu(fmu_file(fmu, 3), **kw)
-    assert a.dtype.names == b.dtype.names and len(a) == len(b) == 2001
+    assert a.dtype.names == b.dtype.names and len(a) == len(b) >= 2001
     moving = 0
     for n in a.dtype.names:
-        assert np.all(np.abs(a[n] - b[n]) <= 1e-12 * np.abs(a[n])), n
-        moving += np.ptp(a[n]) > 0
+        x, y = a[n].astype(float), b[n].astype(float)
+        assert np.all(np.abs(x - y) <= 1e-12 * np.abs(x)), n
+        moving += np.ptp(x) > 0
     assert moving >= 3, "too few outputs move for the comparison to mean anything"
 
 
@@ -205,7 +215,7 @@ def test_fmucontainer_pair_matches_coupled_rig(reference: dict[float, float],
 # None of them has a wheel; they are built from source (docs/compliance.md) and found through
 # OMSIMULATOR_PREFIX (install prefix), FMUSIM and FMUCHECK (executables). Skipped when unset.
 
-ALL_FMUS = [(i, 2) for i in FMU_IDS] + [(i, 3) for i in PAPER3]
+ALL_FMUS = [(i, 2) for i in FMU_IDS] + [(i, 3) for i in FMI3_IDS]
 
 OMS_RUN = """
 import sys

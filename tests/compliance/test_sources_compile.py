@@ -11,12 +11,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from compliance_common import FMU_IDS, check, fmu_file
+from compliance_common import FMI3_IDS, FMU_IDS, check, fmu_file
 from fmpy import read_model_description, simulate_fmu
 from fmpy.model_description import read_build_description
 
-FMI3 = ("TMDCVT", "MainStructure", "CoupledRig")
-CASES = [(i, 2) for i in FMU_IDS] + [(i, 3) for i in FMI3 if i in FMU_IDS]
+CASES = [(i, 2) for i in FMU_IDS] + [(i, 3) for i in FMI3_IDS]
 
 
 @check("sources rebuild (fmpy compile)")

@@ -272,7 +272,8 @@ def test_omsimulator_runs_without_errors(ident: str, version: int, tmp_path: Pat
 @check("fmusim")
 @pytest.mark.parametrize("ident,version", ALL_FMUS)
 def test_fmusim_matches_fmpy(ident: str, version: int, tmp_path: Path) -> None:
-    """FMI 2.0 CS and ME (CVode), FMI 3.0 CS: no error, CS identical to fmpy's CS run."""
+    """CS and ME (CVode) of both FMI versions: no error, finite values, CS identical to
+    fmpy's CS run."""
     import csv
 
     from fmpy import read_model_description
@@ -283,7 +284,7 @@ def test_fmusim_matches_fmpy(ident: str, version: int, tmp_path: Path) -> None:
     outs = [v.name for v in md.modelVariables
             if v.causality == "output" and v.type in ("Real", "Float64")]
     ref = simulate_fmu(path, stop_time=2.0, step_size=1e-3, output_interval=1e-3, output=outs)
-    for kind in ("cs", "me") if version == 2 else ("cs",):
+    for kind in ("cs", "me"):
         out = tmp_path / f"{kind}.csv"
         cmd = [exe, "--interface-type", kind, "--stop-time", "2", "--output-interval", "1e-3",
                "--output-file", str(out), "--log-level", "warning"]

@@ -460,3 +460,86 @@ def test_fmi3_random_call_sequences(fmu: str) -> None:
     run_state_machine_as_test(_fmi3_machine(fmu), settings=settings(
         max_examples=15, stateful_step_count=30, deadline=None, derandomize=True,
         database=None, suppress_health_check=[HealthCheck.too_slow]))
+
+
+def _fmi3_me_machine(fmu: str):
+    from hypothesis import strategies as st
+    from hypothesis.stateful import RuleBasedStateMachine, precondition, rule
+
+    reals = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
+                      st.sampled_from([0.0, 1e-3, -1e-3, 1e300, float("nan")]))
+
+    class Fmi3MeCalls(RuleBasedStateMachine):
+        def __init__(self) -> None:
+            super().__init__()
+            self.inst: Fmu3Me | None = None
+            self.seen = 0
+
+        def _check(self, status: int) -> None:
+            assert self.inst is not None
+            assert 0 <= status <= ERROR, f"illegal status {status}"
+            new = self.inst.messages[self.seen:]
+            self.seen = len(self.inst.messages)
+            if status == ERROR:
+                assert any(m[0] == ERROR for m in new), f"fmi3Error without a message: {new}"
+
+        @precondition(lambda self: self.inst is None)
+        @rule()
+        def instantiate(self) -> None:
+            self.inst = Fmu3Me(fmu)
+            self.seen = 0
+
+        @precondition(lambda self: self.inst is not None)
+        @rule(name=st.sampled_from(sorted(SPEC3_ME)))
+        def call(self, name: str) -> None:
+            assert self.inst is not None
+            self._check(self.inst.call(name))
+
+        @precondition(lambda self: self.inst is not None)
+        @rule(t=reals)
+        def set_time(self, t: float) -> None:
+            assert self.inst is not None
+            self._check(self.inst.f["fmi3SetTime"](self.inst.model.component, t))
+
+        @precondition(lambda self: self.inst is not None)
+        @rule(x=reals, n_extra=st.integers(-1, 1))
+        def states_and_derivatives(self, x: float, n_extra: int) -> None:
+            assert self.inst is not None
+            c, n = self.inst.model.component, max(self.inst.n + n_extra, 0)
+            xs = (c_double * (self.inst.n + 1))(*([x] * (self.inst.n + 1)))
+            self._check(self.inst.f["fmi3SetContinuousStates"](c, xs, n))
+            self._check(self.inst.f["fmi3GetContinuousStateDerivatives"](c, xs, n))
+
+        @precondition(lambda self: self.inst is not None)
+        @rule(vr=st.integers(0, 100), value=reals)
+        def set_float64(self, vr: int, value: float) -> None:
+            assert self.inst is not None
+            self._check(self.inst.f["fmi3SetFloat64"](self.inst.model.component,
+                                                      (c_uint * 1)(vr), 1,
+                                                      (c_double * 1)(value), 1))
+
+        @precondition(lambda self: self.inst is not None)
+        @rule()
+        def free(self) -> None:
+            assert self.inst is not None
+            self.inst.free()
+            self.inst = None
+
+        def teardown(self) -> None:
+            if self.inst is not None:
+                assert self.inst.call("fmi3Reset") == OK
+                self.inst.drive("continuousTimeMode")
+                self.inst.free()
+
+    return Fmi3MeCalls
+
+
+@check("FMI 3.0 ME random call sequences")
+@pytest.mark.parametrize("fmu", FMI3_IDS)
+def test_fmi3_model_exchange_random_call_sequences(fmu: str) -> None:
+    from hypothesis import HealthCheck, settings
+    from hypothesis.stateful import run_state_machine_as_test
+
+    run_state_machine_as_test(_fmi3_me_machine(fmu), settings=settings(
+        max_examples=15, stateful_step_count=30, deadline=None, derandomize=True,
+        database=None, suppress_health_check=[HealthCheck.too_slow]))

@@ -38,6 +38,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="also rewrite the generated variable tables "
                          "(docs/variables.md, README.md)")
     args = ap.parse_args(argv)
+    if args.cross_check is not None and args.sanitize:
+        ap.error("--cross-check exports the regular FMUs, not the --sanitize build")
     try:
         models = tables.all_models()
         if args.only:
@@ -55,9 +57,6 @@ def main(argv: list[str] | None = None) -> int:
                                                                      for m in models}:
                 print(f"wrote {ssp.write(models, fmu_dir, args.out / 'CoupledRig.ssp')}")
         if args.cross_check is not None:
-            if args.sanitize:
-                raise package.BuildError("--cross-check exports the regular FMUs, not the "
-                                         "--sanitize build")
             done = crosscheck.export(fmu_dir, args.cross_check, VERSION, args.fmucheck,
                                      models=[m.identifier for m in models])
             failed = [f"{m.fmi_type}/{m.model}" for m in done.models if m.import_problem]

@@ -118,3 +118,26 @@ def test_unknown_model_names_the_field(tmp_path: Path) -> None:
     fmus.ensure_built()
     with pytest.raises(ValueError, match="^models: no FMU Nope"):
         crosscheck.export(fmus.build_dir() / "fmus", tmp_path, VERSION, models=["Nope"])
+
+
+@pytest.mark.slow  # compiles one model
+def test_cli_cross_check(tmp_path: Path) -> None:
+    from build_tools.__main__ import main
+
+    xc = tmp_path / "xc"
+    assert main(["--out", str(tmp_path / "build"), "--only", "MainStructure", "--no-fmi3",
+                 "--cross-check", str(xc)]) == 0
+    _, _, problems = validate_repo(str(xc))
+    assert problems == []
+    found = sorted(p.relative_to(xc).parts[:3] for p in xc.glob("fmus/*/*/*/*/*/MainStructure"))
+    assert found == [("fmus", "2.0", "cs"), ("fmus", "2.0", "me")]
+
+
+def test_cli_refuses_cross_check_of_the_sanitizer_build(tmp_path: Path,
+                                                        capsys: pytest.CaptureFixture) -> None:
+    from build_tools.__main__ import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--sanitize", "--cross-check", str(tmp_path)])
+    assert exc.value.code == 2
+    assert "--cross-check exports the regular FMUs" in capsys.readouterr().err

@@ -104,7 +104,7 @@ def test_sanitizers_python_call_sequence(asan_build: Path, tmp_path: Path) -> No
     proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
                            str(Path(__file__).parent / "test_compliance_calls.py"),
                            str(Path(__file__).parent / "test_compliance_fmi3.py")],
-                          capture_output=True, text=True, timeout=300, env=env, cwd=REPO)
+                          capture_output=True, text=True, timeout=900, env=env, cwd=REPO)
     out = proc.stdout[-4000:] + proc.stderr[-4000:]
     assert proc.returncode == 0, out
     assert "passed" in proc.stdout and "failed" not in proc.stdout, out

@@ -1,11 +1,15 @@
-"""python -m build_tools [--out build] [--sanitize] [--only ID ...]
+"""python -m build_tools [--out DIR] [--sanitize] [--only ID ...]
 
-Builds every model in fmu_src/ into build/fmus/<ModelIdentifier>.fmu (offline,
-reproducible: same sources -> byte-identical FMUs on the same compiler)."""
+Builds every model in fmu_src/ into DIR/fmus/<ModelIdentifier>.fmu (offline,
+reproducible: same sources -> byte-identical FMUs on the same compiler). DIR defaults to
+build/ in a source checkout; installed from the wheel (as pyfmu_wrapper._build) to the
+per-user cache folder $XDG_CACHE_HOME/pyfmu_wrapper (~/.cache/pyfmu_wrapper), never into
+site-packages."""
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -16,11 +20,26 @@ VERSION = "0.1.0"
 FMI3_MODELS = ("TMDCVT", "MainStructure", "CoupledRig")
 
 
+def user_cache_dir() -> Path:
+    """``$XDG_CACHE_HOME/pyfmu_wrapper``, or ``~/.cache/pyfmu_wrapper`` when it is unset or
+    empty (the XDG base-directory rule)."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "pyfmu_wrapper"
+
+
+def default_out() -> Path:
+    """build/ of a source checkout (the folder holding pyproject.toml and fmu_src/), else
+    :func:`user_cache_dir`."""
+    if (tables.ROOT / "pyproject.toml").is_file():
+        return tables.ROOT / "build"
+    return user_cache_dir()
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m build_tools", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", type=Path, default=tables.ROOT / "build",
-                    help="build directory (default: build/)")
+    ap.add_argument("--out", type=Path, default=default_out(),
+                    help=f"build directory (default: {default_out()})")
     ap.add_argument("--sanitize", action="store_true",
                     help="ASan+UBSan build into <out>/fmus-asan/ (for the compliance suite)")
     ap.add_argument("--only", nargs="*", default=None, help="model identifiers to build")

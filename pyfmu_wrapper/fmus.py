@@ -1,15 +1,32 @@
 """Locate, build, load and instantiate the project's FMUs.
 
-The FMUs are built from ``fmu_src/`` by ``build_tools`` into ``build/fmus/`` (or the folder
-named by the environment variable ``PYFMU_BUILD_DIR``). Everything here is a thin layer
-over fmpy's ``FMU2Slave`` / ``FMU2Model``: value references are looked up by name once,
-start values are applied by name with a clear error for an unknown one, and FMU log
-messages are collected on the instance instead of being printed.
+Where the FMUs are (:func:`build_dir`, the one place that decides; docs/installation.md):
+
+1. ``$PYFMU_BUILD_DIR`` when set: that folder's ``fmus/`` (built there if missing).
+2. In a source checkout (``fmu_src/`` and ``build_tools/`` next to the package):
+   ``build/fmus/`` of the checkout, built on first use by ``python -m build_tools``.
+3. Installed from the wheel: the FMUs it ships as package data, ``pyfmu_wrapper/_data/fmus/``
+   (found through ``importlib.resources``; read-only, never rebuilt in place).
+4. Otherwise the per-user cache folder ``$XDG_CACHE_HOME/pyfmu_wrapper`` (default
+   ``~/.cache/pyfmu_wrapper``), built there on first use from the ``fmu_src/`` the wheel
+   carries. ``pyfmu-wrapper build`` (any options, e.g. ``--sanitize``) of an installed
+   package also writes there, never into site-packages.
+
+``build_tools`` is the top-level package ``build_tools`` in a checkout and
+``pyfmu_wrapper._build`` in an installed wheel; :func:`build_tools` imports the right one.
+
+Everything else here is a thin layer over fmpy's ``FMU2Slave`` / ``FMU2Model``: value
+references are looked up by name once, start values are applied by name with a clear error
+for an unknown one, and FMU log messages are collected on the instance instead of being
+printed.
 """
 
 from __future__ import annotations
 
 import atexit
+import importlib
+import importlib.resources
+import importlib.util
 import math
 import os
 import shutil
@@ -18,6 +35,7 @@ import threading
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import ModuleType
 from typing import Literal
 
 from fmpy import extract, read_model_description
@@ -32,7 +50,7 @@ from fmpy.fmi2 import (
 )
 from fmpy.model_description import ModelDescription
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parent.parent   # the checkout (site-packages when installed)
 FMU_IDS = ("TMDCVT", "MainStructure", "CoupledRig", "RigEffects", "CVTController")
 PAPER_INERTANCES_KG = (2.4, 4.2, 5.2, 7.2, 9.3, 12.0)
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
@@ -88,35 +106,95 @@ class MessageLog(list):
         return [m for s, _, m in self if s in ("error", "fatal")]
 
 
+def build_tools(module: str = "__main__") -> ModuleType:
+    """A module of the FMU builder: ``pyfmu_wrapper._build.<module>`` when installed from the
+    wheel, ``build_tools.<module>`` in a source checkout."""
+    package = ("pyfmu_wrapper._build" if importlib.util.find_spec("pyfmu_wrapper._build")
+               else "build_tools")
+    return importlib.import_module(f"{package}.{module}")
+
+
+FMU_SRC: Path = build_tools("tables").FMU_SRC   # the models' sources (shipped in the wheel)
+
+
+def in_checkout() -> bool:
+    """True when this package runs from a source checkout (fmu_src/ and build_tools/ beside it)."""
+    return (REPO / "fmu_src").is_dir() and (REPO / "build_tools" / "__main__.py").is_file()
+
+
+def packaged_dir() -> Path | None:
+    """The folder of FMUs shipped inside the installed package (``pyfmu_wrapper/_data``), or
+    None when there is none (a checkout, or a wheel built without them)."""
+    data = importlib.resources.files("pyfmu_wrapper") / "_data"
+    if not isinstance(data, Path) or not data.is_dir():
+        return None
+    return data
+
+
+def user_cache_dir() -> Path:
+    """The per-user folder for FMUs built outside a checkout: ``$XDG_CACHE_HOME/pyfmu_wrapper``,
+    ``~/.cache/pyfmu_wrapper`` when XDG_CACHE_HOME is unset or empty."""
+    return build_tools().user_cache_dir()
+
+
 def build_dir() -> Path:
-    return Path(os.environ.get("PYFMU_BUILD_DIR", REPO / "build"))
+    """The folder whose ``fmus/`` holds the FMUs, in this order: ``$PYFMU_BUILD_DIR``; the
+    checkout's ``build/``; the FMUs shipped in the installed package (when all FMI 2 FMUs are
+    there); the per-user cache folder (:func:`user_cache_dir`)."""
+    env = os.environ.get("PYFMU_BUILD_DIR")
+    if env:
+        return Path(env)
+    if in_checkout():
+        return REPO / "build"
+    shipped = packaged_dir()
+    if shipped is not None and all((shipped / "fmus" / f"{i}.fmu").is_file() for i in FMU_IDS):
+        return shipped
+    return user_cache_dir()
+
+
+def how_to_build() -> str:
+    """How to get missing FMUs, for error messages: the build command for this layout."""
+    if in_checkout() and not os.environ.get("PYFMU_BUILD_DIR"):
+        return "build the FMUs with `python -m build_tools`"
+    return ("build the FMUs with `pyfmu-wrapper build --out DIR` (a C compiler is needed) and "
+            "set PYFMU_BUILD_DIR=DIR")
 
 
 def fmu_path(identifier: str, fmi_version: int = 2) -> Path:
-    """Path of build/fmus/<identifier>.fmu (fmus/fmi3/ for FMI 3.0), building if missing."""
+    """Path of <build_dir()>/fmus/<identifier>.fmu (fmus/fmi3/ for FMI 3.0), building all FMUs
+    if the FMI 2 ones are missing; FmuError (one line: what is missing, how to get it) if the
+    file is still not there."""
     if identifier not in FMU_IDS and not identifier.endswith(".fmu"):
         raise FmuError(f"unknown FMU {identifier!r}; known: {', '.join(FMU_IDS)}")
+    sub = "fmus" if fmi_version == 2 else "fmus/fmi3"
     if identifier.endswith(".fmu"):
         path = Path(identifier)
+        what = f"FMU file {path}"
     else:
-        sub = "fmus" if fmi_version == 2 else "fmus/fmi3"
         path = build_dir() / sub / f"{identifier}.fmu"
+        what = f"FMI {fmi_version} FMU {identifier} (looked for {path})"
     if not path.exists():
         ensure_built()
     if not path.exists():
-        raise FmuError(f"{path} does not exist; run `python -m build_tools`")
+        raise FmuError(f"no {what}; {how_to_build()}")
     return path
 
 
 def ensure_built() -> None:
-    """Build all FMUs into build_dir() unless they are there already."""
-    if all((build_dir() / "fmus" / f"{i}.fmu").exists() for i in FMU_IDS):
+    """Build all FMUs into build_dir() unless its FMI 2 FMUs are there already (FmuError naming
+    the cause if that fails: no compiler, no fmu_src/, a build error)."""
+    out = build_dir()
+    if all((out / "fmus" / f"{i}.fmu").exists() for i in FMU_IDS):
         return
-    from build_tools.__main__ import main as build_main
-
     with _lock:
-        if build_main(["--out", str(build_dir())]) != 0:
-            raise FmuError("building the FMUs failed (see the messages above)")
+        try:
+            status = build_tools().main(["--out", str(out)])
+        except OSError as exc:
+            raise FmuError(f"cannot build the FMUs into {out}: {exc}; install a C compiler "
+                           "(gcc, or set CC) or set PYFMU_BUILD_DIR to a folder holding "
+                           "built FMUs") from None
+        if status != 0:
+            raise FmuError(f"building the FMUs into {out} failed (see the messages above)")
 
 
 @dataclass

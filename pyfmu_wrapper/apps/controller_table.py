@@ -30,11 +30,12 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from build_tools import tables
+from ..fmus import build_tools
 
 if TYPE_CHECKING:
     import numpy as np
 
+tables = build_tools("tables")
 MODEL_DIR = tables.FMU_SRC / "cvt_controller"
 TABLE_JSON = MODEL_DIR / "ratio_table.json"
 JUMP_RATIO = 0.3            # a larger change between nodes is treated as a jump of the optimum

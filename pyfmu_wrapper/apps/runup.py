@@ -44,7 +44,7 @@ from ..outputs import json_text
 from ..relations import forcing_frequency
 from .controller_table import table_ratio
 
-RATIO_TABLE_JSON = fmus.REPO / "fmu_src" / "cvt_controller" / "ratio_table.json"
+RATIO_TABLE_JSON = fmus.FMU_SRC / "cvt_controller" / "ratio_table.json"
 DEFAULT_H = 5e-3
 
 

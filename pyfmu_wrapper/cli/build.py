@@ -6,13 +6,14 @@ import argparse
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("build", help="build the FMUs into build/fmus/")
+    p = sub.add_parser("build",
+                       help="build the FMUs (build/fmus/ of a checkout, else the user cache)")
     p.add_argument("build_args", nargs=argparse.REMAINDER,
                    help="arguments passed to build_tools (e.g. --sanitize)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from build_tools.__main__ import main as build_main
+    from ..fmus import build_tools
 
-    return build_main(args.build_args)
+    return build_tools().main(args.build_args)

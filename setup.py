@@ -6,7 +6,9 @@
   ``fmu_src/`` as ``pyfmu_wrapper/fmu_src/`` (so an installed package can rebuild, e.g. the
   ASan+UBSan variants, into the per-user cache folder).
 * ``build_tools`` is installed as the subpackage ``pyfmu_wrapper._build`` (no generic
-  top-level package beside pyfmu_wrapper).
+  top-level package beside pyfmu_wrapper). An editable install (``pip install -e .``, what
+  scripts/setup.sh does) is a checkout: it maps ``pyfmu_wrapper`` and ``build_tools`` as
+  they are, and the FMUs are built into the checkout's ``build/`` on first use.
 * setuptools builds in ``build/setuptools/``, apart from the FMU build folders ``build/lib``,
   ``build/fmus`` ... of ``python -m build_tools``.
 * ``bdist_wheel`` tags the wheel ``py3-none-<platform of the build machine>``: the Python code
@@ -71,10 +73,17 @@ class PlatformWheel(bdist_wheel):
         return "py3", "none", plat
 
 
+EDITABLE = "editable_wheel" in sys.argv     # setuptools.build_meta.build_editable's command
+if EDITABLE:
+    LAYOUT: dict = {"packages": find_packages(include=["pyfmu_wrapper", "pyfmu_wrapper.*",
+                                                       "build_tools"])}
+else:
+    LAYOUT = {"packages": [*find_packages(include=["pyfmu_wrapper", "pyfmu_wrapper.*"]),
+                           "pyfmu_wrapper._build"],
+              "package_dir": {"pyfmu_wrapper._build": "build_tools"}}
+
 setup(
-    packages=[*find_packages(include=["pyfmu_wrapper", "pyfmu_wrapper.*"]),
-              "pyfmu_wrapper._build"],
-    package_dir={"pyfmu_wrapper._build": "build_tools"},
+    **LAYOUT,
     distclass=BinaryDistribution,
     cmdclass={"build_py": BuildPyWithFmus, "bdist_wheel": PlatformWheel},
     options={"build": {"build_base": str(Path("build") / "setuptools")}},

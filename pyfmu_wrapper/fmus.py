@@ -26,7 +26,6 @@ from __future__ import annotations
 import atexit
 import importlib
 import importlib.resources
-import importlib.util
 import math
 import os
 import shutil
@@ -106,20 +105,19 @@ class MessageLog(list):
         return [m for s, _, m in self if s in ("error", "fatal")]
 
 
+def in_checkout() -> bool:
+    """True when this package runs from a source checkout (fmu_src/ and build_tools/ beside it)."""
+    return (REPO / "fmu_src").is_dir() and (REPO / "build_tools" / "__main__.py").is_file()
+
+
 def build_tools(module: str = "__main__") -> ModuleType:
-    """A module of the FMU builder: ``pyfmu_wrapper._build.<module>`` when installed from the
-    wheel, ``build_tools.<module>`` in a source checkout."""
-    package = ("pyfmu_wrapper._build" if importlib.util.find_spec("pyfmu_wrapper._build")
-               else "build_tools")
+    """A module of the FMU builder: ``build_tools.<module>`` in a source checkout,
+    ``pyfmu_wrapper._build.<module>`` when installed from the wheel."""
+    package = "build_tools" if in_checkout() else "pyfmu_wrapper._build"
     return importlib.import_module(f"{package}.{module}")
 
 
 FMU_SRC: Path = build_tools("tables").FMU_SRC   # the models' sources (shipped in the wheel)
-
-
-def in_checkout() -> bool:
-    """True when this package runs from a source checkout (fmu_src/ and build_tools/ beside it)."""
-    return (REPO / "fmu_src").is_dir() and (REPO / "build_tools" / "__main__.py").is_file()
 
 
 def packaged_dir() -> Path | None:
@@ -156,7 +154,7 @@ def how_to_build() -> str:
     """How to get missing FMUs, for error messages: the build command for this layout."""
     if in_checkout() and not os.environ.get("PYFMU_BUILD_DIR"):
         return "build the FMUs with `python -m build_tools`"
-    return ("build the FMUs with `pyfmu-wrapper build --out DIR` (a C compiler is needed) and "
+    return ("build the FMUs with `pyfmu-wrapper build -- --out DIR` (needs a C compiler) and "
             "set PYFMU_BUILD_DIR=DIR")
 
 

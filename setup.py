@@ -21,6 +21,7 @@ from __future__ import annotations
 import shutil
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 from setuptools import Distribution, find_packages, setup
@@ -75,6 +76,10 @@ class PlatformWheel(bdist_wheel):
 
 EDITABLE = "editable_wheel" in sys.argv     # setuptools.build_meta.build_editable's command
 if EDITABLE:
+    # setuptools' InformationOnly notice for every editable install of a flat layout ("be
+    # careful with folders in your working directory with the same name as your package"):
+    # the checkout's folders are those packages, so it would only repeat on each setup.sh run
+    warnings.filterwarnings("ignore", message=r"\s*Editable installation\.", category=UserWarning)
     LAYOUT: dict = {"packages": find_packages(include=["pyfmu_wrapper", "pyfmu_wrapper.*",
                                                        "build_tools"])}
 else:

@@ -188,9 +188,9 @@ def ensure_built() -> None:
         try:
             status = build_tools().main(["--out", str(out)])
         except OSError as exc:
-            raise FmuError(f"cannot build the FMUs into {out}: {exc}; install a C compiler "
-                           "(gcc, or set CC) or set PYFMU_BUILD_DIR to a folder holding "
-                           "built FMUs") from None
+            raise FmuError(f"cannot build the FMUs into {out}: {exc}; building needs a C "
+                           "compiler (gcc, or set CC) and a writable folder, or set "
+                           "PYFMU_BUILD_DIR to a folder holding built FMUs") from None
         if status != 0:
             raise FmuError(f"building the FMUs into {out} failed (see the messages above)")
 

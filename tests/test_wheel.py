@@ -29,7 +29,8 @@ from build_tools.__main__ import FMI3_MODELS
 from pyfmu_wrapper import fmus
 
 REPO = Path(__file__).resolve().parent.parent
-SITE = sysconfig.get_paths()["purelib"]
+# this interpreter's third-party packages (fmpy, numpy, ...), for PYTHONPATH
+SITE = os.pathsep.join(dict.fromkeys(sysconfig.get_paths()[k] for k in ("purelib", "platlib")))
 PLATFORM_TAG = sysconfig.get_platform().replace("-", "_").replace(".", "_")
 COPY_IGNORE = shutil.ignore_patterns(".git", "build", ".venv", "out", "__pycache__",
                                      "*.egg-info", ".pytest_cache", ".ruff_cache",

@@ -13,7 +13,7 @@ import os
 import sys
 from pathlib import Path
 
-from . import docs, package, ssp, tables
+from . import cross, docs, package, ssp, tables
 
 VERSION = "0.1.0"
 # models that also get an FMI 3.0 Co-Simulation FMU: the three FMUs of the paper rig
@@ -54,6 +54,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.only:
             models = [m for m in models if m.identifier in args.only]
         fmu_dir = args.out / ("fmus-asan" if args.sanitize else "fmus")
+        if not args.sanitize and cross.missing_line():
+            print(cross.missing_line())
         for m in models:
             fmu = package.package(m, args.out, fmu_dir, VERSION, sanitize=args.sanitize)
             print(f"built {fmu}")

@@ -17,6 +17,7 @@ import platform
 import shutil
 import subprocess
 import zipfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -116,13 +117,14 @@ def generate(t: ModelTable, gen_dir: Path) -> list[Path]:
 
 
 def compile_model(t: ModelTable, gen_dir: Path, out: Path, sanitize: bool = False,
-                  cc: str | None = None, fmi_version: int = 2) -> None:
+                  cc: str | None = None, fmi_version: int = 2,
+                  cflags: Sequence[str] = CFLAGS) -> None:
     cc = cc or os.environ.get("CC", "gcc")
     files = model_files(t, fmi_version)
     include_dirs = sorted({str(f.parent) for f in files} | {str(gen_dir), str(fmi_header_dir())})
     sources = [str(f) for f in files if f.suffix == ".c"] + [str(gen_dir / "model_vars.c")]
     defs = [f"-D{k}={v}" for k, v in FMI_VERSIONS[fmi_version].definitions.items()]
-    cmd = [cc, *CFLAGS, *(SANITIZE_FLAGS if sanitize else []), *defs, "-shared",
+    cmd = [cc, *cflags, *(SANITIZE_FLAGS if sanitize else []), *defs, "-shared",
            *[f"-I{d}" for d in include_dirs], *sources, "-o", str(out), "-lm"]
     out.parent.mkdir(parents=True, exist_ok=True)
     proc = subprocess.run(cmd, capture_output=True, text=True)
@@ -153,6 +155,10 @@ def package(t: ModelTable, build_dir: Path, fmu_dir: Path, version: str,
         "modelDescription.xml": xmlgen.model_description(t, version, fv.xml, source_files),
         f"binaries/{fv.platform_folder()}/{t.identifier}{shared_lib_suffix()}": lib.read_bytes(),
     }
+    if not sanitize:  # the other platforms' binaries (build_tools/cross.py)
+        from . import cross
+
+        entries.update(cross.binaries(t, gen_dir, build_dir, fmi_version))
     for f in [*model_files(t, fmi_version), *generated]:
         entries[f"sources/{f.name}"] = f.read_bytes()
     entries["sources/buildDescription.xml"] = xmlgen.build_description(t, source_files,

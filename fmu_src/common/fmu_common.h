@@ -82,22 +82,22 @@ typedef struct {
  * version (fmi2_plumbing.c, fmi3_plumbing.c); fmu_log & co. in fmu_core.c call it. */
 void fmu_emit(const ModelInstance *comp, fmi2Status status, const char *category,
               const char *msg);
+/* printf-style checking of the messages: MinGW builds use MinGW's C99 printf
+ * (__USE_MINGW_ANSI_STDIO=1, so %zu works with msvcrt), checked as gnu_printf */
+#if defined(__MINGW32__) && defined(__USE_MINGW_ANSI_STDIO) && __USE_MINGW_ANSI_STDIO
+#define FMU_PRINTF(fmt, args) __attribute__((format(gnu_printf, fmt, args)))
+#elif defined(__GNUC__)
+#define FMU_PRINTF(fmt, args) __attribute__((format(printf, fmt, args)))
+#else
+#define FMU_PRINTF(fmt, args)
+#endif
 void fmu_log(const ModelInstance *comp, fmi2Status status, const char *category,
              const char *fmt, ...)
-#if defined(__GNUC__)
-    __attribute__((format(printf, 4, 5)))
-#endif
-    ;
+    FMU_PRINTF(4, 5);
 fmi2Status fmu_error(const ModelInstance *comp, const char *fmt, ...)
-#if defined(__GNUC__)
-    __attribute__((format(printf, 2, 3)))
-#endif
-    ;
+    FMU_PRINTF(2, 3);
 fmi2Status fmu_warning(const ModelInstance *comp, const char *fmt, ...)
-#if defined(__GNUC__)
-    __attribute__((format(printf, 2, 3)))
-#endif
-    ;
+    FMU_PRINTF(2, 3);
 
 /* fmi2OK if bad (the name of an invalid parameter) is NULL, else the error "invalid
  * parameter <why>" of exitInitializationMode: the usual end of model_validate(). */

@@ -218,7 +218,14 @@ def fmi_functions(fmi_version: int) -> FmiFunctions:
     section comments (common, Model Exchange, Co-Simulation, Scheduled Execution)."""
     text = (package.fmi_header_dir() / _HEADERS[fmi_version]).read_text()
     sections = _SECTIONS[fmi_version]
-    starts = [text.index(title) for title, _ in sections]
+    # each section opens with its title on the line before the closing "*****/" of a banner;
+    # the header has the banners twice (name macros, then declarations): the last one counts
+    starts = []
+    for title, _ in sections:
+        banners = list(re.finditer(rf"^{re.escape(title)}\s*\n\*+/", text, re.M))
+        if not banners:
+            raise package.BuildError(f"no section {title!r} in {_HEADERS[fmi_version]}")
+        starts.append(banners[-1].start())
     groups: list[frozenset[str]] = []
     for k, start in enumerate(starts):
         end = starts[k + 1] if k + 1 < len(starts) else len(text)

@@ -8,6 +8,8 @@ need_apt=()
 command -v gcc >/dev/null 2>&1 || need_apt+=(gcc)
 command -v valgrind >/dev/null 2>&1 || need_apt+=(valgrind)
 command -v cmake >/dev/null 2>&1 || need_apt+=(cmake)
+# cross compilers of the FMU binaries (win64, aarch64-linux) and Wine / qemu-user to test them
+for p in x86_64-w64-mingw32-gcc:gcc-mingw-w64-x86-64 /usr/lib/wine/wine64:wine64 aarch64-linux-gnu-gcc:gcc-aarch64-linux-gnu qemu-aarch64:qemu-user; do command -v "${p%%:*}" >/dev/null 2>&1 || need_apt+=("${p#*:}"); done
 # Debian's python3 has no venv/ensurepip without python3-venv
 "${PYTHON:-python3}" -c "import ensurepip, venv" >/dev/null 2>&1 || need_apt+=(python3-venv)
 if [ ${#need_apt[@]} -gt 0 ]; then

@@ -10,8 +10,8 @@ FMI 3.0 (binaries/aarch64-linux).
   linux64 binary natively, and every output at every communication point must agree within
   1e-9 of that output's largest magnitude over the run. CoupledRig: 10 s at 220 rpm with the
   CVT ratio of I = 7.2 kg (relations.ratio_for_inertance); the other FMUs: 2 s with default
-  parameters, inputs that are zero by default driven by a sine at the 220 rpm forcing
-  frequency so that no run stays at rest.
+  parameters and start inputs, except the inputs in DRIVES (zero by default, which would
+  leave TMDCVT and CVTController at rest): a sine at the 220 rpm forcing frequency.
 
 The cross compilers, Wine and qemu-user are Debian packages that scripts/setup.sh installs: a
 machine without them fails these tests (it does not skip them)."""

@@ -254,3 +254,19 @@ def test_cross_binary_matches_native(name: str, fmu: str, version: int, tmp_path
     print(f"{name} {fmu} FMI {version}: max |diff| {agreement.max_abs:.3g}, max rel "
           f"{agreement.max_rel:.3g} ({agreement.worst})")
     assert agreement.max_rel <= REL_TOL, agreement
+
+
+def test_missing_cross_compiler_builds_native_only(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    """Without cross compilers build_tools says so in one line and the FMU carries only the
+    native binary."""
+    from build_tools.__main__ import main
+
+    monkeypatch.setattr(cross.Target, "compiler", lambda self: None)
+    assert main(["--out", str(tmp_path), "--only", "TMDCVT", "--no-fmi3"]) == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if "no " in line]
+    assert len(lines) == 1, lines
+    assert all(t.cc in lines[0] for t in cross.TARGETS.values()), lines
+    with zipfile.ZipFile(tmp_path / "fmus" / "TMDCVT.fmu") as z:
+        binaries = [n for n in z.namelist() if n.startswith("binaries/")]
+    assert binaries == [f"binaries/{_native_folder(2)}/TMDCVT.so"], binaries

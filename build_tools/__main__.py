@@ -1,10 +1,12 @@
-"""python -m build_tools [--out build] [--sanitize] [--only ID ...] [--cross-check DIR]
+"""python -m build_tools [--out DIR] [--sanitize] [--only ID ...] [--cross-check XC]
 
-Builds every model in fmu_src/ into build/fmus/<ModelIdentifier>.fmu (FMI 2.0) and
-build/fmus/fmi3/<ModelIdentifier>.fmu (FMI 3.0), both Model Exchange + Co-Simulation
-(offline, reproducible: same sources -> byte-identical FMUs on the same compiler).
---cross-check DIR also writes the FMI 2.0 FMUs in the layout of the FMI cross-check
-repository under DIR (build_tools/crosscheck.py)."""
+Builds every model in fmu_src/ into DIR/fmus/<ModelIdentifier>.fmu (FMI 2.0) and
+DIR/fmus/fmi3/<ModelIdentifier>.fmu (FMI 3.0), both Model Exchange + Co-Simulation (offline,
+reproducible: same sources -> byte-identical FMUs on the same compiler). DIR defaults to
+build/ in a source checkout; installed from the wheel (as pyfmu_wrapper._build) to the
+per-user cache folder $XDG_CACHE_HOME/pyfmu_wrapper (~/.cache/pyfmu_wrapper), never into
+site-packages. --cross-check XC also writes the FMI 2.0 FMUs in the layout of the FMI
+cross-check repository under XC (build_tools/crosscheck.py)."""
 
 from __future__ import annotations
 
@@ -13,16 +15,31 @@ import os
 import sys
 from pathlib import Path
 
-from . import crosscheck, docs, package, ssp, tables
+from . import cross, crosscheck, docs, package, ssp, tables
 
 VERSION = "0.1.0"
+
+
+def user_cache_dir() -> Path:
+    """``$XDG_CACHE_HOME/pyfmu_wrapper``, or ``~/.cache/pyfmu_wrapper`` when it is unset or
+    empty (the XDG base-directory rule)."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "pyfmu_wrapper"
+
+
+def default_out() -> Path:
+    """build/ of a source checkout (the folder holding pyproject.toml and fmu_src/), else
+    :func:`user_cache_dir`."""
+    if (tables.ROOT / "pyproject.toml").is_file():
+        return tables.ROOT / "build"
+    return user_cache_dir()
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m build_tools", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", type=Path, default=tables.ROOT / "build",
-                    help="build directory (default: build/)")
+    ap.add_argument("--out", type=Path, default=default_out(),
+                    help=f"build directory (default: {default_out()})")
     ap.add_argument("--sanitize", action="store_true",
                     help="ASan+UBSan build into <out>/fmus-asan/ (for the compliance suite)")
     ap.add_argument("--only", nargs="*", default=None, help="model identifiers to build")
@@ -45,6 +62,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.only:
             models = [m for m in models if m.identifier in args.only]
         fmu_dir = args.out / ("fmus-asan" if args.sanitize else "fmus")
+        if not args.sanitize and cross.missing_line():
+            print(cross.missing_line())
         for m in models:
             fmu = package.package(m, args.out, fmu_dir, VERSION, sanitize=args.sanitize)
             print(f"built {fmu}")

@@ -8,6 +8,7 @@
         <model>_ref.csv     reference result: fmpy simulating the FMU with the .opt settings
         <model>_cc.sh       the FMI Compliance Checker command line (rule 9.1.2)
         <model>_cc.log      its log and <model>_cc.csv its result, where fmuCheck is given
+                            (in the folder of the platform this machine runs)
         ReadMe.txt          what the files are and how they were made
     results/2.0/{cs,me}/<platform>/FMPy/<fmpy version>/<tool>/<version>/<model>/
         passed | failed     the import record (rule 9.2.3): fmpy re-simulates the exported
@@ -170,6 +171,12 @@ def simulate(fmu: Path, fmi_type: str, opts: RefOptions, inputs: np.ndarray | No
     return on_grid(simulate_fmu(str(fmu), **kw), opts)
 
 
+def _host_platform() -> str:
+    from .package import platform_dir
+
+    return platform_dir()
+
+
 def _fmucheck_args(model: str, fmi_type: str, opts: RefOptions, has_inputs: bool) -> list[str]:
     """The FMI Compliance Checker arguments of rule 9.1.2, run in the model's folder."""
     h = opts.step_size if fmi_type == "cs" else 1e-4      # ME: forward Euler step
@@ -193,17 +200,24 @@ def _fmucheck(exe: str, d: Path, model: str, args: list[str]) -> int:
     return sum(1 for line in text.splitlines() if "[ERROR]" in line or "[FATAL]" in line)
 
 
-def _readme(model: str, fmi_type: str, description: str, opts: RefOptions,
+def _readme(model: str, fmi_type: str, platform: str, description: str, opts: RefOptions,
             inputs: list[str], refs: list[str], cc_errors: int | None, version: str) -> str:
     import fmpy
 
-    cc = (f"not run by the export ({model}_cc.sh is the command)" if cc_errors is None else
-          f"run, {cc_errors} error(s): {model}_cc.sh, {model}_cc.log, {model}_cc.csv")
+    host = _host_platform()
+    if cc_errors is not None:
+        cc = f"run, {cc_errors} error(s): {model}_cc.sh, {model}_cc.log, {model}_cc.csv"
+    elif platform != host:
+        cc = (f"run on {host} only (the same FMU file, in the {host} folder); "
+              f"{model}_cc.sh is the command")
+    else:
+        cc = f"not run by the export ({model}_cc.sh is the command)"
     how = (f"co-simulation with communication step {opts.step_size:g} s" if fmi_type == "cs"
            else f"model exchange with CVode, relative tolerance {opts.rel_tol:g}")
     return (f"{model} ({TOOL_NAME} {version}, FMI 2.0 {FMI_TYPES[fmi_type]})\n\n"
             f"{description}\n\n"
-            f"{model}_ref.csv: FMPy {fmpy.__version__} simulating {model}.fmu by {how}, "
+            f"{model}_ref.csv: FMPy {fmpy.__version__} on {host} simulating {model}.fmu by "
+            f"{how}, "
             f"{opts.start_time:g} s to {opts.stop_time:g} s, results every "
             f"{opts.output_interval:g} s; variables: {', '.join(refs)}.\n"
             f"{model}_in.csv: " + (f"the inputs {', '.join(inputs)}, to be linearly "
@@ -262,10 +276,12 @@ def export(fmu_dir: Path, out: Path, version: str, fmucheck: str | None = None,
                 args = _fmucheck_args(model, fmi_type, opts, table is not None)
                 (d / f"{model}_cc.sh").write_text(
                     "#!/bin/sh\n# FMI Compliance Checker, run in this folder\n"
-                    "fmuCheck.linux64 " + " ".join(args) + "\n")
-                cc = _fmucheck(fmucheck, d, model, args) if fmucheck else None
-                (d / "ReadMe.txt").write_text(_readme(model, fmi_type, md.description or "",
-                                                      opts, inputs, refs, cc, version))
+                    f"fmuCheck.{platform} " + " ".join(args) + "\n")
+                cc = (_fmucheck(fmucheck, d, model, args)
+                      if fmucheck and platform == _host_platform() else None)
+                (d / "ReadMe.txt").write_text(_readme(model, fmi_type, platform,
+                                                      md.description or "", opts, inputs,
+                                                      refs, cc, version))
                 # the import record: fmpy from the exported files only
                 r = (out / "results" / "2.0" / fmi_type / platform / "FMPy" /
                      fmpy.__version__ / TOOL_NAME / version / model)

@@ -15,6 +15,7 @@ from fmpy.cross_check.validate_vendor_repo import read_csv, validate_repo, valid
 
 from build_tools import crosscheck
 from build_tools.__main__ import VERSION
+from build_tools.package import platform_dir
 from pyfmu_wrapper import fmus
 
 SHORT = {k: crosscheck.RefOptions(o.start_time, 2.0, o.step_size, o.rel_tol,
@@ -31,7 +32,9 @@ def exported(tmp_path_factory: pytest.TempPathFactory) -> crosscheck.CrossCheckE
 
 @pytest.mark.slow  # the export simulates every FMU twice per interface
 def test_layout_and_fmpy_validation(exported: crosscheck.CrossCheckExport) -> None:
-    n = len(fmus.FMU_IDS) * 2 * len({m.platform for m in exported.models})
+    platforms = {m.platform for m in exported.models}
+    assert platform_dir() in platforms
+    n = len(fmus.FMU_IDS) * 2 * len(platforms)
     assert len(exported.models) == n
     fmu_count, result_count, problems = validate_repo(str(exported.root))
     assert problems == []
@@ -46,9 +49,11 @@ def test_layout_and_fmpy_validation(exported: crosscheck.CrossCheckExport) -> No
                     f"{m.model}_cc.sh", "ReadMe.txt"}
         assert expected <= names, names
         assert (f"{m.model}_in.csv" in names) == bool(m.inputs)
-        if m.compliance_errors is not None:
+        if os.environ.get("FMUCHECK") and m.platform == platform_dir():
             assert m.compliance_errors == 0, (m.model, m.fmi_type)
             assert {f"{m.model}_cc.log", f"{m.model}_cc.csv"} <= names
+        else:
+            assert m.compliance_errors is None
         assert m.import_problem is None, m
         assert {p.name for p in m.result_directory.iterdir()} == {
             "passed", "ReadMe.txt", f"{m.model}_out.csv"}
@@ -129,8 +134,8 @@ def test_cli_cross_check(tmp_path: Path) -> None:
                  "--cross-check", str(xc)]) == 0
     _, _, problems = validate_repo(str(xc))
     assert problems == []
-    found = sorted(p.relative_to(xc).parts[:3] for p in xc.glob("fmus/*/*/*/*/*/MainStructure"))
-    assert found == [("fmus", "2.0", "cs"), ("fmus", "2.0", "me")]
+    found = {p.relative_to(xc).parts[:3] for p in xc.glob("fmus/*/*/*/*/*/MainStructure")}
+    assert found == {("fmus", "2.0", "cs"), ("fmus", "2.0", "me")}
 
 
 def test_cli_refuses_cross_check_of_the_sanitizer_build(tmp_path: Path,

@@ -5,6 +5,10 @@
  * All effects default to off; then the rigid-inerter branch performs CoupledRig's
  * arithmetic operation for operation.
  *
+ * Shape parameters (belt ratio exponent and damping, contact restitution, viscous and
+ * Stribeck support friction, quadratic spring term, ratio bias) select each effect's law;
+ * at their defaults the arithmetic is the simplest law's, operation for operation.
+ *
  * States (8): x, v, u = y - x, u', and two optional rotational degrees of freedom in
  * rack-equivalent coordinates (q = d_p * shaft angle, drive-side units):
  *   inerter_*  the pinion + CVT drive shaft, its own DOF when backlash_half_gap > 0;
@@ -13,6 +17,7 @@
  * with time constant RELAX_TIME, which keeps the period map of steady-state solvers
  * non-singular. The inertance is then lumped on the next body inwards, as in eq 10. */
 #include <math.h>
+#include <stdio.h>
 
 #include "fmu_common.h"
 #include "ratio_input.h"
@@ -32,6 +37,29 @@ typedef char state_order_check[(SX_x == L_X && SX_v == L_V &&
                                  SX_flywheel_displacement == L_Q2 &&
                                  SX_flywheel_velocity == L_P2 && N_STATES == NS) ? 1 : -1];
 
+/* Settings of the effect parameters that are valid one by one but not together: the
+ * restitution replaces backlash_contact_damping, so both cannot be given; the true ratio
+ * must stay > 0 over the set range. */
+static const char *effects_invalid_combination(const ModelVariables *v, char *why, size_t n) {
+    ModelVariables defaults;
+    vars_set_start(&defaults);
+    if (v->backlash_restitution > 0.0 &&
+        v->backlash_contact_damping != defaults.backlash_contact_damping) {
+        snprintf(why, n, "backlash_restitution = %g conflicts with backlash_contact_damping = %g"
+                 " (give one: a restitution > 0 sets the contact damping)",
+                 v->backlash_restitution, v->backlash_contact_damping);
+        return "backlash_restitution";
+    }
+    const EffectParams ep = EFFECT_PARAMS(v);
+    const double r_low = effects_true_ratio(&ep, v->cvt_ratio_min);
+    if (!(r_low > 0.0)) {
+        snprintf(why, n, "ratio_bias = %g makes the true ratio %g <= 0 at cvt_ratio_min = %g",
+                 ep.beta, r_low, v->cvt_ratio_min);
+        return "ratio_bias";
+    }
+    return NULL;
+}
+
 fmi2Status model_validate(ModelInstance *comp) {
     char why[200];
     const ModelVariables *v = &comp->s.v;
@@ -49,6 +77,8 @@ fmi2Status model_validate(ModelInstance *comp) {
     if (ep.omega_b > 0.0 && !(tp.I_2 > 0.0))
         return fmu_error(comp, "fmi2ExitInitializationMode: invalid parameter inertia_driven"
                          " = %g must be > 0 when belt_mode_frequency > 0", tp.I_2);
+    bad = effects_invalid_combination(v, why, sizeof why);
+    if (bad) return fmu_invalid_parameter(comp, bad, why);
     return fmi2OK;
 }
 
@@ -56,11 +86,11 @@ static int dof_effects(const EffectParams *ep) {
     return ep->tmd_attached && (ep->b > 0.0 || ep->omega_b > 0.0);
 }
 
-/* The TMD parameters at the true ratio r_set (1 + delta): with a ratio offset the true ratio
- * may leave the set range, so it is not clamped. */
+/* The TMD parameters at the true ratio r_set (1 + delta) + beta: with a ratio offset or bias
+ * the true ratio may leave the set range, so it is not clamped. */
 static TmdParams true_ratio_params(const TmdParams *tp, const EffectParams *ep) {
     TmdParams tpr = *tp;
-    if (ep->delta != 0.0) {
+    if (ep->delta != 0.0 || ep->beta != 0.0) {
         tpr.r_min = 0.0;
         tpr.r_max = INFINITY;
     }
@@ -77,8 +107,9 @@ fmi2Status model_check_inputs(ModelInstance *comp, int cosim_step) {
      * the shaft velocities are kept instead (documented in docs/diagnosis.md) */
     if (in.changed && p.momentum_consistent && ep.tmd_attached && !dof_effects(&ep)) {
         const TmdParams tpr = true_ratio_params(&p, &ep);
-        tmd_ratio_jump(&tpr, in.previous * (1.0 + ep.delta), in.applied * (1.0 + ep.delta),
-                       v->main_mass, &v->v, &v->relative_velocity);
+        tmd_ratio_jump(&tpr, effects_true_ratio(&ep, in.previous),
+                       effects_true_ratio(&ep, in.applied), v->main_mass, &v->v,
+                       &v->relative_velocity);
     }
     return in.status;
 }
@@ -98,13 +129,13 @@ static void side_detached(TmdSide *s) {
     for (int i = L_U; i < NS; i++) s->relax[i] = 1;
 }
 
-/* rigid inerter: tmd_eval (eqs 12-13) plus the cubic spring term; no shaft DOFs */
+/* rigid inerter: tmd_eval (eqs 12-13) plus the nonlinear spring terms; no shaft DOFs */
 static void side_rigid(const TmdParams *tpr, const EffectParams *ep, double r, double u,
                        double w, TmdSide *s) {
     TmdEval te;
     tmd_eval(tpr, r, u, w, &te);
     double dk3;
-    const double f3 = cubic_spring(ep, u, &dk3);
+    const double f3 = spring_nonlinear(ep, u, &dk3);
     const double Dt = tpr->m + te.rt.I;
     s->W0 = te.W0 + (-f3 / Dt);
     s->W1 = te.W1;
@@ -118,11 +149,12 @@ static void side_rigid(const TmdParams *tpr, const EffectParams *ep, double r, d
 }
 
 /* What the shaft branches share: the drivetrain split (tmd_split_terms), the belt
- * stiffness, and g(u, u') = k u + k3 u^3 + c_u u' + friction, the force of the TMD's own
- * spring, dashpot and dry friction on its mass (eq 13), with its partials. */
+ * stiffness kb and dashpot kbd, the contact damping cc, and g(u, u') = k u + f_nl(u) + c_u u'
+ * + friction, the force of the TMD's own spring, dashpot and dry friction on its mass
+ * (eq 13), with its partials. */
 typedef struct {
     TmdSplit sp;
-    double kb;
+    double kb, kbd, cc;
     double g, g_u, g_w;
 } ShaftTerms;
 
@@ -131,23 +163,38 @@ static ShaftTerms shaft_terms(const TmdParams *tp, const EffectParams *ep, doubl
     ShaftTerms st;
     st.sp = tmd_split_terms(tp, r);
     double dk3, friction_w;
-    const double f3 = cubic_spring(ep, u, &dk3);
+    const double f3 = spring_nonlinear(ep, u, &dk3);
     st.g = tp->k * u + f3 + st.sp.c_u * w + tmd_friction(tp, w, &friction_w);
     st.g_u = tp->k + dk3;
     st.g_w = st.sp.c_u + friction_w;
-    st.kb = belt_stiffness(ep, st.sp.I_b);
+    st.kb = belt_stiffness(ep, st.sp.I_b, r);
+    st.kbd = ep->zeta_b > 0.0 ? belt_damping(ep, st.kb, st.sp.I_b) : 0.0;
+    /* restitution: the impact of the rack (mass m) on what q1 carries (I_a with an elastic
+     * belt, I_a + I_b with a rigid one), effective mass m I_p / (m + I_p) */
+    st.cc = ep->c_c;
+    if (ep->e_rest > 0.0) {
+        const double Ip = ep->omega_b > 0.0 ? st.sp.I_a : st.sp.I_a + st.sp.I_b;
+        st.cc = backlash_damping_of_restitution(ep->e_rest, ep->k_c, tp->m * Ip / (tp->m + Ip));
+    }
     return st;
 }
 
 /* the driven shaft + flywheel on the elastic belt, driven from state `drive` (q1 with
- * backlash, else u): q2'' = (k_b (q_drive - q2) - c_b q2') / I_b; returns the belt force */
+ * backlash, else u; its rate is state drive + 1):
+ * q2'' = (k_b (q_drive - q2) + c_bd (q_drive' - q2') - c_b q2') / I_b; returns the belt
+ * force k_b (q_drive - q2) + c_bd (q_drive' - q2') */
 static double driven_shaft(const ShaftTerms *st, const double *z, int drive, TmdSide *s) {
-    const double kb = st->kb, Ib = st->sp.I_b, cb = st->sp.c_b;
-    const double Fb = kb * (z[drive] - z[L_Q2]);
+    const double kb = st->kb, Ib = st->sp.I_b, cb = st->sp.c_b, kbd = st->kbd;
+    double Fb = kb * (z[drive] - z[L_Q2]);
+    if (kbd != 0.0) Fb += kbd * (z[drive + 1] - z[L_P2]);
     s->q2dd = (Fb - cb * z[L_P2]) / Ib;
     s->dq2[drive - L_U] = kb / Ib;
     s->dq2[L_Q2 - L_U] = -kb / Ib;
     s->dq2[L_P2 - L_U] = -cb / Ib;
+    if (kbd != 0.0) {
+        s->dq2[drive + 1 - L_U] += kbd / Ib;
+        s->dq2[L_P2 - L_U] -= kbd / Ib;
+    }
     return Fb;
 }
 
@@ -158,7 +205,7 @@ static void side_backlash(const TmdParams *tp, const EffectParams *ep, const Sha
     const double u = z[L_U], w = z[L_W];
     const double Ia = st->sp.I_a, Ib = st->sp.I_b, ca = st->sp.c_a, cb = st->sp.c_b;
     double dFs, dFsd;
-    const double Fc = backlash_contact(ep, u - z[L_Q1], w - z[L_P1], &dFs, &dFsd);
+    const double Fc = backlash_contact(ep, st->cc, u - z[L_Q1], w - z[L_P1], &dFs, &dFsd);
     /* m (a + u'') = -g - Fc;  F = -m (a + u'') = g + Fc */
     s->W1 = -1.0;
     s->W0 = -(st->g + Fc) / tp->m;
@@ -180,6 +227,10 @@ static void side_backlash(const TmdParams *tp, const EffectParams *ep, const Sha
         s->dq1[L_P1 - L_U] -= ca / Ia;
         s->dq1[L_Q1 - L_U] -= st->kb / Ia;
         s->dq1[L_Q2 - L_U] += st->kb / Ia;
+        if (st->kbd != 0.0) {
+            s->dq1[L_P1 - L_U] -= st->kbd / Ia;
+            s->dq1[L_P2 - L_U] += st->kbd / Ia;
+        }
     } else {
         s->q1dd = (Fc - (ca + cb) * z[L_P1]) / (Ia + Ib);
         for (int j = 0; j < 6; j++) s->dq1[j] = dFc[j] / (Ia + Ib);
@@ -202,6 +253,10 @@ static void side_belt(const TmdParams *tp, const ShaftTerms *st, const double *z
     s->dW0[0] = -(st->g_u + kb) / Du;
     s->dW0[1] = -(st->g_w + ca) / Du;
     s->dW0[L_Q2 - L_U] = kb / Du;
+    if (st->kbd != 0.0) {
+        s->dW0[1] -= st->kbd / Du;
+        s->dW0[L_P2 - L_U] = st->kbd / Du;
+    }
     for (int j = 0; j < 6; j++) s->dF0[j] = -tp->m * s->dW0[j];
     s->relax[L_Q1] = s->relax[L_P1] = 1;
 }
@@ -241,7 +296,7 @@ static void rig_eval(const ModelVariables *v, double t, const double *z, double 
     e->se.R -= support_friction(&ep, z[L_V], &dfs);
     e->se.dR_dv -= dfs;
     const TmdParams tpr = true_ratio_params(&tp, &ep);
-    e->r_true = r_set * (1.0 + ep.delta);
+    e->r_true = effects_true_ratio(&ep, r_set);
     const TmdRatio rt = tmd_ratio_terms(&tpr, e->r_true);
     e->inertance = rt.I;
     e->damping = rt.c;
@@ -398,7 +453,9 @@ void model_jacobian(const ModelInstance *comp, double *J) {
 }
 
 const char *model_validate_state(const InstanceState *st, char *why, size_t n) {
-    /* no discrete fields: the generic checks of core_state_valid() cover every field */
-    (void)st; (void)why; (void)n;
-    return NULL;
+    /* no discrete fields: the generic checks of core_state_valid() cover the ranges of every
+     * field; the effect parameters also obey the rules that no min/max expresses */
+    const EffectParams ep = EFFECT_PARAMS(&st->v);
+    const char *bad = effects_invalid_parameter(&ep, why, n);
+    return bad ? bad : effects_invalid_combination(&st->v, why, n);
 }

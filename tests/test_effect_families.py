@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fmpy.fmi1 import FMICallException
 from scipy.integrate import solve_ivp
 
 from build_tools import package, tables
@@ -414,7 +415,7 @@ def test_deserialized_state_with_bad_parameter_is_rejected(name: str, good: floa
         state = inst.fmu.deSerializeFMUstate(blob)
         inst.fmu.freeFMUstate(state)
         broken = blob.replace(packed, struct.pack("=d", bad))
-        with pytest.raises(Exception):
+        with pytest.raises(FMICallException):
             inst.fmu.deSerializeFMUstate(broken)
         assert name in inst.messages.errors()[-1]
     finally:

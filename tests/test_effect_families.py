@@ -156,9 +156,9 @@ JACOBIAN_CASES = {
                                    "support_friction_static_ratio": 1.6,
                                    "support_friction_stribeck_velocity": 0.3,
                                    "support_friction_viscous": 12.0},
-    "quadratic + softening spring": {"tmd_spring_quadratic": 0.05,
-                                     "tmd_spring_hardening": -0.004},
-    "spring on the shaft branch": {"tmd_spring_quadratic": -0.08, "tmd_spring_hardening": 0.002,
+    "quadratic + softening spring": {"tmd_spring_quadratic": 0.003,
+                                     "tmd_spring_hardening": -1.2e-4},
+    "spring on the shaft branch": {"tmd_spring_quadratic": -0.01, "tmd_spring_hardening": 0.001,
                                    "belt_mode_frequency": 60.0, "belt_damping_ratio": 0.05},
     "ratio bias + belt": {"ratio_bias": 0.12, "ratio_offset": -0.02,
                           "belt_mode_frequency": 75.0, "belt_ratio_exponent": 1.0},
@@ -241,11 +241,11 @@ def test_support_friction_law_with_stribeck_rise() -> None:
 def test_spring_terms_are_a_linear_spring_of_the_local_stiffness() -> None:
     """At a state with TMD travel u the spring force k u (1 + h2 u/U + h3 (u/U)^2) equals that
     of CoupledRig with stiffness k (1 + h2 u/U + h3 (u/U)^2) (U = 0.01 m): same derivatives."""
-    h2, h3, r = 0.04, -0.006, 1.4
+    h2, h3, r = 0.004, -1e-4, 1.4
     k = fmus.info("CoupledRig").start("tmd_stiffness")
     b = _me("RigEffects", {"tmd_spring_quadratic": h2, "tmd_spring_hardening": h3}, r)
     try:
-        for u in (-0.03, -0.008, 0.004, 0.02, 0.045):
+        for u in (-0.3, -0.08, 0.004, 0.1, 0.35):
             z = np.array([0.01, 0.2, u, -0.3])
             x = u / 0.01
             a = _me("CoupledRig", {"tmd_stiffness": k * (1 + h2 * x + h3 * x * x)}, r)
@@ -399,7 +399,7 @@ def test_bad_value_is_an_error_naming_the_parameter(name: str, params: dict) -> 
 @pytest.mark.parametrize("name,good,bad", [
     ("support_friction_stribeck_velocity", 0.0123, 0.0),
     ("support_friction_static_ratio", 1.25, 0.75),
-    ("tmd_spring_quadratic", 0.0375, 0.4),
+    ("tmd_spring_quadratic", 0.00371, 0.4),
     ("backlash_restitution", 0.625, 1.5),
 ])
 def test_deserialized_state_with_bad_parameter_is_rejected(name: str, good: float,

@@ -42,7 +42,7 @@ typedef struct {
                     .beta = (V)->ratio_bias})
 
 #define U_REF 0.01 /* [m] reference travel of the spring terms */
-#define U_ADM 0.05 /* [m] TMD travel over which the spring law must keep a positive stiffness */
+#define U_ADM 0.4 /* [m] TMD travel over which the spring law must keep a positive stiffness */
 
 /* Name of the first invalid effect parameter (and why, into `why`), or NULL. */
 const char *effects_invalid_parameter(const EffectParams *p, char *why, size_t n);

@@ -298,7 +298,6 @@ def test_belt_exponent_zero_matches_todays_law_at_one_ratio(r0: float, r1: float
             b.free()
 
 
-@pytest.mark.slow
 def test_belt_exponent_zero_steady_state() -> None:
     """The same as a steady state: alpha = 0 with omega_b r0 has today's amplitude at r0
     (solver tolerance) and a different one at another ratio (> 1 %)."""

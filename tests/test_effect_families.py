@@ -279,6 +279,33 @@ def _belt_params(omega: float, alpha: float) -> dict:
     return {"belt_mode_frequency": omega, "belt_ratio_exponent": alpha}
 
 
+@pytest.mark.parametrize("r,alpha,zeta", [(0.6, 2.0, 0.0), (1.7, 2.0, 0.2), (0.7, 0.5, 0.1),
+                                           (1.5, 1.2, 0.35)])
+def test_driven_shaft_follows_the_belt_law(r: float, alpha: float, zeta: float) -> None:
+    """Belt only: the flywheel acceleration is (F_b - c_b q2')/I_b with the belt force
+    F_b = k_b (u - q2) + c_bd (u' - q2'), evaluated here from the laws:
+    k_b = (I_2/d_p^2) omega_b^2 r^alpha, c_bd = 2 zeta sqrt(k_b I_b), I_b = r^2 I_2/d_p^2,
+    c_b = c_I I_b (fitted damping)."""
+    omega = 70.0
+    c_I = fmus.info("RigEffects").start("c_I")
+    I_b = r * r * I_2 / D_P**2
+    k_b = I_2 / D_P**2 * omega**2 * r**alpha
+    c_bd = 2 * zeta * math.sqrt(k_b * I_b)
+    inst = _me("RigEffects", {"belt_mode_frequency": omega, "belt_ratio_exponent": alpha,
+                              "belt_damping_ratio": zeta}, r)
+    rng = np.random.default_rng(9)
+    try:
+        for _ in range(10):
+            z = rng.normal(size=NS) * STATE_SCALE
+            z[4:6] = 0.0
+            u, w, q2, p2 = z[2], z[3], z[6], z[7]
+            law = (k_b * (u - q2) + c_bd * (w - p2) - c_I * I_b * p2) / I_b
+            assert math.isclose(_derivatives(inst, NS, 0.1, z)[7], law, rel_tol=1e-11,
+                                abs_tol=1e-9 * abs(k_b * 0.02 / I_b))
+    finally:
+        inst.free()
+
+
 @pytest.mark.parametrize("r0,r1", [(1.2, 0.7), (0.8, 1.7)])
 def test_belt_exponent_zero_matches_todays_law_at_one_ratio(r0: float, r1: float) -> None:
     """alpha = 0 with omega_b' = omega_b r0 gives today's belt stiffness (alpha = 2) at r0:

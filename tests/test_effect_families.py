@@ -1,7 +1,7 @@
 """The effect families of the RigEffects FMU (docs/diagnosis.md, "The effect library"): the
 shape parameters of each effect against independent oracles (CoupledRig with an equivalent
 parameter, the closed-form laws evaluated here, an impact integrated here), the analytic
-state Jacobian of every new term against central differences of the FMU's own right-hand
+state Jacobian of every shape term against central differences of the FMU's own right-hand
 side, and one-line errors naming each bad parameter (also in a deserialized FMU state).
 
 The analytic Jacobian is what the FMU's Rosenbrock solver uses; it is not an FMI output, so
@@ -139,7 +139,7 @@ def test_defaults_are_coupled_rig_bitwise(ratio: float) -> None:
         b.free()
 
 
-# -- analytic Jacobian of every new term ---------------------------------------------------
+# -- analytic Jacobian of every shape term -------------------------------------------------
 
 JACOBIAN_CASES = {
     "belt exponent + damping": {"belt_mode_frequency": 70.0, "belt_ratio_exponent": 0.6,
@@ -163,8 +163,8 @@ JACOBIAN_CASES = {
     "ratio bias + belt": {"ratio_bias": 0.12, "ratio_offset": -0.02,
                           "belt_mode_frequency": 75.0, "belt_ratio_exponent": 1.0},
 }
-# the same cases with the new parameters at their defaults: the new term must change J
-NEW_PARAMS = ("belt_ratio_exponent", "belt_damping_ratio", "backlash_restitution",
+# the same cases with the shape parameters at their defaults: the terms must change J
+SHAPE_PARAMS = ("belt_ratio_exponent", "belt_damping_ratio", "backlash_restitution",
               "support_friction_static_ratio", "support_friction_stribeck_velocity",
               "support_friction_viscous", "tmd_spring_quadratic", "tmd_spring_hardening",
               "ratio_bias")
@@ -172,11 +172,11 @@ NEW_PARAMS = ("belt_ratio_exponent", "belt_damping_ratio", "backlash_restitution
 
 @pytest.mark.parametrize("case", list(JACOBIAN_CASES))
 def test_analytic_jacobian_matches_central_difference(probe_fmu: Path, case: str) -> None:
-    """The solver's state Jacobian with each new term on equals a central difference of the
+    """The solver's state Jacobian with each shape term on equals a central difference of the
     right-hand side (smooth laws: the TMD's 1e5 s/m friction sharpness is set to 0 here so
-    the differences resolve the new terms), and the new term visibly changes it."""
+    the differences resolve the shape terms), and the shape term visibly changes it."""
     params = {"friction_force": 0.0, "damping_model": 1, **JACOBIAN_CASES[case]}
-    base = {k: v for k, v in params.items() if k not in NEW_PARAMS}
+    base = {k: v for k, v in params.items() if k not in SHAPE_PARAMS}
     rng = np.random.default_rng(list(JACOBIAN_CASES).index(case))
     inst, ref = _me(str(probe_fmu), params, 1.3), _me(str(probe_fmu), base, 1.3)
     try:
@@ -190,7 +190,7 @@ def test_analytic_jacobian_matches_central_difference(probe_fmu: Path, case: str
             scale = np.max(np.abs(J_fd), axis=1, keepdims=True)
             assert np.all(np.abs(J - J_fd) <= 1e-6 * np.abs(J_fd) + 1e-7 * scale), case
             changed = max(changed, float(np.max(np.abs(J - _probe(ref, t, z).J) / scale)))
-        assert changed > 1e-4, f"{case}: the new terms do not change the Jacobian"
+        assert changed > 1e-4, f"{case}: the shape terms do not change the Jacobian"
     finally:
         inst.free()
         ref.free()
@@ -308,7 +308,7 @@ def test_driven_shaft_follows_the_belt_law(r: float, alpha: float, zeta: float) 
 
 @pytest.mark.parametrize("r0,r1", [(1.2, 0.7), (0.8, 1.7)])
 def test_belt_exponent_zero_matches_todays_law_at_one_ratio(r0: float, r1: float) -> None:
-    """alpha = 0 with omega_b' = omega_b r0 gives today's belt stiffness (alpha = 2) at r0:
+    """alpha = 0 with omega_b' = omega_b r0 gives the driven-shaft belt stiffness (alpha = 2) at r0:
     the same derivatives there, different ones at another ratio."""
     omega = 80.0
     rng = np.random.default_rng(4)
@@ -326,7 +326,7 @@ def test_belt_exponent_zero_matches_todays_law_at_one_ratio(r0: float, r1: float
 
 
 def test_belt_exponent_zero_steady_state() -> None:
-    """The same as a steady state: alpha = 0 with omega_b r0 has today's amplitude at r0
+    """The same as a steady state: alpha = 0 with omega_b r0 has the alpha = 2 amplitude at r0
     (solver tolerance) and a different one at another ratio (> 1 %)."""
     omega, r0, r1, speed = 60.0, 1.2, 1.8, 200.0
     kw = dict(identifier="RigEffects", options=ss.SteadyStateOptions(rtol=1e-7))

@@ -74,3 +74,95 @@ def convergence(path: Path, rows: Sequence[Mapping[str, float | str]]) -> None:
         fig.savefig(path)
     finally:
         plt.close(fig)
+
+
+def peak_speeds(speeds_rpm: np.ndarray, amplitude_m: np.ndarray, points: int = 41,
+                max_peaks: int = 3) -> np.ndarray:
+    """Extra speeds [rpm] that draw the interior local maxima of a sampled curve smoothly:
+    ``points`` equally spaced speeds between the two grid neighbours of each of the
+    ``max_peaks`` highest local maxima (the grid points themselves excluded). The caller
+    computes the amplitudes there and joins them with :func:`merge_curve`."""
+    s = np.asarray(speeds_rpm, dtype=float)
+    a = np.asarray(amplitude_m, dtype=float)
+    if s.shape != a.shape or s.ndim != 1:
+        raise ValueError(f"amplitude_m: shape {a.shape} differs from speeds_rpm {s.shape}")
+    if s.size < 3:
+        return np.empty(0)
+    inner = np.flatnonzero((a[1:-1] >= a[:-2]) & (a[1:-1] > a[2:])) + 1
+    inner = inner[np.argsort(a[inner])[::-1][:max_peaks]]
+    fine = [np.linspace(s[k - 1], s[k + 1], points)[1:-1] for k in sorted(inner)]
+    if not fine:
+        return np.empty(0)
+    out = np.unique(np.concatenate(fine))
+    return out[~np.isin(out, s)]
+
+
+def merge_curve(speeds_rpm: np.ndarray, amplitude_m: np.ndarray, extra_speeds: np.ndarray,
+                extra_amplitude_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The union of two samplings of one curve, sorted by speed."""
+    s = np.concatenate([np.asarray(speeds_rpm, float), np.asarray(extra_speeds, float)])
+    a = np.concatenate([np.asarray(amplitude_m, float), np.asarray(extra_amplitude_m, float)])
+    k = np.argsort(s, kind="stable")
+    return s[k], a[k]
+
+
+def frc(path: Path, curves: Mapping[str, tuple[np.ndarray, np.ndarray]], title: str,
+        logy: bool = False) -> None:
+    """Amplitude of x [m] versus servo speed s [rpm], one line per labelled (speeds,
+    amplitudes) pair, saved as a PNG at path."""
+    if not curves:
+        raise ValueError("curves: nothing to plot")
+    fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
+    try:
+        styles = ["k-", "r-", "b--", "g-.", "m:"]
+        for i, (label, (s, a)) in enumerate(curves.items()):
+            s, a = np.asarray(s), np.asarray(a)
+            if s.shape != a.shape:
+                raise ValueError(f"curves[{label!r}]: {a.shape} amplitudes for {s.shape} "
+                                 "speeds")
+            (ax.semilogy if logy else ax.plot)(s, a, styles[i % len(styles)], lw=1.2,
+                                               label=label)
+        ax.set_xlabel("s [rpm]")
+        ax.set_ylabel("amplitude of x [m]")
+        ax.set_title(title, fontsize=10)
+        ax.grid(True, alpha=0.3, which="both")
+        ax.legend(loc="best", fontsize=8)
+        fig.tight_layout()
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path)
+    finally:
+        plt.close(fig)
+
+
+def comparison(path: Path, t: np.ndarray, x: np.ndarray, reference: np.ndarray,
+               labels: tuple[str, str], ylabel: str, title: str,
+               difference_label: str = "difference") -> None:
+    """Two time series that nearly coincide: (top) both on one axis, the first drawn over
+    the second; (bottom) their difference x - reference on its own scale, y-axis labelled
+    ``difference_label``. PNG at path."""
+    t, x, reference = np.asarray(t), np.asarray(x), np.asarray(reference)
+    if not (t.shape == x.shape == reference.shape):
+        raise ValueError(f"x, reference: shapes {x.shape}, {reference.shape} differ from t "
+                         f"{t.shape}")
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 6), dpi=110, sharex=True,
+                                      gridspec_kw={"height_ratios": (2, 1)})
+    try:
+        top.plot(t, reference, color="0.6", lw=2.4, label=labels[1])
+        top.plot(t, x, color="C0", lw=0.9, label=labels[0])
+        top.set_ylabel(ylabel)
+        top.set_title(title, fontsize=10)
+        top.grid(True, alpha=0.3)
+        top.legend(loc="best", fontsize=8)
+        d = x - reference
+        bottom.plot(t, d, color="C3", lw=0.9)
+        bottom.set_ylabel(difference_label)
+        bottom.set_xlabel("time t [s]")
+        bottom.set_title(f"{labels[0]} - {labels[1]} (max |difference| = "
+                         f"{float(np.max(np.abs(d))):.3g})", fontsize=9)
+        bottom.grid(True, alpha=0.3)
+        bottom.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
+        fig.tight_layout()
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path)
+    finally:
+        plt.close(fig)

@@ -40,6 +40,7 @@ from scipy.optimize import minimize_scalar
 
 from .. import fmus, master
 from ..analysis.steady_state import hermite_extrema, steady_state
+from ..conventions import CONVENTIONS, DEFAULT, Convention, resolve, write_csv_sidecar
 from ..outputs import json_text
 from ..relations import forcing_frequency
 from .controller_table import table_ratio
@@ -334,19 +335,24 @@ def steady_envelope() -> dict[str, list[float]]:
 
 
 def write_outputs(out_dir: Path, results: dict, runs: dict[str, dict[str, Run]],
-                  scenario: Scenario, decimate: int = 4) -> list[Path]:
+                  scenario: Scenario, decimate: int = 4,
+                  convention: Convention | None = None) -> list[Path]:
     """runup.json (the summary per direction and case), runup_details.json (everything, with the
-    scenario and the CoupledRig replays), runup_<dir>.csv and the two plots (PNG)."""
+    scenario and the CoupledRig replays), runup_<dir>.csv with runup_<dir>.json stating its
+    convention, and the two plots (PNG). ``convention``: the excitation amplitude the runs
+    were simulated with (default: the convention of the scenario's crank_amplitude)."""
+    conv = convention or _scenario_convention(scenario)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
     keys = {"no_tmd": ("peak_m", "rms_m"), "best_fixed": ("cvt_ratio", "peak_m", "rms_m"),
             "adaptive": ("peak_m", "rms_m", "max_ratio_rate")}
     summary = {d: {case: {k: res[case][k] for k in ks} for case, ks in keys.items()}
                for d, res in results.items()}
+    summary = conv.fields() | summary
     p = out_dir / "runup.json"
     p.write_text(json_text(summary, indent=1) + "\n")
     written.append(p)
-    doc = dict(results)
+    doc = conv.fields() | dict(results)
     sc = asdict(scenario)
     doc["scenario"] = {k: (dict(v) if isinstance(v, Mapping) else v) for k, v in sc.items()}
     p = out_dir / "runup_details.json"
@@ -362,14 +368,40 @@ def write_outputs(out_dir: Path, results: dict, runs: dict[str, dict[str, Run]],
         p = out_dir / f"runup_{d}.csv"
         arr = np.column_stack(list(cols.values()))[::decimate]
         np.savetxt(p, arr, delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
-        written.append(p)
-    written += plot(out_dir, results, runs)
+        written += [p, write_csv_sidecar(p, conv, {"direction": d, "decimate": decimate})]
+    written += plot(out_dir, results, runs, conv)
     return written
 
 
-def plot(out_dir: Path, results: dict, runs: dict[str, dict[str, Run]]) -> list[Path]:
+def _scenario_convention(sc: Scenario) -> Convention:
+    a = sc.structure_params.get("crank_amplitude")
+    for conv in CONVENTIONS.values():
+        if a is None and conv.name == DEFAULT or a == conv.crank_amplitude_m:
+            return conv
+    return resolve(None, a)
+
+
+def _direction_cue(ax, run: Run, y_frac: float = 0.06) -> None:
+    """An arrow along the speed axis in the direction the speed was swept."""
+    s0, s1 = float(run.speed_rpm[0]), float(run.speed_rpm[-1])
+    text = "run-up: speed rising" if s1 > s0 else "run-down: speed falling"
+    lo, hi = sorted((s0, s1))
+    a, b = (lo + 0.62 * (hi - lo), lo + 0.92 * (hi - lo))
+    start, end = (a, b) if s1 > s0 else (b, a)
+    ax.annotate("", xy=(end, y_frac), xytext=(start, y_frac), xycoords=("data", "axes fraction"),
+                textcoords=("data", "axes fraction"),
+                arrowprops={"arrowstyle": "-|>", "lw": 1.8, "color": "0.25"})
+    ax.text(0.5 * (a + b), y_frac + 0.03, text, transform=ax.get_xaxis_transform(),
+            ha="center", va="bottom", fontsize=8, color="0.25")
+
+
+def plot(out_dir: Path, results: dict, runs: dict[str, dict[str, Run]],
+         convention: Convention | None = None) -> list[Path]:
     """runup_displacement.png (x and its envelope vs speed) and runup_ratio.png (ratio
-    command vs speed with the steady-state optimum)."""
+    command vs speed with the steady-state optimum), both titled with the convention and
+    with an arrow in the sweep direction. The steady-state envelope (ratio_table.json,
+    computed with A as printed) is drawn in the displacement plot only for as_printed."""
+    conv = convention or CONVENTIONS[DEFAULT]
     import matplotlib
 
     matplotlib.use("Agg")
@@ -386,15 +418,18 @@ def plot(out_dir: Path, results: dict, runs: dict[str, dict[str, Run]]) -> list[
             extra = f", r = {r['cvt_ratio']:.3f}" if name == "best_fixed" else ""
             ax.plot(run.speed_rpm, running_envelope(run) * 1e3, color=colors[name], lw=1.5,
                     label=f"{labels[name]}{extra}: peak {r['peak_m'] * 1e3:.1f} mm")
-        ax.plot(env["speed_rpm"], np.array(env["amplitude_m"]) * 1e3, "k--", lw=1,
-                label="steady-state envelope (best ratio at each speed)")
+        if conv.name == DEFAULT:
+            ax.plot(env["speed_rpm"], np.array(env["amplitude_m"]) * 1e3, "k--", lw=1,
+                    label="steady-state envelope (best ratio at each speed)")
         ax.set_ylim(-1.15 * results[d]["best_fixed"]["peak_m"] * 1e3,
                     1.6 * results[d]["best_fixed"]["peak_m"] * 1e3)
         ax.set_xlabel("servo speed s [rpm]")
         ax.set_ylabel("main-mass displacement x [mm]")
-        ax.set_title(f"run-{d}: x (thin) and its envelope over one period (thick)")
+        ax.set_title(f"run-{d}: x (thin) and its envelope over one period (thick); "
+                     f"{conv.label}", fontsize=10)
         ax.legend(fontsize=8, loc="upper left")
         ax.grid(alpha=0.3)
+        _direction_cue(ax, rs["adaptive"])
     fig.tight_layout()
     p1 = out_dir / "runup_displacement.png"
     fig.savefig(p1, dpi=120)
@@ -409,7 +444,10 @@ def plot(out_dir: Path, results: dict, runs: dict[str, dict[str, Run]]) -> list[
         ax.axhline(results[d]["best_fixed"]["cvt_ratio"], color=styles.get(d, "k"), lw=0.8,
                    ls=":", label=f"best fixed ratio, run-{d}")
     ax.plot(env["speed_rpm"], env["cvt_ratio"], "k--", marker=".", lw=1,
-            label="steady-state optimum (envelope sweep)")
+            label="steady-state optimum (envelope sweep, A as printed)")
+    for k, rs in enumerate(runs.values()):
+        _direction_cue(ax, rs["adaptive"], y_frac=0.06 + 0.12 * k)
+    ax.set_title(f"CVT ratio command; {conv.label}", fontsize=10)
     ax.set_xlabel("servo speed s [rpm]")
     ax.set_ylabel("CVT ratio r [-]")
     ax.legend(fontsize=8)

@@ -1,4 +1,4 @@
-"""`frc`: one frequency response curve (CSV + JSON) for a CVT setting or without TMD."""
+"""`frc`: one frequency response curve (CSV + JSON + PNG) for a CVT setting or without TMD."""
 
 from __future__ import annotations
 
@@ -9,38 +9,43 @@ from .common import add_speed_grid, add_steady_outputs, excitation_params, speed
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from ..conventions import add_convention
+
     q = sub.add_parser("frc", help="one frequency response curve (steady states)")
     q.add_argument("--inertance", type=float, default=None,
                    help="inertance I [kg] (eq 10); omit for the structure without TMD")
     add_speed_grid(q)
     add_steady_outputs(q, "out/frc")
+    add_convention(q)
     q.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from .. import outputs, relations
+    from .. import conventions, outputs, relations
     from ..analysis.frc import frc_points
 
     speeds = speed_grid(args.speeds)
     params = excitation_params(args.crank_amplitude)
+    conv = conventions.from_args(args)
+    params.update(conv.params())
     r = None if args.inertance is None else relations.ratio_for_inertance(args.inertance)
     outputs.check_out_dir(args.out, args.overwrite)
     pts = frc_points(speeds, r, params, path=args.path, progress=True)
     amp = np.array([p.amplitude_m for p in pts])
     with outputs.staged_dir(args.out, args.overwrite) as tmp:
-        _write(tmp, speeds, amp, pts, r, params, args.path)
+        _write(tmp, speeds, amp, pts, r, params, args.path, conv)
     k = int(np.argmax(amp))
     print(f"max amplitude {amp[k]:.6g} m at {speeds[k]:g} rpm; wrote {args.out}")
     return 0
 
 
 def _write(out: Path, speeds, amp, pts: list, r: float | None, params: dict,
-           path: str) -> None:
+           path: str, conv) -> None:
     import numpy as np
 
-    from .. import outputs
+    from .. import conventions, outputs, plots
 
     np.savetxt(out / "frc.csv", np.column_stack([speeds, amp]), delimiter=",",
                header="speed_rpm,amplitude_m", comments="", fmt="%.10g")
@@ -51,4 +56,7 @@ def _write(out: Path, speeds, amp, pts: list, r: float | None, params: dict,
            "params": params, "path": path, "speeds_rpm": speeds.tolist(),
            "amplitude_m": amp.tolist(),
            "all_converged": all(p.converged for p in pts)}
-    (out / "frc.json").write_text(outputs.json_text(doc, indent=1))
+    (out / "frc.json").write_text(outputs.json_text(conventions.stamp(doc, conv), indent=1))
+    setting = "without TMD" if r is None else f"I = {inertance:.4g} kg (r = {r:.4g})"
+    plots.frc(out / "frc.png", {setting: (speeds, amp)},
+              title=f"FRC {setting}, {path} path; {conv.label}")

@@ -10,6 +10,8 @@ from .common import add_overwrite
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from ..conventions import add_convention
+
     p = sub.add_parser("rig", help="co-simulate the TMD with the main structure (one setting)")
     p.add_argument("--speed-rpm", type=float, default=220.0, help="servo speed s [rpm]")
     p.add_argument("--inertance", type=float, default=7.2, help="inertance I [kg] (eq 10)")
@@ -19,6 +21,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scheme", default=None, help="coupling scheme: jacobi, gauss_seidel or "
                    "iterative (default: master.DEFAULT_SCHEME)")
     p.add_argument("--out", type=Path, default=Path("out/rig"), help="output folder")
+    add_convention(p)
     add_overwrite(p)
     p.set_defaults(func=run)
 
@@ -39,20 +42,23 @@ def run(args: argparse.Namespace) -> int:
 def _write(out: Path, args: argparse.Namespace, options, r: float) -> dict:
     import numpy as np
 
-    from .. import master, outputs, plots
+    from .. import conventions, master, outputs, plots
 
     scheme, h = options.scheme, options.h
+    conv = conventions.from_args(args)
     co = master.cosimulate(speed_rpm=args.speed_rpm, cvt_ratio=r, t_end=args.t_end,
-                           options=options)
-    ref = master.simulate_coupled(speed_rpm=args.speed_rpm, cvt_ratio=r, t_end=args.t_end, h=h)
+                           options=options, structure_params=conv.params())
+    ref = master.simulate_coupled(speed_rpm=args.speed_rpm, cvt_ratio=r, t_end=args.t_end, h=h,
+                                  params=conv.params())
     err = float(np.max(np.abs(co["x"] - ref["x"])))
     header = "time,x_cosim,x_coupled,relative_force_cosim"
     data = np.column_stack([co["time"], co["x"], ref["x"], co["relative_force"]])
     np.savetxt(out / "rig.csv", data, delimiter=",", header=header, comments="")
-    plots.time_series(out / "rig.png", co["time"], {"co-simulation": co["x"],
-                      "CoupledRig": ref["x"]}, ylabel="main mass x [m]",
-                      title=f"s = {args.speed_rpm:g} rpm, I = {args.inertance:g} kg")
-    summary = {"speed_rpm": args.speed_rpm, "inertance_kg": args.inertance, "cvt_ratio": r,
-               "scheme": scheme, "max_abs_error_m": err, "communication_step_s": h}
+    plots.comparison(out / "rig.png", co["time"], co["x"], ref["x"],
+                     (f"co-simulation ({scheme})", "CoupledRig"), ylabel="main mass x [m]",
+                     title=f"s = {args.speed_rpm:g} rpm, I = {args.inertance:g} kg; "
+                           f"{conv.label}", difference_label="x difference [m]")
+    summary = {**conv.fields(), "speed_rpm": args.speed_rpm, "inertance_kg": args.inertance,
+               "cvt_ratio": r, "scheme": scheme, "max_abs_error_m": err, "communication_step_s": h}
     (out / "rig.json").write_text(outputs.json_text(summary, indent=2))
     return summary

@@ -9,6 +9,8 @@ from .common import add_overwrite
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from ..conventions import add_convention
+
     p = sub.add_parser(
         "runup", help="run-up/run-down 150 <-> 250 rpm: no TMD vs best fixed ratio vs the "
                       "CVTController (plots + runup.json)",
@@ -33,12 +35,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "|u'| < FRACTION of its amplitude (energy_gate_fraction), at "
                         "actuator_rate_decrease 0.5/s (measured best: 0.1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_convention(p)
     add_overwrite(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from .. import limits, outputs
+    from dataclasses import replace
+
+    from .. import conventions, limits, outputs
     from ..apps import runup
 
     limits.check("--lo", args.lo, limits.SPEED_RPM)
@@ -62,10 +67,13 @@ def run(args: argparse.Namespace) -> int:
         ctrl.update(energy_gate_fraction=args.energy_gate, actuator_rate_decrease=0.5)
     scenarios = runup.scenario_pair(args.duration, args.h, ctrl, args.lo, args.hi,
                                     args.hold, args.tail)
+    conv = conventions.from_args(args)
+    scenarios = {d: replace(sc, structure_params=conv.params()) for d, sc in scenarios.items()}
     results, runs = runup.run_all(scenarios, progress=not args.no_progress)
     with outputs.staged_dir(args.out, args.overwrite) as tmp:
         paths = [args.out / p.relative_to(tmp)
-                 for p in runup.write_outputs(tmp, results, runs, scenarios["up"])]
+                 for p in runup.write_outputs(tmp, results, runs, scenarios["up"],
+                                                   convention=conv)]
     for d in results:
         r = results[d]
         print(f"run-{d}: peak no TMD {r['no_tmd']['peak_m'] * 1e3:.2f} mm, best fixed "

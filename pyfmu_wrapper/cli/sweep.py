@@ -8,6 +8,8 @@ from .common import add_speed_grid, add_steady_outputs, excitation_params, speed
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from ..conventions import add_convention
+
     w = sub.add_parser("sweep", help="steady states over speeds x CVT settings on dask")
     add_speed_grid(w)
     g = w.add_mutually_exclusive_group()
@@ -19,15 +21,18 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="LocalCluster workers (0: serial, no dask)")
     w.add_argument("--scheduler", default=None, help="address of an existing dask scheduler")
     add_steady_outputs(w, "out/sweep")
+    add_convention(w)
     w.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from .. import fmus, limits, outputs
+    from .. import conventions, fmus, limits, outputs
     from ..analysis.sweep import Execution, SweepGrid, run_sweep
 
     speeds = speed_grid(args.speeds)
     params = excitation_params(args.crank_amplitude)
+    conv = conventions.from_args(args)
+    params.update(conv.params())
     limits.check_workers("--workers", args.workers)
     if args.ratios is not None:
         grid = SweepGrid(speeds, cvt_ratios=args.ratios, no_tmd=args.no_tmd)
@@ -44,6 +49,7 @@ def run(args: argparse.Namespace) -> int:
     with outputs.staged_dir(args.out, args.overwrite) as tmp:
         res.to_csv(tmp / "sweep.csv")
         res.to_json(tmp / "sweep.json")
+        conventions.stamp_json_file(tmp / "sweep.json", conv)   # also states sweep.csv's
     print(f"{res.amplitude_m.size} steady states in {res.wall_s:.1f} s on {res.n_workers} "
           f"workers; all converged: {bool(res.converged.all())}; wrote {args.out}/sweep.csv, "
           "sweep.json")

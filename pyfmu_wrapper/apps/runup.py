@@ -381,7 +381,7 @@ def _scenario_convention(sc: Scenario) -> Convention:
     return resolve(None, a)
 
 
-def _direction_cue(ax, run: Run, y_frac: float = 0.06) -> None:
+def direction_cue(ax, run: Run, y_frac: float = 0.06) -> None:
     """An arrow along the speed axis in the direction the speed was swept."""
     s0, s1 = float(run.speed_rpm[0]), float(run.speed_rpm[-1])
     text = "run-up: speed rising" if s1 > s0 else "run-down: speed falling"
@@ -429,7 +429,7 @@ def plot(out_dir: Path, results: dict, runs: dict[str, dict[str, Run]],
                      f"{conv.label}", fontsize=10)
         ax.legend(fontsize=8, loc="upper left")
         ax.grid(alpha=0.3)
-        _direction_cue(ax, rs["adaptive"])
+        direction_cue(ax, rs["adaptive"])
     fig.tight_layout()
     p1 = out_dir / "runup_displacement.png"
     fig.savefig(p1, dpi=120)
@@ -446,7 +446,7 @@ def plot(out_dir: Path, results: dict, runs: dict[str, dict[str, Run]],
     ax.plot(env["speed_rpm"], env["cvt_ratio"], "k--", marker=".", lw=1,
             label="steady-state optimum (envelope sweep, A as printed)")
     for k, rs in enumerate(runs.values()):
-        _direction_cue(ax, rs["adaptive"], y_frac=0.06 + 0.12 * k)
+        direction_cue(ax, rs["adaptive"], y_frac=0.06 + 0.12 * k)
     ax.set_title(f"CVT ratio command; {conv.label}", fontsize=10)
     ax.set_xlabel("servo speed s [rpm]")
     ax.set_ylabel("CVT ratio r [-]")

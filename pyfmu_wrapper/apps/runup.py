@@ -381,8 +381,9 @@ def _scenario_convention(sc: Scenario) -> Convention:
     return resolve(None, a)
 
 
-def direction_cue(ax, run: Run, y_frac: float = 0.06) -> None:
-    """An arrow along the speed axis in the direction the speed was swept."""
+def direction_cue(ax, run: Run, y_frac: float = 0.06, color: str = "0.25") -> None:
+    """An arrow along the speed axis in the direction the speed was swept (matplotlib
+    axes ``ax``, arrow at ``y_frac`` of the axes height)."""
     s0, s1 = float(run.speed_rpm[0]), float(run.speed_rpm[-1])
     text = "run-up: speed rising" if s1 > s0 else "run-down: speed falling"
     lo, hi = sorted((s0, s1))
@@ -390,9 +391,9 @@ def direction_cue(ax, run: Run, y_frac: float = 0.06) -> None:
     start, end = (a, b) if s1 > s0 else (b, a)
     ax.annotate("", xy=(end, y_frac), xytext=(start, y_frac), xycoords=("data", "axes fraction"),
                 textcoords=("data", "axes fraction"),
-                arrowprops={"arrowstyle": "-|>", "lw": 1.8, "color": "0.25"})
+                arrowprops={"arrowstyle": "-|>", "lw": 1.8, "color": color})
     ax.text(0.5 * (a + b), y_frac + 0.03, text, transform=ax.get_xaxis_transform(),
-            ha="center", va="bottom", fontsize=8, color="0.25")
+            ha="center", va="bottom", fontsize=8, color=color)
 
 
 def plot(out_dir: Path, results: dict, runs: dict[str, dict[str, Run]],
@@ -445,8 +446,8 @@ def plot(out_dir: Path, results: dict, runs: dict[str, dict[str, Run]],
                    ls=":", label=f"best fixed ratio, run-{d}")
     ax.plot(env["speed_rpm"], env["cvt_ratio"], "k--", marker=".", lw=1,
             label="steady-state optimum (envelope sweep, A as printed)")
-    for k, rs in enumerate(runs.values()):
-        direction_cue(ax, rs["adaptive"], y_frac=0.06 + 0.12 * k)
+    for k, (d, rs) in enumerate(runs.items()):
+        direction_cue(ax, rs["adaptive"], y_frac=0.06 + 0.12 * k, color=styles.get(d, "k"))
     ax.set_title(f"CVT ratio command; {conv.label}", fontsize=10)
     ax.set_xlabel("servo speed s [rpm]")
     ax.set_ylabel("CVT ratio r [-]")

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pyfmu_wrapper import conventions
+from pyfmu_wrapper import conventions, plots
 from pyfmu_wrapper.apps import runup
 from pyfmu_wrapper.apps.controller_table import table_ratio
 
@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     runup.direction_cue(a1, gated)
     runup.direction_cue(a2, gated)
     fig.tight_layout()
-    fig.savefig(args.out / "example_runup.png", dpi=110)
+    plots.save(fig, args.out / "example_runup.png", dpi=110)
     np.savetxt(args.out / "example_runup.csv",
                np.column_stack([gated.time, gated.speed_rpm, gated.x, gated.cvt_ratio,
                                 plain.x, plain.cvt_ratio]),

@@ -12,6 +12,33 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 
+def titles(fig: plt.Figure) -> str:
+    """The figure's suptitle and axes titles joined by " | " (stored in the PNG)."""
+    parts = [fig.get_suptitle()] if fig.get_suptitle() else []
+    parts += [ax.get_title() for ax in fig.axes if ax.get_title()]
+    return " | ".join(parts)
+
+
+def save(fig: plt.Figure, path: Path | str, dpi: int | None = None) -> Path:
+    """Save ``fig`` as a PNG at ``path`` (parent folders created) with its titles in the
+    PNG's Title text chunk, so a reader can check what a plot states without looking."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi, metadata={"Title": titles(fig)})
+    return path
+
+
+def png_title(path: Path | str) -> str:
+    """The Title text chunk of a PNG written by :func:`save` (ValueError if not a PNG)."""
+    from PIL import Image
+
+    with Image.open(path) as im:
+        if im.format != "PNG":
+            raise ValueError(f"{path}: not a PNG ({im.format})")
+        im.load()
+        return str(im.info.get("Title", ""))
+
+
 def time_series(path: Path, t: np.ndarray, series: dict[str, np.ndarray], ylabel: str,
                 title: str) -> None:
     """Plot each series against time t [s] on one axis and save a PNG at path."""
@@ -31,8 +58,7 @@ def time_series(path: Path, t: np.ndarray, series: dict[str, np.ndarray], ylabel
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best")
         fig.tight_layout()
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path)
+        save(fig, path)
     finally:
         plt.close(fig)
 
@@ -70,8 +96,7 @@ def convergence(path: Path, rows: Sequence[Mapping[str, float | str]]) -> None:
             ax.grid(True, which="both", alpha=0.3)
             ax.legend(fontsize=7, ncol=2)
         fig.tight_layout()
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path)
+        save(fig, path)
     finally:
         plt.close(fig)
 
@@ -128,8 +153,7 @@ def frc(path: Path, curves: Mapping[str, tuple[np.ndarray, np.ndarray]], title: 
         ax.grid(True, alpha=0.3, which="both")
         ax.legend(loc="best", fontsize=8)
         fig.tight_layout()
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path)
+        save(fig, path)
     finally:
         plt.close(fig)
 
@@ -162,7 +186,6 @@ def comparison(path: Path, t: np.ndarray, x: np.ndarray, reference: np.ndarray,
         bottom.grid(True, alpha=0.3)
         bottom.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
         fig.tight_layout()
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path)
+        save(fig, path)
     finally:
         plt.close(fig)

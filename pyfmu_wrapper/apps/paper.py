@@ -25,13 +25,14 @@ from typing import Any
 
 import numpy as np
 
-from .. import fmus, relations
+from .. import conventions, fmus, plots, relations
 from ..analysis import frc as frc_mod
 from ..analysis.sweep import Execution, SweepGrid, SweepResult, run_sweep
 from ..outputs import json_text
 
-CRANK_AMPLITUDE_M = 0.02955
-CONVENTIONS: dict[str, float] = {"as_printed": 1.0, "paper_scale": 0.5}   # x A
+CRANK_AMPLITUDE_M = conventions.CRANK_AMPLITUDE_M
+CONVENTIONS: dict[str, float] = {c.name: c.crank_amplitude_m / CRANK_AMPLITUDE_M
+                                 for c in conventions.CONVENTIONS.values()}   # x A
 KEYS = ("220", "resonance", "230")
 PAPER: dict[str, dict[str, float]] = {
     "no_tmd_m": {"220": 0.044, "resonance": 0.256, "230": 0.051},
@@ -178,7 +179,6 @@ def reproduce(out_dir: Path | str, settings: Settings | None = None) -> dict[str
         grid.to_json(out / "envelope_grid.json")
         no_tmd_other = {c: frc_mod.frc(st.frc_speeds_rpm, None, _params(c))
                         for c in CONVENTIONS}
-        no_tmd = no_tmd_other[fig_conv]
         six = run_sweep(SweepGrid(st.frc_speeds_rpm, inertances_kg=fmus.PAPER_INERTANCES_KG),
                         **kw)
         env, env_I = frc_mod.envelope(grid.amplitude_m[1:], grid.inertances_kg[1:])
@@ -193,6 +193,20 @@ def reproduce(out_dir: Path | str, settings: Settings | None = None) -> dict[str
         details["grid_points"] = int(grid.amplitude_m.size + six.amplitude_m.size
                                      + wide.amplitude_m.size)
         details["grid_wall_s"] = grid.wall_s
+        curves = _figure_curves(st, kw, wide_p, inertances, env, wenv, wide, no_tmd_other)
+        s_res = details[fig_conv]["resonance_rpm"]
+        # Fig 7(b): the widened envelope at the summary's speeds (200 I and the 3 widened)
+        at_keys = run_sweep(SweepGrid([220.0, s_res, 230.0],
+                                      inertances_kg=WIDENED_INERTANCES_KG),
+                            **dict(kw, params=wide_p))
+        widened = dict(summary[fig_conv])
+        widened["envelope_m"] = {k: min(widened["envelope_m"][k],
+                                        float(np.min(at_keys.amplitude_m[:, j])))
+                                 for j, k in enumerate(KEYS)}
+        widened["reduction"] = {k: widened["no_tmd_m"][k] / widened["envelope_m"][k]
+                                for k in KEYS}
+        details[fig_conv]["widened_envelope_m"] = widened["envelope_m"]
+        details[fig_conv]["widened_reduction"] = widened["reduction"]
     finally:
         client.close()
         if cluster is not None:
@@ -201,17 +215,68 @@ def reproduce(out_dir: Path | str, settings: Settings | None = None) -> dict[str
         details["cosim_check"] = {c: _cosim_check(c, summary[c], details[c])
                                   for c in CONVENTIONS}
 
+    conv = conventions.get(fig_conv)
     _write_csvs(out, st, no_tmd_other, six, grid, env, env_I, wide, wenv, wenv_I)
-    paper_plots.fig4(out / "fig4_no_tmd.png", st.frc_speeds_rpm, no_tmd_other, fig_conv)
-    paper_plots.fig5(out / "fig5_six_frcs.png", six)
-    paper_plots.fig6(out / "fig6_envelope.png", six, st.frc_speeds_rpm, no_tmd,
-                     st.speeds_rpm, env, summary[fig_conv], details[fig_conv]["resonance_rpm"])
-    paper_plots.fig7(out / "fig7_widened.png", six, wide, st.frc_speeds_rpm, no_tmd,
-                     st.speeds_rpm, env, wenv)
+    for name in ("fig5_six_frcs", "fig6_envelope", "fig7_widened"):
+        conventions.write_csv_sidecar(out / f"{name}.csv", conv,
+                                      {"peak_refinement": curves.get(name, {})})
+    conventions.write_csv_sidecar(out / "fig4_no_tmd.csv", conv, {
+        "columns": {f"no_tmd_{c}_m": conventions.get(c).fields() for c in CONVENTIONS},
+        "peak_refinement": curves["fig4_no_tmd"]})
+    conventions.stamp_json_file(out / "envelope_grid.json", conv)
+    no_s, no_a = curves["no_tmd"][fig_conv]
+    paper_plots.fig4(out / "fig4_no_tmd.png", st.frc_speeds_rpm,
+                     {c: a for c, (_, a) in curves["no_tmd"].items()}, fig_conv,
+                     no_tmd_speeds={c: s for c, (s, _) in curves["no_tmd"].items()})
+    paper_plots.fig5(out / "fig5_six_frcs.png", six, conv.label)
+    paper_plots.fig6(out / "fig6_envelope.png", six, no_s, no_a, curves["speeds"],
+                     curves["env"], summary[fig_conv], s_res, conv.label)
+    paper_plots.fig7(out / "fig7_widened.png", six, curves["wide"], no_s, no_a,
+                     curves["speeds"], curves["env"], curves["wenv"], widened, s_res,
+                     conv.label)
     details["wall_s"] = time.perf_counter() - t_start
     (out / "summary.json").write_text(json_text(summary, indent=2))
-    (out / "details.json").write_text(json_text(details, indent=2))
+    (out / "details.json").write_text(json_text(conventions.stamp(details, conv), indent=2))
     return summary
+
+
+def _figure_curves(st: Settings, kw: Mapping[str, Any], wide_p: Mapping[str, float],
+                   inertances: np.ndarray, env: np.ndarray, wenv: np.ndarray,
+                   wide: SweepResult, no_tmd: Mapping[str, np.ndarray]) -> dict[str, Any]:
+    """The plotted curves with fine speeds added between the grid neighbours of their peaks
+    (plots.peak_speeds), so the figures show the peaks as computed rather than as polygons
+    of the speed step: the envelopes (all inertances at the fine speeds), the widened FRCs
+    and the no-TMD FRC of each convention. Also the refinement points, for the sidecars."""
+    fine = np.unique(np.concatenate([plots.peak_speeds(st.speeds_rpm, e, points=21,
+                                                       max_peaks=2) for e in (env, wenv)]))
+    fine_w = np.unique(np.concatenate([fine, *(plots.peak_speeds(st.speeds_rpm, a, points=21,
+                                                                  max_peaks=1)
+                                               for a in wide.amplitude_m)]))
+    out: dict[str, Any] = {"speeds": st.speeds_rpm, "env": env, "wenv": wenv,
+                           "wide": {I: (wide.speeds_rpm, a) for I, a in
+                                    zip(wide.inertances_kg, wide.amplitude_m, strict=True)}}
+    if fine_w.size:
+        fw = run_sweep(SweepGrid(fine_w, inertances_kg=WIDENED_INERTANCES_KG),
+                       **dict(kw, params=wide_p))
+        out["wide"] = {I: plots.merge_curve(wide.speeds_rpm, a, fine_w, fa) for I, a, fa in
+                       zip(wide.inertances_kg, wide.amplitude_m, fw.amplitude_m, strict=True)}
+    if fine.size:
+        fg = run_sweep(SweepGrid(fine, inertances_kg=inertances), **kw)
+        f_env, _ = frc_mod.envelope(fg.amplitude_m, fg.inertances_kg)
+        f_w = fw.amplitude_m[:, np.isin(fine_w, fine)]
+        f_wenv = np.minimum(f_env, f_w.min(axis=0))
+        out["speeds"], out["env"] = plots.merge_curve(st.speeds_rpm, env, fine, f_env)
+        out["wenv"] = plots.merge_curve(st.speeds_rpm, wenv, fine, f_wenv)[1]
+        out["fig6_envelope"] = {"speeds_rpm": fine, "envelope_m": f_env}
+        out["fig7_widened"] = {"speeds_rpm": fine, "envelope_m": f_env,
+                               "widened_envelope_m": f_wenv}
+    out["no_tmd"], out["fig4_no_tmd"] = {}, {}
+    for c, a in no_tmd.items():
+        fs = plots.peak_speeds(st.frc_speeds_rpm, a)
+        fa = frc_mod.frc(fs, None, _params(c)) if fs.size else np.empty(0)
+        out["no_tmd"][c] = plots.merge_curve(st.frc_speeds_rpm, a, fs, fa)
+        out["fig4_no_tmd"][c] = {"speeds_rpm": fs, "no_tmd_m": fa}
+    return out
 
 
 def _write_csvs(out: Path, st: Settings, no_tmd_other: Mapping[str, np.ndarray],

@@ -408,6 +408,8 @@ def plot(out_dir: Path, results: dict, runs: dict[str, dict[str, Run]],
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from .. import plots
+
     env = steady_envelope()
     colors = {"no_tmd": "0.6", "best_fixed": "tab:blue", "adaptive": "tab:red"}
     labels = {"no_tmd": "no TMD", "best_fixed": "best fixed ratio", "adaptive": "controller"}
@@ -433,7 +435,7 @@ def plot(out_dir: Path, results: dict, runs: dict[str, dict[str, Run]],
         direction_cue(ax, rs["adaptive"])
     fig.tight_layout()
     p1 = out_dir / "runup_displacement.png"
-    fig.savefig(p1, dpi=120)
+    plots.save(fig, p1, dpi=120)
     plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(9, 4.5))
@@ -455,7 +457,7 @@ def plot(out_dir: Path, results: dict, runs: dict[str, dict[str, Run]],
     ax.grid(alpha=0.3)
     fig.tight_layout()
     p2 = out_dir / "runup_ratio.png"
-    fig.savefig(p2, dpi=120)
+    plots.save(fig, p2, dpi=120)
     plt.close(fig)
     return [p1, p2]
 

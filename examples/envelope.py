@@ -32,7 +32,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("out/envelope"))
     args = ap.parse_args(argv)
-    conv = conventions.from_args(args)
+    try:
+        conv = conventions.from_args(args)
+    except ValueError as exc:
+        ap.error(str(exc))
     params = conv.params()
     first, last, step = args.speeds
     speeds = np.arange(first, last + 1e-9, step)

@@ -145,7 +145,8 @@ def test_runup_verb_writes_json_and_plots(tmp_path) -> None:
                    "--tail", "1", "--no-progress"])
     assert rc == 0
     doc = json.loads((tmp_path / "runup.json").read_text())
-    assert set(doc) == {"up", "down"}
+    assert set(doc) == {"up", "down", "convention", "crank_amplitude_m",
+                        "convention_description"}
     for d in ("up", "down"):
         assert set(doc[d]) == {"no_tmd", "best_fixed", "adaptive"}
         assert set(doc[d]["no_tmd"]) == {"peak_m", "rms_m"}

@@ -194,6 +194,7 @@ def reproduce(out_dir: Path | str, settings: Settings | None = None) -> dict[str
                                      + wide.amplitude_m.size)
         details["grid_wall_s"] = grid.wall_s
         curves = _figure_curves(st, kw, wide_p, inertances, env, wenv, wide, no_tmd_other)
+        details["figure_refinement_points"] = curves["points"]
         s_res = details[fig_conv]["resonance_rpm"]
         # Fig 7(b): the widened envelope at the summary's speeds (200 I and the 3 widened)
         at_keys = run_sweep(SweepGrid([220.0, s_res, 230.0],
@@ -247,21 +248,23 @@ def _figure_curves(st: Settings, kw: Mapping[str, Any], wide_p: Mapping[str, flo
     (plots.peak_speeds), so the figures show the peaks as computed rather than as polygons
     of the speed step: the envelopes (all inertances at the fine speeds), the widened FRCs
     and the no-TMD FRC of each convention. Also the refinement points, for the sidecars."""
-    fine = np.unique(np.concatenate([plots.peak_speeds(st.speeds_rpm, e, points=21,
-                                                       max_peaks=2) for e in (env, wenv)]))
+    fine = np.unique(np.concatenate([plots.peak_speeds(st.speeds_rpm, e, points=13,
+                                                       max_peaks=1) for e in (env, wenv)]))
     fine_w = np.unique(np.concatenate([fine, *(plots.peak_speeds(st.speeds_rpm, a, points=21,
                                                                   max_peaks=1)
                                                for a in wide.amplitude_m)]))
-    out: dict[str, Any] = {"speeds": st.speeds_rpm, "env": env, "wenv": wenv,
+    out: dict[str, Any] = {"speeds": st.speeds_rpm, "env": env, "wenv": wenv, "points": 0,
                            "wide": {I: (wide.speeds_rpm, a) for I, a in
                                     zip(wide.inertances_kg, wide.amplitude_m, strict=True)}}
     if fine_w.size:
         fw = run_sweep(SweepGrid(fine_w, inertances_kg=WIDENED_INERTANCES_KG),
                        **dict(kw, params=wide_p))
+        out["points"] += fw.amplitude_m.size
         out["wide"] = {I: plots.merge_curve(wide.speeds_rpm, a, fine_w, fa) for I, a, fa in
                        zip(wide.inertances_kg, wide.amplitude_m, fw.amplitude_m, strict=True)}
     if fine.size:
         fg = run_sweep(SweepGrid(fine, inertances_kg=inertances), **kw)
+        out["points"] += fg.amplitude_m.size
         f_env, _ = frc_mod.envelope(fg.amplitude_m, fg.inertances_kg)
         f_w = fw.amplitude_m[:, np.isin(fine_w, fine)]
         f_wenv = np.minimum(f_env, f_w.min(axis=0))
@@ -274,6 +277,7 @@ def _figure_curves(st: Settings, kw: Mapping[str, Any], wide_p: Mapping[str, flo
     for c, a in no_tmd.items():
         fs = plots.peak_speeds(st.frc_speeds_rpm, a)
         fa = frc_mod.frc(fs, None, _params(c)) if fs.size else np.empty(0)
+        out["points"] += fs.size
         out["no_tmd"][c] = plots.merge_curve(st.frc_speeds_rpm, a, fs, fa)
         out["fig4_no_tmd"][c] = {"speeds_rpm": fs, "no_tmd_m": fa}
     return out

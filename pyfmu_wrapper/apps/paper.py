@@ -219,8 +219,8 @@ def reproduce(out_dir: Path | str, settings: Settings | None = None) -> dict[str
     conv = conventions.get(fig_conv)
     _write_csvs(out, st, no_tmd_other, six, grid, env, env_I, wide, wenv, wenv_I)
     for name in ("fig5_six_frcs", "fig6_envelope", "fig7_widened"):
-        conventions.write_csv_sidecar(out / f"{name}.csv", conv,
-                                      {"peak_refinement": curves.get(name, {})})
+        extra = {"peak_refinement": curves[name]} if name in curves else {}
+        conventions.write_csv_sidecar(out / f"{name}.csv", conv, extra)
     conventions.write_csv_sidecar(out / "fig4_no_tmd.csv", conv, {
         "columns": {f"no_tmd_{c}_m": conventions.get(c).fields() for c in CONVENTIONS},
         "peak_refinement": curves["fig4_no_tmd"]})

@@ -217,3 +217,23 @@ def test_envelope_and_runup_examples_state_the_convention(tmp_path):
                 "--out", str(tmp_path / "r"))
     csv_states(tmp_path / "r" / "example_runup.csv", "paper_scale")
     png_states(tmp_path / "r" / "example_runup.png", "paper_scale")
+
+
+@pytest.mark.slow
+def test_paper_outputs_state_the_figures_convention(tmp_path):
+    from pyfmu_wrapper.apps import paper
+
+    st = paper.Settings(speeds_rpm=np.array([200.0, 225.0, 250.0]),
+                        frc_speeds_rpm=np.array([200.0, 225.0, 250.0]), n_inertances=4,
+                        n_workers=1, progress=False, cosim_check=False)
+    paper.reproduce(tmp_path, st)
+    details = json.loads((tmp_path / "details.json").read_text())
+    name = details["figures_convention"]
+    stated(details, name)
+    for stem in ("fig4_no_tmd", "fig5_six_frcs", "fig6_envelope", "fig7_widened"):
+        csv_states(tmp_path / f"{stem}.csv", name)
+        png_states(tmp_path / f"{stem}.png", name)
+    csv_states(tmp_path / "envelope_grid.csv", name)
+    cols = json.loads((tmp_path / "fig4_no_tmd.json").read_text())["columns"]
+    assert cols["no_tmd_as_printed_m"]["convention"] == "as_printed"
+    assert cols["no_tmd_paper_scale_m"]["crank_amplitude_m"] == A / 2

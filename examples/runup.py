@@ -66,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     a2.set_ylabel("envelope of x [mm]")
     a2.set_xlabel("servo speed [rpm]")
     a1.set_title(f"run-{args.direction} with the CVTController; {conv.label}", fontsize=10)
-    a1.legend(loc="upper left", fontsize=8)
+    a1.legend(loc="center left", fontsize=8)
     a2.legend(fontsize=8)
     runup.direction_cue(a1, gated)
     runup.direction_cue(a2, gated)

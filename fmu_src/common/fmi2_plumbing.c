@@ -27,13 +27,6 @@ void fmu_emit(const ModelInstance *comp, fmi2Status status, const char *category
                      out);
 }
 
-#define ALL_STATES (ST_INSTANTIATED | ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS | \
-                    ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR)
-#define AFTER_INIT (ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS | ST_STEP_COMPLETE | \
-                    ST_TERMINATED | ST_ERROR)
-
-enum { ME_ONLY = 1, CS_ONLY = 2, BOTH = 3 };
-
 /* Validate instance pointer, interface kind and life state. */
 static int allowed(const ModelInstance *comp, const char *fn, int mask, int kinds) {
     if (!comp) return 0;

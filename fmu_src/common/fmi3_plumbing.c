@@ -25,15 +25,8 @@ void fmu_emit(const ModelInstance *comp, fmi2Status status, const char *category
     logger(comp->env3, (fmi3Status)status, category, msg);
 }
 
-/* ---------- state masks (FMI 3.0 sec 3.2 Model Exchange, sec 4.2 Co-Simulation without
+/* ---------- state checks (FMI 3.0 sec 3.2 Model Exchange, sec 4.2 Co-Simulation without
  * Event Mode) ---------- */
-
-#define ALL_STATES (ST_INSTANTIATED | ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS | \
-                    ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR)
-#define AFTER_INIT (ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS | ST_STEP_COMPLETE | \
-                    ST_TERMINATED | ST_ERROR)
-
-enum { ME_ONLY = 1, CS_ONLY = 2, BOTH = 3 };
 
 /* Validate instance pointer, interface kind and life state. */
 static int allowed_kind(const ModelInstance *comp, const char *fn, int mask, int kinds) {

@@ -47,6 +47,14 @@ typedef enum {
     ST_ERROR = 1 << 6
 } LifeState;
 
+/* Masks of the states a function of fmi2_plumbing.c / fmi3_plumbing.c is allowed in, and the
+ * interface kinds it exists for. */
+#define ALL_STATES (ST_INSTANTIATED | ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS | \
+                    ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR)
+#define AFTER_INIT (ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS | ST_STEP_COMPLETE | \
+                    ST_TERMINATED | ST_ERROR)
+enum { ME_ONLY = 1, CS_ONLY = 2, BOTH = 3 };
+
 #define MODEL_MEMORY 8
 #define STATE_MAGIC 0x544D4443u /* "TMDC" */
 

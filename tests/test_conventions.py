@@ -4,8 +4,6 @@ and stated by every output (JSON field, same-stem JSON next to every CSV, plot t
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,8 +11,8 @@ import pytest
 
 from pyfmu_wrapper import cli, conventions, plots, relations
 from pyfmu_wrapper.analysis import frc
+from tests import examples_run
 
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 A = 0.02955                        # eq 14 as printed, independent of the module's constant
 LABEL = {"as_printed": "A as printed (0.02955 m)", "paper_scale": "(0.014775 m)"}
 
@@ -167,10 +165,7 @@ def test_runup_verb_states_the_convention(tmp_path):
 
 
 def run_example(script: str, *args: str) -> str:
-    proc = subprocess.run([sys.executable, str(EXAMPLES / script), *args], capture_output=True,
-                          text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    return proc.stdout
+    return examples_run.run_example(script, *args, timeout=300)
 
 
 def test_one_frc_example_states_the_convention_and_refines_its_peak(tmp_path):
@@ -199,9 +194,9 @@ def test_pair_example_states_the_convention(tmp_path):
 
 
 def test_envelope_example_refuses_both_options(tmp_path):
-    proc = subprocess.run([sys.executable, str(EXAMPLES / "envelope.py"), "--convention",
-                           "as_printed", "--crank-amplitude", "0.01", "--out", str(tmp_path)],
-                          capture_output=True, text=True, timeout=120)
+    proc = examples_run.example_process("envelope.py", "--convention", "as_printed",
+                                        "--crank-amplitude", "0.01", "--out", str(tmp_path),
+                                        timeout=120)
     assert proc.returncode != 0
     assert "--convention as_printed and --crank-amplitude 0.01" in proc.stderr
 

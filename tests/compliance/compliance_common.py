@@ -1,11 +1,13 @@
-"""Shared helpers of the compliance suite: the FMUs under test and the summary marker."""
+"""Shared helpers of the compliance suite: the FMUs under test, the summary marker and the
+base of the random call-sequence machines."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TypeVar
+from typing import Protocol, TypeVar
 
 import pytest
+from hypothesis.stateful import RuleBasedStateMachine, precondition, rule
 
 from pyfmu_wrapper import fmus
 
@@ -39,3 +41,21 @@ def fmu_file(identifier: str, fmi_version: int = 2) -> str:
     """Path of an FMU in build/fmus (fmus/fmi3 for FMI 3.0) as a string fmus.info accepts."""
     sub = "fmus" if fmi_version == 2 else "fmus/fmi3"
     return str(fmus.build_dir() / sub / f"{identifier}.fmu")
+
+
+class Instance(Protocol):
+    def free(self) -> None: ...
+
+
+class InstanceMachine(RuleBasedStateMachine):
+    """Base of the hypothesis machines that drive at most one FMU instance at a time,
+    self.inst (None while there is none); its rule free() ends that instance."""
+
+    inst: Instance | None
+
+    @precondition(lambda self: self.inst is not None)
+    @rule()
+    def free(self) -> None:
+        assert self.inst is not None
+        self.inst.free()
+        self.inst = None

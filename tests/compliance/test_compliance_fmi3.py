@@ -5,10 +5,11 @@ refusal, FMU state replay."""
 from __future__ import annotations
 
 from ctypes import byref, c_bool, c_double, c_size_t, c_uint, c_void_p
+from typing import Self
 
 import numpy as np
 import pytest
-from compliance_common import FMI3_IDS, check, fmu_file
+from compliance_common import FMI3_IDS, InstanceMachine, check, fmu_file
 from fmpy.fmi3 import (
     FMU3Model,
     FMU3Slave,
@@ -17,6 +18,9 @@ from fmpy.fmi3 import (
     fmi3LogMessageCallback,
     fmi3UnlockPreemptionCallback,
 )
+from hypothesis import HealthCheck, settings
+from hypothesis import strategies as st
+from hypothesis.stateful import RuleBasedStateMachine, precondition, rule, run_state_machine_as_test
 
 from pyfmu_wrapper import fmus
 
@@ -37,6 +41,10 @@ SPEC3 = {
 
 
 class Fmu3:
+    """An FMI 3.0 Co-Simulation instance driven through the raw functions."""
+
+    RUN_STATE = "stepMode"  # where drive() leaves an instance that has run
+
     def __init__(self, fmu: str, token: str | None = None) -> None:
         fi = fmus.info(fmu_file(fmu, 3))
         self.md = fi.md
@@ -46,6 +54,17 @@ class Fmu3:
                                instanceName="compliance3")
         self.f = self.slave._functions
         self.time = 0.0
+
+    @classmethod
+    def opened(cls, fmu: str) -> Self:
+        """An instance of fmu, instantiated."""
+        inst = cls(fmu)
+        inst.instantiate()
+        return inst
+
+    @property
+    def component(self) -> c_void_p:
+        return self.slave.component
 
     def log(self, env, status, category, message) -> None:
         self.messages.append((status, message.decode(errors="replace")))
@@ -101,14 +120,14 @@ class Fmu3:
         self.slave.freeInstance()
 
 
-@check("FMI 3.0 call sequence")
-@pytest.mark.parametrize("fmu", FMI3_IDS)
-def test_fmi3_call_sequences(fmu: str) -> None:
+def call_sequence_failures(fmu: str, instance: type[Fmu3] | type[Fmu3Me],
+                           states: tuple[str, ...], spec: dict[str, set[str]]) -> list[str]:
+    """Each function of spec called in each of the states on a fresh instance: what broke
+    the spec (an allowed call not fmi3OK, a forbidden one not fmi3Error with a message)."""
     failures = []
-    for state in STATES:
-        for name, allowed in SPEC3.items():
-            inst = Fmu3(fmu)
-            inst.instantiate()
+    for state in states:
+        for name, allowed in spec.items():
+            inst = instance.opened(fmu)
             inst.drive(state)
             n = len(inst.messages)
             st = inst.call(name)
@@ -118,6 +137,13 @@ def test_fmi3_call_sequences(fmu: str) -> None:
             if state not in allowed and (st != ERROR or not any(m[0] == ERROR for m in new)):
                 failures.append(f"{name} in {state}: expected fmi3Error + message, got {st}")
             inst.free()
+    return failures
+
+
+@check("FMI 3.0 call sequence")
+@pytest.mark.parametrize("fmu", FMI3_IDS)
+def test_fmi3_call_sequences(fmu: str) -> None:
+    failures = call_sequence_failures(fmu, Fmu3, STATES, SPEC3)
     assert not failures, "\n".join(failures)
 
 
@@ -174,7 +200,10 @@ SPEC3_ME = {
 
 
 class Fmu3Me:
-    """An FMI 3.0 Model Exchange instance driven through the raw functions."""
+    """An FMI 3.0 Model Exchange instance driven through the raw functions, instantiated on
+    construction."""
+
+    RUN_STATE = "continuousTimeMode"  # where drive() leaves an instance that has run
 
     def __init__(self, fmu: str) -> None:
         fi = fmus.info(fmu_file(fmu, 3))
@@ -186,6 +215,15 @@ class Fmu3Me:
         self.f = self.model._functions
         self.model.instantiate(logMessage=self.log)
         self.n = len(self.md.derivatives)
+
+    @classmethod
+    def opened(cls, fmu: str) -> Self:
+        """An instance of fmu, instantiated."""
+        return cls(fmu)
+
+    @property
+    def component(self) -> c_void_p:
+        return self.model.component
 
     def log(self, env, status, category, message) -> None:
         self.messages.append((status, message.decode(errors="replace")))
@@ -259,19 +297,7 @@ class Fmu3Me:
 @check("FMI 3.0 ME call sequence")
 @pytest.mark.parametrize("fmu", FMI3_IDS)
 def test_fmi3_model_exchange_call_sequences(fmu: str) -> None:
-    failures = []
-    for state in ME_STATES:
-        for name, allowed in SPEC3_ME.items():
-            inst = Fmu3Me(fmu)
-            inst.drive(state)
-            n = len(inst.messages)
-            st = inst.call(name)
-            new = inst.messages[n:]
-            if state in allowed and st != OK:
-                failures.append(f"{name} in {state}: {st} {new}")
-            if state not in allowed and (st != ERROR or not any(m[0] == ERROR for m in new)):
-                failures.append(f"{name} in {state}: expected fmi3Error + message, got {st}")
-            inst.free()
+    failures = call_sequence_failures(fmu, Fmu3Me, ME_STATES, SPEC3_ME)
     assert not failures, "\n".join(failures)
 
 
@@ -353,8 +379,7 @@ def test_fmi3_serialized_state_replays_bit_identically(fmu: str) -> None:
             out.append(inst.slave.getFloat64(vrs))
         return np.array(out)
 
-    a = Fmu3(fmu)
-    a.instantiate()
+    a = Fmu3.opened(fmu)
     a.slave.enterInitializationMode(startTime=0.0)
     states = [v.valueReference for v in a.md.modelVariables
               if v.initial == "exact" and v.causality == "output"]
@@ -363,8 +388,7 @@ def test_fmi3_serialized_state_replays_bit_identically(fmu: str) -> None:
     run(a, 0.0, 100)
     blob = a.slave.serializeFMUState(a.slave.getFMUState())
     ref = run(a, 0.1, 150)
-    b = Fmu3(fmu)
-    b.instantiate()
+    b = Fmu3.opened(fmu)
     s = b.slave.deserializeFMUState(blob)
     b.slave.setFMUState(s)
     b.slave.freeFMUState(s)
@@ -375,17 +399,67 @@ def test_fmi3_serialized_state_replays_bit_identically(fmu: str) -> None:
     b.free()
 
 
-def _fmi3_machine(fmu: str):
-    from hypothesis import strategies as st
-    from hypothesis.stateful import RuleBasedStateMachine, precondition, rule
+REALS = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
+                  st.sampled_from([0.0, 1e-3, -1e-3, 1e300, float("nan")]))
+RANDOM_SETTINGS = settings(max_examples=15, stateful_step_count=30, deadline=None,
+                           derandomize=True, database=None,
+                           suppress_health_check=[HealthCheck.too_slow])
 
-    reals = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
-                      st.sampled_from([0.0, 1e-3, -1e-3, 1e300, float("nan")]))
 
-    class Fmi3Calls(RuleBasedStateMachine):
+class CsRules:
+    """Rules of the Co-Simulation machine only (mixed into fmi3_machine's, which has inst
+    and _check): raw fmi3GetFloat64 and fmi3DoStep."""
+
+    inst: Fmu3 | None
+
+    @precondition(lambda self: self.inst is not None)
+    @rule(vr=st.integers(0, 100), n_values=st.integers(0, 2))
+    def get_float64(self, vr: int, n_values: int) -> None:
+        assert self.inst is not None
+        f = self.inst.f["fmi3GetFloat64"]
+        self._check(f(self.inst.component, (c_uint * 1)(vr), 1, (c_double * 2)(), n_values))
+
+    @precondition(lambda self: self.inst is not None)
+    @rule(t=REALS, h=REALS)
+    def do_step(self, t: float, h: float) -> None:
+        assert self.inst is not None
+        b1, b2, b3, last = c_bool(), c_bool(), c_bool(), c_double()
+        self._check(self.inst.f["fmi3DoStep"](self.inst.component, t, h, False, byref(b1),
+                                              byref(b2), byref(b3), byref(last)))
+
+
+class MeRules:
+    """Rules of the Model Exchange machine only (mixed into fmi3_machine's, which has inst
+    and _check): fmi3SetTime, continuous-state vectors of the right and the wrong length."""
+
+    inst: Fmu3Me | None
+
+    @precondition(lambda self: self.inst is not None)
+    @rule(t=REALS)
+    def set_time(self, t: float) -> None:
+        assert self.inst is not None
+        self._check(self.inst.f["fmi3SetTime"](self.inst.component, t))
+
+    @precondition(lambda self: self.inst is not None)
+    @rule(x=REALS, n_extra=st.integers(-1, 1))
+    def states_and_derivatives(self, x: float, n_extra: int) -> None:
+        assert self.inst is not None
+        c, n = self.inst.component, max(self.inst.n + n_extra, 0)
+        xs = (c_double * (self.inst.n + 1))(*([x] * (self.inst.n + 1)))
+        self._check(self.inst.f["fmi3SetContinuousStates"](c, xs, n))
+        self._check(self.inst.f["fmi3GetContinuousStateDerivatives"](c, xs, n))
+
+
+def fmi3_machine(fmu: str, instance: type[Fmu3] | type[Fmu3Me], spec: dict[str, set[str]],
+                 rules: type[CsRules] | type[MeRules]) -> type[RuleBasedStateMachine]:
+    """Random call sequences on instances of fmu: the functions of spec in any state, raw
+    fmi3SetFloat64 with any value reference and value, the kind's own rules; every status
+    legal, every fmi3Error logged, and fmi3Reset then a complete run work at the end."""
+
+    class Fmi3Calls(rules, InstanceMachine):
         def __init__(self) -> None:
             super().__init__()
-            self.inst: Fmu3 | None = None
+            self.inst: Fmu3 | Fmu3Me | None = None
             self.seen = 0
 
         def _check(self, status: int) -> None:
@@ -399,147 +473,41 @@ def _fmi3_machine(fmu: str):
         @precondition(lambda self: self.inst is None)
         @rule()
         def instantiate(self) -> None:
-            self.inst = Fmu3(fmu)
-            self.inst.instantiate()
+            self.inst = instance.opened(fmu)
             self.seen = 0
 
         @precondition(lambda self: self.inst is not None)
-        @rule(name=st.sampled_from(sorted(SPEC3)))
+        @rule(name=st.sampled_from(sorted(spec)))
         def call(self, name: str) -> None:
             assert self.inst is not None
             self._check(self.inst.call(name))
 
         @precondition(lambda self: self.inst is not None)
-        @rule(vr=st.integers(0, 100), value=reals)
+        @rule(vr=st.integers(0, 100), value=REALS)
         def set_float64(self, vr: int, value: float) -> None:
             assert self.inst is not None
-            f = self.inst.f["fmi3SetFloat64"]
-            self._check(f(self.inst.slave.component, (c_uint * 1)(vr), 1,
-                          (c_double * 1)(value), 1))
-
-        @precondition(lambda self: self.inst is not None)
-        @rule(vr=st.integers(0, 100), n_values=st.integers(0, 2))
-        def get_float64(self, vr: int, n_values: int) -> None:
-            assert self.inst is not None
-            f = self.inst.f["fmi3GetFloat64"]
-            self._check(f(self.inst.slave.component, (c_uint * 1)(vr), 1, (c_double * 2)(),
-                          n_values))
-
-        @precondition(lambda self: self.inst is not None)
-        @rule(t=reals, h=reals)
-        def do_step(self, t: float, h: float) -> None:
-            assert self.inst is not None
-            b1, b2, b3, last = c_bool(), c_bool(), c_bool(), c_double()
-            self._check(self.inst.f["fmi3DoStep"](self.inst.slave.component, t, h, False,
-                                                  byref(b1), byref(b2), byref(b3),
-                                                  byref(last)))
-
-        @precondition(lambda self: self.inst is not None)
-        @rule()
-        def free(self) -> None:
-            assert self.inst is not None
-            self.inst.free()
-            self.inst = None
+            self._check(self.inst.f["fmi3SetFloat64"](self.inst.component, (c_uint * 1)(vr), 1,
+                                                      (c_double * 1)(value), 1))
 
         def teardown(self) -> None:
             if self.inst is not None:
                 assert self.inst.call("fmi3Reset") == OK
-                self.inst.time = 0.0
-                self.inst.drive("stepMode")
+                self.inst.drive(instance.RUN_STATE)
                 self.inst.free()
 
+    Fmi3Calls.__name__ = f"{instance.__name__}Calls"
     return Fmi3Calls
 
 
 @check("FMI 3.0 random call sequences")
 @pytest.mark.parametrize("fmu", FMI3_IDS)
 def test_fmi3_random_call_sequences(fmu: str) -> None:
-    from hypothesis import HealthCheck, settings
-    from hypothesis.stateful import run_state_machine_as_test
-
-    run_state_machine_as_test(_fmi3_machine(fmu), settings=settings(
-        max_examples=15, stateful_step_count=30, deadline=None, derandomize=True,
-        database=None, suppress_health_check=[HealthCheck.too_slow]))
-
-
-def _fmi3_me_machine(fmu: str):
-    from hypothesis import strategies as st
-    from hypothesis.stateful import RuleBasedStateMachine, precondition, rule
-
-    reals = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
-                      st.sampled_from([0.0, 1e-3, -1e-3, 1e300, float("nan")]))
-
-    class Fmi3MeCalls(RuleBasedStateMachine):
-        def __init__(self) -> None:
-            super().__init__()
-            self.inst: Fmu3Me | None = None
-            self.seen = 0
-
-        def _check(self, status: int) -> None:
-            assert self.inst is not None
-            assert 0 <= status <= ERROR, f"illegal status {status}"
-            new = self.inst.messages[self.seen:]
-            self.seen = len(self.inst.messages)
-            if status == ERROR:
-                assert any(m[0] == ERROR for m in new), f"fmi3Error without a message: {new}"
-
-        @precondition(lambda self: self.inst is None)
-        @rule()
-        def instantiate(self) -> None:
-            self.inst = Fmu3Me(fmu)
-            self.seen = 0
-
-        @precondition(lambda self: self.inst is not None)
-        @rule(name=st.sampled_from(sorted(SPEC3_ME)))
-        def call(self, name: str) -> None:
-            assert self.inst is not None
-            self._check(self.inst.call(name))
-
-        @precondition(lambda self: self.inst is not None)
-        @rule(t=reals)
-        def set_time(self, t: float) -> None:
-            assert self.inst is not None
-            self._check(self.inst.f["fmi3SetTime"](self.inst.model.component, t))
-
-        @precondition(lambda self: self.inst is not None)
-        @rule(x=reals, n_extra=st.integers(-1, 1))
-        def states_and_derivatives(self, x: float, n_extra: int) -> None:
-            assert self.inst is not None
-            c, n = self.inst.model.component, max(self.inst.n + n_extra, 0)
-            xs = (c_double * (self.inst.n + 1))(*([x] * (self.inst.n + 1)))
-            self._check(self.inst.f["fmi3SetContinuousStates"](c, xs, n))
-            self._check(self.inst.f["fmi3GetContinuousStateDerivatives"](c, xs, n))
-
-        @precondition(lambda self: self.inst is not None)
-        @rule(vr=st.integers(0, 100), value=reals)
-        def set_float64(self, vr: int, value: float) -> None:
-            assert self.inst is not None
-            self._check(self.inst.f["fmi3SetFloat64"](self.inst.model.component,
-                                                      (c_uint * 1)(vr), 1,
-                                                      (c_double * 1)(value), 1))
-
-        @precondition(lambda self: self.inst is not None)
-        @rule()
-        def free(self) -> None:
-            assert self.inst is not None
-            self.inst.free()
-            self.inst = None
-
-        def teardown(self) -> None:
-            if self.inst is not None:
-                assert self.inst.call("fmi3Reset") == OK
-                self.inst.drive("continuousTimeMode")
-                self.inst.free()
-
-    return Fmi3MeCalls
+    run_state_machine_as_test(fmi3_machine(fmu, Fmu3, SPEC3, CsRules),
+                              settings=RANDOM_SETTINGS)
 
 
 @check("FMI 3.0 ME random call sequences")
 @pytest.mark.parametrize("fmu", FMI3_IDS)
 def test_fmi3_model_exchange_random_call_sequences(fmu: str) -> None:
-    from hypothesis import HealthCheck, settings
-    from hypothesis.stateful import run_state_machine_as_test
-
-    run_state_machine_as_test(_fmi3_me_machine(fmu), settings=settings(
-        max_examples=15, stateful_step_count=30, deadline=None, derandomize=True,
-        database=None, suppress_health_check=[HealthCheck.too_slow]))
+    run_state_machine_as_test(fmi3_machine(fmu, Fmu3Me, SPEC3_ME, MeRules),
+                              settings=RANDOM_SETTINGS)

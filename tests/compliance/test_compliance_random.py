@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 from ctypes import byref, c_double
 
-from compliance_common import FMU_IDS, check
+from compliance_common import FMU_IDS, InstanceMachine, check
 from fmi2_driver import DISCARD, ERROR, FATAL, OK, SPEC_MASKS, Library, Raw
 from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
@@ -21,7 +21,7 @@ WEIRD_REALS = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
 
 
 def machine_for(fmu: str) -> type[RuleBasedStateMachine]:
-    class FmiCalls(RuleBasedStateMachine):
+    class FmiCalls(InstanceMachine):
         def __init__(self) -> None:
             super().__init__()
             if fmu not in _LIBS:
@@ -79,13 +79,6 @@ def machine_for(fmu: str) -> type[RuleBasedStateMachine]:
         def set_time_anything(self, t: float) -> None:
             assert self.inst is not None
             self._check(self.inst.call("fmi2SetTime", c_double(t)))
-
-        @precondition(lambda self: self.inst is not None)
-        @rule()
-        def free(self) -> None:
-            assert self.inst is not None
-            self.inst.free()
-            self.inst = None
 
         @invariant()
         def still_answers(self) -> None:

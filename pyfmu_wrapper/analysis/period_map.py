@@ -13,8 +13,14 @@ equations:
 
 Both share :class:`PeriodMap`: ``T`` [s], ``states`` (names of the components of z),
 ``evaluations`` (restarts so far), ``__call__(z) -> P(z)``, ``sample(z, n)`` (the orbit from
-z at n + 1 points over one period), ``tmd_setting()`` (the inertance and damping the FMUs
-apply) and ``free()``.
+z at n + 1 points over one period), ``flow(z, parameter)`` (P(z) with its derivatives, a
+:class:`Flow`), ``tmd_setting()`` (the inertance and damping the FMUs apply) and ``free()``.
+
+Derivatives of the period map (:meth:`PeriodMap.flow`): the monodromy matrix
+dP/dz and dP/dp for one parameter p. P depends on p through the equations and, for
+p = speed_rpm, through the period T(s) = 60 / s as well:
+dP/ds = (d z(t)/ds at fixed t = T) + f(z(T)) dT/ds. The base class forms them by forward
+differences (n + 1 extra period maps; :data:`FD_STEP`).
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -30,6 +37,33 @@ from ..relations import forcing_period
 
 #: the states every rig model has: main mass x, v and the TMD's u = y - x, u'
 CORE_STATES = ("x", "v", "relative_displacement", "relative_velocity")
+
+#: forward-difference step of :meth:`PeriodMap.flow`, relative: state j is perturbed by
+#: FD_STEP * max(|z_j|, mean |z|, 1e-9), the parameter by FD_STEP * max(|p|, 1). With the
+#: FMUs' integration error ~ rtol 1e-8 near 1e-6 gives a derivative error ~ 1e-2 * rtol / FD_STEP
+#: + FD_STEP (truncation) relative: ~1e-4..1e-6.
+FD_STEP = 1e-6
+
+
+@dataclass(frozen=True)
+class Flow:
+    """The period map at z with its first derivatives.
+
+    z_end: P(z), the states one period after z (n,).
+    monodromy: dP/dz (n, n), row i = state i at T, column j = state j at t = 0 (Floquet
+        multipliers: its eigenvalues).
+    d_parameter: dP/dp (n,) for ``parameter``; for speed_rpm [per rpm] including the change
+        of the period, f(P(z)) dT/ds.
+    parameter: the name of p.
+    evaluations: period integrations this flow cost (1 when the FMU integrates the
+        variational equations, n + 2 by forward differences).
+    """
+
+    z_end: np.ndarray
+    monodromy: np.ndarray
+    d_parameter: np.ndarray
+    parameter: str
+    evaluations: int
 
 
 def state_names(identifier: str) -> list[str]:
@@ -72,6 +106,38 @@ class PeriodMap(ABC):
     def free(self) -> None:
         """Release what the map owns (a second call does nothing)."""
 
+    @abstractmethod
+    def parameter_value(self, parameter: str) -> float:
+        """The value of ``parameter`` the map applies (KeyError naming it if it has none)."""
+
+    @abstractmethod
+    def map_with(self, z: np.ndarray, parameter: str, value: float) -> np.ndarray:
+        """P(z) with ``parameter`` set to ``value`` for this one evaluation (speed_rpm: over
+        the period 60 / value); the map is left as it was."""
+
+    def flow(self, z: np.ndarray, parameter: str = "speed_rpm") -> Flow:
+        """P(z), dP/dz and dP/d``parameter`` by forward differences: n + 2 period maps
+        (steps: :data:`FD_STEP`)."""
+        z = np.asarray(z, dtype=float)
+        n = len(self.states)
+        if z.shape != (n,):
+            raise ValueError(f"z: {n} states expected, got shape {z.shape}")
+        p = self.parameter_value(parameter)
+        before = self.evaluations
+        z_end = np.asarray(self(z), dtype=float)
+        floor = max(float(np.mean(np.abs(z))), 1e-9)
+        phi = np.empty((n, n))
+        for j in range(n):
+            dz = FD_STEP * max(abs(float(z[j])), floor)
+            zp = z.copy()
+            zp[j] += dz
+            phi[:, j] = (np.asarray(self(zp), dtype=float) - z_end) / ((z[j] + dz) - z[j])
+        dp = FD_STEP * max(abs(p), 1.0)
+        d_par = (np.asarray(self.map_with(z, parameter, p + dp), dtype=float) - z_end) / (
+            (p + dp) - p)
+        return Flow(z_end=z_end, monodromy=phi, d_parameter=d_par, parameter=parameter,
+                    evaluations=self.evaluations - before)
+
 
 class FmuPeriodMap(PeriodMap):
     """Period map of one Co-Simulation FMU instance with a periodic forcing.
@@ -100,8 +166,32 @@ class FmuPeriodMap(PeriodMap):
             vals.append(float(value) if var.type == "Real" else
                         (bool(value) if var.type == "Boolean" else int(value)))
         self._groups = groups
+        self._values = {name: float(value) for name, value in
+                        {**fixed, "speed_rpm": speed_rpm}.items()}
         self._state_vrs = [instance.vr(n) for n in self.states]
         self.evaluations = 0
+
+    def parameter_value(self, parameter: str) -> float:
+        if parameter not in self._values:
+            raise KeyError(f"{self.instance.info.md.modelName}: the period map does not set "
+                           f"{parameter!r}")
+        return self._values[parameter]
+
+    def map_with(self, z: np.ndarray, parameter: str, value: float) -> np.ndarray:
+        var = self.instance.info.variables[parameter]
+        if var.type != "Real":
+            raise TypeError(f"{parameter!r} is {var.type}, a derivative needs a Real")
+        self.parameter_value(parameter)
+        vrs, vals = self._groups["Real"]
+        k = vrs.index(var.valueReference)
+        old, old_T = vals[k], self.T
+        vals[k] = float(value)
+        if parameter == "speed_rpm":
+            self.T = forcing_period(float(value))
+        try:
+            return self(z)
+        finally:
+            vals[k], self.T = old, old_T
 
     def _restart(self, z: np.ndarray) -> None:
         fmu = self.instance.fmu
@@ -177,10 +267,52 @@ class CosimPeriodMap(PeriodMap):
             raise KeyError(f"co-simulation: unknown parameter(s) {sorted(unknown)}")
         self._sp = {k: v for k, v in params.items() if k in structure}
         self._tp = {k: v for k, v in params.items() if k in tmd}
+        self._scheme = scheme
         self.pair = cosim_pair(scheme, self.h, self._sp, self._tp)
         self.speed_rpm, self.cvt_ratio = speed_rpm, cvt_ratio
         self.states = list(CORE_STATES)
         self.evaluations = 0
+
+    def parameter_value(self, parameter: str) -> float:
+        if parameter == "speed_rpm":
+            return float(self.speed_rpm)
+        if parameter == "cvt_ratio":
+            return float(self.cvt_ratio)
+        if parameter in self._sp:
+            return float(self._sp[parameter])
+        if parameter in self._tp:
+            return float(self._tp[parameter])
+        raise KeyError(f"co-simulation: the period map does not set {parameter!r}")
+
+    def map_with(self, z: np.ndarray, parameter: str, value: float) -> np.ndarray:
+        """P(z) at a changed parameter: speed_rpm and the model parameters on a temporary
+        pair (speed: the same number of macro steps over the changed period), cvt_ratio on
+        this pair."""
+        self.parameter_value(parameter)
+        if parameter == "cvt_ratio":
+            old = self.cvt_ratio
+            self.cvt_ratio = float(value)
+            try:
+                return self(z)
+            finally:
+                self.cvt_ratio = old
+        sp, tp, speed = dict(self._sp), dict(self._tp), self.speed_rpm
+        if parameter == "speed_rpm":
+            speed = float(value)
+        elif parameter in sp:
+            sp[parameter] = float(value)
+        else:
+            tp[parameter] = float(value)
+        T = forcing_period(speed)
+        pair = cosim_pair(self._scheme, T / self.steps, sp, tp)
+        try:
+            pair.reset(speed, self.cvt_ratio,
+                       initial_state=dict(zip(self.states, map(float, z), strict=True)))
+            self.evaluations += 1
+            rec = pair.run(T, record_every=self.steps)
+        finally:
+            pair.free()
+        return np.array([rec[n][-1] for n in self.states])
 
     def _run(self, z: np.ndarray, record_every: int) -> dict:
         self.pair.reset(self.speed_rpm, self.cvt_ratio,

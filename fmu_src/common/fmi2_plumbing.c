@@ -159,6 +159,8 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     fmi2Status st2 = model_check_inputs(comp, 0);
     if (st2 > fmi2Warning) return st2;
     model_update(comp);
+    fmi2Status st3 = core_start_sensitivities(comp, "fmi2ExitInitializationMode");
+    if (st3 > fmi2Warning) return st3;
     comp->s.step_start = comp->s.time;
     comp->s.life = comp->s.is_cosim ? ST_STEP_COMPLETE : ST_EVENT;
     return st > st2 ? st : st2;

@@ -173,6 +173,8 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
     fmi2Status st2 = model_check_inputs(comp, 0);
     if (st2 > fmi2Warning) return (fmi3Status)st2;
     model_update(comp);
+    fmi2Status st3 = core_start_sensitivities(comp, "fmi3ExitInitializationMode");
+    if (st3 > fmi2Warning) return (fmi3Status)st3;
     comp->s.step_start = comp->s.time;
     comp->s.life = ST_STEP_COMPLETE;
     return (fmi3Status)(st > st2 ? st : st2);

@@ -143,6 +143,9 @@ int core_must_be_finite(unsigned vr);
 /* value reference of the first Real of comp that is not a parameter or an input and is
  * not finite, or -1 */
 int core_first_nonfinite(const ModelInstance *comp);
+/* At exitInitializationMode: with solver_sensitivities, S = [I | 0] in the sensitivity
+ * outputs (fmi2Error naming fn if the model has none or the instance is Model Exchange). */
+fmi2Status core_start_sensitivities(ModelInstance *comp, const char *fn);
 fmi2Status core_do_step(ModelInstance *comp, const char *fn, double t0, double h);
 /* Directional derivative of the unknowns (state derivatives, Real outputs) for the seed of
  * the knowns (time, states, Real inputs), internal value references; vr_base is added to

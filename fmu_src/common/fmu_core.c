@@ -336,6 +336,126 @@ static void cs_rhs(const void *ctx, double t, const double *y, double *f, double
     model_rhs(((const RhsCtx *)ctx)->comp, t, y, f, J, ft);
 }
 
+/* ---- sensitivities (rosenbrock.h: ros_integrate_sens) ----
+ * The model's outputs monodromy (N_STATES x N_STATES, row-major), speed_sensitivity and
+ * ratio_sensitivity (N_STATES each) hold S = d z(t) / d(z0, speed_rpm, applied_cvt_ratio):
+ * z0 = the states at exitInitializationMode (S = [I | 0] there), parameters at fixed t. */
+#if defined(LEN_monodromy)
+#ifdef LEN_speed_sensitivity
+#define HAS_SPEED 1
+#else
+#define HAS_SPEED 0
+#endif
+#ifdef LEN_ratio_sensitivity
+#define HAS_RATIO 1
+#else
+#define HAS_RATIO 0
+#endif
+#define SENS_NP (HAS_SPEED + HAS_RATIO)
+#define SENS_M (N_STATES + SENS_NP)
+
+typedef struct {
+    const ModelInstance *comp;
+    ModelInstance shifted[SENS_NP > 0 ? SENS_NP : 1][2]; /* parameter k at +dp, -dp */
+} SensRhsCtx;
+
+static double *sens_parameter(ModelInstance *c, int k) {
+#if HAS_SPEED
+    if (k == 0) return &c->s.v.speed_rpm;
+#endif
+#if HAS_RATIO
+    if (k == HAS_SPEED) return &c->s.v.applied_cvt_ratio;
+#endif
+    (void)c; (void)k;
+    return NULL;
+}
+
+static void sens_prhs(const void *ctx, int k, int side, double t, const double *y,
+                      double *f) {
+    const SensRhsCtx *c = (const SensRhsCtx *)ctx;
+    model_rhs(&c->shifted[k][side > 0 ? 0 : 1], t, y, f, NULL, NULL);
+}
+
+static void sens_rhs(const void *ctx, double t, const double *y, double *f, double *J,
+                     double *ft) {
+    model_rhs(((const SensRhsCtx *)ctx)->comp, t, y, f, J, ft);
+}
+
+/* S (N_STATES x SENS_M) from / to the output arrays */
+static void sens_gather(const ModelVariables *v, double *S) {
+    for (int i = 0; i < N_STATES; i++) {
+        for (int j = 0; j < N_STATES; j++) S[i * SENS_M + j] = v->monodromy[i * N_STATES + j];
+#if HAS_SPEED
+        S[i * SENS_M + N_STATES] = v->speed_sensitivity[i];
+#endif
+#if HAS_RATIO
+        S[i * SENS_M + N_STATES + HAS_SPEED] = v->ratio_sensitivity[i];
+#endif
+    }
+}
+
+static void sens_scatter(ModelVariables *v, const double *S) {
+    for (int i = 0; i < N_STATES; i++) {
+        for (int j = 0; j < N_STATES; j++) v->monodromy[i * N_STATES + j] = S[i * SENS_M + j];
+#if HAS_SPEED
+        v->speed_sensitivity[i] = S[i * SENS_M + N_STATES];
+#endif
+#if HAS_RATIO
+        v->ratio_sensitivity[i] = S[i * SENS_M + N_STATES + HAS_SPEED];
+#endif
+    }
+}
+
+static void sens_identity(ModelVariables *v) {
+    double S[N_STATES * SENS_M];
+    for (int i = 0; i < N_STATES * SENS_M; i++) S[i] = 0.0;
+    for (int i = 0; i < N_STATES; i++) S[i * SENS_M + i] = 1.0;
+    sens_scatter(v, S);
+}
+
+static int sens_integrate(ModelInstance *comp, double *x, double t0, double t1,
+                          RosOptions *opt) {
+    SensRhsCtx ctx;
+    ctx.comp = comp;
+    double dp[SENS_NP > 0 ? SENS_NP : 1], nominal[SENS_M];
+    for (int i = 0; i < N_STATES; i++) nominal[i] = STATE_NOMINALS[i];
+    for (int k = 0; k < SENS_NP; k++) {
+        const double p = *sens_parameter(comp, k);
+        dp[k] = 1e-5 * fmax(fabs(p), 1.0);
+        nominal[N_STATES + k] = fmax(fabs(p), 1e-3);
+        for (int side = 0; side < 2; side++) {
+            ctx.shifted[k][side] = *comp;
+            double *q = sens_parameter(&ctx.shifted[k][side], k);
+            *q = side == 0 ? p + dp[k] : p - dp[k];
+        }
+        /* the difference actually represented in double precision */
+        dp[k] = 0.5 * (*sens_parameter(&ctx.shifted[k][0], k) -
+                       *sens_parameter(&ctx.shifted[k][1], k));
+    }
+    double S[N_STATES * SENS_M];
+    sens_gather(&comp->s.v, S);
+    RosSensitivity sens = {SENS_NP, sens_prhs, dp, nominal, S, 0};
+    const int rc = ros_integrate_sens(sens_rhs, &ctx, N_STATES, x, t0, t1, &comp->s.h_solver,
+                                      opt, &sens);
+    if (rc == 0) sens_scatter(&comp->s.v, S);
+    return rc;
+}
+#endif
+
+fmi2Status core_start_sensitivities(ModelInstance *comp, const char *fn) {
+    if (!comp->s.v.solver_sensitivities) return fmi2OK;
+#if defined(LEN_monodromy)
+    if (!comp->s.is_cosim)
+        return fmu_error(comp, "%s: solver_sensitivities = true needs a Co-Simulation "
+                               "instance (the sensitivities follow the internal solver)", fn);
+    sens_identity(&comp->s.v);
+    return fmi2OK;
+#else
+    return fmu_error(comp, "%s: solver_sensitivities = true: this model has no monodromy "
+                           "outputs", fn);
+#endif
+}
+
 fmi2Status core_do_step(ModelInstance *comp, const char *fn, double t0, double h) {
     if (!isfinite(h) || !(h > 0.0))
         return fmu_error(comp, "%s: communicationStepSize %g must be > 0", fn, h);
@@ -348,16 +468,36 @@ fmi2Status core_do_step(ModelInstance *comp, const char *fn, double t0, double h
     if (!isfinite(t0 + h) || !(t0 + h > t0))
         return fmu_error(comp, "%s: communicationStepSize %g does not advance the time %.17g "
                                "in double precision", fn, h, t0);
+    double x[N_STATES > 0 ? N_STATES : 1];
+#if defined(LEN_monodromy)
+    const int sensitivities = comp->s.v.solver_sensitivities;
+    double x_before[N_STATES];
+    if (sensitivities) core_gather_states(comp, x_before);
+#endif
     fmi2Status st = model_check_inputs(comp, 1);
     if (st > fmi2Warning) return st;
     comp->s.step_start = t0;
-    double x[N_STATES > 0 ? N_STATES : 1];
     core_gather_states(comp, x);
     RosOptions opt = {comp->s.v.solver_rtol, comp->s.v.solver_atol, 0.0, 10000000L, 0, 0};
     if (comp->s.h_solver <= 0.0) comp->s.h_solver = fmin(h, 1e-4);
-    RhsCtx ctx = {comp};
-    int rc = N_STATES > 0 ? ros_integrate(cs_rhs, &ctx, N_STATES, x, t0, t0 + h,
+    int rc;
+#if defined(LEN_monodromy)
+    if (sensitivities) {
+        /* an input change that makes the states jump (momentum-consistent ratio change) is
+         * not differentiated: the sensitivities restart from the states after the jump */
+        if (memcmp(x, x_before, sizeof x) != 0) {
+            sens_identity(&comp->s.v);
+            fmu_log(comp, fmi2OK, "logSolver", "%s: the states jump at t = %g (input "
+                    "change); the sensitivities restart there", fn, t0);
+        }
+        rc = sens_integrate(comp, x, t0, t0 + h, &opt);
+    } else
+#endif
+    {
+        RhsCtx ctx = {comp};
+        rc = N_STATES > 0 ? ros_integrate(cs_rhs, &ctx, N_STATES, x, t0, t0 + h,
                                           &comp->s.h_solver, &opt) : 0;
+    }
     comp->s.n_solver_steps += opt.n_steps;
     comp->s.n_solver_rejected += opt.n_rejected;
     if (rc != 0) {

@@ -341,34 +341,35 @@ static void cs_rhs(const void *ctx, double t, const double *y, double *f, double
  * ratio_sensitivity (N_STATES each) hold S = d z(t) / d(z0, speed_rpm, applied_cvt_ratio):
  * z0 = the states at exitInitializationMode (S = [I | 0] there), parameters at fixed t. */
 #if defined(LEN_monodromy)
+#define SENS_MAX_P 2
+/* relative step of df/dp (central differences): truncation ~ 1e-10 |p^2 d3f/dp3| / |df/dp|,
+ * rounding ~ 1e-11 |f| / |p df/dp| */
+#define SENS_PARAMETER_STEP 1e-5
+
+/* The parameters with sensitivities: speed_rpm (models with speed_sensitivity outputs),
+ * applied_cvt_ratio (with ratio_sensitivity outputs, when solver_ratio_sensitivity is set):
+ * their fields in v and their output arrays; returns how many. */
+static int sens_parameters(ModelVariables *v, double *field[SENS_MAX_P],
+                           double *out[SENS_MAX_P]) {
+    int np = 0;
 #ifdef LEN_speed_sensitivity
-#define HAS_SPEED 1
-#else
-#define HAS_SPEED 0
+    field[np] = &v->speed_rpm;
+    out[np++] = v->speed_sensitivity;
 #endif
 #ifdef LEN_ratio_sensitivity
-#define HAS_RATIO 1
-#else
-#define HAS_RATIO 0
+    if (v->solver_ratio_sensitivity) {
+        field[np] = &v->applied_cvt_ratio;
+        out[np++] = v->ratio_sensitivity;
+    }
 #endif
-#define SENS_NP (HAS_SPEED + HAS_RATIO)
-#define SENS_M (N_STATES + SENS_NP)
+    (void)v; (void)field; (void)out;
+    return np;
+}
 
 typedef struct {
     const ModelInstance *comp;
-    ModelInstance shifted[SENS_NP > 0 ? SENS_NP : 1][2]; /* parameter k at +dp, -dp */
+    ModelInstance shifted[SENS_MAX_P][2]; /* parameter k at p + dp, p - dp */
 } SensRhsCtx;
-
-static double *sens_parameter(ModelInstance *c, int k) {
-#if HAS_SPEED
-    if (k == 0) return &c->s.v.speed_rpm;
-#endif
-#if HAS_RATIO
-    if (k == HAS_SPEED) return &c->s.v.applied_cvt_ratio;
-#endif
-    (void)c; (void)k;
-    return NULL;
-}
 
 static void sens_prhs(const void *ctx, int k, int side, double t, const double *y,
                       double *f) {
@@ -381,64 +382,53 @@ static void sens_rhs(const void *ctx, double t, const double *y, double *f, doub
     model_rhs(((const SensRhsCtx *)ctx)->comp, t, y, f, J, ft);
 }
 
-/* S (N_STATES x SENS_M) from / to the output arrays */
-static void sens_gather(const ModelVariables *v, double *S) {
-    for (int i = 0; i < N_STATES; i++) {
-        for (int j = 0; j < N_STATES; j++) S[i * SENS_M + j] = v->monodromy[i * N_STATES + j];
-#if HAS_SPEED
-        S[i * SENS_M + N_STATES] = v->speed_sensitivity[i];
-#endif
-#if HAS_RATIO
-        S[i * SENS_M + N_STATES + HAS_SPEED] = v->ratio_sensitivity[i];
-#endif
-    }
-}
-
-static void sens_scatter(ModelVariables *v, const double *S) {
-    for (int i = 0; i < N_STATES; i++) {
-        for (int j = 0; j < N_STATES; j++) v->monodromy[i * N_STATES + j] = S[i * SENS_M + j];
-#if HAS_SPEED
-        v->speed_sensitivity[i] = S[i * SENS_M + N_STATES];
-#endif
-#if HAS_RATIO
-        v->ratio_sensitivity[i] = S[i * SENS_M + N_STATES + HAS_SPEED];
-#endif
-    }
-}
-
+/* monodromy = I, parameter sensitivities = 0 */
 static void sens_identity(ModelVariables *v) {
-    double S[N_STATES * SENS_M];
-    for (int i = 0; i < N_STATES * SENS_M; i++) S[i] = 0.0;
-    for (int i = 0; i < N_STATES; i++) S[i * SENS_M + i] = 1.0;
-    sens_scatter(v, S);
+    for (int i = 0; i < N_STATES * N_STATES; i++) v->monodromy[i] = 0.0;
+    for (int i = 0; i < N_STATES; i++) v->monodromy[i * N_STATES + i] = 1.0;
+#ifdef LEN_speed_sensitivity
+    for (int i = 0; i < N_STATES; i++) v->speed_sensitivity[i] = 0.0;
+#endif
+#ifdef LEN_ratio_sensitivity
+    for (int i = 0; i < N_STATES; i++) v->ratio_sensitivity[i] = 0.0;
+#endif
 }
 
 static int sens_integrate(ModelInstance *comp, double *x, double t0, double t1,
                           RosOptions *opt) {
     SensRhsCtx ctx;
     ctx.comp = comp;
-    double dp[SENS_NP > 0 ? SENS_NP : 1], nominal[SENS_M];
+    double *field[SENS_MAX_P], *out[SENS_MAX_P];
+    const int np = sens_parameters(&comp->s.v, field, out);
+    const int m = N_STATES + np;
+    double dp[SENS_MAX_P], nominal[N_STATES];
     for (int i = 0; i < N_STATES; i++) nominal[i] = STATE_NOMINALS[i];
-    for (int k = 0; k < SENS_NP; k++) {
-        const double p = *sens_parameter(comp, k);
-        dp[k] = 1e-5 * fmax(fabs(p), 1.0);
-        nominal[N_STATES + k] = fmax(fabs(p), 1e-3);
+    for (int k = 0; k < np; k++) {
+        const double p = *field[k];
+        const size_t offset = (size_t)((char *)field[k] - (char *)&comp->s.v);
+        double *shifted[2];
         for (int side = 0; side < 2; side++) {
             ctx.shifted[k][side] = *comp;
-            double *q = sens_parameter(&ctx.shifted[k][side], k);
-            *q = side == 0 ? p + dp[k] : p - dp[k];
+            shifted[side] = (double *)((char *)&ctx.shifted[k][side].s.v + offset);
+            *shifted[side] = p + (side == 0 ? 1.0 : -1.0) * SENS_PARAMETER_STEP *
+                                     fmax(fabs(p), 1.0);
         }
-        /* the difference actually represented in double precision */
-        dp[k] = 0.5 * (*sens_parameter(&ctx.shifted[k][0], k) -
-                       *sens_parameter(&ctx.shifted[k][1], k));
+        dp[k] = 0.5 * (*shifted[0] - *shifted[1]);  /* as represented in double precision */
     }
-    double S[N_STATES * SENS_M];
-    sens_gather(&comp->s.v, S);
-    RosSensitivity sens = {SENS_NP, sens_prhs, dp, nominal, S, 0};
+    double S[N_STATES * (N_STATES + SENS_MAX_P)];
+    for (int i = 0; i < N_STATES; i++) {
+        for (int j = 0; j < N_STATES; j++) S[i * m + j] = comp->s.v.monodromy[i * N_STATES + j];
+        for (int k = 0; k < np; k++) S[i * m + N_STATES + k] = out[k][i];
+    }
+    RosSensitivity sens = {np, sens_prhs, dp, nominal, S, 0};
     const int rc = ros_integrate_sens(sens_rhs, &ctx, N_STATES, x, t0, t1, &comp->s.h_solver,
                                       opt, &sens);
-    if (rc == 0) sens_scatter(&comp->s.v, S);
-    return rc;
+    if (rc != 0) return rc;
+    for (int i = 0; i < N_STATES; i++) {
+        for (int j = 0; j < N_STATES; j++) comp->s.v.monodromy[i * N_STATES + j] = S[i * m + j];
+        for (int k = 0; k < np; k++) out[k][i] = S[i * m + N_STATES + k];
+    }
+    return 0;
 }
 #endif
 

@@ -156,13 +156,35 @@ typedef struct {
     RosSensitivity *sens;
 } SensCtx;
 
-/* J~ = [df/dz | df/dp] (n x m) at (t, y); f and ft as the model's right-hand side gives
- * them (f is written when not NULL, ft when not NULL) */
+/* J~ = [df/dz | df/dp] (n x m) at (t, y), df/dp by central differences (with_parameters;
+ * else the df/dp columns are 0); f (when not NULL) and ft (when not NULL) as the model's
+ * right-hand side gives them */
 static void jac_ext(const SensCtx *c, double t, const double *y, double *f, double *Jx,
-                    double *ft) {
+                    double *ft, int with_parameters) {
     const int n = c->n, m = c->m;
     double fl[ROS_MAX_N], J[ROS_MAX_N * ROS_MAX_N], fp[ROS_MAX_N], fm[ROS_MAX_N];
     c->rhs(c->ctx, t, y, f ? f : fl, J, ft);
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) Jx[i * m + j] = J[i * n + j];
+    c->sens->n_evaluations++;
+    for (int k = 0; k < c->sens->np; k++) {
+        if (!with_parameters) {
+            for (int i = 0; i < n; i++) Jx[i * m + n + k] = 0.0;
+            continue;
+        }
+        c->sens->prhs(c->ctx, k, 1, t, y, fp);
+        c->sens->prhs(c->ctx, k, -1, t, y, fm);
+        const double d = 2.0 * c->sens->dp[k];
+        for (int i = 0; i < n; i++) Jx[i * m + n + k] = (fp[i] - fm[i]) / d;
+        c->sens->n_evaluations += 2;
+    }
+}
+
+/* J~ (n x m) from J (n x n) and df/dp by central differences at (t, y) */
+static void jac_params(const SensCtx *c, double t, const double *y, const double *J,
+                       double *Jx) {
+    const int n = c->n, m = c->m;
+    double fp[ROS_MAX_N], fm[ROS_MAX_N];
     for (int i = 0; i < n; i++)
         for (int j = 0; j < n; j++) Jx[i * m + j] = J[i * n + j];
     for (int k = 0; k < c->sens->np; k++) {
@@ -170,8 +192,8 @@ static void jac_ext(const SensCtx *c, double t, const double *y, double *f, doub
         c->sens->prhs(c->ctx, k, -1, t, y, fm);
         const double d = 2.0 * c->sens->dp[k];
         for (int i = 0; i < n; i++) Jx[i * m + n + k] = (fp[i] - fm[i]) / d;
+        c->sens->n_evaluations += 2;
     }
-    c->sens->n_evaluations += 1 + 2 * c->sens->np;
 }
 
 /* out (n x m) = A (n x m) S~, S~ = [S; 0 I] (m x m) */
@@ -184,20 +206,90 @@ static void times_ext(int n, int m, const double *Jm, const double *Sv, double *
         }
 }
 
-int ros_integrate_sens(RosRhs rhs, const void *ctx, int n, double *y, double t0, double t1,
-                       double *h_io, RosOptions *opt, RosSensitivity *sens) {
-    const int m = n + sens->np;
-    const int nm = n * m;
-    SensCtx c = {rhs, ctx, n, m, sens};
-    double f[ROS_MAX_N], J[ROS_MAX_N * ROS_MAX_N], ft[ROS_MAX_N], G[ROS_MAX_N * ROS_MAX_N];
-    double K[S][ROS_MAX_N], Y[ROS_MAX_N], ynew[ROS_MAX_N];
+/* S += the RODAS4 step of the variational equations over [t, t + h] along the accepted
+ * step of the states from y with stage points Ys (stage 0: y) and increments K */
+static int sens_step(const SensCtx *c, double t, double h, const double *y,
+                     const double Ys[S][ROS_MAX_N], const double K[S][ROS_MAX_N],
+                     const double Jz[S][ROS_MAX_N * ROS_MAX_N]) {
+    const int n = c->n, m = c->m, nm = n * m;
+    double *Sm = c->sens->dz;
     double Jx[ROS_MAX_N * ROS_MAX_M], Js[ROS_MAX_N * ROS_MAX_M], Jd[ROS_MAX_N * ROS_MAX_M];
+    double G[ROS_MAX_N * ROS_MAX_N], Gi[ROS_MAX_N * ROS_MAX_N];
     double TS[ROS_MAX_N][ROS_MAX_N * ROS_MAX_M];  /* (dJ~/dz_k) S~ */
     double JtS[ROS_MAX_N * ROS_MAX_M];            /* (dJ~/dt) S~ */
-    double KS[S][ROS_MAX_N * ROS_MAX_M], Ss[ROS_MAX_N * ROS_MAX_M], Snew[ROS_MAX_N * ROS_MAX_M];
-    double rS[ROS_MAX_N * ROS_MAX_M], col[ROS_MAX_N], tmp[ROS_MAX_N * ROS_MAX_M];
+    double KS[S][ROS_MAX_N * ROS_MAX_M], Ss[ROS_MAX_N * ROS_MAX_M], rS[ROS_MAX_N * ROS_MAX_M];
     int piv[ROS_MAX_N];
-    double *Sm = sens->dz;
+    jac_params(c, t, y, Jz[0], Jx);
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) G[i * n + j] = -Jx[i * m + j];
+    for (int i = 0; i < n; i++) G[i * n + i] += 1.0 / (h * GAMMA);
+    if (lu_factor(n, G, piv) != 0) return -3;
+    for (int j = 0; j < n; j++) {     /* G^-1, applied to the m columns of S at once */
+        double e[ROS_MAX_N] = {0};
+        e[j] = 1.0;
+        lu_solve(n, G, piv, e);
+        for (int i = 0; i < n; i++) Gi[i * n + j] = e[i];
+    }
+    /* coupling blocks of the augmented Jacobian by forward differences of J~; the df/dp
+     * columns of dJ~/dz are left out (they enter the iteration matrix only) */
+    for (int k = 0; k < n; k++) {
+        double yk[ROS_MAX_N];
+        memcpy(yk, y, sizeof(double) * (size_t)n);
+        yk[k] += 1e-7 * fmax(fabs(y[k]), c->sens->nominal[k]);
+        const double de = yk[k] - y[k];
+        jac_ext(c, t, yk, NULL, Jd, NULL, 1);
+        for (int i = 0; i < nm; i++) Jd[i] = (Jd[i] - Jx[i]) / de;
+        times_ext(n, m, Jd, Sm, TS[k]);
+    }
+    const double tau = 1e-7 * fmax(1.0, fabs(t));
+    jac_ext(c, t + tau, y, NULL, Jd, NULL, 1);
+    const double dtau = (t + tau) - t;
+    for (int i = 0; i < nm; i++) Jd[i] = (Jd[i] - Jx[i]) / dtau;
+    times_ext(n, m, Jd, Sm, JtS);
+
+    for (int s = 0; s < S; s++) {
+        /* G KS_s = J~(Y_s) S~_s + sum_j (c_sj/h) KS_j + h gamma_s (dJ~/dt) S~
+         *          + sum_k K_s[k] (dJ~/dz_k) S~,   S~_s = S~ + sum_j a_sj KS_j */
+        const double *Jstage = Jx;
+        if (s > 0) {
+            jac_params(c, t + ALPHA[s] * h, Ys[s], Jz[s], Js);
+            Jstage = Js;
+        }
+        for (int i = 0; i < nm; i++) {
+            double acc = Sm[i];
+            for (int j = 0; j < s; j++) acc += A[s][j] * KS[j][i];
+            Ss[i] = acc;
+        }
+        times_ext(n, m, Jstage, Ss, rS);
+        for (int i = 0; i < nm; i++) {
+            double acc = rS[i] + h * GAMMA_I[s] * JtS[i];
+            for (int j = 0; j < s; j++) acc += (C[s][j] / h) * KS[j][i];
+            for (int k = 0; k < n; k++) acc += K[s][k] * TS[k][i];
+            rS[i] = acc;
+        }
+        for (int i = 0; i < n; i++)
+            for (int j = 0; j < m; j++) {
+                double acc = 0.0;
+                for (int l = 0; l < n; l++) acc += Gi[i * n + l] * rS[l * m + j];
+                KS[s][i * m + j] = acc;
+            }
+    }
+    for (int q = 0; q < nm; q++) {
+        double acc = Sm[q];
+        for (int s = 0; s < S; s++) acc += M[s] * KS[s][q];
+        if (!isfinite(acc)) return -4;
+        Sm[q] = acc;
+    }
+    return 0;
+}
+
+int ros_integrate_sens(RosRhs rhs, const void *ctx, int n, double *y, double t0, double t1,
+                       double *h_io, RosOptions *opt, RosSensitivity *sens) {
+    SensCtx c = {rhs, ctx, n, n + sens->np, sens};
+    double f[ROS_MAX_N], J[ROS_MAX_N * ROS_MAX_N], ft[ROS_MAX_N], G[ROS_MAX_N * ROS_MAX_N];
+    double K[S][ROS_MAX_N], Ys[S][ROS_MAX_N], ynew[ROS_MAX_N];
+    double Jz[S][ROS_MAX_N * ROS_MAX_N];  /* J at the stage points */
+    int piv[ROS_MAX_N];
     double t = t0;
     const double span = t1 - t0;
     double h = *h_io;
@@ -206,6 +298,8 @@ int ros_integrate_sens(RosRhs rhs, const void *ctx, int n, double *y, double t0,
     long steps = 0;
     int reject_streak = 0;
 
+    /* the states: ros_integrate's arithmetic operation for operation (stage points kept);
+     * S: one sens_step per accepted step */
     while (t < t1) {
         double h_try = h;
         int last = 0;
@@ -213,50 +307,24 @@ int ros_integrate_sens(RosRhs rhs, const void *ctx, int n, double *y, double t0,
         if (h_try <= 1e-14 * fmax(1.0, fabs(t))) return -1;
         if (++steps > opt->max_steps) return -2;
 
-        jac_ext(&c, t, y, f, Jx, ft);
-        for (int i = 0; i < n; i++)
-            for (int j = 0; j < n; j++) J[i * n + j] = Jx[i * m + j];
+        rhs(ctx, t, y, f, J, ft);
         for (int i = 0; i < n * n; i++) G[i] = -J[i];
         for (int i = 0; i < n; i++) G[i * n + i] += 1.0 / (h_try * GAMMA);
         if (lu_factor(n, G, piv) != 0) return -3;
-        /* coupling terms of the augmented Jacobian, by forward differences of J~ */
-        for (int k = 0; k < n; k++) {
-            double yk[ROS_MAX_N];
-            memcpy(yk, y, sizeof(double) * (size_t)n);
-            const double e = 1e-7 * fmax(fabs(y[k]), sens->nominal[k]);
-            yk[k] += e;
-            const double de = yk[k] - y[k];
-            jac_ext(&c, t, yk, NULL, Jd, NULL);
-            for (int i = 0; i < nm; i++) Jd[i] = (Jd[i] - Jx[i]) / de;
-            times_ext(n, m, Jd, Sm, TS[k]);
-        }
-        {
-            const double tau = 1e-7 * fmax(1.0, fabs(t));
-            jac_ext(&c, t + tau, y, NULL, Jd, NULL);
-            const double dtau = (t + tau) - t;
-            for (int i = 0; i < nm; i++) Jd[i] = (Jd[i] - Jx[i]) / dtau;
-            times_ext(n, m, Jd, Sm, JtS);
-        }
 
+        memcpy(Ys[0], y, sizeof(double) * (size_t)n);
+        memcpy(Jz[0], J, sizeof(double) * (size_t)(n * n));
         for (int s = 0; s < S; s++) {
             double fs[ROS_MAX_N];
-            const double *Jstage = Jx;
             if (s == 0) {
                 memcpy(fs, f, sizeof(double) * (size_t)n);
-                memcpy(Ss, Sm, sizeof(double) * (size_t)nm);
             } else {
                 for (int i = 0; i < n; i++) {
                     double acc = y[i];
                     for (int j = 0; j < s; j++) acc += A[s][j] * K[j][i];
-                    Y[i] = acc;
+                    Ys[s][i] = acc;
                 }
-                for (int i = 0; i < nm; i++) {
-                    double acc = Sm[i];
-                    for (int j = 0; j < s; j++) acc += A[s][j] * KS[j][i];
-                    Ss[i] = acc;
-                }
-                jac_ext(&c, t + ALPHA[s] * h_try, Y, fs, Js, NULL);
-                Jstage = Js;
+                rhs(ctx, t + ALPHA[s] * h_try, Ys[s], fs, Jz[s], NULL);
             }
             for (int i = 0; i < n; i++) {
                 double acc = fs[i] + h_try * GAMMA_I[s] * ft[i];
@@ -264,22 +332,8 @@ int ros_integrate_sens(RosRhs rhs, const void *ctx, int n, double *y, double t0,
                 K[s][i] = acc;
             }
             lu_solve(n, G, piv, K[s]);
-            /* S stage: J~(Y_s) S~_s + sum_j (c_sj/h) KS_j + h gamma_s (dJ~/dt) S~
-             *          + sum_k K_s[k] (dJ~/dz_k) S~ */
-            times_ext(n, m, Jstage, Ss, tmp);
-            for (int i = 0; i < nm; i++) {
-                double acc = tmp[i] + h_try * GAMMA_I[s] * JtS[i];
-                for (int j = 0; j < s; j++) acc += (C[s][j] / h_try) * KS[j][i];
-                for (int k = 0; k < n; k++) acc += K[s][k] * TS[k][i];
-                rS[i] = acc;
-            }
-            for (int j = 0; j < m; j++) {
-                for (int i = 0; i < n; i++) col[i] = rS[i * m + j];
-                lu_solve(n, G, piv, col);
-                for (int i = 0; i < n; i++) KS[s][i * m + j] = col[i];
-            }
         }
-        double enorm = 0.0, snorm = 0.0;
+        double enorm = 0.0;
         int finite = 1;
         for (int i = 0; i < n; i++) {
             double acc = y[i], e = 0.0;
@@ -289,24 +343,16 @@ int ros_integrate_sens(RosRhs rhs, const void *ctx, int n, double *y, double t0,
             double sc = opt->atol + opt->rtol * fmax(fabs(y[i]), fabs(acc));
             enorm += (e / sc) * (e / sc);
         }
-        for (int i = 0; i < n; i++)
-            for (int j = 0; j < m; j++) {
-                const int q = i * m + j;
-                double acc = Sm[q], e = 0.0;
-                for (int s = 0; s < S; s++) { acc += M[s] * KS[s][q]; e += E[s] * KS[s][q]; }
-                Snew[q] = acc;
-                if (!isfinite(acc)) finite = 0;
-                const double w = sens->nominal[j] / sens->nominal[i];  /* S_ij -> O(1) */
-                const double sc = opt->rtol * (1.0 + w * fmax(fabs(Sm[q]), fabs(acc)));
-                snorm += (w * e / sc) * (w * e / sc);
-            }
-        enorm = fmax(sqrt(enorm / n), sqrt(snorm / nm));
+        enorm = sqrt(enorm / n);
         if (!finite || !isfinite(enorm)) enorm = 1e10;
 
         double fac = 0.9 * pow(fmax(enorm, 1e-12), -1.0 / ELO);
         if (enorm <= 1.0) {
+            const int rc = sens_step(&c, t, h_try, y, (const double (*)[ROS_MAX_N])Ys,
+                                     (const double (*)[ROS_MAX_N])K,
+                                     (const double (*)[ROS_MAX_N * ROS_MAX_N])Jz);
+            if (rc != 0) return rc;
             memcpy(y, ynew, sizeof(double) * (size_t)n);
-            memcpy(Sm, Snew, sizeof(double) * (size_t)nm);
             t = last ? t1 : t + h_try;
             opt->n_steps++;
             reject_streak = 0;

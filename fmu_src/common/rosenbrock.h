@@ -26,12 +26,12 @@ int ros_integrate(RosRhs rhs, const void *ctx, int n, double *y, double t0, doub
 /* ---- sensitivities: the variational equations integrated with the states ----
  * With parameters p (np of them, held constant), S = dz(t)/d(z0, p) (n x m, m = n + np,
  * row-major): S' = J(t, z) S + [0 | df/dp]. RODAS4 is applied to the augmented system
- * (z, S) with its exact block-lower-triangular Jacobian [[J, 0], [d(J~ S~)/dz, J]]
- * (J~ = [J | df/dp], S~ = [S; 0 I]): every stage reuses the LU of I/(h gamma) - J for the m
- * columns of S; the coupling term needs df/dp, d J~/dz and d J~/dt, formed by differences:
- * df/dp central (RosParamRhs), dJ~/dz and dJ~/dt forward (they enter the iteration matrix
- * only). The error estimate is the larger of the states' norm and the norm of S scaled by
- * the nominals (S_ij nom_j / nom_i, absolute and relative tolerance rtol). */
+ * (z, S) with its block-lower-triangular Jacobian [[J, 0], [d(J~ S~)/dz, J]]
+ * (J~ = [J | df/dp], S~ = [S; 0 I]): every stage reuses the LU of I/(h gamma) - J (for S
+ * as the explicit inverse times the m columns). df/dp: central differences (RosParamRhs);
+ * dJ~/dz and dJ~/dt: forward differences of J~ (dJ~/dz without its df/dp columns).
+ * The step size is chosen by the error of the states alone, so the states are computed
+ * operation for operation as by ros_integrate (the same steps, the same values). */
 #define ROS_MAX_P 2
 #define ROS_MAX_M (ROS_MAX_N + ROS_MAX_P)
 
@@ -43,12 +43,13 @@ typedef struct {
     int np;                 /* parameters, <= ROS_MAX_P */
     RosParamRhs prhs;
     const double *dp;       /* np displacements of the central differences */
-    const double *nominal;  /* m scales: the n states' nominals, then the parameters' */
+    const double *nominal;  /* n state scales (differences of J in z_k: 1e-7 max(|z_k|, nominal)) */
     double *dz;             /* S: n x m, updated in place */
     long n_evaluations;     /* right-hand side and Jacobian evaluations, accumulated */
 } RosSensitivity;
 
-/* ros_integrate for y and sens->S together (return codes as ros_integrate). */
+/* ros_integrate for y and sens->dz together (return codes as ros_integrate; -4 also for a
+ * non-finite S). */
 int ros_integrate_sens(RosRhs rhs, const void *ctx, int n, double *y, double t0, double t1,
                        double *h, RosOptions *opt, RosSensitivity *sens);
 

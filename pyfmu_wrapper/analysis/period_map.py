@@ -139,6 +139,60 @@ class PeriodMap(ABC):
                     evaluations=self.evaluations - before)
 
 
+@dataclass(frozen=True)
+class _SensitivityOutputs:
+    """Value references of an FMU's variational outputs (solver_sensitivities)."""
+
+    n: int                              # the FMU's continuous states
+    index: list[int]                    # the map's states in the FMU's state order
+    switch_vr: int                      # solver_sensitivities
+    ratio_switch_vr: int | None         # solver_ratio_sensitivity
+    monodromy_vrs: list[int]            # n * n, row-major
+    parameter_vrs: dict[str, list[int]]  # speed_rpm / cvt_ratio -> n
+    derivative_vrs: list[int]           # der(state) of the map's states
+    applied_ratio_vr: int | None
+
+    @staticmethod
+    def of(instance: fmus.Instance, states: Sequence[str]) -> _SensitivityOutputs | None:
+        variables = instance.info.variables
+        if "monodromy_0" not in variables and "monodromy_00" not in variables:
+            return None
+        order = state_names(instance.info.md.modelName)
+        n = len(order)
+        missing = [s for s in states if s not in order]
+        if missing:
+            raise KeyError(f"{instance.info.md.modelName} has no state(s) {missing}")
+
+        def array(name: str, size: int) -> list[int] | None:
+            width = len(str(size - 1))
+            names = [f"{name}_{i:0{width}d}" for i in range(size)]
+            if any(k not in variables for k in names):
+                return None
+            return [variables[k].valueReference for k in names]
+
+        parameter_vrs = {}
+        for parameter, name in (("speed_rpm", "speed_sensitivity"),
+                                ("cvt_ratio", "ratio_sensitivity")):
+            vrs = array(name, n)
+            if vrs is not None:
+                parameter_vrs[parameter] = vrs
+        monodromy = array("monodromy", n * n)
+        if monodromy is None:
+            raise KeyError(f"{instance.info.md.modelName}: monodromy outputs incomplete "
+                           f"({n} x {n} expected)")
+
+        def vr(name: str) -> int | None:
+            return variables[name].valueReference if name in variables else None
+
+        return _SensitivityOutputs(
+            n=n, index=[order.index(s) for s in states],
+            switch_vr=variables["solver_sensitivities"].valueReference,
+            ratio_switch_vr=vr("solver_ratio_sensitivity"), monodromy_vrs=monodromy,
+            parameter_vrs=parameter_vrs,
+            derivative_vrs=[variables[f"der({s})"].valueReference for s in states],
+            applied_ratio_vr=vr("applied_cvt_ratio"))
+
+
 class FmuPeriodMap(PeriodMap):
     """Period map of one Co-Simulation FMU instance with a periodic forcing.
 
@@ -169,20 +223,31 @@ class FmuPeriodMap(PeriodMap):
         self._values = {name: float(value) for name, value in
                         {**fixed, "speed_rpm": speed_rpm}.items()}
         self._state_vrs = [instance.vr(n) for n in self.states]
+        self._sens = _SensitivityOutputs.of(instance, self.states)
         self.evaluations = 0
 
     def parameter_value(self, parameter: str) -> float:
-        if parameter not in self._values:
-            raise KeyError(f"{self.instance.info.md.modelName}: the period map does not set "
-                           f"{parameter!r}")
-        return self._values[parameter]
+        """The value set at every restart, else the FMU's start value (a Real parameter or
+        input; KeyError naming it otherwise)."""
+        if parameter in self._values:
+            return self._values[parameter]
+        var = self.instance.info.variables.get(parameter)
+        if (var is None or var.type != "Real" or var.causality not in ("parameter", "input")
+                or var.start is None):
+            raise KeyError(f"{self.instance.info.md.modelName} has no Real parameter or "
+                           f"input {parameter!r}")
+        return float(var.start)
 
     def map_with(self, z: np.ndarray, parameter: str, value: float) -> np.ndarray:
+        self.parameter_value(parameter)
         var = self.instance.info.variables[parameter]
         if var.type != "Real":
             raise TypeError(f"{parameter!r} is {var.type}, a derivative needs a Real")
-        self.parameter_value(parameter)
         vrs, vals = self._groups["Real"]
+        added = var.valueReference not in vrs
+        if added:
+            vrs.append(var.valueReference)
+            vals.append(float(value))
         k = vrs.index(var.valueReference)
         old, old_T = vals[k], self.T
         vals[k] = float(value)
@@ -192,8 +257,13 @@ class FmuPeriodMap(PeriodMap):
             return self(z)
         finally:
             vals[k], self.T = old, old_T
+            if added:
+                vrs.pop()
+                vals.pop()
 
-    def _restart(self, z: np.ndarray) -> None:
+    def _restart(self, z: np.ndarray, sensitivities: Sequence[int] = ()) -> None:
+        """Reset, parameters, states z, init; ``sensitivities``: Boolean value references
+        set to true after the fixed values (the FMU's sensitivity switches)."""
         fmu = self.instance.fmu
         fmu.reset()
         fmu.setupExperiment(startTime=0.0)
@@ -204,6 +274,8 @@ class FmuPeriodMap(PeriodMap):
             fmu.setInteger(integer[0], integer[1])
         if boolean[0]:
             fmu.setBoolean(boolean[0], boolean[1])
+        if sensitivities:
+            fmu.setBoolean(list(sensitivities), [True] * len(sensitivities))
         fmu.setReal(self._state_vrs, [float(v) for v in z])
         fmu.enterInitializationMode()
         fmu.exitInitializationMode()
@@ -213,6 +285,46 @@ class FmuPeriodMap(PeriodMap):
         self._restart(z)
         self.instance.fmu.doStep(0.0, self.T)
         return np.array(self.instance.fmu.getReal(self._state_vrs))
+
+    def flow(self, z: np.ndarray, parameter: str = "speed_rpm") -> Flow:
+        """P(z), dP/dz and dP/d``parameter`` from one period with the FMU's variational
+        equations (solver_sensitivities) when it has them: speed_rpm from its
+        speed_sensitivity outputs plus the change of the period, f(P(z)) dT/ds with
+        dT/ds = -60 / s^2; cvt_ratio from ratio_sensitivity (0 where the ratio is clamped);
+        any other parameter by a forward difference in that parameter alone (one more
+        period). Without sensitivity outputs: :meth:`PeriodMap.flow`."""
+        sens = self._sens
+        if sens is None:
+            return super().flow(z, parameter)
+        z = np.asarray(z, dtype=float)
+        if z.shape != (len(self.states),):
+            raise ValueError(f"z: {len(self.states)} states expected, got shape {z.shape}")
+        p = self.parameter_value(parameter)
+        before = self.evaluations
+        analytic = parameter in sens.parameter_vrs
+        switches = [sens.switch_vr]
+        if analytic and parameter == "cvt_ratio":
+            switches.append(sens.ratio_switch_vr)
+        self._restart(z, switches)
+        fmu = self.instance.fmu
+        fmu.doStep(0.0, self.T)
+        z_end = np.array(fmu.getReal(self._state_vrs))
+        phi = np.array(fmu.getReal(sens.monodromy_vrs)).reshape(sens.n, sens.n)
+        phi = phi[np.ix_(sens.index, sens.index)]
+        if analytic:
+            d_par = np.array(fmu.getReal(sens.parameter_vrs[parameter]))[sens.index]
+            if parameter == "speed_rpm":
+                f_end = np.array(fmu.getReal(sens.derivative_vrs))
+                d_par = d_par + f_end * (-60.0 / p**2)
+            else:
+                applied, = fmu.getReal([sens.applied_ratio_vr])
+                if applied != p:                   # clamped: the ratio has no effect
+                    d_par = np.zeros_like(d_par)
+        else:
+            dp = FD_STEP * max(abs(p), 1.0)
+            d_par = (self.map_with(z, parameter, p + dp) - z_end) / ((p + dp) - p)
+        return Flow(z_end=z_end, monodromy=phi, d_parameter=d_par, parameter=parameter,
+                    evaluations=self.evaluations - before)
 
     def sample(self, z: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
         self._restart(z)

@@ -13,6 +13,7 @@ import struct
 
 import numpy as np
 import pytest
+from fmpy.fmi1 import FMICallException
 
 from pyfmu_wrapper import fmus
 from pyfmu_wrapper.analysis.period_map import FmuPeriodMap, PeriodMap, state_names
@@ -214,24 +215,23 @@ def test_fmu_state_carries_and_validates_the_sensitivities() -> None:
         value = struct.pack("d", b.fmu.getReal([mono[5]])[0])
         assert state.count(value) == 1
         bad = state.replace(value, struct.pack("d", float("nan")))
-        with pytest.raises(Exception):
+        with pytest.raises(FMICallException, match="status 3"):
             b.fmu.deSerializeFMUstate(bad)
         assert "monodromy_05" in b.messages[-1][2]
 
 
 def test_models_without_sensitivity_outputs_refuse_the_switch() -> None:
     with fmus.Instance("CVTController") as inst:
-        with pytest.raises(Exception):
+        with pytest.raises(FMICallException,
+                           match="solver_sensitivities = true: this model has no monodromy"):
             inst.initialize({"solver_sensitivities": True})
-        assert "solver_sensitivities" in inst.messages[-1][2]
-        assert "no monodromy outputs" in inst.messages[-1][2]
 
 
 def test_model_exchange_refuses_the_switch() -> None:
     with fmus.Instance("CoupledRig", "ME") as inst:
-        with pytest.raises(Exception):
+        with pytest.raises(FMICallException,
+                           match="solver_sensitivities = true needs a Co-Simulation"):
             inst.initialize({"solver_sensitivities": True})
-        assert "Co-Simulation" in inst.messages[-1][2]
 
 
 def test_forward_difference_flow_of_any_map() -> None:

@@ -156,44 +156,39 @@ typedef struct {
     RosSensitivity *sens;
 } SensCtx;
 
-/* J~ = [df/dz | df/dp] (n x m) at (t, y), df/dp by central differences (with_parameters;
- * else the df/dp columns are 0); f (when not NULL) and ft (when not NULL) as the model's
- * right-hand side gives them */
-static void jac_ext(const SensCtx *c, double t, const double *y, double *f, double *Jx,
-                    double *ft, int with_parameters) {
+/* J~ = [df/dz | df/dp] (n x m) at (t, y), df/dp by forward differences (for the coupling
+ * blocks, which are differences of J~ themselves: the same difference at both points) */
+static void jac_forward(const SensCtx *c, double t, const double *y, double *Jx) {
     const int n = c->n, m = c->m;
-    double fl[ROS_MAX_N], J[ROS_MAX_N * ROS_MAX_N], fp[ROS_MAX_N], fm[ROS_MAX_N];
-    c->rhs(c->ctx, t, y, f ? f : fl, J, ft);
+    double f[ROS_MAX_N], J[ROS_MAX_N * ROS_MAX_N], fp[ROS_MAX_N];
+    c->rhs(c->ctx, t, y, f, J, NULL);
     for (int i = 0; i < n; i++)
         for (int j = 0; j < n; j++) Jx[i * m + j] = J[i * n + j];
-    c->sens->n_evaluations++;
     for (int k = 0; k < c->sens->np; k++) {
-        if (!with_parameters) {
-            for (int i = 0; i < n; i++) Jx[i * m + n + k] = 0.0;
-            continue;
-        }
         c->sens->prhs(c->ctx, k, 1, t, y, fp);
-        c->sens->prhs(c->ctx, k, -1, t, y, fm);
-        const double d = 2.0 * c->sens->dp[k];
-        for (int i = 0; i < n; i++) Jx[i * m + n + k] = (fp[i] - fm[i]) / d;
-        c->sens->n_evaluations += 2;
+        for (int i = 0; i < n; i++) Jx[i * m + n + k] = (fp[i] - f[i]) / c->sens->dp[k];
     }
+    c->sens->n_evaluations += 1 + c->sens->np;
 }
 
-/* J~ (n x m) from J (n x n) and df/dp by central differences at (t, y) */
+/* J~ (n x m) from J (n x n) and df/dp by central differences at (t, y); with f = f(t, y)
+ * and Jf not NULL also J~ with forward differences (jac_forward) into Jf */
 static void jac_params(const SensCtx *c, double t, const double *y, const double *J,
-                       double *Jx) {
+                       const double *f, double *Jx, double *Jf) {
     const int n = c->n, m = c->m;
     double fp[ROS_MAX_N], fm[ROS_MAX_N];
     for (int i = 0; i < n; i++)
         for (int j = 0; j < n; j++) Jx[i * m + j] = J[i * n + j];
+    if (Jf) memcpy(Jf, Jx, sizeof(double) * (size_t)(n * m));
     for (int k = 0; k < c->sens->np; k++) {
         c->sens->prhs(c->ctx, k, 1, t, y, fp);
         c->sens->prhs(c->ctx, k, -1, t, y, fm);
         const double d = 2.0 * c->sens->dp[k];
         for (int i = 0; i < n; i++) Jx[i * m + n + k] = (fp[i] - fm[i]) / d;
-        c->sens->n_evaluations += 2;
+        if (Jf)
+            for (int i = 0; i < n; i++) Jf[i * m + n + k] = (fp[i] - f[i]) / c->sens->dp[k];
     }
+    c->sens->n_evaluations += 2 * c->sens->np;
 }
 
 /* out (n x m) = A (n x m) S~, S~ = [S; 0 I] (m x m) */
@@ -209,17 +204,18 @@ static void times_ext(int n, int m, const double *Jm, const double *Sv, double *
 /* S += the RODAS4 step of the variational equations over [t, t + h] along the accepted
  * step of the states from y with stage points Ys (stage 0: y) and increments K */
 static int sens_step(const SensCtx *c, double t, double h, const double *y,
-                     const double Ys[S][ROS_MAX_N], const double K[S][ROS_MAX_N],
-                     const double Jz[S][ROS_MAX_N * ROS_MAX_N]) {
+                     const double *f, const double Ys[S][ROS_MAX_N],
+                     const double K[S][ROS_MAX_N], const double Jz[S][ROS_MAX_N * ROS_MAX_N]) {
     const int n = c->n, m = c->m, nm = n * m;
     double *Sm = c->sens->dz;
     double Jx[ROS_MAX_N * ROS_MAX_M], Js[ROS_MAX_N * ROS_MAX_M], Jd[ROS_MAX_N * ROS_MAX_M];
+    double Jf[ROS_MAX_N * ROS_MAX_M];  /* J~ at (t, y) with forward differences in p */
     double G[ROS_MAX_N * ROS_MAX_N], Gi[ROS_MAX_N * ROS_MAX_N];
     double TS[ROS_MAX_N][ROS_MAX_N * ROS_MAX_M];  /* (dJ~/dz_k) S~ */
     double JtS[ROS_MAX_N * ROS_MAX_M];            /* (dJ~/dt) S~ */
     double KS[S][ROS_MAX_N * ROS_MAX_M], Ss[ROS_MAX_N * ROS_MAX_M], rS[ROS_MAX_N * ROS_MAX_M];
     int piv[ROS_MAX_N];
-    jac_params(c, t, y, Jz[0], Jx);
+    jac_params(c, t, y, Jz[0], f, Jx, Jf);
     for (int i = 0; i < n; i++)
         for (int j = 0; j < n; j++) G[i * n + j] = -Jx[i * m + j];
     for (int i = 0; i < n; i++) G[i * n + i] += 1.0 / (h * GAMMA);
@@ -230,21 +226,21 @@ static int sens_step(const SensCtx *c, double t, double h, const double *y,
         lu_solve(n, G, piv, e);
         for (int i = 0; i < n; i++) Gi[i * n + j] = e[i];
     }
-    /* coupling blocks of the augmented Jacobian by forward differences of J~; the df/dp
-     * columns of dJ~/dz are left out (they enter the iteration matrix only) */
+    /* coupling blocks of the augmented Jacobian: forward differences of J~ (df/dp forward
+     * too; these blocks enter the iteration matrix only) */
     for (int k = 0; k < n; k++) {
         double yk[ROS_MAX_N];
         memcpy(yk, y, sizeof(double) * (size_t)n);
         yk[k] += 1e-7 * fmax(fabs(y[k]), c->sens->nominal[k]);
         const double de = yk[k] - y[k];
-        jac_ext(c, t, yk, NULL, Jd, NULL, 1);
-        for (int i = 0; i < nm; i++) Jd[i] = (Jd[i] - Jx[i]) / de;
+        jac_forward(c, t, yk, Jd);
+        for (int i = 0; i < nm; i++) Jd[i] = (Jd[i] - Jf[i]) / de;
         times_ext(n, m, Jd, Sm, TS[k]);
     }
     const double tau = 1e-7 * fmax(1.0, fabs(t));
-    jac_ext(c, t + tau, y, NULL, Jd, NULL, 1);
+    jac_forward(c, t + tau, y, Jd);
     const double dtau = (t + tau) - t;
-    for (int i = 0; i < nm; i++) Jd[i] = (Jd[i] - Jx[i]) / dtau;
+    for (int i = 0; i < nm; i++) Jd[i] = (Jd[i] - Jf[i]) / dtau;
     times_ext(n, m, Jd, Sm, JtS);
 
     for (int s = 0; s < S; s++) {
@@ -252,7 +248,7 @@ static int sens_step(const SensCtx *c, double t, double h, const double *y,
          *          + sum_k K_s[k] (dJ~/dz_k) S~,   S~_s = S~ + sum_j a_sj KS_j */
         const double *Jstage = Jx;
         if (s > 0) {
-            jac_params(c, t + ALPHA[s] * h, Ys[s], Jz[s], Js);
+            jac_params(c, t + ALPHA[s] * h, Ys[s], Jz[s], NULL, Js, NULL);
             Jstage = Js;
         }
         for (int i = 0; i < nm; i++) {
@@ -348,7 +344,7 @@ int ros_integrate_sens(RosRhs rhs, const void *ctx, int n, double *y, double t0,
 
         double fac = 0.9 * pow(fmax(enorm, 1e-12), -1.0 / ELO);
         if (enorm <= 1.0) {
-            const int rc = sens_step(&c, t, h_try, y, (const double (*)[ROS_MAX_N])Ys,
+            const int rc = sens_step(&c, t, h_try, y, f, (const double (*)[ROS_MAX_N])Ys,
                                      (const double (*)[ROS_MAX_N])K,
                                      (const double (*)[ROS_MAX_N * ROS_MAX_N])Jz);
             if (rc != 0) return rc;

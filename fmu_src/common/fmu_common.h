@@ -175,6 +175,12 @@ void model_jacobian(const ModelInstance *comp, double *J);
  * relations once initialized. Return the name of the first bad field (reason written to
  * why) or NULL. The generic checks of core_state_valid() have passed. */
 const char *model_validate_state(const InstanceState *st, char *why, size_t n);
+#ifdef LEN_speed_sensitivity
+/* Models with speed_sensitivity outputs: 1 if the right-hand side depends on speed_rpm only
+ * through the forcing phase s pi t / 30 (constant speed, no run-up), so that
+ * df/ds = (t / s) df/dt exactly; 0 otherwise (df/ds by central differences). */
+int model_speed_is_phase(const ModelInstance *comp);
+#endif
 #ifdef MODEL_TIME_EVENTS
 /* Model Exchange time events ([model] time_events in variables.toml): called by
  * fmi2NewDiscreteStates; performs what is due at comp->s.time and returns the time of the

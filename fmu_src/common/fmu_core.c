@@ -349,20 +349,24 @@ static void cs_rhs(const void *ctx, double t, const double *y, double *f, double
 /* The parameters with sensitivities: speed_rpm (models with speed_sensitivity outputs),
  * applied_cvt_ratio (with ratio_sensitivity outputs, when solver_ratio_sensitivity is set):
  * their fields in v and their output arrays; returns how many. */
-static int sens_parameters(ModelVariables *v, double *field[SENS_MAX_P],
-                           double *out[SENS_MAX_P]) {
+static int sens_parameters(const ModelInstance *comp, ModelVariables *v,
+                           double *field[SENS_MAX_P], double *out[SENS_MAX_P],
+                           int phase[SENS_MAX_P]) {
     int np = 0;
+    (void)comp;
 #ifdef LEN_speed_sensitivity
+    phase[np] = model_speed_is_phase(comp);
     field[np] = &v->speed_rpm;
     out[np++] = v->speed_sensitivity;
 #endif
 #ifdef LEN_ratio_sensitivity
     if (v->solver_ratio_sensitivity) {
+        phase[np] = 0;
         field[np] = &v->applied_cvt_ratio;
         out[np++] = v->ratio_sensitivity;
     }
 #endif
-    (void)v; (void)field; (void)out;
+    (void)v; (void)field; (void)out; (void)phase;
     return np;
 }
 
@@ -399,12 +403,15 @@ static int sens_integrate(ModelInstance *comp, double *x, double t0, double t1,
     SensRhsCtx ctx;
     ctx.comp = comp;
     double *field[SENS_MAX_P], *out[SENS_MAX_P];
-    const int np = sens_parameters(&comp->s.v, field, out);
+    int phase[SENS_MAX_P];
+    const int np = sens_parameters(comp, &comp->s.v, field, out, phase);
     const int m = N_STATES + np;
-    double dp[SENS_MAX_P], nominal[N_STATES];
+    double dp[SENS_MAX_P], p_value[SENS_MAX_P], nominal[N_STATES];
     for (int i = 0; i < N_STATES; i++) nominal[i] = STATE_NOMINALS[i];
     for (int k = 0; k < np; k++) {
         const double p = *field[k];
+        p_value[k] = p;
+        if (phase[k] && !(p != 0.0)) phase[k] = 0;   /* (t / p) df/dt needs p != 0 */
         const size_t offset = (size_t)((char *)field[k] - (char *)&comp->s.v);
         double *shifted[2];
         for (int side = 0; side < 2; side++) {
@@ -420,7 +427,7 @@ static int sens_integrate(ModelInstance *comp, double *x, double t0, double t1,
         for (int j = 0; j < N_STATES; j++) S[i * m + j] = comp->s.v.monodromy[i * N_STATES + j];
         for (int k = 0; k < np; k++) S[i * m + N_STATES + k] = out[k][i];
     }
-    RosSensitivity sens = {np, sens_prhs, dp, nominal, S, 0};
+    RosSensitivity sens = {np, sens_prhs, dp, phase, p_value, nominal, S, 0};
     const int rc = ros_integrate_sens(sens_rhs, &ctx, N_STATES, x, t0, t1, &comp->s.h_solver,
                                       opt, &sens);
     if (rc != 0) return rc;

@@ -157,55 +157,75 @@ typedef struct {
 } SensCtx;
 
 /* J~ = [df/dz | df/dp] (n x m) at (t, y), df/dp by forward differences (for the coupling
- * blocks, which are differences of J~ themselves: the same difference at both points) */
+ * blocks, which are differences of J~ themselves: the same difference at both points) or
+ * exactly, (t / p) df/dt, for a phase parameter */
 static void jac_forward(const SensCtx *c, double t, const double *y, double *Jx) {
     const int n = c->n, m = c->m;
-    double f[ROS_MAX_N], J[ROS_MAX_N * ROS_MAX_N], fp[ROS_MAX_N];
-    c->rhs(c->ctx, t, y, f, J, NULL);
+    double f[ROS_MAX_N], J[ROS_MAX_N * ROS_MAX_N], ft[ROS_MAX_N], fp[ROS_MAX_N];
+    c->rhs(c->ctx, t, y, f, J, ft);
     for (int i = 0; i < n; i++)
         for (int j = 0; j < n; j++) Jx[i * m + j] = J[i * n + j];
+    c->sens->n_evaluations++;
     for (int k = 0; k < c->sens->np; k++) {
+        if (c->sens->phase[k]) {
+            const double w = t / c->sens->p[k];
+            for (int i = 0; i < n; i++) Jx[i * m + n + k] = w * ft[i];
+            continue;
+        }
         c->sens->prhs(c->ctx, k, 1, t, y, fp);
         for (int i = 0; i < n; i++) Jx[i * m + n + k] = (fp[i] - f[i]) / c->sens->dp[k];
+        c->sens->n_evaluations++;
     }
-    c->sens->n_evaluations += 1 + c->sens->np;
 }
 
-/* J~ (n x m) from J (n x n) and df/dp by central differences at (t, y); with f = f(t, y)
- * and Jf not NULL also J~ with forward differences (jac_forward) into Jf */
+/* J~ (n x m) from J (n x n), ft = df/dt and df/dp at (t, y): central differences or, for
+ * a phase parameter, (t / p) ft; with f = f(t, y) and Jf not NULL also J~ as jac_forward
+ * forms it into Jf */
 static void jac_params(const SensCtx *c, double t, const double *y, const double *J,
-                       const double *f, double *Jx, double *Jf) {
+                       const double *ft, const double *f, double *Jx, double *Jf) {
     const int n = c->n, m = c->m;
     double fp[ROS_MAX_N], fm[ROS_MAX_N];
     for (int i = 0; i < n; i++)
         for (int j = 0; j < n; j++) Jx[i * m + j] = J[i * n + j];
     if (Jf) memcpy(Jf, Jx, sizeof(double) * (size_t)(n * m));
     for (int k = 0; k < c->sens->np; k++) {
+        if (c->sens->phase[k]) {
+            const double w = t / c->sens->p[k];
+            for (int i = 0; i < n; i++) Jx[i * m + n + k] = w * ft[i];
+            if (Jf)
+                for (int i = 0; i < n; i++) Jf[i * m + n + k] = Jx[i * m + n + k];
+            continue;
+        }
         c->sens->prhs(c->ctx, k, 1, t, y, fp);
         c->sens->prhs(c->ctx, k, -1, t, y, fm);
         const double d = 2.0 * c->sens->dp[k];
         for (int i = 0; i < n; i++) Jx[i * m + n + k] = (fp[i] - fm[i]) / d;
         if (Jf)
             for (int i = 0; i < n; i++) Jf[i * m + n + k] = (fp[i] - f[i]) / c->sens->dp[k];
+        c->sens->n_evaluations += 2;
     }
-    c->sens->n_evaluations += 2 * c->sens->np;
 }
 
-/* out (n x m) = A (n x m) S~, S~ = [S; 0 I] (m x m) */
+/* y += a x (len entries) */
+static void axpy(int len, double a, const double *x, double *y) {
+    for (int i = 0; i < len; i++) y[i] += a * x[i];
+}
+
+/* out (n x m) = Jm (n x m) S~, S~ = [Sv; 0 I] (m x m), row by row */
 static void times_ext(int n, int m, const double *Jm, const double *Sv, double *out) {
-    for (int i = 0; i < n; i++)
-        for (int j = 0; j < m; j++) {
-            double acc = j >= n ? Jm[i * m + j] : 0.0;
-            for (int l = 0; l < n; l++) acc += Jm[i * m + l] * Sv[l * m + j];
-            out[i * m + j] = acc;
-        }
+    for (int i = 0; i < n; i++) {
+        double *row = out + i * m;
+        for (int j = 0; j < m; j++) row[j] = j >= n ? Jm[i * m + j] : 0.0;
+        for (int l = 0; l < n; l++) axpy(m, Jm[i * m + l], Sv + l * m, row);
+    }
 }
 
 /* S += the RODAS4 step of the variational equations over [t, t + h] along the accepted
  * step of the states from y with stage points Ys (stage 0: y) and increments K */
 static int sens_step(const SensCtx *c, double t, double h, const double *y,
                      const double *f, const double Ys[S][ROS_MAX_N],
-                     const double K[S][ROS_MAX_N], const double Jz[S][ROS_MAX_N * ROS_MAX_N]) {
+                     const double K[S][ROS_MAX_N], const double Jz[S][ROS_MAX_N * ROS_MAX_N],
+                     const double Fz[S][ROS_MAX_N]) {
     const int n = c->n, m = c->m, nm = n * m;
     double *Sm = c->sens->dz;
     double Jx[ROS_MAX_N * ROS_MAX_M], Js[ROS_MAX_N * ROS_MAX_M], Jd[ROS_MAX_N * ROS_MAX_M];
@@ -215,7 +235,7 @@ static int sens_step(const SensCtx *c, double t, double h, const double *y,
     double JtS[ROS_MAX_N * ROS_MAX_M];            /* (dJ~/dt) S~ */
     double KS[S][ROS_MAX_N * ROS_MAX_M], Ss[ROS_MAX_N * ROS_MAX_M], rS[ROS_MAX_N * ROS_MAX_M];
     int piv[ROS_MAX_N];
-    jac_params(c, t, y, Jz[0], f, Jx, Jf);
+    jac_params(c, t, y, Jz[0], Fz[0], f, Jx, Jf);
     for (int i = 0; i < n; i++)
         for (int j = 0; j < n; j++) G[i * n + j] = -Jx[i * m + j];
     for (int i = 0; i < n; i++) G[i * n + i] += 1.0 / (h * GAMMA);
@@ -248,34 +268,27 @@ static int sens_step(const SensCtx *c, double t, double h, const double *y,
          *          + sum_k K_s[k] (dJ~/dz_k) S~,   S~_s = S~ + sum_j a_sj KS_j */
         const double *Jstage = Jx;
         if (s > 0) {
-            jac_params(c, t + ALPHA[s] * h, Ys[s], Jz[s], NULL, Js, NULL);
+            jac_params(c, t + ALPHA[s] * h, Ys[s], Jz[s], Fz[s], NULL, Js, NULL);
             Jstage = Js;
         }
-        for (int i = 0; i < nm; i++) {
-            double acc = Sm[i];
-            for (int j = 0; j < s; j++) acc += A[s][j] * KS[j][i];
-            Ss[i] = acc;
-        }
+        memcpy(Ss, Sm, sizeof(double) * (size_t)nm);
+        for (int j = 0; j < s; j++) axpy(nm, A[s][j], KS[j], Ss);
         times_ext(n, m, Jstage, Ss, rS);
-        for (int i = 0; i < nm; i++) {
-            double acc = rS[i] + h * GAMMA_I[s] * JtS[i];
-            for (int j = 0; j < s; j++) acc += (C[s][j] / h) * KS[j][i];
-            for (int k = 0; k < n; k++) acc += K[s][k] * TS[k][i];
-            rS[i] = acc;
+        axpy(nm, h * GAMMA_I[s], JtS, rS);
+        for (int j = 0; j < s; j++) axpy(nm, C[s][j] / h, KS[j], rS);
+        for (int k = 0; k < n; k++) axpy(nm, K[s][k], TS[k], rS);
+        for (int i = 0; i < n; i++) {
+            double *row = KS[s] + i * m;
+            for (int j = 0; j < m; j++) row[j] = 0.0;
+            for (int l = 0; l < n; l++) axpy(m, Gi[i * n + l], rS + l * m, row);
         }
-        for (int i = 0; i < n; i++)
-            for (int j = 0; j < m; j++) {
-                double acc = 0.0;
-                for (int l = 0; l < n; l++) acc += Gi[i * n + l] * rS[l * m + j];
-                KS[s][i * m + j] = acc;
-            }
     }
-    for (int q = 0; q < nm; q++) {
-        double acc = Sm[q];
-        for (int s = 0; s < S; s++) acc += M[s] * KS[s][q];
-        if (!isfinite(acc)) return -4;
-        Sm[q] = acc;
-    }
+    double Snew[ROS_MAX_N * ROS_MAX_M];
+    memcpy(Snew, Sm, sizeof(double) * (size_t)nm);
+    for (int s = 0; s < S; s++) axpy(nm, M[s], KS[s], Snew);
+    for (int q = 0; q < nm; q++)
+        if (!isfinite(Snew[q])) return -4;
+    memcpy(Sm, Snew, sizeof(double) * (size_t)nm);
     return 0;
 }
 
@@ -285,6 +298,7 @@ int ros_integrate_sens(RosRhs rhs, const void *ctx, int n, double *y, double t0,
     double f[ROS_MAX_N], J[ROS_MAX_N * ROS_MAX_N], ft[ROS_MAX_N], G[ROS_MAX_N * ROS_MAX_N];
     double K[S][ROS_MAX_N], Ys[S][ROS_MAX_N], ynew[ROS_MAX_N];
     double Jz[S][ROS_MAX_N * ROS_MAX_N];  /* J at the stage points */
+    double Fz[S][ROS_MAX_N];              /* df/dt at the stage points */
     int piv[ROS_MAX_N];
     double t = t0;
     const double span = t1 - t0;
@@ -310,6 +324,7 @@ int ros_integrate_sens(RosRhs rhs, const void *ctx, int n, double *y, double t0,
 
         memcpy(Ys[0], y, sizeof(double) * (size_t)n);
         memcpy(Jz[0], J, sizeof(double) * (size_t)(n * n));
+        memcpy(Fz[0], ft, sizeof(double) * (size_t)n);
         for (int s = 0; s < S; s++) {
             double fs[ROS_MAX_N];
             if (s == 0) {
@@ -320,7 +335,7 @@ int ros_integrate_sens(RosRhs rhs, const void *ctx, int n, double *y, double t0,
                     for (int j = 0; j < s; j++) acc += A[s][j] * K[j][i];
                     Ys[s][i] = acc;
                 }
-                rhs(ctx, t + ALPHA[s] * h_try, Ys[s], fs, Jz[s], NULL);
+                rhs(ctx, t + ALPHA[s] * h_try, Ys[s], fs, Jz[s], Fz[s]);
             }
             for (int i = 0; i < n; i++) {
                 double acc = fs[i] + h_try * GAMMA_I[s] * ft[i];
@@ -346,7 +361,8 @@ int ros_integrate_sens(RosRhs rhs, const void *ctx, int n, double *y, double t0,
         if (enorm <= 1.0) {
             const int rc = sens_step(&c, t, h_try, y, f, (const double (*)[ROS_MAX_N])Ys,
                                      (const double (*)[ROS_MAX_N])K,
-                                     (const double (*)[ROS_MAX_N * ROS_MAX_N])Jz);
+                                     (const double (*)[ROS_MAX_N * ROS_MAX_N])Jz,
+                                     (const double (*)[ROS_MAX_N])Fz);
             if (rc != 0) return rc;
             memcpy(y, ynew, sizeof(double) * (size_t)n);
             t = last ? t1 : t + h_try;

@@ -28,8 +28,9 @@ int ros_integrate(RosRhs rhs, const void *ctx, int n, double *y, double t0, doub
  * row-major): S' = J(t, z) S + [0 | df/dp]. RODAS4 is applied to the augmented system
  * (z, S) with its block-lower-triangular Jacobian [[J, 0], [d(J~ S~)/dz, J]]
  * (J~ = [J | df/dp], S~ = [S; 0 I]): every stage reuses the LU of I/(h gamma) - J (for S
- * as the explicit inverse times the m columns). df/dp: central differences (RosParamRhs);
- * dJ~/dz and dJ~/dt: forward differences of J~ (dJ~/dz without its df/dp columns).
+ * as the explicit inverse times the m columns). df/dp: central differences (RosParamRhs),
+ * or (t / p) df/dt for a parameter that is a frequency (phase); dJ~/dz and dJ~/dt: forward
+ * differences of J~.
  * The step size is chosen by the error of the states alone, so the states are computed
  * operation for operation as by ros_integrate (the same steps, the same values). */
 #define ROS_MAX_P 2
@@ -43,6 +44,10 @@ typedef struct {
     int np;                 /* parameters, <= ROS_MAX_P */
     RosParamRhs prhs;
     const double *dp;       /* np displacements of the central differences */
+    /* np flags: parameter k enters f only through a phase p_k t (a forcing frequency),
+     * so df/dp_k = (t / p_k) df/dt exactly, from the right-hand side's ft; p: the values */
+    const int *phase;
+    const double *p;
     const double *nominal;  /* n state scales (differences of J in z_k: 1e-7 max(|z_k|, nominal)) */
     double *dz;             /* S: n x m, updated in place */
     long n_evaluations;     /* right-hand side and Jacobian evaluations, accumulated */

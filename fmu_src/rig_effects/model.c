@@ -402,3 +402,8 @@ const char *model_validate_state(const InstanceState *st, char *why, size_t n) {
     (void)st; (void)why; (void)n;
     return NULL;
 }
+
+int model_speed_is_phase(const ModelInstance *comp) {
+    /* eq 14: t enters only through the excitation K A cos(s pi t / 30) without run-up */
+    return !(comp->s.v.runup_duration > 0.0);
+}

@@ -110,6 +110,13 @@ def test_coupled_rig_flow_matches_central_differences(speed: float, ratio: float
     check_flow("CoupledRig", speed, {"cvt_ratio": ratio}, ("speed_rpm", "cvt_ratio"))
 
 
+def test_coupled_rig_flow_during_a_run_up_matches_central_differences() -> None:
+    """With a run-up the speed does not enter as a phase s t alone: d/ds by central
+    differences of the right-hand side inside the FMU."""
+    check_flow("CoupledRig", 200.0, {"cvt_ratio": 1.0, "runup_duration": 0.2,
+                                     "speed_end_rpm": 230.0}, ("speed_rpm",))
+
+
 def test_rig_effects_flow_with_belt_mode_matches_central_differences() -> None:
     check_flow("RigEffects", 200.0, {"cvt_ratio": 1.0, "belt_mode_frequency": 40.0},
                ("speed_rpm",))

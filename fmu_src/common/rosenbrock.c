@@ -206,13 +206,24 @@ static void jac_params(const SensCtx *c, double t, const double *y, const double
     }
 }
 
+/* the variational step is compiled for the state counts of the models (constant loop
+ * bounds): its helpers are inlined into each instance */
+#if defined(__GNUC__)
+#define SENS_INLINE inline __attribute__((always_inline))
+#elif defined(_MSC_VER)
+#define SENS_INLINE __forceinline
+#else
+#define SENS_INLINE inline
+#endif
+
 /* y += a x (len entries) */
-static void axpy(int len, double a, const double *x, double *y) {
+static SENS_INLINE void axpy(int len, double a, const double *x, double *y) {
     for (int i = 0; i < len; i++) y[i] += a * x[i];
 }
 
 /* out (n x m) = Jm (n x m) S~, S~ = [Sv; 0 I] (m x m), row by row */
-static void times_ext(int n, int m, const double *Jm, const double *Sv, double *out) {
+static SENS_INLINE void times_ext(int n, int m, const double *Jm, const double *Sv,
+                                  double *out) {
     for (int i = 0; i < n; i++) {
         double *row = out + i * m;
         for (int j = 0; j < m; j++) row[j] = j >= n ? Jm[i * m + j] : 0.0;
@@ -222,11 +233,12 @@ static void times_ext(int n, int m, const double *Jm, const double *Sv, double *
 
 /* S += the RODAS4 step of the variational equations over [t, t + h] along the accepted
  * step of the states from y with stage points Ys (stage 0: y) and increments K */
-static int sens_step(const SensCtx *c, double t, double h, const double *y,
-                     const double *f, const double Ys[S][ROS_MAX_N],
-                     const double K[S][ROS_MAX_N], const double Jz[S][ROS_MAX_N * ROS_MAX_N],
-                     const double Fz[S][ROS_MAX_N]) {
-    const int n = c->n, m = c->m, nm = n * m;
+static SENS_INLINE int sens_step_nm(const SensCtx *c, const int n, const int m, double t,
+                                    double h, const double *y, const double *f,
+                                    const double Ys[S][ROS_MAX_N], const double K[S][ROS_MAX_N],
+                                    const double Jz[S][ROS_MAX_N * ROS_MAX_N],
+                                    const double Fz[S][ROS_MAX_N]) {
+    const int nm = n * m;
     double *Sm = c->sens->dz;
     double Jx[ROS_MAX_N * ROS_MAX_M], Js[ROS_MAX_N * ROS_MAX_M], Jd[ROS_MAX_N * ROS_MAX_M];
     double Jf[ROS_MAX_N * ROS_MAX_M];  /* J~ at (t, y) with forward differences in p */
@@ -290,6 +302,20 @@ static int sens_step(const SensCtx *c, double t, double h, const double *y,
         if (!isfinite(Snew[q])) return -4;
     memcpy(Sm, Snew, sizeof(double) * (size_t)nm);
     return 0;
+}
+
+static int sens_step(const SensCtx *c, double t, double h, const double *y, const double *f,
+                     const double Ys[S][ROS_MAX_N], const double K[S][ROS_MAX_N],
+                     const double Jz[S][ROS_MAX_N * ROS_MAX_N], const double Fz[S][ROS_MAX_N]) {
+#define SENS_CASE(N, MM) \
+    case (N) * 16 + (MM): return sens_step_nm(c, N, MM, t, h, y, f, Ys, K, Jz, Fz)
+    switch (c->n * 16 + c->m) {
+        SENS_CASE(2, 2); SENS_CASE(2, 3); SENS_CASE(2, 4);
+        SENS_CASE(4, 4); SENS_CASE(4, 5); SENS_CASE(4, 6);
+        SENS_CASE(8, 8); SENS_CASE(8, 9); SENS_CASE(8, 10);
+        default: return sens_step_nm(c, c->n, c->m, t, h, y, f, Ys, K, Jz, Fz);
+    }
+#undef SENS_CASE
 }
 
 int ros_integrate_sens(RosRhs rhs, const void *ctx, int n, double *y, double t0, double t1,

@@ -15,7 +15,9 @@ few periods into the transient (near the orbit), it measures CPU seconds
 interleaved round-robin so that load changes on the machine hit all three alike, and the
 ratios against ``map``. It also splits one plain map into its fmpy calls (reset,
 setupExperiment, setReal of parameters and states, enter/exit initialization, doStep,
-getReal) and reports the internal solver's steps per period. Numbers:
+getReal), reports the internal solver's steps per period and the accuracy of both flows:
+the largest error of the monodromy (entries scaled by the states' magnitudes) and of
+dP/ds against central differences of the map at solver_rtol 1e-12. Numbers:
 docs/results/period_map_cost.json (benchmarks/results.py), plot period_map_cost.png.
 """
 
@@ -54,6 +56,33 @@ def solver_steps(ident: str, speed: float, fixed: dict, z: np.ndarray,
         pm(z)
         lines = [m[2] for m in inst.messages if m[1] == "logSolver"]
     return lines[-1].split(": ", 1)[-1] if lines else "?"
+
+
+def flow_errors(ident: str, speed: float, fixed: dict, z: np.ndarray,
+                flows: dict) -> dict[str, float]:
+    """Relative errors of the flows against central differences at solver_rtol 1e-12."""
+    with fmus.Instance(ident) as inst:
+        ref = FmuPeriodMap(inst, speed, {**fixed, "solver_rtol": 1e-12}, state_names(ident))
+        n = len(z)
+        nom = np.maximum(np.abs(z), 1e-6)
+        phi = np.empty((n, n))
+        for j in range(n):
+            d = 1e-5 * nom[j]
+            zp, zm = z.copy(), z.copy()
+            zp[j] += d
+            zm[j] -= d
+            phi[:, j] = (ref(zp) - ref(zm)) / (zp[j] - zm[j])
+        ds = 1e-5 * speed
+        dps = (ref.map_with(z, "speed_rpm", speed + ds) -
+               ref.map_with(z, "speed_rpm", speed - ds)) / (2 * ds)
+    w = nom[None, :] / nom[:, None]
+    out = {}
+    for kind, flow in flows.items():
+        out[f"{kind}_monodromy_error"] = float(np.max(np.abs((flow.monodromy - phi) * w)) /
+                                               np.max(np.abs(phi * w)))
+        out[f"{kind}_d_speed_error"] = float(np.max(np.abs(flow.d_parameter - dps) / nom) /
+                                             np.max(np.abs(dps) / nom))
+    return out
 
 
 def call_split(pm: FmuPeriodMap, z: np.ndarray, repeats: int) -> dict[str, float]:
@@ -132,19 +161,27 @@ def main(argv: list[str] | None = None) -> int:
                     cpu[kind] += time.process_time() - t0
             if speed == SPEEDS[1]:
                 split = call_split(pm, z, repeats)
+            errors = flow_errors(ident, speed, fixed, z,
+                                 {"flow_variational": pm.flow(z),
+                                  "flow_fd": PeriodMap.flow(pm, z)})
         ms = {f"{k}_ms": 1e3 * cpu[k] / repeats for k in KINDS}
         point = {"speed_rpm": speed, **ms,
                  "flow_variational_over_map": cpu["flow_variational"] / cpu["map"],
                  "flow_fd_over_map": cpu["flow_fd"] / cpu["map"],
                  "flow_fd_over_flow_variational": cpu["flow_fd"] / cpu["flow_variational"],
                  "solver_steps_map": solver_steps(ident, speed, fixed, z, False),
-                 "solver_steps_variational": solver_steps(ident, speed, fixed, z, True)}
+                 "solver_steps_variational": solver_steps(ident, speed, fixed, z, True),
+                 **errors}
         points.append(point)
         print(f"{speed:5.0f} rpm: map {ms['map_ms']:.3f} ms, variational flow "
               f"{ms['flow_variational_ms']:.3f} ms (x{point['flow_variational_over_map']:.2f}), "
               f"FD flow {ms['flow_fd_ms']:.3f} ms (x{point['flow_fd_over_map']:.2f}); "
               f"FD / variational {point['flow_fd_over_flow_variational']:.2f}; solver "
-              f"{point['solver_steps_map']}")
+              f"{point['solver_steps_map']}; monodromy error variational "
+              f"{errors['flow_variational_monodromy_error']:.1e}, FD "
+              f"{errors['flow_fd_monodromy_error']:.1e}; d/ds error variational "
+              f"{errors['flow_variational_d_speed_error']:.1e}, FD "
+              f"{errors['flow_fd_d_speed_error']:.1e}")
     total = sum(split.values())
     print(f"one plain map at {SPEEDS[1]:g} rpm, CPU us per call: " +
           ", ".join(f"{k} {v:.1f}" for k, v in split.items()) + f" (sum {total:.1f})")

@@ -431,6 +431,8 @@ static int sens_integrate(ModelInstance *comp, double *x, double t0, double t1,
     const int rc = ros_integrate_sens(sens_rhs, &ctx, N_STATES, x, t0, t1, &comp->s.h_solver,
                                       opt, &sens);
     if (rc != 0) return rc;
+    fmu_log(comp, fmi2OK, "logSolver", "sensitivities over [%g, %g]: %d parameter(s), %ld "
+            "extra right-hand side evaluations", t0, t1, np, sens.n_evaluations);
     for (int i = 0; i < N_STATES; i++) {
         for (int j = 0; j < N_STATES; j++) comp->s.v.monodromy[i * N_STATES + j] = S[i * m + j];
         for (int k = 0; k < np; k++) out[k][i] = S[i * m + N_STATES + k];

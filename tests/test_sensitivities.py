@@ -16,7 +16,12 @@ import pytest
 from fmpy.fmi1 import FMICallException
 
 from pyfmu_wrapper import fmus
-from pyfmu_wrapper.analysis.period_map import FmuPeriodMap, PeriodMap, state_names
+from pyfmu_wrapper.analysis.period_map import (
+    CosimPeriodMap,
+    FmuPeriodMap,
+    PeriodMap,
+    state_names,
+)
 
 TIGHT = 1e-12     # solver_rtol of the finite-difference reference
 SENS_RTOL = 1e-10  # solver_rtol of the variational run
@@ -261,3 +266,25 @@ def test_forward_difference_flow_of_any_map() -> None:
             pm.flow(z, "no_such")
     finally:
         pm.free()
+
+
+def test_co_simulated_pair_flow_by_forward_differences() -> None:
+    """The co-simulated MainStructure + TMDCVT pair (no variational outputs of its own):
+    forward differences, a speed change on a temporary pair; it agrees with CoupledRig's
+    variational flow to the co-simulation error (macro step 1 ms: about 1 %)."""
+    pair = CosimPeriodMap(215.0, 1.0, {}, 1e-3, None)
+    rig = period_map("CoupledRig", 215.0, {"cvt_ratio": 1.0}, 1e-8)
+    try:
+        z = near_orbit(pair)
+        fd = pair.flow(z)
+        var = rig.flow(z)
+        assert fd.evaluations == 6
+        assert np.max(np.abs(fd.monodromy - var.monodromy)) < 3e-2 * np.max(
+            np.abs(var.monodromy))
+        assert np.max(np.abs(fd.d_parameter - var.d_parameter)) < 3e-2 * np.max(
+            np.abs(var.d_parameter))
+        assert multiplier_error(fd.monodromy, var.monodromy) < 3e-2
+        assert pair.speed_rpm == 215.0 and pair.T == pytest.approx(60.0 / 215.0)
+    finally:
+        pair.free()
+        rig.free()

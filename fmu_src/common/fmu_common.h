@@ -151,6 +151,9 @@ int core_must_be_finite(unsigned vr);
 /* value reference of the first Real of comp that is not a parameter or an input and is
  * not finite, or -1 */
 int core_first_nonfinite(const ModelInstance *comp);
+/* At exitInitializationMode: with solver_sensitivities, S = [I | 0] in the sensitivity
+ * outputs (fmi2Error naming fn if the model has none or the instance is Model Exchange). */
+fmi2Status core_start_sensitivities(ModelInstance *comp, const char *fn);
 fmi2Status core_do_step(ModelInstance *comp, const char *fn, double t0, double h);
 /* Directional derivative of the unknowns (state derivatives, Real outputs) for the seed of
  * the knowns (time, states, Real inputs), internal value references; vr_base is added to
@@ -180,6 +183,12 @@ void model_jacobian(const ModelInstance *comp, double *J);
  * relations once initialized. Return the name of the first bad field (reason written to
  * why) or NULL. The generic checks of core_state_valid() have passed. */
 const char *model_validate_state(const InstanceState *st, char *why, size_t n);
+#ifdef LEN_speed_sensitivity
+/* Models with speed_sensitivity outputs: 1 if the right-hand side depends on speed_rpm only
+ * through the forcing phase s pi t / 30 (constant speed, no run-up), so that
+ * df/ds = (t / s) df/dt exactly; 0 otherwise (df/ds by central differences). */
+int model_speed_is_phase(const ModelInstance *comp);
+#endif
 #ifdef MODEL_TIME_EVENTS
 /* Model Exchange time events ([model] time_events in variables.toml): called by
  * fmi2NewDiscreteStates; performs what is due at comp->s.time and returns the time of the

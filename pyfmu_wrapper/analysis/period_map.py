@@ -13,8 +13,14 @@ equations:
 
 Both share :class:`PeriodMap`: ``T`` [s], ``states`` (names of the components of z),
 ``evaluations`` (restarts so far), ``__call__(z) -> P(z)``, ``sample(z, n)`` (the orbit from
-z at n + 1 points over one period), ``tmd_setting()`` (the inertance and damping the FMUs
-apply) and ``free()``.
+z at n + 1 points over one period), ``flow(z, parameter)`` (P(z) with its derivatives, a
+:class:`Flow`), ``tmd_setting()`` (the inertance and damping the FMUs apply) and ``free()``.
+
+Derivatives of the period map (:meth:`PeriodMap.flow`): the monodromy matrix
+dP/dz and dP/dp for one parameter p. P depends on p through the equations and, for
+p = speed_rpm, through the period T(s) = 60 / s as well:
+dP/ds = (d z(t)/ds at fixed t = T) + f(z(T)) dT/ds. The base class forms them by forward
+differences (n + 1 extra period maps; :data:`FD_STEP`).
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -30,6 +37,33 @@ from ..relations import forcing_period
 
 #: the states every rig model has: main mass x, v and the TMD's u = y - x, u'
 CORE_STATES = ("x", "v", "relative_displacement", "relative_velocity")
+
+#: forward-difference step of :meth:`PeriodMap.flow`, relative: state j is perturbed by
+#: FD_STEP * max(|z_j|, mean |z|, 1e-9), the parameter by FD_STEP * max(|p|, 1). With the
+#: FMUs' integration error ~ rtol 1e-8 near 1e-6 gives a derivative error ~ 1e-2 * rtol / FD_STEP
+#: + FD_STEP (truncation) relative: ~1e-4..1e-6.
+FD_STEP = 1e-6
+
+
+@dataclass(frozen=True)
+class Flow:
+    """The period map at z with its first derivatives.
+
+    z_end: P(z), the states one period after z (n,).
+    monodromy: dP/dz (n, n), row i = state i at T, column j = state j at t = 0 (Floquet
+        multipliers: its eigenvalues).
+    d_parameter: dP/dp (n,) for ``parameter``; for speed_rpm [per rpm] including the change
+        of the period, f(P(z)) dT/ds.
+    parameter: the name of p.
+    evaluations: period integrations this flow cost (1 when the FMU integrates the
+        variational equations, n + 2 by forward differences).
+    """
+
+    z_end: np.ndarray
+    monodromy: np.ndarray
+    d_parameter: np.ndarray
+    parameter: str
+    evaluations: int
 
 
 def state_names(identifier: str) -> list[str]:
@@ -72,6 +106,92 @@ class PeriodMap(ABC):
     def free(self) -> None:
         """Release what the map owns (a second call does nothing)."""
 
+    @abstractmethod
+    def parameter_value(self, parameter: str) -> float:
+        """The value of ``parameter`` the map applies (KeyError naming it if it has none)."""
+
+    @abstractmethod
+    def map_with(self, z: np.ndarray, parameter: str, value: float) -> np.ndarray:
+        """P(z) with ``parameter`` set to ``value`` for this one evaluation (speed_rpm: over
+        the period 60 / value); the map is left as it was."""
+
+    def flow(self, z: np.ndarray, parameter: str = "speed_rpm") -> Flow:
+        """P(z), dP/dz and dP/d``parameter`` by forward differences: n + 2 period maps
+        (steps: :data:`FD_STEP`)."""
+        z = np.asarray(z, dtype=float)
+        n = len(self.states)
+        if z.shape != (n,):
+            raise ValueError(f"z: {n} states expected, got shape {z.shape}")
+        p = self.parameter_value(parameter)
+        before = self.evaluations
+        z_end = np.asarray(self(z), dtype=float)
+        floor = max(float(np.mean(np.abs(z))), 1e-9)
+        phi = np.empty((n, n))
+        for j in range(n):
+            dz = FD_STEP * max(abs(float(z[j])), floor)
+            zp = z.copy()
+            zp[j] += dz
+            phi[:, j] = (np.asarray(self(zp), dtype=float) - z_end) / ((z[j] + dz) - z[j])
+        dp = FD_STEP * max(abs(p), 1.0)
+        d_par = (np.asarray(self.map_with(z, parameter, p + dp), dtype=float) - z_end) / (
+            (p + dp) - p)
+        return Flow(z_end=z_end, monodromy=phi, d_parameter=d_par, parameter=parameter,
+                    evaluations=self.evaluations - before)
+
+
+@dataclass(frozen=True)
+class _SensitivityOutputs:
+    """Value references of an FMU's variational outputs (solver_sensitivities)."""
+
+    n: int                              # the FMU's continuous states
+    index: list[int]                    # the map's states in the FMU's state order
+    switch_vr: int                      # solver_sensitivities
+    ratio_switch_vr: int | None         # solver_ratio_sensitivity
+    monodromy_vrs: list[int]            # n * n, row-major
+    parameter_vrs: dict[str, list[int]]  # speed_rpm / cvt_ratio -> n
+    derivative_vrs: list[int]           # der(state) of the map's states
+    applied_ratio_vr: int | None
+
+    @staticmethod
+    def of(instance: fmus.Instance, states: Sequence[str]) -> _SensitivityOutputs | None:
+        variables = instance.info.variables
+        if "monodromy_0" not in variables and "monodromy_00" not in variables:
+            return None
+        order = state_names(instance.info.md.modelName)
+        n = len(order)
+        missing = [s for s in states if s not in order]
+        if missing:
+            raise KeyError(f"{instance.info.md.modelName} has no state(s) {missing}")
+
+        def array(name: str, size: int) -> list[int] | None:
+            width = len(str(size - 1))
+            names = [f"{name}_{i:0{width}d}" for i in range(size)]
+            if any(k not in variables for k in names):
+                return None
+            return [variables[k].valueReference for k in names]
+
+        parameter_vrs = {}
+        for parameter, name in (("speed_rpm", "speed_sensitivity"),
+                                ("cvt_ratio", "ratio_sensitivity")):
+            vrs = array(name, n)
+            if vrs is not None:
+                parameter_vrs[parameter] = vrs
+        monodromy = array("monodromy", n * n)
+        if monodromy is None:
+            raise KeyError(f"{instance.info.md.modelName}: monodromy outputs incomplete "
+                           f"({n} x {n} expected)")
+
+        def vr(name: str) -> int | None:
+            return variables[name].valueReference if name in variables else None
+
+        return _SensitivityOutputs(
+            n=n, index=[order.index(s) for s in states],
+            switch_vr=variables["solver_sensitivities"].valueReference,
+            ratio_switch_vr=vr("solver_ratio_sensitivity"), monodromy_vrs=monodromy,
+            parameter_vrs=parameter_vrs,
+            derivative_vrs=[variables[f"der({s})"].valueReference for s in states],
+            applied_ratio_vr=vr("applied_cvt_ratio"))
+
 
 class FmuPeriodMap(PeriodMap):
     """Period map of one Co-Simulation FMU instance with a periodic forcing.
@@ -100,10 +220,50 @@ class FmuPeriodMap(PeriodMap):
             vals.append(float(value) if var.type == "Real" else
                         (bool(value) if var.type == "Boolean" else int(value)))
         self._groups = groups
+        self._values = {name: float(value) for name, value in
+                        {**fixed, "speed_rpm": speed_rpm}.items()}
         self._state_vrs = [instance.vr(n) for n in self.states]
+        self._sens = _SensitivityOutputs.of(instance, self.states)
         self.evaluations = 0
 
-    def _restart(self, z: np.ndarray) -> None:
+    def parameter_value(self, parameter: str) -> float:
+        """The value set at every restart, else the FMU's start value (a Real parameter or
+        input; KeyError naming it otherwise)."""
+        if parameter in self._values:
+            return self._values[parameter]
+        var = self.instance.info.variables.get(parameter)
+        if (var is None or var.type != "Real" or var.causality not in ("parameter", "input")
+                or var.start is None):
+            raise KeyError(f"{self.instance.info.md.modelName} has no Real parameter or "
+                           f"input {parameter!r}")
+        return float(var.start)
+
+    def map_with(self, z: np.ndarray, parameter: str, value: float) -> np.ndarray:
+        self.parameter_value(parameter)
+        var = self.instance.info.variables[parameter]
+        if var.type != "Real":
+            raise TypeError(f"{parameter!r} is {var.type}, a derivative needs a Real")
+        vrs, vals = self._groups["Real"]
+        added = var.valueReference not in vrs
+        if added:
+            vrs.append(var.valueReference)
+            vals.append(float(value))
+        k = vrs.index(var.valueReference)
+        old, old_T = vals[k], self.T
+        vals[k] = float(value)
+        if parameter == "speed_rpm":
+            self.T = forcing_period(float(value))
+        try:
+            return self(z)
+        finally:
+            vals[k], self.T = old, old_T
+            if added:
+                vrs.pop()
+                vals.pop()
+
+    def _restart(self, z: np.ndarray, sensitivities: Sequence[int] = ()) -> None:
+        """Reset, parameters, states z, init; ``sensitivities``: Boolean value references
+        set to true after the fixed values (the FMU's sensitivity switches)."""
         fmu = self.instance.fmu
         fmu.reset()
         fmu.setupExperiment(startTime=0.0)
@@ -114,6 +274,8 @@ class FmuPeriodMap(PeriodMap):
             fmu.setInteger(integer[0], integer[1])
         if boolean[0]:
             fmu.setBoolean(boolean[0], boolean[1])
+        if sensitivities:
+            fmu.setBoolean(list(sensitivities), [True] * len(sensitivities))
         fmu.setReal(self._state_vrs, [float(v) for v in z])
         fmu.enterInitializationMode()
         fmu.exitInitializationMode()
@@ -123,6 +285,46 @@ class FmuPeriodMap(PeriodMap):
         self._restart(z)
         self.instance.fmu.doStep(0.0, self.T)
         return np.array(self.instance.fmu.getReal(self._state_vrs))
+
+    def flow(self, z: np.ndarray, parameter: str = "speed_rpm") -> Flow:
+        """P(z), dP/dz and dP/d``parameter`` from one period with the FMU's variational
+        equations (solver_sensitivities) when it has them: speed_rpm from its
+        speed_sensitivity outputs plus the change of the period, f(P(z)) dT/ds with
+        dT/ds = -60 / s^2; cvt_ratio from ratio_sensitivity (0 where the ratio is clamped);
+        any other parameter by a forward difference in that parameter alone (one more
+        period). Without sensitivity outputs: :meth:`PeriodMap.flow`."""
+        sens = self._sens
+        if sens is None:
+            return super().flow(z, parameter)
+        z = np.asarray(z, dtype=float)
+        if z.shape != (len(self.states),):
+            raise ValueError(f"z: {len(self.states)} states expected, got shape {z.shape}")
+        p = self.parameter_value(parameter)
+        before = self.evaluations
+        analytic = parameter in sens.parameter_vrs
+        switches = [sens.switch_vr]
+        if analytic and parameter == "cvt_ratio":
+            switches.append(sens.ratio_switch_vr)
+        self._restart(z, switches)
+        fmu = self.instance.fmu
+        fmu.doStep(0.0, self.T)
+        z_end = np.array(fmu.getReal(self._state_vrs))
+        phi = np.array(fmu.getReal(sens.monodromy_vrs)).reshape(sens.n, sens.n)
+        phi = phi[np.ix_(sens.index, sens.index)]
+        if analytic:
+            d_par = np.array(fmu.getReal(sens.parameter_vrs[parameter]))[sens.index]
+            if parameter == "speed_rpm":
+                f_end = np.array(fmu.getReal(sens.derivative_vrs))
+                d_par = d_par + f_end * (-60.0 / p**2)
+            else:
+                applied, = fmu.getReal([sens.applied_ratio_vr])
+                if applied != p:                   # clamped: the ratio has no effect
+                    d_par = np.zeros_like(d_par)
+        else:
+            dp = FD_STEP * max(abs(p), 1.0)
+            d_par = (self.map_with(z, parameter, p + dp) - z_end) / ((p + dp) - p)
+        return Flow(z_end=z_end, monodromy=phi, d_parameter=d_par, parameter=parameter,
+                    evaluations=self.evaluations - before)
 
     def sample(self, z: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
         self._restart(z)
@@ -177,10 +379,52 @@ class CosimPeriodMap(PeriodMap):
             raise KeyError(f"co-simulation: unknown parameter(s) {sorted(unknown)}")
         self._sp = {k: v for k, v in params.items() if k in structure}
         self._tp = {k: v for k, v in params.items() if k in tmd}
+        self._scheme = scheme
         self.pair = cosim_pair(scheme, self.h, self._sp, self._tp)
         self.speed_rpm, self.cvt_ratio = speed_rpm, cvt_ratio
         self.states = list(CORE_STATES)
         self.evaluations = 0
+
+    def parameter_value(self, parameter: str) -> float:
+        if parameter == "speed_rpm":
+            return float(self.speed_rpm)
+        if parameter == "cvt_ratio":
+            return float(self.cvt_ratio)
+        if parameter in self._sp:
+            return float(self._sp[parameter])
+        if parameter in self._tp:
+            return float(self._tp[parameter])
+        raise KeyError(f"co-simulation: the period map does not set {parameter!r}")
+
+    def map_with(self, z: np.ndarray, parameter: str, value: float) -> np.ndarray:
+        """P(z) at a changed parameter: speed_rpm and the model parameters on a temporary
+        pair (speed: the same number of macro steps over the changed period), cvt_ratio on
+        this pair."""
+        self.parameter_value(parameter)
+        if parameter == "cvt_ratio":
+            old = self.cvt_ratio
+            self.cvt_ratio = float(value)
+            try:
+                return self(z)
+            finally:
+                self.cvt_ratio = old
+        sp, tp, speed = dict(self._sp), dict(self._tp), self.speed_rpm
+        if parameter == "speed_rpm":
+            speed = float(value)
+        elif parameter in sp:
+            sp[parameter] = float(value)
+        else:
+            tp[parameter] = float(value)
+        T = forcing_period(speed)
+        pair = cosim_pair(self._scheme, T / self.steps, sp, tp)
+        try:
+            pair.reset(speed, self.cvt_ratio,
+                       initial_state=dict(zip(self.states, map(float, z), strict=True)))
+            self.evaluations += 1
+            rec = pair.run(T, record_every=self.steps)
+        finally:
+            pair.free()
+        return np.array([rec[n][-1] for n in self.states])
 
     def _run(self, z: np.ndarray, record_every: int) -> dict:
         self.pair.reset(self.speed_rpm, self.cvt_ratio,

@@ -1,0 +1,788 @@
+"""Pseudo-arclength continuation of the rig's periodic orbit, with stability and folds.
+
+A periodic orbit is a fixed point z = P(z; p) of the period map (pyfmu_wrapper.analysis.
+period_map) at a scalar parameter p: the servo speed ``speed_rpm`` (the period T = 60 / s
+changes with it), the ``cvt_ratio``, the inertance ``inertance_kg`` (set through the CVT
+ratio, eq 10 inverted) or any Real parameter of the FMU (e.g. RigEffects'
+``tmd_spring_hardening``, ``backlash_half_gap``). The branch y(s) = (z(s), p(s)) is followed
+in its arclength s (docs/continuation.md):
+
+- predictor: y + ds t, t the unit tangent of the branch (the null vector of the bordered
+  Jacobian [M - I, dP/dp], oriented along the previous tangent); all components scaled
+  (z by the linear steady-state amplitudes, p by ``parameter_scale``);
+- corrector: Newton on G(y) = [P(z; p) - z, t . (y - y_pred)] (the pseudo-arclength
+  condition), with the bordered Jacobian of the last point (chord) and Broyden rank-1 updates
+  of its top rows, until the scaled Newton step is below ``tol``; at a requested parameter
+  value the last row is e_p . (y - y_pred) = 0 instead (correction at fixed p), so the
+  requested values are hit exactly;
+- step control: the step grows by ``grow`` after a correction in <= ``fast_iterations``
+  iterations, shrinks by ``shrink`` after a slow one, halves on failure, within
+  [ds_min, ds_max];
+- at every point the monodromy M and dP/dp come from ``flow`` (the period map's own
+  ``flow`` method where it has one, else forward differences: one period per state plus one
+  for the parameter). The Floquet multipliers are the eigenvalues of M; the point is
+  ``stable`` when every |mu| < 1 - STABILITY_TOL (marginal points count as unstable);
+- test functions: the parameter component of the tangent (a fold, saddle-node: a real
+  multiplier crosses +1 and p turns) and det(M + I) (period doubling: a real multiplier
+  crosses -1). A sign change between consecutive points is located by the secant method on
+  the test function over the arclength step, each trial point corrected on the branch, until
+  the parameter is known to ``locate_tol`` (0.01 rpm by default).
+
+Results are dataclasses: :class:`BranchPoint` (one orbit), :class:`Bifurcation` (a located
+fold or period doubling) and :class:`ContinuationResult` (the branch, the points at the
+requested parameter values, the bifurcations and the cost in period integrations).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+import numpy as np
+
+from .. import fmus, relations
+from .period_map import CORE_STATES, CosimPeriodMap, FmuPeriodMap, PeriodMap, state_names
+from .steady_state import (
+    CosimOptions,
+    PathName,
+    SteadyStateOptions,
+    _amplitudes,
+    _parameters,
+    _start,
+    steady_state,
+    validate_point,
+)
+
+#: a point is stable when every Floquet multiplier has |mu| < 1 - STABILITY_TOL; the
+#: forward-difference monodromy is accurate to ~1e-5 (fd_step 1e-6 of the scales), so
+#: points within 1e-4 of neutral stability are reported unstable rather than guessed
+STABILITY_TOL = 1e-4
+BifurcationKind = Literal["fold", "period-doubling"]
+
+
+@dataclass(frozen=True)
+class Flow:
+    """One period from z: the end state z(T), the monodromy dz(T)/dz(0) (n x n), the
+    derivative dz(T)/dp of the end state with respect to the parameter (for speed_rpm
+    including the change of the period), and the period integrations it took."""
+
+    z_end: np.ndarray
+    monodromy: np.ndarray
+    d_parameter: np.ndarray
+    evaluations: int
+
+
+@dataclass(frozen=True)
+class ContinuationOptions:
+    """Tolerances and step control (module docstring). Steps are in the scaled
+    coordinates (z / linear amplitudes, p / parameter_scale).
+
+    ds, ds_min, ds_max: first, smallest and largest arclength step [-].
+    grow, shrink: step factors after a fast / slow correction [-].
+    fast_iterations, slow_iterations: what counts as fast / slow [-].
+    tol: bound on the scaled Newton step that ends a correction [-].
+    max_iterations: corrector iterations before the step is halved [-].
+    max_points: branch points before the continuation stops [-].
+    parameter_scale: unit of p in the scaled coordinates (None: 1 rpm for speed_rpm, 1 %
+        of the start value, at least 1e-3, otherwise).
+    fd_step: forward-difference step of the fallback flow, relative to the scales [-].
+    locate_tol: a fold or period doubling is located to this accuracy in p [p's unit].
+    samples_per_period: samples of the orbit for its amplitude (as steady_state) [-].
+    sample_branch: sample every branch point (amplitude along the whole branch), not only
+        the requested ones and the bifurcations.
+    """
+
+    ds: float = 0.5
+    ds_min: float = 1e-4
+    ds_max: float = 50.0
+    grow: float = 1.6
+    shrink: float = 0.6
+    fast_iterations: int = 5
+    slow_iterations: int = 8
+    tol: float = 1e-9
+    max_iterations: int = 12
+    max_points: int = 4000
+    parameter_scale: float | None = None
+    fd_step: float = 1e-6
+    locate_tol: float = 0.01
+    samples_per_period: int = 48
+    sample_branch: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("ds", "ds_min", "ds_max", "tol", "fd_step", "locate_tol"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} = {value!r} must be a finite number > 0")
+        if not self.ds_min <= self.ds <= self.ds_max:
+            raise ValueError(f"ds = {self.ds!r} must lie in [ds_min, ds_max] = "
+                             f"[{self.ds_min}, {self.ds_max}]")
+        if not self.grow >= 1.0:
+            raise ValueError(f"grow = {self.grow!r} must be >= 1")
+        if not 0.0 < self.shrink <= 1.0:
+            raise ValueError(f"shrink = {self.shrink!r} must be in (0, 1]")
+        for name, low in (("fast_iterations", 1), ("slow_iterations", 1),
+                          ("max_iterations", 1), ("max_points", 1),
+                          ("samples_per_period", 2)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or int(value) != value or value < low:
+                raise ValueError(f"{name} = {value!r} must be an integer >= {low}")
+        if self.parameter_scale is not None and not self.parameter_scale > 0:
+            raise ValueError(f"parameter_scale = {self.parameter_scale!r} must be > 0")
+
+
+@dataclass(frozen=True)
+class BranchPoint:
+    """One periodic orbit on the branch.
+
+    parameter: value of the continued parameter [its unit]; speed_rpm [rpm] and cvt_ratio
+    [-] of the orbit; state: z at t = 0 by name; amplitude_m: half the peak-to-peak x over
+    the period (nan where the orbit was not sampled); max_abs_m: max |x|;
+    tmd_relative_amplitude_m: half peak-to-peak u; multipliers: Floquet multipliers sorted
+    by decreasing modulus; stable: every |mu| < 1 - STABILITY_TOL; requested: the point is
+    at a requested parameter value; arclength: s along the branch (scaled) [-];
+    tangent_parameter: the parameter component of the unit tangent (its sign tells the
+    direction of p along the branch); iterations: corrector iterations it took."""
+
+    parameter: float
+    speed_rpm: float
+    cvt_ratio: float | None
+    state: dict[str, float]
+    amplitude_m: float
+    max_abs_m: float
+    tmd_relative_amplitude_m: float
+    multipliers: np.ndarray = field(repr=False)
+    stable: bool
+    requested: bool
+    arclength: float
+    tangent_parameter: float
+    iterations: int
+
+    @property
+    def floquet_max(self) -> float:
+        """Largest |Floquet multiplier|."""
+        return float(np.max(np.abs(self.multipliers)))
+
+
+@dataclass(frozen=True)
+class Bifurcation:
+    """A located fold (saddle-node, p turns along the branch) or period doubling
+    (a multiplier crosses -1): its parameter value, the orbit there, the arclength, and
+    the bracket [lo, hi] of p it was narrowed to."""
+
+    kind: BifurcationKind
+    parameter: float
+    point: BranchPoint
+    bracket: tuple[float, float]
+
+
+@dataclass
+class ContinuationResult:
+    """A continued branch.
+
+    parameter: name of the continued parameter; requested: the requested parameter values
+    (sorted); points: the orbits at the requested values, in branch order (a value the
+    branch crosses several times, e.g. inside an S-curve, has several); branch: every
+    point of the branch in arclength order (the requested points among them); bifurcations:
+    the located folds and period doublings; evaluations: period integrations (incl. those
+    of the flows); complete: the branch reached both ends of the requested range."""
+
+    parameter: str
+    requested: np.ndarray
+    points: list[BranchPoint]
+    branch: list[BranchPoint]
+    bifurcations: list[Bifurcation]
+    evaluations: int
+    complete: bool
+    inertance_kg: float = math.nan
+    damping_Ns_m: float = math.nan
+
+    def at(self, value: float) -> list[BranchPoint]:
+        """The orbits at the requested value ``value`` (branch order)."""
+        return [p for p in self.points if p.parameter == float(value)]
+
+    def first(self) -> list[BranchPoint]:
+        """One orbit per requested value: the first the branch reaches (continuing from
+        the lowest value, this is the up-sweep's orbit where several coexist)."""
+        out: dict[float, BranchPoint] = {}
+        for p in self.points:
+            out.setdefault(p.parameter, p)
+        return [out[float(v)] for v in self.requested if float(v) in out]
+
+    @property
+    def amplitude_m(self) -> np.ndarray:
+        """Amplitude [m] at every requested value (the first orbit, see :meth:`first`;
+        nan where the branch did not reach it)."""
+        got = {p.parameter: p.amplitude_m for p in self.first()}
+        return np.array([got.get(float(v), math.nan) for v in self.requested])
+
+    @property
+    def stable(self) -> np.ndarray:
+        """Stability of the orbit :attr:`amplitude_m` reports, per requested value."""
+        got = {p.parameter: p.stable for p in self.first()}
+        return np.array([got.get(float(v), False) for v in self.requested])
+
+    def folds(self) -> list[Bifurcation]:
+        return [b for b in self.bifurcations if b.kind == "fold"]
+
+    def period_doublings(self) -> list[Bifurcation]:
+        return [b for b in self.bifurcations if b.kind == "period-doubling"]
+
+    def stable_branches(self) -> list[list[BranchPoint]]:
+        """The branch cut into maximal runs of stable points (each a list in arclength
+        order): what a diagnosis compares with measured data, e.g. choosing, at a speed,
+        the stable orbit nearest the measurement."""
+        runs: list[list[BranchPoint]] = []
+        prev_stable = False
+        for p in self.branch:
+            if p.stable:
+                if prev_stable:
+                    runs[-1].append(p)
+                else:
+                    runs.append([p])
+            prev_stable = p.stable
+        return runs
+
+
+# -- the parametrised period map --------------------------------------------------------
+
+class Family:
+    """P(z; p): period maps of one model at values of the parameter ``name``.
+
+    ``make(p)`` returns the PeriodMap at p; the FMU instance (if any) is shared and owned by
+    the family (:meth:`free`). ``fixed`` are the other parameters and inputs."""
+
+    def __init__(self, name: str, make: Callable[[float], PeriodMap], states: Sequence[str],
+                 release: Callable[[], None] = lambda: None) -> None:
+        self.name = name
+        self._make = make
+        self.states = list(states)
+        self._release = release
+        self._cache: tuple[float, PeriodMap] | None = None
+        self.evaluations = 0
+
+    def at(self, p: float) -> PeriodMap:
+        if self._cache is None or self._cache[0] != p:
+            if self._cache is not None:
+                self.evaluations += self._cache[1].evaluations
+                self._cache[1].free()
+            self._cache = (p, self._make(p))
+        return self._cache[1]
+
+    def total_evaluations(self) -> int:
+        return self.evaluations + (self._cache[1].evaluations if self._cache else 0)
+
+    def __call__(self, z: np.ndarray, p: float) -> np.ndarray:
+        return self.at(p)(z)
+
+    def free(self) -> None:
+        if self._cache is not None:
+            self.evaluations += self._cache[1].evaluations
+            self._cache[1].free()
+            self._cache = None
+        self._release()
+
+
+def fmu_family(name: str, identifier: str, speed_rpm: float, cvt_ratio: float | None,
+               pool: Mapping[str, float], instance: fmus.Instance | None = None,
+               params: Mapping[str, float] | None = None) -> Family:
+    """Family of :class:`FmuPeriodMap` of ``identifier`` (one instance, reset per period)
+    in the parameter ``name`` (speed_rpm, cvt_ratio, inertance_kg or an FMU parameter),
+    the others fixed at speed_rpm, cvt_ratio (None: no TMD, tmd_force 0) and ``pool``."""
+    own = instance is None
+    inst = fmus.Instance(identifier) if own else instance
+    variables = inst.info.variables
+    if name not in ("speed_rpm", "cvt_ratio", "inertance_kg") and name not in variables:
+        if own:
+            inst.free()
+        raise KeyError(f"parameter: {identifier} has no variable {name!r}")
+    base = dict(pool)
+    if cvt_ratio is None:
+        base["tmd_force"] = 0.0
+    else:
+        base["cvt_ratio"] = float(cvt_ratio)
+    states = state_names(identifier)
+
+    def make(p: float) -> PeriodMap:
+        fixed, speed = dict(base), speed_rpm
+        if name == "speed_rpm":
+            speed = p
+        elif name == "inertance_kg":
+            fixed["cvt_ratio"] = relations.ratio_for_inertance(p, params)
+        else:
+            fixed[name] = p
+        return FmuPeriodMap(inst, speed, fixed, states)
+
+    return Family(name, make, states, inst.free if own else (lambda: None))
+
+
+def cosim_family(name: str, speed_rpm: float, cvt_ratio: float, pool: Mapping[str, float],
+                 cosim: CosimOptions) -> Family:
+    """Family of :class:`CosimPeriodMap` (the co-simulated pair) in speed_rpm, cvt_ratio,
+    inertance_kg or a MainStructure / TMDCVT parameter."""
+
+    def make(p: float) -> PeriodMap:
+        speed, ratio, params = speed_rpm, cvt_ratio, dict(pool)
+        if name == "speed_rpm":
+            speed = p
+        elif name == "cvt_ratio":
+            ratio = p
+        elif name == "inertance_kg":
+            ratio = relations.ratio_for_inertance(p, pool)
+        else:
+            params[name] = p
+        return CosimPeriodMap(speed, ratio, params, cosim.h, cosim.scheme)
+
+    return Family(name, make, list(CORE_STATES))
+
+
+def fd_flow(family: Family, z: np.ndarray, p: float, scale: np.ndarray, p_scale: float,
+            fd_step: float, inactive: np.ndarray | None = None,
+            z_end: np.ndarray | None = None) -> Flow:
+    """Flow by forward differences: one period per active state and one for the parameter
+    (plus one for z(T) unless ``z_end`` is given)."""
+    n = len(z)
+    used = 0
+    if z_end is None:
+        z_end = family(z, p)
+        used += 1
+    M = np.zeros((n, n))
+    skip = np.zeros(n, bool) if inactive is None else inactive
+    for j in np.flatnonzero(~skip):
+        dz = np.zeros(n)
+        dz[j] = fd_step * scale[j]
+        M[:, j] = (family(z + dz, p) - z_end) / dz[j]
+        used += 1
+    dp = fd_step * p_scale
+    d_par = (family(z, p + dp) - z_end) / dp
+    return Flow(np.asarray(z_end, float), M, d_par, used + 1)
+
+
+def flow(family: Family, z: np.ndarray, p: float, scale: np.ndarray, p_scale: float,
+         opts: ContinuationOptions, inactive: np.ndarray | None = None,
+         z_end: np.ndarray | None = None) -> Flow:
+    """The flow at (z, p): the period map's own ``flow`` (sensitivities) where it has one,
+    else :func:`fd_flow` (z_end: P(z) if known)."""
+    pm = family.at(p)
+    own = getattr(pm, "flow", None)
+    if own is not None:
+        return own(z, parameter=family.name)
+    return fd_flow(family, z, p, scale, p_scale, opts.fd_step, inactive, z_end)
+
+
+# -- the continuation -------------------------------------------------------------------
+
+@dataclass
+class _Point:
+    y: np.ndarray            # scaled (z, p)
+    fl: Flow
+    tangent: np.ndarray
+    iterations: int
+    s: float
+    requested: bool
+    pd_test: float
+    mult: np.ndarray
+
+
+class _Continuer:
+    def __init__(self, family: Family, z0: np.ndarray, p0: float, scale: np.ndarray,
+                 p_scale: float, opts: ContinuationOptions, inactive: np.ndarray | None,
+                 sample: Callable[[np.ndarray, float], BranchPoint]) -> None:
+        self.f, self.opts, self.inactive = family, opts, inactive
+        self.w = np.append(scale, p_scale)          # y = (z, p) / w
+        self.n = len(z0)
+        self.sample = sample
+        self.y0 = np.append(z0, p0) / self.w
+
+    def unscale(self, y: np.ndarray) -> tuple[np.ndarray, float]:
+        v = y * self.w
+        return v[:-1], float(v[-1])
+
+    def residual(self, y: np.ndarray) -> np.ndarray:
+        z, p = self.unscale(y)
+        return (self.f(z, p) - z) / self.w[:-1]
+
+    def jacobian(self, fl: Flow) -> np.ndarray:
+        """Scaled [M - I, dP/dp] (n x n+1)."""
+        n = self.n
+        A = np.empty((n, n + 1))
+        A[:, :n] = (fl.monodromy - np.eye(n)) * self.w[:-1][None, :] / self.w[:-1][:, None]
+        A[:, n] = fl.d_parameter * self.w[-1] / self.w[:-1]
+        return A
+
+    def tangent(self, A: np.ndarray, prev: np.ndarray) -> np.ndarray:
+        B = np.vstack([A, prev])
+        rhs = np.zeros(self.n + 1)
+        rhs[-1] = 1.0
+        try:
+            t = np.linalg.solve(B, rhs)
+        except np.linalg.LinAlgError:
+            t = np.linalg.svd(A)[2][-1]
+        t /= np.linalg.norm(t)
+        return t if t @ prev >= 0 else -t
+
+    def correct(self, y_pred: np.ndarray, row: np.ndarray, A: np.ndarray
+                ) -> tuple[np.ndarray, int, np.ndarray] | None:
+        """Newton (chord + Broyden) on [F(y); row . (y - y_pred)] from y_pred. Returns the
+        last evaluated iterate (its Newton step, the error estimate, is below tol), the
+        iterations and its P(z) (reused by the flow), or None on failure."""
+        y = y_pred.copy()
+        B = np.vstack([A, row])
+        z, p = self.unscale(y)
+        pz = self.f(z, p)
+        F = (pz - z) / self.w[:-1]
+        for it in range(1, self.opts.max_iterations + 1):
+            G = np.append(F, row @ (y - y_pred))
+            if not np.all(np.isfinite(G)):
+                return None
+            try:
+                step = -np.linalg.solve(B, G)
+            except np.linalg.LinAlgError:
+                return None
+            if float(np.max(np.abs(step))) < self.opts.tol:
+                return y, it, pz
+            y = y + step
+            if float(np.max(np.abs(y - y_pred))) > 10.0 * max(1.0, float(np.max(
+                    np.abs(y_pred[:-1])))):
+                return None
+            z, p = self.unscale(y)
+            pz = self.f(z, p)
+            F_new = (pz - z) / self.w[:-1]
+            B[:-1] += np.outer(F_new - F - B[:-1] @ step, step) / float(step @ step)
+            F = F_new
+        return None
+
+    def point(self, y: np.ndarray, prev_t: np.ndarray, it: int, s: float, requested: bool,
+              z_end: np.ndarray | None = None) -> _Point:
+        z, p = self.unscale(y)
+        fl = flow(self.f, z, p, self.w[:-1], self.w[-1], self.opts, self.inactive, z_end)
+        A = self.jacobian(fl)
+        t = self.tangent(A, prev_t)
+        mult = np.linalg.eigvals(fl.monodromy)
+        mult = mult[np.argsort(-np.abs(mult))]
+        pd = float(np.real(np.prod(mult + 1.0)))
+        return _Point(y, fl, t, it, s, requested, pd, mult)
+
+    def branch_point(self, pt: _Point, sampled: bool) -> BranchPoint:
+        z, p = self.unscale(pt.y)
+        bp = self.sample(z, p) if sampled else None
+        stable = bool(np.max(np.abs(pt.mult)) < 1.0 - STABILITY_TOL)
+        return BranchPoint(
+            parameter=p, speed_rpm=bp.speed_rpm if bp else math.nan,
+            cvt_ratio=bp.cvt_ratio if bp else None,
+            state=dict(zip(self.f.states, map(float, z), strict=True)),
+            amplitude_m=bp.amplitude_m if bp else math.nan,
+            max_abs_m=bp.max_abs_m if bp else math.nan,
+            tmd_relative_amplitude_m=bp.tmd_relative_amplitude_m if bp else math.nan,
+            multipliers=pt.mult, stable=stable, requested=pt.requested, arclength=pt.s,
+            tangent_parameter=float(pt.tangent[-1]), iterations=pt.iterations)
+
+
+def _locate(c: _Continuer, a: _Point, b: _Point, test: Callable[[_Point], float],
+            tol_p: float) -> tuple[_Point, tuple[float, float]]:
+    """Secant (regula falsi with the Illinois modification) on the arclength from point a
+    for the zero of ``test`` between a and b, each trial point corrected on the branch
+    (on the hyperplane t_a . (y - y_a - ds t_a) = 0); ends when the parameter values of the
+    two bracketing points differ by less than tol_p (at a fold p is extremal, so it
+    changes only quadratically with the arclength error)."""
+    A = c.jacobian(a.fl)
+    lo = (0.0, test(a), a)
+    hi = (float((b.y - a.y) @ a.tangent), test(b), b)
+    side = 0
+    best = b if abs(hi[1]) < abs(lo[1]) else a
+    for _ in range(40):
+        p_lo, p_hi = c.unscale(lo[2].y)[1], c.unscale(hi[2].y)[1]
+        if abs(p_lo - p_hi) < tol_p:
+            break
+        (s0, f0, _), (s1, f1, _) = lo, hi
+        ds = (s0 * f1 - s1 * f0) / (f1 - f0) if f1 != f0 else 0.5 * (s0 + s1)
+        if not s0 < ds < s1:
+            ds = 0.5 * (s0 + s1)
+        res = c.correct(a.y + ds * a.tangent, a.tangent, A)
+        if res is None:
+            break
+        trial = c.point(res[0], a.tangent, res[1], a.s + ds, False, res[2])
+        ft = test(trial)
+        best = trial
+        if (ft > 0) == (f0 > 0):
+            lo = (ds, ft, trial)
+            if side == -1:
+                hi = (hi[0], 0.5 * hi[1], hi[2])
+            side = -1
+        else:
+            hi = (ds, ft, trial)
+            if side == 1:
+                lo = (lo[0], 0.5 * lo[1], lo[2])
+            side = 1
+    p_lo, p_hi = c.unscale(lo[2].y)[1], c.unscale(hi[2].y)[1]
+    return best, (min(p_lo, p_hi), max(p_lo, p_hi))
+
+
+def _extrapolate(points: Sequence[_Point], cur: _Point, p_target: float,
+                 order: int = 3) -> np.ndarray | None:
+    """Predictor at the (scaled) parameter value p_target: the polynomial through z(p) of
+    the last order + 1 points, when they are monotone in p along with the tangent at the
+    last one (None otherwise, e.g. near a fold)."""
+    pts = [q for q in points if q.s <= cur.s][-(order + 1):]
+    if len(pts) < 2:
+        return None
+    ps = np.array([q.y[-1] for q in pts])
+    d = np.diff(ps)
+    if not (np.all(d > 0) or np.all(d < 0)) or (d[-1] > 0) != (cur.tangent[-1] > 0):
+        return None
+    Y = np.array([q.y for q in pts])
+    out = np.zeros_like(cur.y)
+    for i in range(len(pts)):                       # Lagrange basis in p
+        w = 1.0
+        for j in range(len(pts)):
+            if j != i:
+                w *= (p_target - ps[j]) / (ps[i] - ps[j])
+        out += w * Y[i]
+    out[-1] = p_target
+    return out
+
+
+def continue_branch(family: Family, z0: np.ndarray, p0: float, requested: Sequence[float],
+                    scale: np.ndarray, *, options: ContinuationOptions | None = None,
+                    inactive: np.ndarray | None = None,
+                    sample: Callable[[np.ndarray, float], BranchPoint] | None = None,
+                    direction: float = 1.0) -> ContinuationResult:
+    """Continue the orbit z0 at p0 (a fixed point of family.at(p0), to be corrected here)
+    in the parameter family.name towards increasing p (direction > 0) or decreasing p,
+    through folds, until p leaves [min(requested), max(requested)]. ``sample(z, p)`` gives
+    a BranchPoint with the orbit's amplitudes (used at requested values and bifurcations,
+    and along the branch with options.sample_branch)."""
+    opts = options or ContinuationOptions()
+    req = np.unique(np.asarray(requested, float))
+    lo, hi = float(req[0]), float(req[-1])
+    if family.name == "speed_rpm":
+        p_scale = opts.parameter_scale or 1.0
+    else:
+        p_scale = opts.parameter_scale or max(abs(p0) * 1e-2, 1e-3)
+    samp = sample or (lambda z, p: None)   # type: ignore[return-value]
+    c = _Continuer(family, np.asarray(z0, float), float(p0), scale, p_scale, opts,
+                   inactive, samp)
+    n = c.n
+    e_p = np.zeros(n + 1)
+    e_p[-1] = 1.0
+    sgn = 1.0 if direction >= 0 else -1.0
+    # the start: corrected at fixed p0 from z0 with a fresh Jacobian
+    first_flow = flow(family, np.asarray(z0, float), float(p0), scale, p_scale, opts,
+                      inactive)
+    res = c.correct(c.y0, e_p, c.jacobian(first_flow))
+    if res is None:
+        raise RuntimeError(f"continuation: the start at {family.name} = {p0:g} did not "
+                           "converge")
+    cur = c.point(res[0], sgn * e_p, res[1], 0.0, bool(np.any(req == p0)), res[2])
+    branch: list[tuple[_Point, bool]] = [(cur, cur.requested)]
+    bifs: list[tuple[BifurcationKind, _Point, tuple[float, float]]] = []
+    ds = opts.ds
+    done_req: set[tuple[int, float]] = set()
+    complete = False
+
+    def p_of(pt: _Point) -> float:
+        return c.unscale(pt.y)[1]
+
+    def crossing_target(p_a: float, p_b: float) -> float | None:
+        """The first requested value strictly beyond p_a up to p_b, in travel order."""
+        if p_b > p_a:
+            sel = req[(req > p_a + 1e-12) & (req <= p_b)]
+            return float(sel[0]) if sel.size else None
+        sel = req[(req < p_a - 1e-12) & (req >= p_b)]
+        return float(sel[-1]) if sel.size else None
+
+    seen_lo = p_of(cur) <= lo + 1e-12
+    seen_hi = p_of(cur) >= hi - 1e-12
+    while len(branch) < opts.max_points:
+        A = c.jacobian(cur.fl)
+        y_pred = cur.y + ds * cur.tangent
+        p_a, p_pred = p_of(cur), float((y_pred * c.w)[-1])
+        # land on a requested value within reach of a grown step
+        target = crossing_target(p_a, p_a + opts.grow * (p_pred - p_a))
+        steep = abs(cur.tangent[-1]) > 0.2
+        if target is not None and steep:
+            # land on the requested value: predictor to p = target, correction at fixed p
+            frac = (target - p_a) / (p_pred - p_a)
+            y_pred = _extrapolate([q for q, _ in branch], cur, target / c.w[-1])
+            if y_pred is None:
+                y_pred = cur.y + frac * ds * cur.tangent
+                y_pred[-1] = target / c.w[-1]
+            res = c.correct(y_pred, e_p, A)
+            is_req = True
+        else:
+            res = c.correct(y_pred, cur.tangent, A)
+            is_req = False
+        if res is None:
+            ds *= 0.5
+            if ds < opts.ds_min:
+                break
+            continue
+        y_new, it, z_end = res
+        step_len = float(np.linalg.norm(y_new - cur.y))
+        new = c.point(y_new, cur.tangent, it, cur.s + step_len, is_req, z_end)
+        if new.tangent @ cur.tangent < 0.0:      # jumped to another branch: retry smaller
+            ds *= 0.5
+            if ds < opts.ds_min:
+                break
+            continue
+        # requested values crossed without landing on them (near folds): correct there
+        p_new = p_of(new)
+        extra: list[_Point] = []
+        while True:
+            tgt = crossing_target(p_a if not extra else p_of(extra[-1]), p_new)
+            if tgt is None or (is_req and tgt == p_new):
+                break
+            base = extra[-1] if extra else cur
+            frac = (tgt - p_of(base)) / (p_new - p_of(base))
+            y_guess = base.y + frac * (new.y - base.y)
+            y_guess[-1] = tgt / c.w[-1]
+            r2 = c.correct(y_guess, e_p, c.jacobian(base.fl))
+            if r2 is None:
+                break
+            extra.append(c.point(r2[0], base.tangent, r2[1],
+                                 base.s + float(np.linalg.norm(r2[0] - base.y)), True,
+                                 r2[2]))
+        for pt in extra:
+            branch.append((pt, True))
+        # test functions between cur and new
+        if (cur.tangent[-1] > 0) != (new.tangent[-1] > 0):
+            pt, br = _locate(c, cur, new, lambda q: float(q.tangent[-1]),
+                             opts.locate_tol)
+            bifs.append(("fold", pt, br))
+        if (cur.pd_test > 0) != (new.pd_test > 0):
+            pt, br = _locate(c, cur, new, lambda q: q.pd_test, opts.locate_tol)
+            bifs.append(("period-doubling", pt, br))
+        branch.append((new, is_req))
+        cur = new
+        if it <= opts.fast_iterations:
+            ds = min(ds * opts.grow, opts.ds_max)
+        elif it >= opts.slow_iterations:
+            ds = max(ds * opts.shrink, opts.ds_min)
+        p_cur = p_of(cur)
+        seen_lo |= p_cur <= lo + 1e-12
+        seen_hi |= p_cur >= hi - 1e-12
+        moving_up = cur.tangent[-1] > 0
+        if (p_cur >= hi - 1e-12 and moving_up and sgn > 0) or \
+                (p_cur <= lo + 1e-12 and not moving_up and sgn < 0):
+            complete = seen_lo and seen_hi
+            break
+        if p_cur > hi + 1e-12 and moving_up or p_cur < lo - 1e-12 and not moving_up:
+            complete = seen_lo and seen_hi
+            break
+    branch.sort(key=lambda q: q[0].s)
+    out_branch: list[BranchPoint] = []
+    points: list[BranchPoint] = []
+    for pt, is_req in branch:
+        p = p_of(pt)
+        inside = lo - 1e-12 <= p <= hi + 1e-12
+        bp = c.branch_point(pt, is_req or (opts.sample_branch and inside))
+        if is_req:
+            bp = replace(bp, parameter=float(req[np.argmin(np.abs(req - p))]))
+            key = (len(points), bp.parameter)
+            done_req.add(key)
+            points.append(bp)
+        out_branch.append(bp)
+    bif_out = [Bifurcation(kind, c.unscale(pt.y)[1], c.branch_point(pt, True), br)
+               for kind, pt, br in bifs]
+    return ContinuationResult(family.name, req, points, out_branch, bif_out,
+                              family.total_evaluations(), complete)
+
+
+# -- FRCs ------------------------------------------------------------------------------
+
+def _sampler(family: Family, speed_rpm: float, cvt_ratio: float | None, name: str,
+             samples: int, params: Mapping[str, float] | None
+             ) -> Callable[[np.ndarray, float], BranchPoint]:
+    def sample(z: np.ndarray, p: float) -> BranchPoint:
+        pm = family.at(p)
+        t, Z = pm.sample(z, samples)
+        amp, max_abs, tmd = _amplitudes(family.states, (t, Z), cvt_ratio is not None)
+        speed = p if name == "speed_rpm" else speed_rpm
+        ratio = cvt_ratio
+        if name == "cvt_ratio":
+            ratio = p
+        elif name == "inertance_kg":
+            ratio = relations.ratio_for_inertance(p, params)
+        return BranchPoint(p, speed, ratio, {}, amp, max_abs, tmd, np.zeros(0), False,
+                           False, 0.0, 0.0, 0)
+    return sample
+
+
+def continue_frc(speeds_rpm: Sequence[float], cvt_ratio: float | None,
+                 params: Mapping[str, float] | None = None, *,
+                 identifier: str | None = None, path: PathName = "coupled",
+                 options: ContinuationOptions | None = None,
+                 cosim: CosimOptions | None = None,
+                 instance: fmus.Instance | None = None,
+                 inactive_states: Sequence[str] = ()) -> ContinuationResult:
+    """The FRC as one continued branch in the servo speed: the orbit at the lowest speed
+    (steady_state's shooting from the linear steady state), continued in arclength up to
+    the highest speed, through folds; the orbits at the requested ``speeds_rpm`` (several
+    where orbits coexist), their Floquet multipliers and stability, and the located folds
+    and period doublings. Arguments as for frc.frc_points; inactive_states: states whose
+    monodromy columns vanish (not perturbed by the forward-difference flow)."""
+    from .frc import validate_ratios, validate_speeds
+
+    speeds = validate_speeds(speeds_rpm)
+    if cvt_ratio is not None:
+        validate_ratios([cvt_ratio], params)
+    return continue_parameter("speed_rpm", speeds, float(np.min(speeds)), cvt_ratio,
+                              params, identifier=identifier, path=path, options=options,
+                              cosim=cosim, instance=instance,
+                              inactive_states=inactive_states)
+
+
+def continue_parameter(name: str, values: Sequence[float], speed_rpm: float,
+                       cvt_ratio: float | None, params: Mapping[str, float] | None = None,
+                       *, identifier: str | None = None, path: PathName = "coupled",
+                       options: ContinuationOptions | None = None,
+                       cosim: CosimOptions | None = None,
+                       instance: fmus.Instance | None = None,
+                       inactive_states: Sequence[str] = ()) -> ContinuationResult:
+    """Continue the orbit in the parameter ``name`` (speed_rpm, cvt_ratio, inertance_kg or
+    an FMU parameter such as tmd_spring_hardening) over ``values`` (requested values),
+    starting at the lowest value with steady_state's shooting; the other settings are
+    speed_rpm [rpm], cvt_ratio and params. ValueError / KeyError naming a bad field."""
+    opts = options or ContinuationOptions()
+    vals = np.unique(np.asarray(list(values), float))
+    if vals.size == 0 or not np.all(np.isfinite(vals)):
+        raise ValueError("values: give at least one finite parameter value")
+    p0 = float(vals[0])
+    if name in ("cvt_ratio", "inertance_kg") and cvt_ratio is None:
+        raise ValueError(f"parameter = {name!r} needs a TMD (cvt_ratio not None)")
+    speed0 = p0 if name == "speed_rpm" else float(speed_rpm)
+    ratio0 = cvt_ratio
+    if name == "cvt_ratio":
+        ratio0 = p0
+    elif name == "inertance_kg":
+        ratio0 = relations.ratio_for_inertance(p0, params)
+    start_params = dict(params or {})
+    if name not in ("speed_rpm", "cvt_ratio", "inertance_kg"):
+        start_params[name] = p0
+    st = steady_state(speed0, ratio0, start_params, identifier=identifier, path=path,
+                      options=SteadyStateOptions(rtol=1e-8), cosim=cosim,
+                      inactive_states=inactive_states)
+    paired = path == "cosim" and cvt_ratio is not None
+    ident = "CoupledRig" if paired else (
+        ("MainStructure" if cvt_ratio is None and identifier is None else identifier)
+        or "CoupledRig")
+    pool, p_all = _parameters(ident, ratio0, params)
+    validate_point(speed0, ratio0, p_all)
+    if paired:
+        fam = cosim_family(name, speed0, float(ratio0), pool, cosim or CosimOptions())
+    else:
+        fam = fmu_family(name, ident, speed0, cvt_ratio if name != "cvt_ratio" else ratio0,
+                         pool, instance, params)
+    try:
+        z0 = np.array([st.initial_state[s] for s in fam.states])
+        _, scale = _start(fam.at(p0), ident, speed0, ratio0, p_all, None, False)
+        inactive = np.array([s in inactive_states for s in fam.states])
+        sample = _sampler(fam, speed0, cvt_ratio, name, opts.samples_per_period, params)
+        res = continue_branch(fam, z0, p0, vals, scale, options=opts,
+                              inactive=inactive if inactive.any() else None, sample=sample)
+        res.evaluations += int(st.periods)
+        res.inertance_kg, res.damping_Ns_m = st.inertance_kg, st.damping_Ns_m
+    finally:
+        fam.free()
+    return res

@@ -99,8 +99,8 @@ class ContinuationOptions:
     ds_max: float = 50.0
     grow: float = 1.6
     shrink: float = 0.6
-    fast_iterations: int = 5
-    slow_iterations: int = 8
+    fast_iterations: int = 6
+    slow_iterations: int = 9
     tol: float = 1e-9
     max_iterations: int = 12
     max_points: int = 4000

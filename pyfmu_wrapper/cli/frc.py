@@ -14,6 +14,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="inertance I [kg] (eq 10); omit for the structure without TMD")
     add_speed_grid(q)
     add_steady_outputs(q, "out/frc")
+    q.add_argument("--method", choices=("continuation", "pointwise"), default="continuation",
+                   help="one continued branch with stability and folds (default), or an "
+                        "independent shooting solve per speed")
     q.set_defaults(func=run)
 
 
@@ -27,6 +30,8 @@ def run(args: argparse.Namespace) -> int:
     params = excitation_params(args.crank_amplitude)
     r = None if args.inertance is None else relations.ratio_for_inertance(args.inertance)
     outputs.check_out_dir(args.out, args.overwrite)
+    if getattr(args, "method", "pointwise") == "continuation":
+        return _run_continuation(args, speeds, r, params)
     pts = frc_points(speeds, r, params, path=args.path, progress=True)
     amp = np.array([p.amplitude_m for p in pts])
     with outputs.staged_dir(args.out, args.overwrite) as tmp:
@@ -34,6 +39,66 @@ def run(args: argparse.Namespace) -> int:
     k = int(np.argmax(amp))
     print(f"max amplitude {amp[k]:.6g} m at {speeds[k]:g} rpm; wrote {args.out}")
     return 0
+
+
+def _run_continuation(args: argparse.Namespace, speeds, r: float | None, params: dict
+                      ) -> int:
+    """frc.csv: one row per orbit at a requested speed (several where orbits coexist) with
+    its stability and leading Floquet multipliers; branch.csv: the whole branch;
+    frc.json: the same plus the folds and period doublings; frc.png: stable solid,
+    unstable dashed."""
+    import numpy as np
+
+    from .. import branch_plots, outputs
+    from ..analysis.continuation import continue_frc
+
+    res = continue_frc(speeds, r, params, path=args.path)
+    with outputs.staged_dir(args.out, args.overwrite) as tmp:
+        _write_rows(tmp / "frc.csv", res.points)
+        _write_rows(tmp / "branch.csv", res.branch)
+        first = res.first()
+        doc = {"method": "continuation", "inertance_kg": None if r is None else
+               res.inertance_kg, "damping_Ns_m": None if r is None else res.damping_Ns_m,
+               "cvt_ratio": r, "params": params, "path": args.path,
+               "speeds_rpm": speeds.tolist(),
+               "amplitude_m": [p.amplitude_m for p in first],
+               "stable": [p.stable for p in first],
+               "multipliers_abs": [_leading(p) for p in first],
+               "coexisting": [{"speed_rpm": p.parameter, "amplitude_m": p.amplitude_m,
+                               "stable": p.stable} for p in res.points
+                              if len(res.at(p.parameter)) > 1],
+               "bifurcations": [{"kind": b.kind, "speed_rpm": b.parameter,
+                                 "bracket_rpm": list(b.bracket),
+                                 "amplitude_m": b.point.amplitude_m}
+                                for b in res.bifurcations],
+               "branch_points": len(res.branch), "periods": res.evaluations,
+               "all_converged": res.complete}
+        (tmp / "frc.json").write_text(outputs.json_text(doc, indent=1))
+        setting = "no TMD" if r is None else f"I = {res.inertance_kg:.3g} kg"
+        branch_plots.branch_plot(tmp / "frc.png", res, title=f"FRC, {setting}")
+    amp = res.amplitude_m
+    k = int(np.nanargmax(amp))
+    print(f"max amplitude {amp[k]:.6g} m at {speeds[k]:g} rpm; {len(res.bifurcations)} "
+          f"bifurcation(s); wrote {args.out}")
+    return 0
+
+
+def _leading(p, n: int = 3) -> list[float]:
+    return [float(abs(m)) for m in p.multipliers[:n]]
+
+
+def _write_rows(path: Path, points: list) -> None:
+    import csv
+
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(("speed_rpm", "amplitude_m", "stable", "floquet_max", "mu1_abs",
+                    "mu2_abs", "mu3_abs", "requested", "arclength"))
+        for p in points:
+            mu = _leading(p) + [float("nan")] * 3
+            w.writerow([repr(p.parameter), repr(p.amplitude_m), int(p.stable),
+                        repr(p.floquet_max), *map(repr, mu[:3]), int(p.requested),
+                        repr(p.arclength)])
 
 
 def _write(out: Path, speeds, amp, pts: list, r: float | None, params: dict,

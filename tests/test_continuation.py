@@ -1,0 +1,170 @@
+"""Continuation of the periodic orbit (pyfmu_wrapper.analysis.continuation).
+
+Oracles: the point-wise shooting FRC (an independent Newton solve per speed from the linear
+steady state), time-stepping of the FMU (what a brute-force up/down sweep sees: only stable
+orbits survive, and a fold is where the swept orbit jumps), and a central-difference
+monodromy of the period map for the Floquet multipliers.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from pyfmu_wrapper import cli, fmus
+from pyfmu_wrapper.analysis import frc
+from pyfmu_wrapper.analysis.continuation import (
+    STABILITY_TOL,
+    ContinuationOptions,
+    continue_frc,
+    continue_parameter,
+)
+from pyfmu_wrapper.analysis.period_map import FmuPeriodMap, state_names
+from pyfmu_wrapper.analysis.steady_state import SteadyStateOptions, steady_state
+
+PAPER_INERTANCES = (2.4, 4.2, 5.2, 7.2, 9.3, 12.0)
+INACTIVE = ("inerter_displacement", "inerter_velocity", "flywheel_displacement",
+            "flywheel_velocity")
+# RigEffects with a hardening TMD spring (no dry friction): an S-curve near 209-211 rpm
+HARD = {"tmd_spring_hardening": 2.0, "friction_force": 0.0}
+TIGHT = SteadyStateOptions(rtol=1e-10)
+
+
+def _ratio(I: float) -> float:
+    return float(frc.ratios_for_inertances([I])[0])
+
+
+def _pointwise(speeds: np.ndarray, r: float, params: dict | None = None) -> np.ndarray:
+    return np.array([p.amplitude_m for p in frc.frc_points(speeds, r, params, options=TIGHT)])
+
+
+def test_reproduces_pointwise_frc_quick():
+    speeds = np.linspace(200.0, 240.0, 5)
+    r = _ratio(7.2)
+    res = continue_frc(speeds, r)
+    assert res.complete
+    assert [p.parameter for p in res.first()] == speeds.tolist()   # requested speeds hit
+    np.testing.assert_allclose(res.amplitude_m, _pointwise(speeds, r), rtol=1e-7, atol=0)
+    assert res.stable.all() and not res.bifurcations        # the paper's FRCs: no folds
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("inertance", PAPER_INERTANCES)
+def test_reproduces_pointwise_frc_paper_settings(inertance):
+    speeds = np.linspace(150.0, 250.0, 21)
+    r = _ratio(inertance)
+    res = continue_frc(speeds, r, options=ContinuationOptions(sample_branch=False))
+    assert res.complete and len(res.first()) == speeds.size
+    np.testing.assert_allclose(res.amplitude_m, _pointwise(speeds, r), rtol=1e-7, atol=0)
+    # every branch point is on the orbit: one more period from it returns to it
+    assert all(np.isfinite(p.floquet_max) and p.floquet_max < 1 for p in res.branch)
+
+
+def test_multipliers_match_central_difference_monodromy():
+    r = _ratio(7.2)
+    res = continue_frc([215.0, 225.0], r)
+    pt = res.at(225.0)[0]
+    inst = fmus.Instance("CoupledRig")
+    try:
+        pm = FmuPeriodMap(inst, 225.0, {"cvt_ratio": r}, state_names("CoupledRig"))
+        z = np.array([pt.state[s] for s in pm.states])
+        n = z.size
+        M = np.empty((n, n))
+        for j in range(n):
+            h = 1e-5 * max(abs(z[j]), 1e-6)
+            dz = np.zeros(n)
+            dz[j] = h
+            M[:, j] = (pm(z + dz) - pm(z - dz)) / (2 * h)
+        np.testing.assert_allclose(pm(z), z, rtol=0, atol=1e-8 * np.max(np.abs(z)))
+    finally:
+        inst.free()
+    mu = np.linalg.eigvals(M)
+    got = np.sort_complex(pt.multipliers)
+    want = np.sort_complex(mu)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-4)
+    assert pt.stable == bool(np.max(np.abs(mu)) < 1 - STABILITY_TOL)
+
+
+def test_continuation_in_inertance_matches_pointwise():
+    Is = [6.0, 7.2, 8.4]
+    res = continue_parameter("inertance_kg", Is, 225.0, _ratio(7.2))
+    want = [steady_state(225.0, _ratio(I), options=TIGHT).amplitude_m for I in Is]
+    np.testing.assert_allclose(res.amplitude_m, want, rtol=1e-7, atol=0)
+
+
+def test_bad_parameter_names_the_field():
+    with pytest.raises(KeyError, match="no_such_parameter"):
+        continue_parameter("no_such_parameter", [1.0, 2.0], 200.0, _ratio(7.2))
+    with pytest.raises(ValueError, match="ds"):
+        ContinuationOptions(ds=-1.0)
+
+
+# -- the hardening spring: an S-curve ----------------------------------------------------
+
+@pytest.fixture(scope="module")
+def s_curve():
+    speeds = np.arange(150.0, 212.01, 2.0)
+    return continue_frc(speeds, _ratio(7.2), HARD, identifier="RigEffects",
+                        inactive_states=INACTIVE,
+                        options=ContinuationOptions(sample_branch=False))
+
+
+def _swept_amplitude(speed: float, start: dict) -> float:
+    """Brute force: time-stepping at ``speed`` from the orbit ``start`` (the previous
+    point of a sweep); only a stable orbit is reached."""
+    st = steady_state(speed, _ratio(7.2), HARD, identifier="RigEffects",
+                      method="time-stepping", initial_state=start,
+                      inactive_states=INACTIVE,
+                      options=SteadyStateOptions(rtol=1e-4, max_periods=3000))
+    return st.amplitude_m, st.initial_state
+
+
+@pytest.mark.slow
+def test_s_curve_two_folds_against_brute_force_sweeps(s_curve):
+    folds = [b for b in s_curve.folds() if 205.0 < b.parameter < 212.0]
+    assert len(folds) == 2, [b.parameter for b in s_curve.bifurcations]
+    upper, lower = folds                              # the branch turns back, then up
+    assert upper.parameter > lower.parameter
+    for b in folds:
+        assert b.bracket[1] - b.bracket[0] <= 0.1
+    up_start = s_curve.at(210.0)[0]                   # the up-sweep's (large) orbit
+    low_start = s_curve.at(210.0)[-1]                 # the lower branch's orbit
+    assert up_start.amplitude_m > 1.2 * low_start.amplitude_m
+    # up-sweep: the large orbit survives 0.1 rpm below the upper fold, not 0.1 rpm above
+    a_below, orbit = _swept_amplitude(upper.parameter - 0.1, up_start.state)
+    a_above, _ = _swept_amplitude(upper.parameter + 0.1, orbit)
+    assert abs(a_below / upper.point.amplitude_m - 1) < 0.1
+    assert a_above < 0.8 * a_below
+    # down-sweep: the small orbit survives 0.1 rpm above the lower fold, not below
+    a_above, orbit = _swept_amplitude(lower.parameter + 0.1, low_start.state)
+    a_below, _ = _swept_amplitude(lower.parameter - 0.1, orbit)
+    assert abs(a_above / lower.point.amplitude_m - 1) < 0.1
+    assert a_below > 1.2 * a_above
+
+
+@pytest.mark.slow
+def test_s_curve_middle_branch_unstable_outer_stable(s_curve):
+    folds = [b for b in s_curve.folds() if 205.0 < b.parameter < 212.0]
+    s_up, s_low = folds[0].point.arclength, folds[1].point.arclength
+    middle = [p for p in s_curve.branch if s_up < p.arclength < s_low]
+    before = [p for p in s_curve.branch if 200.0 < p.parameter and p.arclength < s_up]
+    after = [p for p in s_curve.branch if p.arclength > s_low and p.parameter < 210.5]
+    assert middle and before and after
+    assert not any(p.stable for p in middle)
+    assert all(p.stable for p in before + after)
+    assert len(s_curve.at(210.0)) == 3                # three coexisting orbits at 210 rpm
+    assert [p.stable for p in s_curve.at(210.0)] == [True, False, True]
+
+
+def test_frc_verb_writes_stability(tmp_path):
+    out = tmp_path / "frc"
+    assert cli.main(["frc", "--inertance", "7.2", "--speeds", "210", "230", "10", "--out",
+                     str(out)]) == 0
+    doc = json.loads((out / "frc.json").read_text())
+    assert doc["method"] == "continuation" and doc["stable"] == [True] * 3
+    assert len(doc["multipliers_abs"][0]) == 3 and max(doc["multipliers_abs"][0]) < 1
+    head = (out / "frc.csv").read_text().splitlines()[0]
+    assert head.startswith("speed_rpm,amplitude_m,stable,floquet_max")
+    assert (out / "frc.png").stat().st_size > 0 and (out / "branch.csv").exists()

@@ -111,7 +111,7 @@ def s_curve():
                         options=ContinuationOptions(sample_branch=False))
 
 
-def _swept_amplitude(speed: float, start: dict) -> float:
+def _swept_amplitude(speed: float, start: dict) -> tuple[float, dict]:
     """Brute force: time-stepping at ``speed`` from the orbit ``start`` (the previous
     point of a sweep); only a stable orbit is reached."""
     st = steady_state(speed, _ratio(7.2), HARD, identifier="RigEffects",

@@ -1,35 +1,40 @@
-"""Steady-state FRC points per second, with dry friction, measured side by side in one run.
+"""FRC cost and accuracy, every method on the same speeds, measured side by side in one run.
 
     python -m benchmarks.frc_speed [--quick] [--no-auto] [--results FILE]
 
-Curve: I = 7.2 kg, 150-250 rpm, paper parameters (d = 11 N), forcing K A cos(w t) as printed.
-Accuracy is measured against a tight reference computed here: CoupledRig shooting with its
-internal solver at solver_rtol = 1e-11, solver_atol = 1e-14, rtol = 1e-9 and 192 samples per
-period (tests/test_steady_state.py checks CoupledRig against the independent scipy Radau oracle).
-Every method must land within 1e-3 relative of it; the error each achieves is printed.
+Curve: I = 7.2 kg, 101 speeds 150-250 rpm (--quick: 11), paper parameters (d = 11 N),
+CoupledRig unless stated. Rows (wall and CPU seconds per requested speed; CPU =
+time.process_time of this process, which runs every row serially):
 
-(a) co-simulated pair: MainStructure + TMDCVT through pyfmu_wrapper.master (Gauss-Seidel,
-    macro step 1e-3 s), shooting on the co-simulated period map, warm-started from the
-    CoupledRig orbit and Jacobian (its cost included);
-(b) CoupledRig: shooting (chord Newton on the FMU period map, default settings);
-(c) scipy baseline: eqs 12-13 as the independent test oracle writes them
-    (tests/reference/oracle.py, absolute coordinates), integrated as a user would: solve_ivp
-    LSODA, rtol 1e-8, from rest, 250 periods to settle (slowest Floquet multiplier ~0.94-0.96
-    per period), amplitude read off the last period sampled at 400 points;
-(d) AUTO-07p continuation of the periodic orbit in s through bifpy (transpile=True), the
-    forcing made autonomous by the usual appended oscillator; reported as unavailable (with
-    the reason) when bifpy / gfortran cannot run it.
+- pointwise: CoupledRig, an independent shooting solve per speed (analysis.frc.frc_points);
+- continuation: CoupledRig, one pseudo-arclength branch (analysis.continuation.continue_frc)
+  with the Floquet multipliers at every point; the flow is the period map's own where it has
+  sensitivities, else forward differences (``flow`` in the result says which);
+- cosim continuation: the same on the co-simulated MainStructure + TMDCVT pair
+  (Gauss-Seidel, macro step 1e-3 s; every speed on --quick's grid, every 10th otherwise);
+- scipy brute force: tests/reference/oracle.py's eqs 12-13, solve_ivp LSODA rtol 1e-8 from
+  rest, 250 periods to settle, amplitude from the last period (every 10th speed);
+- scipy shooting: Newton with a forward-difference monodromy (one period per state) on a
+  solve_ivp LSODA (rtol 1e-8, atol 1e-11) period map of the oracle's equations, each speed
+  started from the previous speed's orbit (the first from the linear steady state), until
+  the scaled Newton step is below 1e-7 — what a competent scipy user writes;
+- AUTO-07p continuation of the periodic orbit through bifpy (per requested speed, Fortran
+  compile included), or reported unavailable with the reason.
 
-Then the full Fig 6 envelope (200 inertances x 101 speeds, CoupledRig, dask LocalCluster
-with 2 workers; wall time incl. the cluster start, and the workers' CPU time, which tells
-what 2 otherwise idle cores would take) and the 1 -> 2 worker scaling on a 20 x 101 subset.
+Accuracy: every row against the independent scipy oracle (Radau, rtol 1e-12, atol 1e-15,
+shooting refined from the continuation's orbit, amplitude from the cubic Hermite
+interpolant of 400 samples) at every 10th speed (--quick: 3 speeds); max_rel_err on the last
+line is the larger of the two CoupledRig rows' errors.
 
-Timings are wall-clock: concurrent load on the same cores perturbs them, so the load averages
-are printed and recorded, and the envelope's worker CPU time is reported as well. The numbers
-go to docs/results/frc_speed.json (benchmarks/results.py; --quick: frc_speed.quick.json).
+Envelope: Fig 6's 200 inertances x 101 speeds = 20,200 steady states by continuation (one
+branch per inertance), dask LocalCluster with 2 workers (analysis.sweep); wall seconds incl.
+the cluster start and the workers' CPU seconds.
+
+Timings on shared cores are perturbed by concurrent load; the load averages are printed and
+recorded. The numbers go to docs/results/frc_speed.json (--quick: frc_speed.quick.json).
 The last line is exactly:
-speedup_coupledrig=<x> speedup_cosim=<y> ms_per_point_coupledrig=<a> ms_per_point_auto=<b>
-envelope_s=<z>
+ms_cpu_continuation=<a> ms_cpu_pointwise=<b> ms_cpu_scipy_shooting=<c> ms_per_speed_auto=<d>
+envelope_cpu_s=<e> envelope_s=<f> max_rel_err=<g>
 """
 
 from __future__ import annotations
@@ -46,48 +51,50 @@ import numpy as np
 from benchmarks import results
 from pyfmu_wrapper import fmus, relations
 from pyfmu_wrapper.analysis import frc, sweep
-from pyfmu_wrapper.analysis.steady_state import CosimOptions, SteadyStateOptions, steady_state
+from pyfmu_wrapper.analysis.continuation import continue_frc
+from pyfmu_wrapper.analysis.period_map import FmuPeriodMap
+from pyfmu_wrapper.analysis.steady_state import CosimOptions, half_peak_to_peak
 from tests.reference import oracle
 
 INERTANCE_KG = 7.2
-TIGHT = {"solver_rtol": 1e-11, "solver_atol": 1e-14}
-
-
-def reference(speeds: np.ndarray, r: float) -> np.ndarray:
-    inst = fmus.Instance("CoupledRig")
-    try:
-        opts = SteadyStateOptions(rtol=1e-9, samples_per_period=192)
-        return np.array([steady_state(s, r, TIGHT, instance=inst, options=opts).amplitude_m
-                         for s in speeds])
-    finally:
-        inst.free()
+P = oracle.PAPER
 
 
 def timed(fn, *args, **kw):
+    """(result, wall s, CPU s of this process and its children)."""
+    c0 = _cpu()
     t0 = time.perf_counter()
     out = fn(*args, **kw)
-    return out, time.perf_counter() - t0
+    return out, time.perf_counter() - t0, _cpu() - c0
 
 
-def coupled_points(speeds: np.ndarray, r: float) -> np.ndarray:
-    inst = fmus.Instance("CoupledRig")
-    try:
-        pts = [steady_state(s, r, instance=inst) for s in speeds]
-    finally:
-        inst.free()
+def _cpu() -> float:
+    t = os.times()
+    return time.process_time() + t.children_user + t.children_system
+
+
+def pointwise(speeds: np.ndarray, r: float) -> np.ndarray:
+    pts = frc.frc_points(speeds, r)
     assert all(p.converged for p in pts)
     return np.array([p.amplitude_m for p in pts])
 
 
-def cosim_points(speeds: np.ndarray, r: float) -> np.ndarray:
-    cosim = CosimOptions(h=1e-3, scheme="gauss_seidel")
-    pts = [steady_state(s, r, path="cosim", cosim=cosim) for s in speeds]
-    assert all(p.converged for p in pts)
-    return np.array([p.amplitude_m for p in pts])
+def continuation(speeds: np.ndarray, r: float, path: str = "coupled"):
+    cosim = CosimOptions(h=1e-3, scheme="gauss_seidel") if path == "cosim" else None
+    res = continue_frc(speeds, r, path=path, cosim=cosim)
+    assert res.complete and len(res.first()) == speeds.size
+    return res
 
 
-# -- (c) the scipy baseline: the oracle's eqs 12-13, integrated as a user would ------------
-P = oracle.PAPER
+def flow_kind() -> str:
+    return "sensitivities" if hasattr(FmuPeriodMap, "flow") else "forward differences"
+
+
+# -- scipy: the oracle's equations ------------------------------------------------------
+
+def _abs_state(z: np.ndarray) -> np.ndarray:
+    """(x, v, u, u') -> the oracle's absolute (x, x', y, y')."""
+    return np.array([z[0], z[1], z[0] + z[2], z[1] + z[3]])
 
 
 def scipy_point(s_rpm: float, I: float, periods: int = 250, n_last: int = 400) -> float:
@@ -104,11 +111,80 @@ def scipy_point(s_rpm: float, I: float, periods: int = 250, n_last: int = 400) -
     return 0.5 * float(x.max() - x.min())
 
 
-def scipy_points(speeds: np.ndarray) -> np.ndarray:
-    return np.array([scipy_point(s, INERTANCE_KG) for s in speeds])
+def _linear_start(s_rpm: float, r: float) -> np.ndarray:
+    X, Y = oracle.linear_response(s_rpm, r)
+    w = oracle.omega(s_rpm)
+    return np.array([X.real, -w * X.imag, Y.real, -w * Y.imag])
 
 
-# -- (d) AUTO-07p through bifpy --------------------------------------------------------
+def _period(rhs, jac, T: float, z: np.ndarray, method: str, rtol: float, atol: float,
+            n: int | None = None):
+    from scipy.integrate import solve_ivp
+
+    kw = {"jac": jac} if method == "Radau" else {}
+    t_eval = None if n is None else np.linspace(0.0, T, n)
+    sol = solve_ivp(rhs, (0.0, T), list(z), method=method, rtol=rtol, atol=atol,
+                    t_eval=t_eval, **kw)
+    if not sol.success:
+        raise RuntimeError(sol.message)
+    return sol
+
+
+def _amplitude(sol) -> float:
+    return half_peak_to_peak(sol.t, sol.y[0], sol.y[1])[0]
+
+
+def shoot(s_rpm: float, r: float, z: np.ndarray, method: str = "LSODA", rtol: float = 1e-8,
+          atol: float = 1e-11, tol: float = 1e-7, jac_rtol: float | None = None,
+          max_iter: int = 20) -> tuple[np.ndarray, float]:
+    """Newton shooting on the oracle's period map; returns (orbit start, amplitude)."""
+    rhs, jac = oracle.rig_rhs(s_rpm, r)
+    T = 60.0 / s_rpm
+    X, Y = oracle.linear_response(s_rpm, r)
+    w = oracle.omega(s_rpm)
+    scale = np.array([abs(X), w * abs(X), abs(Y), w * abs(Y)])
+
+    def pmap(z0, rt=rtol):
+        return _period(rhs, jac, T, z0, method, rt, atol).y[:, -1]
+
+    J = None
+    for _ in range(max_iter):
+        pz = pmap(z)
+        if J is None:
+            jr = rtol if jac_rtol is None else jac_rtol
+            J = np.empty((4, 4))
+            for j in range(4):
+                dz = np.zeros(4)
+                dz[j] = 1e-6 * scale[j]
+                J[:, j] = (pmap(z + dz, jr) - pmap(z, jr)) / dz[j] if jac_rtol else \
+                    (pmap(z + dz) - pz) / dz[j]
+        step = -np.linalg.solve(J - np.eye(4), pz - z)
+        z = z + step
+        if np.max(np.abs(step / scale)) < tol:
+            break
+    sol = _period(rhs, jac, T, z, method, rtol, atol, n=400)
+    return z, _amplitude(sol)
+
+
+def scipy_shooting(speeds: np.ndarray, I: float) -> np.ndarray:
+    r = oracle.ratio_for(I)
+    z = _linear_start(float(speeds[0]), r)
+    out = []
+    for s in speeds:
+        z, a = shoot(float(s), r, z)
+        out.append(a)
+    return np.array(out)
+
+
+def oracle_reference(speeds: np.ndarray, starts: list[np.ndarray]) -> np.ndarray:
+    """Radau rtol 1e-12 shooting (chord Newton, Jacobian at rtol 1e-9) from given starts."""
+    r = oracle.ratio_for(INERTANCE_KG)
+    return np.array([shoot(float(s), r, _abs_state(z0), method="Radau", rtol=1e-12,
+                           atol=1e-15, tol=1e-11, jac_rtol=1e-9)[1]
+                     for s, z0 in zip(speeds, starts, strict=True)])
+
+
+# -- AUTO-07p through bifpy --------------------------------------------------------
 def auto_frc(speeds: np.ndarray, I: float, ntst: int = 200, downward: bool = True,
              nmx: int = 2000) -> tuple[np.ndarray, float, int]:
     """Continue the periodic orbit of eqs 12-13 in s [rpm] with AUTO-07p (bifpy, transpile=
@@ -176,36 +252,18 @@ def auto_frc(speeds: np.ndarray, I: float, ntst: int = 200, downward: bool = Tru
     return amps, wall, len(pts)
 
 
-def auto_curve(speeds: np.ndarray, r: float) -> tuple[np.ndarray, float, int] | str:
-    """auto_frc at the benchmark's inertance, or the reason it could not run."""
+def auto_curve(speeds: np.ndarray) -> tuple[np.ndarray, float, float, int] | str:
+    """auto_frc at the benchmark's inertance: (amplitudes, wall s, CPU s, branch points),
+    or the reason it could not run."""
     try:
         import bifpy  # noqa: F401
     except ImportError as exc:
         return f"bifpy not installed ({exc}); pip install bifpy==0.3.0 (needs gfortran)"
     try:
-        _, overhead_s, _ = auto_frc(speeds, INERTANCE_KG, nmx=2)   # compile + start, 2 steps
-        amps, wall, n = auto_frc(speeds, INERTANCE_KG)
-        print(f"(d) AUTO-07p: {n} branch points in {wall:.2f} s, of which ~{overhead_s:.2f} s "
-              f"tracing + Fortran compile + start: {(wall - overhead_s) / n * 1e3:.1f} ms per "
-              "point without it", flush=True)
-        return amps, wall, n
+        (amps, wall, n), _, cpu = timed(auto_frc, speeds, INERTANCE_KG)
+        return amps, wall, cpu, n
     except Exception as exc:
         return f"{type(exc).__name__}: {exc}"
-
-
-def cpu_timed_batch(cvt_ratio: float, speeds: list[float]) -> float:
-    """One sweep task (sweep.run_batch) on a worker; returns its process CPU time [s]."""
-    t0 = time.process_time()
-    sweep.run_batch(cvt_ratio, speeds, None, path="coupled", identifier="CoupledRig")
-    return time.process_time() - t0
-
-
-def cluster_client(n_workers: int):
-    from dask.distributed import Client, LocalCluster
-
-    cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                           dashboard_address=":0")
-    return Client(cluster), cluster
 
 
 def load() -> str:
@@ -217,6 +275,17 @@ def rel_err(a: np.ndarray, ref: np.ndarray) -> float:
     return float(np.max(np.abs(a / ref - 1.0)))
 
 
+def envelope(n_I: int, speeds: np.ndarray) -> tuple[float, float, int]:
+    """(wall s incl. cluster start, worker CPU s, points) of the Fig 6 envelope."""
+    t0 = time.perf_counter()
+    res = sweep.run_sweep(sweep.SweepGrid(speeds, inertances_kg=frc.inertance_grid(n=n_I)),
+                          execution=sweep.Execution(n_workers=2, batch_speeds=speeds.size),
+                          method="continuation")
+    wall = time.perf_counter() - t0
+    assert res.converged.all()
+    return wall, res.cpu_s, int(res.amplitude_m.size)
+
+
 # long: one linear benchmark run whose sections print their numbers in the order they run
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -224,105 +293,85 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--results", type=Path, default=None,
                     help="where to write the numbers (default docs/results/frc_speed.json, "
                          "with --quick frc_speed.quick.json)")
-    ap.add_argument("--no-auto", action="store_true", help="skip (d) AUTO-07p")
+    ap.add_argument("--no-auto", action="store_true", help="skip AUTO-07p")
     args = ap.parse_args(argv)
     r = relations.ratio_for_inertance(INERTANCE_KG)
-    n_curve = 11 if args.quick else 41
-    speeds = np.linspace(150.0, 250.0, n_curve)
-    sub_scipy = speeds[[n_curve // 4, n_curve // 2, (3 * n_curve) // 4]] if args.quick else \
-        speeds[::8]
-    sub_cosim = speeds[::5] if args.quick else speeds[::2]
-    print(f"FRC at I = {INERTANCE_KG} kg, {n_curve} speeds 150-250 rpm, dry friction 11 N; "
-          "timings: concurrent load on the same cores perturbs them", flush=True)
-    print(f"load average at start: {load()}", flush=True)
-
-    ref = reference(speeds, r)
+    n = 11 if args.quick else 101
+    speeds = np.linspace(150.0, 250.0, n)
+    every = 5 if args.quick else 10
+    sub = speeds[::every]
+    print(f"FRC at I = {INERTANCE_KG} kg, {n} speeds 150-250 rpm, dry friction 11 N; "
+          f"continuation flow: {flow_kind()}; load average at start: {load()}", flush=True)
     fmus.Instance("CoupledRig").free()       # warm the FMU cache outside the timings
-    amp_b, t_b = timed(coupled_points, speeds, r)
-    amp_a, t_a = timed(cosim_points, sub_cosim, r)
-    amp_c, t_c = timed(scipy_points, sub_scipy)
-    ref_a = ref[np.searchsorted(speeds, sub_cosim)]
-    ref_c = ref[np.searchsorted(speeds, sub_scipy)]
-    rows = {
-        "cosim": (t_a / sub_cosim.size * 1e3, rel_err(amp_a, ref_a), sub_cosim.size),
-        "coupledrig": (t_b / speeds.size * 1e3, rel_err(amp_b, ref), speeds.size),
-        "scipy_lsoda": (t_c / sub_scipy.size * 1e3, rel_err(amp_c, ref_c), sub_scipy.size),
-    }
-    auto_res = "skipped (--no-auto)" if args.no_auto else auto_curve(speeds, r)
-    if isinstance(auto_res, str):
-        ms_auto = math.nan
-        print(f"(d) AUTO-07p via bifpy: unavailable: {auto_res}")
-    else:
-        amp_d, t_d, n_branch = auto_res
-        ms_auto = t_d / n_branch * 1e3
-        rows["auto07p"] = (ms_auto, rel_err(amp_d, ref), n_branch)
-    print(f"load average after the per-point timings: {load()}", flush=True)
-    base = rows["scipy_lsoda"][0]
-    print(f"{'method':<14}{'ms/point':>10}{'points/s':>10}{'max rel err':>13}{'points':>8}"
-          f"{'x scipy':>9}")
-    for name, (ms, err, n) in rows.items():
-        print(f"{name:<14}{ms:>10.2f}{1e3 / ms:>10.1f}{err:>13.2e}{n:>8d}{base / ms:>9.1f}")
-        if err > 1e-3:
-            print(f"  WARNING: {name} misses the 1e-3 accuracy target ({err:.2e})")
+    rows: dict[str, dict] = {}
 
-    n_I = 20 if args.quick else 200
-    env_speeds = np.arange(150.0, 250.0 + 1e-9, 5.0 if args.quick else 1.0)
-    grid = frc.inertance_grid(n=n_I)
-    sub = frc.inertance_grid(n=4 if args.quick else 20)
-    scaling: dict[int, float] = {}
-    cpu_ms: dict[int, float] = {}
-    envelope_s = math.nan
-    env_cpu_s = math.nan
-    for nw in (2, 1):
-        t0 = time.perf_counter()
-        client, cluster = cluster_client(nw)
-        start_s = time.perf_counter() - t0
-        try:
-            warm = sweep.run_sweep(sweep.SweepGrid([220.0], inertances_kg=[7.2] * nw),
-                                   execution=sweep.Execution(client=client, progress=False,
-                                                             batch_speeds=1))
-            assert warm.converged.all()
-            if nw == 2:
-                res = sweep.run_sweep(sweep.SweepGrid(env_speeds, inertances_kg=grid),
-                                      execution=sweep.Execution(
-                                          client=client, batch_speeds=env_speeds.size))
-                assert res.converged.all()
-                envelope_s = res.wall_s + start_s
-                env_cpu_s = res.cpu_s
-                print(f"envelope {n_I} x {env_speeds.size} = {res.amplitude_m.size} steady "
-                      f"states on 2 workers: {res.wall_s:.1f} s + {start_s:.1f} s cluster "
-                      f"start = {envelope_s:.1f} s ({res.wall_s / res.amplitude_m.size * 2e3:.2f}"
-                      " ms per point per core); worker CPU time "
-                      f"{res.cpu_s:.1f} s = {res.cpu_s / res.amplitude_m.size * 1e3:.2f} ms per "
-                      f"point, i.e. {res.cpu_s / 2 + start_s:.1f} s on 2 otherwise idle cores")
-            ratios = frc.ratios_for_inertances(sub)
-            t0 = time.perf_counter()
-            futs = [client.submit(cpu_timed_batch, float(r), env_speeds.tolist(), pure=False)
-                    for r in ratios]
-            cpu = sum(f.result() for f in futs)
-            scaling[nw] = time.perf_counter() - t0
-            cpu_ms[nw] = cpu / (ratios.size * env_speeds.size) * 1e3
-        finally:
-            client.close()
-            cluster.close()
-    print(f"load average after the envelope and scaling runs: {load()}")
-    print(f"scaling on {sub.size} x {env_speeds.size} (running cluster): 1 worker "
-          f"{scaling[1]:.2f} s, 2 workers {scaling[2]:.2f} s, speed-up "
-          f"{scaling[1] / scaling[2]:.2f}; CPU time per point in the workers {cpu_ms[1]:.2f} "
-          f"ms (1 worker) vs {cpu_ms[2]:.2f} ms (2 workers): the wall speed-up is bounded by the "
-          "CPU share the other jobs leave")
-    out = {"envelope_cpu_s": env_cpu_s,
-           "rows": {k: dict(zip(("ms_per_point", "max_rel_err", "points"), v, strict=True))
-                    for k, v in rows.items()},
-           "auto": auto_res if isinstance(auto_res, str) else "ok",
-           "envelope_s": envelope_s, "envelope_points": int(res.amplitude_m.size),
-           "scaling_s": scaling, "scaling_cpu_ms_per_point": cpu_ms, "quick": args.quick,
-           "load_average_end": load()}
+    def row(name: str, amps: np.ndarray, wall: float, cpu: float, at: np.ndarray) -> None:
+        rows[name] = {"speeds": int(at.size), "ms_wall_per_speed": wall / at.size * 1e3,
+                      "ms_cpu_per_speed": cpu / at.size * 1e3, "amplitude_m": amps}
+        print(f"  {name:<22} {at.size:>4} speeds  {wall / at.size * 1e3:9.2f} ms wall "
+              f"{cpu / at.size * 1e3:9.2f} ms CPU per speed", flush=True)
+
+    amp, w, c = timed(pointwise, speeds, r)
+    row("coupledrig_pointwise", amp, w, c, speeds)
+    res, w, c = timed(continuation, speeds, r)
+    row("coupledrig_continuation", res.amplitude_m, w, c, speeds)
+    cont = res
+    rows["coupledrig_continuation"].update(
+        branch_points=len(res.branch), periods_per_speed=res.evaluations / n,
+        all_stable=bool(res.stable.all()), bifurcations=len(res.bifurcations))
+    cs = speeds if args.quick else sub
+    cres, w, c = timed(continuation, cs, r, "cosim")
+    row("cosim_continuation", cres.amplitude_m, w, c, cs)
+    amp, w, c = timed(lambda: np.array([scipy_point(s, INERTANCE_KG) for s in sub]))
+    row("scipy_brute_force", amp, w, c, sub)
+    amp, w, c = timed(scipy_shooting, speeds, INERTANCE_KG)
+    row("scipy_shooting", amp, w, c, speeds)
+    auto_res = "skipped (--no-auto)" if args.no_auto else auto_curve(speeds)
+    if isinstance(auto_res, str):
+        print(f"  AUTO-07p via bifpy: unavailable: {auto_res}", flush=True)
+        ms_auto = math.nan
+    else:
+        amp, w, c, nb = auto_res
+        row("auto07p", amp, w, c, speeds)
+        rows["auto07p"]["branch_points"] = nb
+        ms_auto = rows["auto07p"]["ms_wall_per_speed"]
+    print(f"load average after the FRC rows: {load()}", flush=True)
+
+    # accuracy against the independent oracle at rtol 1e-12
+    starts = [np.array(list(p.state.values())[:4]) for p in cont.first()]
+    idx = np.arange(0, n, every)
+    ref, w_ref, _ = timed(oracle_reference, speeds[idx], [starts[i] for i in idx])
+    print(f"oracle reference (Radau rtol 1e-12) at {idx.size} speeds: {w_ref:.1f} s",
+          flush=True)
+    ref_at = dict(zip(speeds[idx].tolist(), ref.tolist(), strict=True))
+    print(f"{'row':<24}{'ms CPU/speed':>13}{'ms wall/speed':>14}{'max rel err':>13}")
+    for name, d in rows.items():
+        at = speeds if d["speeds"] == n else sub
+        amps = np.asarray(d.pop("amplitude_m"))
+        pick = [i for i, s in enumerate(at) if float(s) in ref_at]
+        d["max_rel_err"] = rel_err(amps[pick], np.array([ref_at[float(at[i])] for i in pick]))
+        print(f"{name:<24}{d['ms_cpu_per_speed']:>13.2f}{d['ms_wall_per_speed']:>14.2f}"
+              f"{d['max_rel_err']:>13.2e}")
+
+    n_I = 10 if args.quick else 200
+    env_speeds = speeds
+    env_s, env_cpu, env_pts = envelope(n_I, env_speeds)
+    print(f"envelope {n_I} x {env_speeds.size} = {env_pts} steady states (continuation, 2 "
+          f"workers): {env_s:.1f} s wall incl. cluster start, {env_cpu:.1f} s worker CPU; "
+          f"load average {load()}", flush=True)
+    a = rows["coupledrig_continuation"]["ms_cpu_per_speed"]
+    b = rows["coupledrig_pointwise"]["ms_cpu_per_speed"]
+    c = rows["scipy_shooting"]["ms_cpu_per_speed"]
+    g = max(d["max_rel_err"] for k, d in rows.items()
+            if k in ("coupledrig_continuation", "coupledrig_pointwise"))
+    out = {"rows": rows, "flow": flow_kind(), "auto": auto_res if isinstance(auto_res, str)
+           else "ok", "envelope_s": env_s, "envelope_cpu_s": env_cpu,
+           "envelope_points": env_pts, "reference_speeds": speeds[idx].tolist(),
+           "quick": args.quick, "load_average_end": load()}
     results.write("frc_speed", out, quick=args.quick, path=args.results, argv=argv)
-    print(f"speedup_coupledrig={base / rows['coupledrig'][0]:.1f} "
-          f"speedup_cosim={base / rows['cosim'][0]:.1f} "
-          f"ms_per_point_coupledrig={rows['coupledrig'][0]:.2f} "
-          f"ms_per_point_auto={ms_auto:.2f} envelope_s={envelope_s:.1f}")
+    print(f"ms_cpu_continuation={a:.3f} ms_cpu_pointwise={b:.3f} "
+          f"ms_cpu_scipy_shooting={c:.3f} ms_per_speed_auto={ms_auto:.3f} "
+          f"envelope_cpu_s={env_cpu:.1f} envelope_s={env_s:.1f} max_rel_err={g:.2e}")
     return 0
 
 

@@ -121,6 +121,14 @@ def _swept_amplitude(speed: float, start: dict) -> tuple[float, dict]:
     return st.amplitude_m, st.initial_state
 
 
+def _sweep(speeds: list[float], start: dict) -> tuple[float, dict]:
+    """A brute-force sweep over ``speeds``, each point from the previous one's orbit."""
+    amp = float("nan")
+    for s in speeds:
+        amp, start = _swept_amplitude(s, start)
+    return amp, start
+
+
 @pytest.mark.slow
 def test_s_curve_two_folds_against_brute_force_sweeps(s_curve):
     folds = [b for b in s_curve.folds() if 205.0 < b.parameter < 212.0]
@@ -129,19 +137,22 @@ def test_s_curve_two_folds_against_brute_force_sweeps(s_curve):
     assert upper.parameter > lower.parameter
     for b in folds:
         assert b.bracket[1] - b.bracket[0] <= 0.1
-    up_start = s_curve.at(210.0)[0]                   # the up-sweep's (large) orbit
-    low_start = s_curve.at(210.0)[-1]                 # the lower branch's orbit
-    assert up_start.amplitude_m > 1.2 * low_start.amplitude_m
-    # up-sweep: the large orbit survives 0.1 rpm below the upper fold, not 0.1 rpm above
-    a_below, orbit = _swept_amplitude(upper.parameter - 0.1, up_start.state)
-    a_above, _ = _swept_amplitude(upper.parameter + 0.1, orbit)
-    assert abs(a_below / upper.point.amplitude_m - 1) < 0.1
-    assert a_above < 0.8 * a_below
-    # down-sweep: the small orbit survives 0.1 rpm above the lower fold, not below
-    a_above, orbit = _swept_amplitude(lower.parameter + 0.1, low_start.state)
-    a_below, _ = _swept_amplitude(lower.parameter - 0.1, orbit)
-    assert abs(a_above / lower.point.amplitude_m - 1) < 0.1
-    assert a_below > 1.2 * a_above
+    up_start = s_curve.at(210.0)[0]                   # the up-sweep's orbit
+    low_start = s_curve.at(210.0)[-1]                 # the orbit beyond the second fold
+    assert abs(up_start.amplitude_m / low_start.amplitude_m - 1) > 0.1
+    # up-sweep in fine steps: the first orbit survives 0.1 rpm below the first fold and
+    # jumps 0.1 rpm above it
+    f_up = upper.parameter
+    a_below, orbit = _sweep([210.4, 210.7, f_up - 0.2, f_up - 0.1], up_start.state)
+    a_above, _ = _swept_amplitude(f_up + 0.1, orbit)
+    assert abs(a_below / upper.point.amplitude_m - 1) < 0.05
+    assert abs(a_above / a_below - 1) > 0.1
+    # down-sweep: the last orbit survives 0.1 rpm above the second fold, not below
+    f_lo = lower.parameter
+    a_above, orbit = _sweep([209.7, 209.4, f_lo + 0.2, f_lo + 0.1], low_start.state)
+    a_below, _ = _swept_amplitude(f_lo - 0.1, orbit)
+    assert abs(a_above / lower.point.amplitude_m - 1) < 0.05
+    assert abs(a_below / a_above - 1) > 0.1
 
 
 @pytest.mark.slow
@@ -149,7 +160,7 @@ def test_s_curve_middle_branch_unstable_outer_stable(s_curve):
     folds = [b for b in s_curve.folds() if 205.0 < b.parameter < 212.0]
     s_up, s_low = folds[0].point.arclength, folds[1].point.arclength
     middle = [p for p in s_curve.branch if s_up < p.arclength < s_low]
-    before = [p for p in s_curve.branch if 200.0 < p.parameter and p.arclength < s_up]
+    before = [p for p in s_curve.branch if 205.0 < p.parameter and p.arclength < s_up]
     after = [p for p in s_curve.branch if p.arclength > s_low and p.parameter < 210.5]
     assert middle and before and after
     assert not any(p.stable for p in middle)

@@ -152,12 +152,36 @@ class Execution:
 def run_batch(cvt_ratio: float | None, speeds_rpm: Sequence[float],
               params: Mapping[str, float] | None, *, identifier: str | None = None,
               path: PathName = "coupled", options: SteadyStateOptions | None = None,
-              cosim: CosimOptions | None = None) -> list[tuple]:
+              cosim: CosimOptions | None = None, method: str = "pointwise") -> list[tuple]:
     """One task: steady states of one setting at several speeds, with ONE FMU instance
     (reset between runs). Returns one tuple of ROW per speed. The no-TMD setting is
-    MainStructure whatever ``identifier`` names."""
-    pts = frc_mod.frc_points(speeds_rpm, cvt_ratio, params,
-                             identifier=None if cvt_ratio is None else identifier,
+    MainStructure whatever ``identifier`` names. method "pointwise": an independent
+    shooting solve per speed; "continuation": one continued branch over the batch's speeds
+    (analysis.continuation; the first orbit at each speed, ``periods`` the branch's period
+    integrations per speed, residual and error_estimate nan, converged = the branch
+    reached both ends)."""
+    ident = None if cvt_ratio is None else identifier
+    if method == "continuation":
+        from .continuation import continue_frc
+
+        res = continue_frc(speeds_rpm, cvt_ratio, params, identifier=ident, path=path,
+                           cosim=cosim)
+        first = {p.parameter: p for p in res.first()}
+        per = res.evaluations / max(len(speeds_rpm), 1)
+        rows = []
+        for s in speeds_rpm:
+            p = first.get(float(s))
+            if p is None:
+                rows.append((math.nan, math.nan, per, False, math.nan, math.nan, math.nan,
+                             res.inertance_kg, res.damping_Ns_m))
+            else:
+                rows.append((p.amplitude_m, p.tmd_relative_amplitude_m, per, res.complete,
+                             math.nan, math.nan, p.floquet_max, res.inertance_kg,
+                             res.damping_Ns_m))
+        return rows
+    if method != "pointwise":
+        raise ValueError(f"method = {method!r} must be 'pointwise' or 'continuation'")
+    pts = frc_mod.frc_points(speeds_rpm, cvt_ratio, params, identifier=ident,
                              path=path, options=options, cosim=cosim)
     return [tuple(getattr(p, f) for f in ROW) for p in pts]
 
@@ -215,19 +239,24 @@ def run_sweep(grid: SweepGrid, *, params: Mapping[str, float] | None = None,
               identifier: str | None = None, path: PathName = "coupled",
               options: SteadyStateOptions | None = None, cosim: CosimOptions | None = None,
               execution: Execution | None = None, out_dir: Path | str | None = None,
-              stem: str = "sweep") -> SweepResult:
+              stem: str = "sweep", method: str = "pointwise") -> SweepResult:
     """Steady-state amplitudes over the speeds x settings of ``grid``, on dask
     (``execution``; default a LocalCluster of 2 workers).
 
     identifier, path, options, cosim: as for steady_state (identifier: the FMU of the TMD
     settings; the no-TMD setting is MainStructure). The inertance and damping of every
-    setting are the FMU's outputs. With ``out_dir`` writes <stem>.csv and <stem>.json.
+    setting are the FMU's outputs. method: "pointwise" or "continuation" (run_batch; with
+    continuation give batch_speeds >= the number of speeds so that each setting is one
+    branch). With ``out_dir`` writes <stem>.csv and <stem>.json.
     Bad requests raise ValueError naming the field (speeds_rpm, cvt_ratios, inertances_kg).
     """
     ex = execution or Execution()
     speeds = frc_mod.validate_speeds(grid.speeds_rpm)
     ratios = grid.settings(params)
-    kw = {"identifier": identifier, "path": path, "options": options, "cosim": cosim}
+    if method not in ("pointwise", "continuation"):
+        raise ValueError(f"method = {method!r} must be 'pointwise' or 'continuation'")
+    kw = {"identifier": identifier, "path": path, "options": options, "cosim": cosim,
+          "method": method}
     b = ex.batch_speeds
     batches = [(i, j0, speeds[j0:j0 + b].tolist())
                for i in range(len(ratios)) for j0 in range(0, speeds.size, b)]

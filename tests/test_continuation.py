@@ -159,12 +159,23 @@ def test_s_curve_two_folds_against_brute_force_sweeps(s_curve):
 def test_s_curve_middle_branch_unstable_outer_stable(s_curve):
     folds = [b for b in s_curve.folds() if 205.0 < b.parameter < 212.0]
     s_up, s_low = folds[0].point.arclength, folds[1].point.arclength
+    p_up, p_low = folds[0].parameter, folds[1].parameter
     middle = [p for p in s_curve.branch if s_up < p.arclength < s_low]
-    before = [p for p in s_curve.branch if 205.0 < p.parameter and p.arclength < s_up]
-    after = [p for p in s_curve.branch if p.arclength > s_low and p.parameter < 210.5]
+    # the outer branches, 0.05 rpm away from the folds (where a multiplier nears 1)
+    before = [p for p in s_curve.branch
+              if 205.0 < p.parameter < p_up - 0.05 and p.arclength < s_up]
+    after = [p for p in s_curve.branch
+             if p_low + 0.05 < p.parameter < 210.5 and p.arclength > s_low]
     assert middle and before and after
     assert not any(p.stable for p in middle)
     assert all(p.stable for p in before + after)
+    # beyond, a real multiplier crosses +1 while the speed goes on rising: a branch point
+    # (not a fold), after which the continued orbit is unstable
+    bps = [b for b in s_curve.bifurcations if b.kind == "branch-point" and b.parameter > p_low
+           and b.point.arclength > s_low]
+    assert bps, [(b.kind, b.parameter) for b in s_curve.bifurcations]
+    assert not any(p.stable for p in s_curve.branch if p.arclength > bps[0].point.arclength
+                   and p.parameter <= 212.0)
     assert len(s_curve.at(210.0)) == 3                # three coexisting orbits at 210 rpm
     assert [p.stable for p in s_curve.at(210.0)] == [True, False, True]
 

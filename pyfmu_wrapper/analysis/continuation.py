@@ -23,8 +23,9 @@ in its arclength s (docs/continuation.md):
   for the parameter). The Floquet multipliers are the eigenvalues of M; the point is
   ``stable`` when every |mu| < 1 - STABILITY_TOL (marginal points count as unstable);
 - test functions: the parameter component of the tangent (a fold, saddle-node: a real
-  multiplier crosses +1 and p turns) and det(M + I) (period doubling: a real multiplier
-  crosses -1). A sign change between consecutive points is located by the secant method on
+  multiplier crosses +1 and p turns), det(M - I) without a turn of p (a branch point, e.g.
+  the symmetry-breaking pitchfork of a half-wave symmetric orbit) and det(M + I) (period
+  doubling: a real multiplier crosses -1). A sign change between consecutive points is located by the secant method on
   the test function over the arclength step, each trial point corrected on the branch, until
   the parameter is known to ``locate_tol`` (0.01 rpm by default).
 
@@ -59,7 +60,7 @@ from .steady_state import (
 #: forward-difference monodromy is accurate to ~1e-5 (fd_step 1e-6 of the scales), so
 #: points within 1e-4 of neutral stability are reported unstable rather than guessed
 STABILITY_TOL = 1e-4
-BifurcationKind = Literal["fold", "period-doubling"]
+BifurcationKind = Literal["fold", "branch-point", "period-doubling"]
 
 
 @dataclass(frozen=True)
@@ -167,8 +168,8 @@ class BranchPoint:
 
 @dataclass(frozen=True)
 class Bifurcation:
-    """A located fold (saddle-node, p turns along the branch) or period doubling
-    (a multiplier crosses -1): its parameter value, the orbit there, the arclength, and
+    """A located fold (saddle-node, p turns along the branch), branch point (a real
+    multiplier crosses +1, p goes on) or period doubling (a multiplier crosses -1): its parameter value, the orbit there, the arclength, and
     the bracket [lo, hi] of p it was narrowed to."""
 
     kind: BifurcationKind
@@ -382,6 +383,7 @@ class _Point:
     s: float
     requested: bool
     pd_test: float
+    bp_test: float
     mult: np.ndarray
 
 
@@ -462,7 +464,8 @@ class _Continuer:
         mult = np.linalg.eigvals(fl.monodromy)
         mult = mult[np.argsort(-np.abs(mult))]
         pd = float(np.real(np.prod(mult + 1.0)))
-        return _Point(y, fl, t, it, s, requested, pd, mult)
+        bp = float(np.real(np.prod(mult - 1.0)))
+        return _Point(y, fl, t, it, s, requested, pd, bp, mult)
 
     def branch_point(self, pt: _Point, sampled: bool) -> BranchPoint:
         z, p = self.unscale(pt.y)
@@ -650,6 +653,11 @@ def continue_branch(family: Family, z0: np.ndarray, p0: float, requested: Sequen
             pt, br = _locate(c, cur, new, lambda q: float(q.tangent[-1]),
                              opts.locate_tol)
             bifs.append(("fold", pt, br))
+        elif (cur.bp_test > 0) != (new.bp_test > 0):
+            # a real multiplier crosses +1 while p goes on: a branch point (e.g. the
+            # symmetry-breaking pitchfork of a half-wave symmetric orbit)
+            pt, br = _locate(c, cur, new, lambda q: q.bp_test, opts.locate_tol)
+            bifs.append(("branch-point", pt, br))
         if (cur.pd_test > 0) != (new.pd_test > 0):
             pt, br = _locate(c, cur, new, lambda q: q.pd_test, opts.locate_tol)
             bifs.append(("period-doubling", pt, br))

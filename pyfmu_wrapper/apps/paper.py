@@ -62,6 +62,7 @@ class Settings:
     path: str = "coupled"
     progress: bool = True
     cosim_check: bool = True
+    method: str = "pointwise"     # sweeps: "pointwise" or "continuation" (analysis.sweep)
 
     def execution(self, client: Any, **kw: Any) -> Execution:
         """How the sweeps run: on ``client``, with these settings' workers and progress."""
@@ -91,7 +92,8 @@ def summary_numbers(convention: str, inertances: np.ndarray, client: Any,
     s_res = frc_mod.resonance(None, p).speed_rpm
     speeds = np.array([220.0, s_res, 230.0])
     res = run_sweep(SweepGrid(speeds, inertances_kg=inertances, no_tmd=True), params=p,
-                    path=settings.path, execution=settings.execution(client, batch_speeds=3))
+                    path=settings.path, execution=settings.execution(client, batch_speeds=3),
+                    method=settings.method)
     no_tmd = res.amplitude_m[0]
     env, env_I = frc_mod.envelope(res.amplitude_m[1:], res.inertances_kg[1:])
     _, env_r = frc_mod.envelope(res.amplitude_m[1:], res.cvt_ratios[1:])
@@ -171,7 +173,10 @@ def reproduce(out_dir: Path | str, settings: Settings | None = None) -> dict[str
         fig_conv = matched[0] if matched else "paper_scale"
         details["figures_convention"] = fig_conv
         p = _params(fig_conv)
-        kw = dict(params=p, path=st.path, execution=st.execution(client))
+        batch = {} if st.method == "pointwise" else {
+            "batch_speeds": int(max(st.speeds_rpm.size, st.frc_speeds_rpm.size))}
+        kw = dict(params=p, path=st.path, execution=st.execution(client, **batch),
+                  method=st.method)
 
         grid = run_sweep(SweepGrid(st.speeds_rpm, inertances_kg=inertances, no_tmd=True), **kw)
         grid.to_csv(out / "envelope_grid.csv")

@@ -25,9 +25,10 @@ in its arclength s (docs/continuation.md):
 - test functions: the parameter component of the tangent (a fold, saddle-node: a real
   multiplier crosses +1 and p turns), det(M - I) without a turn of p (a branch point, e.g.
   the symmetry-breaking pitchfork of a half-wave symmetric orbit) and det(M + I) (period
-  doubling: a real multiplier crosses -1). A sign change between consecutive points is located by the secant method on
-  the test function over the arclength step, each trial point corrected on the branch, until
-  the parameter is known to ``locate_tol`` (0.01 rpm by default).
+  doubling: a real multiplier crosses -1). A sign change between consecutive points is
+  located by the secant method on the test function over the arclength step, each trial
+  point corrected on the branch, until the parameter is known to ``locate_tol`` (0.01 rpm
+  by default).
 
 Results are dataclasses: :class:`BranchPoint` (one orbit), :class:`Bifurcation` (a located
 fold or period doubling) and :class:`ContinuationResult` (the branch, the points at the
@@ -169,8 +170,8 @@ class BranchPoint:
 @dataclass(frozen=True)
 class Bifurcation:
     """A located fold (saddle-node, p turns along the branch), branch point (a real
-    multiplier crosses +1, p goes on) or period doubling (a multiplier crosses -1): its parameter value, the orbit there, the arclength, and
-    the bracket [lo, hi] of p it was narrowed to."""
+    multiplier crosses +1, p goes on) or period doubling (a multiplier crosses -1): its
+    parameter value, the orbit there, and the bracket [lo, hi] of p it was narrowed to."""
 
     kind: BifurcationKind
     parameter: float

@@ -336,6 +336,123 @@ static void cs_rhs(const void *ctx, double t, const double *y, double *f, double
     model_rhs(((const RhsCtx *)ctx)->comp, t, y, f, J, ft);
 }
 
+/* ---- sensitivities (rosenbrock.h: ros_integrate_sens) ----
+ * The model's outputs monodromy (N_STATES x N_STATES, row-major), speed_sensitivity and
+ * ratio_sensitivity (N_STATES each) hold S = d z(t) / d(z0, speed_rpm, applied_cvt_ratio):
+ * z0 = the states at exitInitializationMode (S = [I | 0] there), parameters at fixed t. */
+#if defined(LEN_monodromy)
+#define SENS_MAX_P 2
+/* relative step of df/dp (central differences): truncation ~ 1e-10 |p^2 d3f/dp3| / |df/dp|,
+ * rounding ~ 1e-11 |f| / |p df/dp| */
+#define SENS_PARAMETER_STEP 1e-5
+
+/* The parameters with sensitivities: speed_rpm (models with speed_sensitivity outputs),
+ * applied_cvt_ratio (with ratio_sensitivity outputs, when solver_ratio_sensitivity is set):
+ * their fields in v and their output arrays; returns how many. */
+static int sens_parameters(const ModelInstance *comp, ModelVariables *v,
+                           double *field[SENS_MAX_P], double *out[SENS_MAX_P],
+                           int phase[SENS_MAX_P]) {
+    int np = 0;
+    (void)comp;
+#ifdef LEN_speed_sensitivity
+    phase[np] = model_speed_is_phase(comp);
+    field[np] = &v->speed_rpm;
+    out[np++] = v->speed_sensitivity;
+#endif
+#ifdef LEN_ratio_sensitivity
+    if (v->solver_ratio_sensitivity) {
+        phase[np] = 0;
+        field[np] = &v->applied_cvt_ratio;
+        out[np++] = v->ratio_sensitivity;
+    }
+#endif
+    (void)v; (void)field; (void)out; (void)phase;
+    return np;
+}
+
+typedef struct {
+    const ModelInstance *comp;
+    ModelInstance shifted[SENS_MAX_P][2]; /* parameter k at p + dp, p - dp */
+} SensRhsCtx;
+
+static void sens_prhs(const void *ctx, int k, int side, double t, const double *y,
+                      double *f) {
+    const SensRhsCtx *c = (const SensRhsCtx *)ctx;
+    model_rhs(&c->shifted[k][side > 0 ? 0 : 1], t, y, f, NULL, NULL);
+}
+
+static void sens_rhs(const void *ctx, double t, const double *y, double *f, double *J,
+                     double *ft) {
+    model_rhs(((const SensRhsCtx *)ctx)->comp, t, y, f, J, ft);
+}
+
+/* monodromy = I, parameter sensitivities = 0 */
+static void sens_identity(ModelVariables *v) {
+    for (int i = 0; i < N_STATES * N_STATES; i++) v->monodromy[i] = 0.0;
+    for (int i = 0; i < N_STATES; i++) v->monodromy[i * N_STATES + i] = 1.0;
+#ifdef LEN_speed_sensitivity
+    for (int i = 0; i < N_STATES; i++) v->speed_sensitivity[i] = 0.0;
+#endif
+#ifdef LEN_ratio_sensitivity
+    for (int i = 0; i < N_STATES; i++) v->ratio_sensitivity[i] = 0.0;
+#endif
+}
+
+static int sens_integrate(ModelInstance *comp, double *x, double t0, double t1,
+                          RosOptions *opt) {
+    SensRhsCtx ctx;
+    ctx.comp = comp;
+    double *field[SENS_MAX_P], *out[SENS_MAX_P];
+    int phase[SENS_MAX_P];
+    const int np = sens_parameters(comp, &comp->s.v, field, out, phase);
+    const int m = N_STATES + np;
+    double dp[SENS_MAX_P], p_value[SENS_MAX_P], nominal[N_STATES];
+    for (int i = 0; i < N_STATES; i++) nominal[i] = STATE_NOMINALS[i];
+    for (int k = 0; k < np; k++) {
+        const double p = *field[k];
+        p_value[k] = p;
+        if (phase[k] && !(p != 0.0)) phase[k] = 0;   /* (t / p) df/dt needs p != 0 */
+        const size_t offset = (size_t)((char *)field[k] - (char *)&comp->s.v);
+        double *shifted[2];
+        for (int side = 0; side < 2; side++) {
+            ctx.shifted[k][side] = *comp;
+            shifted[side] = (double *)((char *)&ctx.shifted[k][side].s.v + offset);
+            *shifted[side] = p + (side == 0 ? 1.0 : -1.0) * SENS_PARAMETER_STEP *
+                                     fmax(fabs(p), 1.0);
+        }
+        dp[k] = 0.5 * (*shifted[0] - *shifted[1]);  /* as represented in double precision */
+    }
+    double S[N_STATES * (N_STATES + SENS_MAX_P)];
+    for (int i = 0; i < N_STATES; i++) {
+        for (int j = 0; j < N_STATES; j++) S[i * m + j] = comp->s.v.monodromy[i * N_STATES + j];
+        for (int k = 0; k < np; k++) S[i * m + N_STATES + k] = out[k][i];
+    }
+    RosSensitivity sens = {np, sens_prhs, dp, phase, p_value, nominal, S, 0};
+    const int rc = ros_integrate_sens(sens_rhs, &ctx, N_STATES, x, t0, t1, &comp->s.h_solver,
+                                      opt, &sens);
+    if (rc != 0) return rc;
+    for (int i = 0; i < N_STATES; i++) {
+        for (int j = 0; j < N_STATES; j++) comp->s.v.monodromy[i * N_STATES + j] = S[i * m + j];
+        for (int k = 0; k < np; k++) out[k][i] = S[i * m + N_STATES + k];
+    }
+    return 0;
+}
+#endif
+
+fmi2Status core_start_sensitivities(ModelInstance *comp, const char *fn) {
+    if (!comp->s.v.solver_sensitivities) return fmi2OK;
+#if defined(LEN_monodromy)
+    if (!comp->s.is_cosim)
+        return fmu_error(comp, "%s: solver_sensitivities = true needs a Co-Simulation "
+                               "instance (the sensitivities follow the internal solver)", fn);
+    sens_identity(&comp->s.v);
+    return fmi2OK;
+#else
+    return fmu_error(comp, "%s: solver_sensitivities = true: this model has no monodromy "
+                           "outputs", fn);
+#endif
+}
+
 fmi2Status core_do_step(ModelInstance *comp, const char *fn, double t0, double h) {
     if (!isfinite(h) || !(h > 0.0))
         return fmu_error(comp, "%s: communicationStepSize %g must be > 0", fn, h);
@@ -348,16 +465,36 @@ fmi2Status core_do_step(ModelInstance *comp, const char *fn, double t0, double h
     if (!isfinite(t0 + h) || !(t0 + h > t0))
         return fmu_error(comp, "%s: communicationStepSize %g does not advance the time %.17g "
                                "in double precision", fn, h, t0);
+    double x[N_STATES > 0 ? N_STATES : 1];
+#if defined(LEN_monodromy)
+    const int sensitivities = comp->s.v.solver_sensitivities;
+    double x_before[N_STATES];
+    if (sensitivities) core_gather_states(comp, x_before);
+#endif
     fmi2Status st = model_check_inputs(comp, 1);
     if (st > fmi2Warning) return st;
     comp->s.step_start = t0;
-    double x[N_STATES > 0 ? N_STATES : 1];
     core_gather_states(comp, x);
     RosOptions opt = {comp->s.v.solver_rtol, comp->s.v.solver_atol, 0.0, 10000000L, 0, 0};
     if (comp->s.h_solver <= 0.0) comp->s.h_solver = fmin(h, 1e-4);
-    RhsCtx ctx = {comp};
-    int rc = N_STATES > 0 ? ros_integrate(cs_rhs, &ctx, N_STATES, x, t0, t0 + h,
+    int rc;
+#if defined(LEN_monodromy)
+    if (sensitivities) {
+        /* an input change that makes the states jump (momentum-consistent ratio change) is
+         * not differentiated: the sensitivities restart from the states after the jump */
+        if (memcmp(x, x_before, sizeof x) != 0) {
+            sens_identity(&comp->s.v);
+            fmu_log(comp, fmi2OK, "logSolver", "%s: the states jump at t = %g (input "
+                    "change); the sensitivities restart there", fn, t0);
+        }
+        rc = sens_integrate(comp, x, t0, t0 + h, &opt);
+    } else
+#endif
+    {
+        RhsCtx ctx = {comp};
+        rc = N_STATES > 0 ? ros_integrate(cs_rhs, &ctx, N_STATES, x, t0, t0 + h,
                                           &comp->s.h_solver, &opt) : 0;
+    }
     comp->s.n_solver_steps += opt.n_steps;
     comp->s.n_solver_rejected += opt.n_rejected;
     if (rc != 0) {

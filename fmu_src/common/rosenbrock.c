@@ -146,3 +146,264 @@ int ros_integrate(RosRhs rhs, const void *ctx, int n, double *y, double t0, doub
     *h_io = h;
     return 0;
 }
+
+/* ---- sensitivities (rosenbrock.h) ---- */
+
+typedef struct {
+    RosRhs rhs;
+    const void *ctx;
+    int n, m;
+    RosSensitivity *sens;
+} SensCtx;
+
+/* J~ = [df/dz | df/dp] (n x m) at (t, y), df/dp by forward differences (for the coupling
+ * blocks, which are differences of J~ themselves: the same difference at both points) or
+ * exactly, (t / p) df/dt, for a phase parameter */
+static void jac_forward(const SensCtx *c, double t, const double *y, double *Jx) {
+    const int n = c->n, m = c->m;
+    double f[ROS_MAX_N], J[ROS_MAX_N * ROS_MAX_N], ft[ROS_MAX_N], fp[ROS_MAX_N];
+    c->rhs(c->ctx, t, y, f, J, ft);
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) Jx[i * m + j] = J[i * n + j];
+    c->sens->n_evaluations++;
+    for (int k = 0; k < c->sens->np; k++) {
+        if (c->sens->phase[k]) {
+            const double w = t / c->sens->p[k];
+            for (int i = 0; i < n; i++) Jx[i * m + n + k] = w * ft[i];
+            continue;
+        }
+        c->sens->prhs(c->ctx, k, 1, t, y, fp);
+        for (int i = 0; i < n; i++) Jx[i * m + n + k] = (fp[i] - f[i]) / c->sens->dp[k];
+        c->sens->n_evaluations++;
+    }
+}
+
+/* J~ (n x m) from J (n x n), ft = df/dt and df/dp at (t, y): central differences or, for
+ * a phase parameter, (t / p) ft; with f = f(t, y) and Jf not NULL also J~ as jac_forward
+ * forms it into Jf */
+static void jac_params(const SensCtx *c, double t, const double *y, const double *J,
+                       const double *ft, const double *f, double *Jx, double *Jf) {
+    const int n = c->n, m = c->m;
+    double fp[ROS_MAX_N], fm[ROS_MAX_N];
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) Jx[i * m + j] = J[i * n + j];
+    if (Jf) memcpy(Jf, Jx, sizeof(double) * (size_t)(n * m));
+    for (int k = 0; k < c->sens->np; k++) {
+        if (c->sens->phase[k]) {
+            const double w = t / c->sens->p[k];
+            for (int i = 0; i < n; i++) Jx[i * m + n + k] = w * ft[i];
+            if (Jf)
+                for (int i = 0; i < n; i++) Jf[i * m + n + k] = Jx[i * m + n + k];
+            continue;
+        }
+        c->sens->prhs(c->ctx, k, 1, t, y, fp);
+        c->sens->prhs(c->ctx, k, -1, t, y, fm);
+        const double d = 2.0 * c->sens->dp[k];
+        for (int i = 0; i < n; i++) Jx[i * m + n + k] = (fp[i] - fm[i]) / d;
+        if (Jf)
+            for (int i = 0; i < n; i++) Jf[i * m + n + k] = (fp[i] - f[i]) / c->sens->dp[k];
+        c->sens->n_evaluations += 2;
+    }
+}
+
+/* the variational step is compiled for the state counts of the models (constant loop
+ * bounds): its helpers are inlined into each instance */
+#if defined(__GNUC__)
+#define SENS_INLINE inline __attribute__((always_inline))
+#elif defined(_MSC_VER)
+#define SENS_INLINE __forceinline
+#else
+#define SENS_INLINE inline
+#endif
+
+/* y += a x (len entries) */
+static SENS_INLINE void axpy(int len, double a, const double *x, double *y) {
+    for (int i = 0; i < len; i++) y[i] += a * x[i];
+}
+
+/* out (n x m) = Jm (n x m) S~, S~ = [Sv; 0 I] (m x m), row by row */
+static SENS_INLINE void times_ext(int n, int m, const double *Jm, const double *Sv,
+                                  double *out) {
+    for (int i = 0; i < n; i++) {
+        double *row = out + i * m;
+        for (int j = 0; j < m; j++) row[j] = j >= n ? Jm[i * m + j] : 0.0;
+        for (int l = 0; l < n; l++) axpy(m, Jm[i * m + l], Sv + l * m, row);
+    }
+}
+
+/* S += the RODAS4 step of the variational equations over [t, t + h] along the accepted
+ * step of the states from y with stage points Ys (stage 0: y) and increments K */
+static SENS_INLINE int sens_step_nm(const SensCtx *c, const int n, const int m, double t,
+                                    double h, const double *y, const double *f,
+                                    const double Ys[S][ROS_MAX_N], const double K[S][ROS_MAX_N],
+                                    const double Jz[S][ROS_MAX_N * ROS_MAX_N],
+                                    const double Fz[S][ROS_MAX_N]) {
+    const int nm = n * m;
+    double *Sm = c->sens->dz;
+    double Jx[ROS_MAX_N * ROS_MAX_M], Js[ROS_MAX_N * ROS_MAX_M], Jd[ROS_MAX_N * ROS_MAX_M];
+    double Jf[ROS_MAX_N * ROS_MAX_M];  /* J~ at (t, y) with forward differences in p */
+    double G[ROS_MAX_N * ROS_MAX_N], Gi[ROS_MAX_N * ROS_MAX_N];
+    double TS[ROS_MAX_N][ROS_MAX_N * ROS_MAX_M];  /* (dJ~/dz_k) S~ */
+    double JtS[ROS_MAX_N * ROS_MAX_M];            /* (dJ~/dt) S~ */
+    double KS[S][ROS_MAX_N * ROS_MAX_M], Ss[ROS_MAX_N * ROS_MAX_M], rS[ROS_MAX_N * ROS_MAX_M];
+    int piv[ROS_MAX_N];
+    jac_params(c, t, y, Jz[0], Fz[0], f, Jx, Jf);
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) G[i * n + j] = -Jx[i * m + j];
+    for (int i = 0; i < n; i++) G[i * n + i] += 1.0 / (h * GAMMA);
+    if (lu_factor(n, G, piv) != 0) return -3;
+    for (int j = 0; j < n; j++) {     /* G^-1, applied to the m columns of S at once */
+        double e[ROS_MAX_N] = {0};
+        e[j] = 1.0;
+        lu_solve(n, G, piv, e);
+        for (int i = 0; i < n; i++) Gi[i * n + j] = e[i];
+    }
+    /* coupling blocks of the augmented Jacobian: forward differences of J~ (df/dp forward
+     * too; these blocks enter the iteration matrix only) */
+    for (int k = 0; k < n; k++) {
+        double yk[ROS_MAX_N];
+        memcpy(yk, y, sizeof(double) * (size_t)n);
+        yk[k] += 1e-7 * fmax(fabs(y[k]), c->sens->nominal[k]);
+        const double de = yk[k] - y[k];
+        jac_forward(c, t, yk, Jd);
+        for (int i = 0; i < nm; i++) Jd[i] = (Jd[i] - Jf[i]) / de;
+        times_ext(n, m, Jd, Sm, TS[k]);
+    }
+    const double tau = 1e-7 * fmax(1.0, fabs(t));
+    jac_forward(c, t + tau, y, Jd);
+    const double dtau = (t + tau) - t;
+    for (int i = 0; i < nm; i++) Jd[i] = (Jd[i] - Jf[i]) / dtau;
+    times_ext(n, m, Jd, Sm, JtS);
+
+    for (int s = 0; s < S; s++) {
+        /* G KS_s = J~(Y_s) S~_s + sum_j (c_sj/h) KS_j + h gamma_s (dJ~/dt) S~
+         *          + sum_k K_s[k] (dJ~/dz_k) S~,   S~_s = S~ + sum_j a_sj KS_j */
+        const double *Jstage = Jx;
+        if (s > 0) {
+            jac_params(c, t + ALPHA[s] * h, Ys[s], Jz[s], Fz[s], NULL, Js, NULL);
+            Jstage = Js;
+        }
+        memcpy(Ss, Sm, sizeof(double) * (size_t)nm);
+        for (int j = 0; j < s; j++) axpy(nm, A[s][j], KS[j], Ss);
+        times_ext(n, m, Jstage, Ss, rS);
+        axpy(nm, h * GAMMA_I[s], JtS, rS);
+        for (int j = 0; j < s; j++) axpy(nm, C[s][j] / h, KS[j], rS);
+        for (int k = 0; k < n; k++) axpy(nm, K[s][k], TS[k], rS);
+        for (int i = 0; i < n; i++) {
+            double *row = KS[s] + i * m;
+            for (int j = 0; j < m; j++) row[j] = 0.0;
+            for (int l = 0; l < n; l++) axpy(m, Gi[i * n + l], rS + l * m, row);
+        }
+    }
+    double Snew[ROS_MAX_N * ROS_MAX_M];
+    memcpy(Snew, Sm, sizeof(double) * (size_t)nm);
+    for (int s = 0; s < S; s++) axpy(nm, M[s], KS[s], Snew);
+    for (int q = 0; q < nm; q++)
+        if (!isfinite(Snew[q])) return -4;
+    memcpy(Sm, Snew, sizeof(double) * (size_t)nm);
+    return 0;
+}
+
+static int sens_step(const SensCtx *c, double t, double h, const double *y, const double *f,
+                     const double Ys[S][ROS_MAX_N], const double K[S][ROS_MAX_N],
+                     const double Jz[S][ROS_MAX_N * ROS_MAX_N], const double Fz[S][ROS_MAX_N]) {
+#define SENS_CASE(N, MM) \
+    case (N) * 16 + (MM): return sens_step_nm(c, N, MM, t, h, y, f, Ys, K, Jz, Fz)
+    switch (c->n * 16 + c->m) {
+        SENS_CASE(2, 2); SENS_CASE(2, 3); SENS_CASE(2, 4);
+        SENS_CASE(4, 4); SENS_CASE(4, 5); SENS_CASE(4, 6);
+        SENS_CASE(8, 8); SENS_CASE(8, 9); SENS_CASE(8, 10);
+        default: return sens_step_nm(c, c->n, c->m, t, h, y, f, Ys, K, Jz, Fz);
+    }
+#undef SENS_CASE
+}
+
+int ros_integrate_sens(RosRhs rhs, const void *ctx, int n, double *y, double t0, double t1,
+                       double *h_io, RosOptions *opt, RosSensitivity *sens) {
+    SensCtx c = {rhs, ctx, n, n + sens->np, sens};
+    double f[ROS_MAX_N], J[ROS_MAX_N * ROS_MAX_N], ft[ROS_MAX_N], G[ROS_MAX_N * ROS_MAX_N];
+    double K[S][ROS_MAX_N], Ys[S][ROS_MAX_N], ynew[ROS_MAX_N];
+    double Jz[S][ROS_MAX_N * ROS_MAX_N];  /* J at the stage points */
+    double Fz[S][ROS_MAX_N];              /* df/dt at the stage points */
+    int piv[ROS_MAX_N];
+    double t = t0;
+    const double span = t1 - t0;
+    double h = *h_io;
+    if (!(h > 0.0) || !isfinite(h)) h = span * 1e-3;
+    if (opt->h_max > 0.0 && h > opt->h_max) h = opt->h_max;
+    long steps = 0;
+    int reject_streak = 0;
+
+    /* the states: ros_integrate's arithmetic operation for operation (stage points kept);
+     * S: one sens_step per accepted step */
+    while (t < t1) {
+        double h_try = h;
+        int last = 0;
+        if (t + 1.1 * h_try >= t1) { h_try = t1 - t; last = 1; }
+        if (h_try <= 1e-14 * fmax(1.0, fabs(t))) return -1;
+        if (++steps > opt->max_steps) return -2;
+
+        rhs(ctx, t, y, f, J, ft);
+        for (int i = 0; i < n * n; i++) G[i] = -J[i];
+        for (int i = 0; i < n; i++) G[i * n + i] += 1.0 / (h_try * GAMMA);
+        if (lu_factor(n, G, piv) != 0) return -3;
+
+        memcpy(Ys[0], y, sizeof(double) * (size_t)n);
+        memcpy(Jz[0], J, sizeof(double) * (size_t)(n * n));
+        memcpy(Fz[0], ft, sizeof(double) * (size_t)n);
+        for (int s = 0; s < S; s++) {
+            double fs[ROS_MAX_N];
+            if (s == 0) {
+                memcpy(fs, f, sizeof(double) * (size_t)n);
+            } else {
+                for (int i = 0; i < n; i++) {
+                    double acc = y[i];
+                    for (int j = 0; j < s; j++) acc += A[s][j] * K[j][i];
+                    Ys[s][i] = acc;
+                }
+                rhs(ctx, t + ALPHA[s] * h_try, Ys[s], fs, Jz[s], Fz[s]);
+            }
+            for (int i = 0; i < n; i++) {
+                double acc = fs[i] + h_try * GAMMA_I[s] * ft[i];
+                for (int j = 0; j < s; j++) acc += (C[s][j] / h_try) * K[j][i];
+                K[s][i] = acc;
+            }
+            lu_solve(n, G, piv, K[s]);
+        }
+        double enorm = 0.0;
+        int finite = 1;
+        for (int i = 0; i < n; i++) {
+            double acc = y[i], e = 0.0;
+            for (int s = 0; s < S; s++) { acc += M[s] * K[s][i]; e += E[s] * K[s][i]; }
+            ynew[i] = acc;
+            if (!isfinite(acc)) finite = 0;
+            double sc = opt->atol + opt->rtol * fmax(fabs(y[i]), fabs(acc));
+            enorm += (e / sc) * (e / sc);
+        }
+        enorm = sqrt(enorm / n);
+        if (!finite || !isfinite(enorm)) enorm = 1e10;
+
+        double fac = 0.9 * pow(fmax(enorm, 1e-12), -1.0 / ELO);
+        if (enorm <= 1.0) {
+            const int rc = sens_step(&c, t, h_try, y, f, (const double (*)[ROS_MAX_N])Ys,
+                                     (const double (*)[ROS_MAX_N])K,
+                                     (const double (*)[ROS_MAX_N * ROS_MAX_N])Jz,
+                                     (const double (*)[ROS_MAX_N])Fz);
+            if (rc != 0) return rc;
+            memcpy(y, ynew, sizeof(double) * (size_t)n);
+            t = last ? t1 : t + h_try;
+            opt->n_steps++;
+            reject_streak = 0;
+            double grow = fmin(6.0, fmax(0.2, fac));
+            if (!(last && h_try < h)) h = h_try * grow;
+        } else {
+            opt->n_rejected++;
+            reject_streak++;
+            h = h_try * fmin(1.0, fmax(0.1, fac));
+            if (reject_streak > 50 && !finite) return -4;
+        }
+        if (opt->h_max > 0.0 && h > opt->h_max) h = opt->h_max;
+    }
+    *h_io = h;
+    return 0;
+}

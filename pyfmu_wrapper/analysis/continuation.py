@@ -18,9 +18,9 @@ in its arclength s (docs/continuation.md):
 - step control: the step grows by ``grow`` after a correction in <= ``fast_iterations``
   iterations, shrinks by ``shrink`` after a slow one, halves on failure, within
   [ds_min, ds_max];
-- at every point the monodromy M and dP/dp come from ``flow`` (the period map's own
-  ``flow`` method where it has one, else forward differences: one period per state plus one
-  for the parameter). The Floquet multipliers are the eigenvalues of M; the point is
+- at every point the monodromy M and dP/dp come from ``flow``: the FMU's variational
+  equations (FmuPeriodMap.flow, one period) where the FMU has them, else forward
+  differences (one period per state plus one for the parameter). The Floquet multipliers are the eigenvalues of M; the point is
   ``stable`` when every |mu| < 1 - STABILITY_TOL (marginal points count as unstable);
 - test functions: the parameter component of the tangent (a fold, saddle-node: a real
   multiplier crosses +1 and p turns), det(M - I) without a turn of p (a branch point, e.g.
@@ -45,7 +45,14 @@ from typing import Literal
 import numpy as np
 
 from .. import fmus, relations
-from .period_map import CORE_STATES, CosimPeriodMap, FmuPeriodMap, PeriodMap, state_names
+from .period_map import (
+    CORE_STATES,
+    CosimPeriodMap,
+    Flow,
+    FmuPeriodMap,
+    PeriodMap,
+    state_names,
+)
 from .steady_state import (
     CosimOptions,
     PathName,
@@ -62,18 +69,6 @@ from .steady_state import (
 #: points within 1e-4 of neutral stability are reported unstable rather than guessed
 STABILITY_TOL = 1e-4
 BifurcationKind = Literal["fold", "branch-point", "period-doubling"]
-
-
-@dataclass(frozen=True)
-class Flow:
-    """One period from z: the end state z(T), the monodromy dz(T)/dz(0) (n x n), the
-    derivative dz(T)/dp of the end state with respect to the parameter (for speed_rpm
-    including the change of the period), and the period integrations it took."""
-
-    z_end: np.ndarray
-    monodromy: np.ndarray
-    d_parameter: np.ndarray
-    evaluations: int
 
 
 @dataclass(frozen=True)
@@ -358,18 +353,19 @@ def fd_flow(family: Family, z: np.ndarray, p: float, scale: np.ndarray, p_scale:
         used += 1
     dp = fd_step * p_scale
     d_par = (family(z, p + dp) - z_end) / dp
-    return Flow(np.asarray(z_end, float), M, d_par, used + 1)
+    return Flow(np.asarray(z_end, float), M, d_par, family.name, used + 1)
 
 
 def flow(family: Family, z: np.ndarray, p: float, scale: np.ndarray, p_scale: float,
          opts: ContinuationOptions, inactive: np.ndarray | None = None,
          z_end: np.ndarray | None = None) -> Flow:
-    """The flow at (z, p): the period map's own ``flow`` (sensitivities) where it has one,
-    else :func:`fd_flow` (z_end: P(z) if known)."""
+    """The flow at (z, p): the FMU's variational equations (FmuPeriodMap.flow, one period)
+    where the FMU has them and p is one of its parameters, else :func:`fd_flow` (z_end:
+    P(z) if known, saves a period)."""
     pm = family.at(p)
-    own = getattr(pm, "flow", None)
-    if own is not None:
-        return own(z, parameter=family.name)
+    if isinstance(pm, FmuPeriodMap) and getattr(pm, "_sens", None) is not None \
+            and family.name != "inertance_kg":
+        return pm.flow(z, parameter=family.name)
     return fd_flow(family, z, p, scale, p_scale, opts.fd_step, inactive, z_end)
 
 

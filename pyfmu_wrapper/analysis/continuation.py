@@ -65,8 +65,8 @@ from .steady_state import (
     validate_point,
 )
 
-#: a point is stable when every Floquet multiplier has |mu| < 1 - STABILITY_TOL; the
-#: forward-difference monodromy is accurate to ~1e-5 (fd_step 1e-6 of the scales), so
+#: a point is stable when every Floquet multiplier has |mu| < 1 - STABILITY_TOL; the FMUs'
+#: variational monodromy is accurate to ~1e-6, the forward-difference one to ~1e-5, so
 #: points within 1e-4 of neutral stability are reported unstable rather than guessed
 STABILITY_TOL = 1e-4
 BifurcationKind = Literal["fold", "branch-point", "period-doubling"]

@@ -106,7 +106,7 @@ class ContinuationOptions:
     fd_step: float = 1e-6
     locate_tol: float = 0.01
     samples_per_period: int = 48
-    sample_branch: bool = True
+    sample_branch: bool = False
 
     def __post_init__(self) -> None:
         for name in ("ds", "ds_min", "ds_max", "tol", "fd_step", "locate_tol"):
@@ -423,15 +423,16 @@ class _Continuer:
         return t if t @ prev >= 0 else -t
 
     def correct(self, y_pred: np.ndarray, row: np.ndarray, A: np.ndarray
-                ) -> tuple[np.ndarray, int, np.ndarray] | None:
-        """Newton (chord + Broyden) on [F(y); row . (y - y_pred)] from y_pred. Returns the
-        last evaluated iterate (its Newton step, the error estimate, is below tol), the
-        iterations and its P(z) (reused by the flow), or None on failure."""
+                ) -> tuple[np.ndarray, int, np.ndarray | None] | None:
+        """Newton (chord + Broyden) on [F(y); row . (y - y_pred)] from y_pred. Ends when the
+        estimated error of the iterate y + step (the step times the observed contraction)
+        or the step itself is below tol; returns y + step, the iterations and None for its
+        P(z) (not evaluated), or None on failure."""
         y = y_pred.copy()
         B = np.vstack([A, row])
         z, p = self.unscale(y)
-        pz = self.f(z, p)
-        F = (pz - z) / self.w[:-1]
+        F = (self.f(z, p) - z) / self.w[:-1]
+        prev = math.inf
         for it in range(1, self.opts.max_iterations + 1):
             G = np.append(F, row @ (y - y_pred))
             if not np.all(np.isfinite(G)):
@@ -440,15 +441,17 @@ class _Continuer:
                 step = -np.linalg.solve(B, G)
             except np.linalg.LinAlgError:
                 return None
-            if float(np.max(np.abs(step))) < self.opts.tol:
-                return y, it, pz
+            norm = float(np.max(np.abs(step)))
+            if norm < self.opts.tol or (norm < prev < math.inf
+                                        and norm * norm / prev < self.opts.tol):
+                return y + step, it, None
+            prev = norm
             y = y + step
             if float(np.max(np.abs(y - y_pred))) > 10.0 * max(1.0, float(np.max(
                     np.abs(y_pred[:-1])))):
                 return None
             z, p = self.unscale(y)
-            pz = self.f(z, p)
-            F_new = (pz - z) / self.w[:-1]
+            F_new = (self.f(z, p) - z) / self.w[:-1]
             B[:-1] += np.outer(F_new - F - B[:-1] @ step, step) / float(step @ step)
             F = F_new
         return None

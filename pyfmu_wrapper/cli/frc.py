@@ -50,9 +50,10 @@ def _run_continuation(args: argparse.Namespace, speeds, r: float | None, params:
     import numpy as np
 
     from .. import branch_plots, outputs
-    from ..analysis.continuation import continue_frc
+    from ..analysis.continuation import ContinuationOptions, continue_frc
 
-    res = continue_frc(speeds, r, params, path=args.path)
+    res = continue_frc(speeds, r, params, path=args.path,
+                       options=ContinuationOptions(sample_branch=True))
     with outputs.staged_dir(args.out, args.overwrite) as tmp:
         _write_rows(tmp / "frc.csv", res.points)
         _write_rows(tmp / "branch.csv", res.branch)

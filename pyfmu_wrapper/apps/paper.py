@@ -62,7 +62,7 @@ class Settings:
     path: str = "coupled"
     progress: bool = True
     cosim_check: bool = True
-    method: str = "pointwise"     # sweeps: "pointwise" or "continuation" (analysis.sweep)
+    method: str = "continuation"  # sweeps: "continuation" or "pointwise" (analysis.sweep)
 
     def execution(self, client: Any, **kw: Any) -> Execution:
         """How the sweeps run: on ``client``, with these settings' workers and progress."""

@@ -8,7 +8,7 @@ ratio, eq 10 inverted) or any Real parameter of the FMU (e.g. RigEffects'
 in its arclength s (docs/continuation.md):
 
 - predictor: y + ds t, t the unit tangent of the branch (the null vector of the bordered
-  Jacobian [M - I, dP/dp], oriented along the previous tangent); all components scaled
+  Jacobian [M - I, dP/dp], oriented along the secant from the previous point); all components scaled
   (z by the linear steady-state amplitudes, p by ``parameter_scale``);
 - corrector: Newton on G(y) = [P(z; p) - z, t . (y - y_pred)] (the pseudo-arclength
   condition), with the bordered Jacobian of the last point (chord) and Broyden rank-1 updates
@@ -431,7 +431,10 @@ class _Continuer:
         y = y_pred.copy()
         B = np.vstack([A, row])
         z, p = self.unscale(y)
-        F = (self.f(z, p) - z) / self.w[:-1]
+        try:
+            F = (self.f(z, p) - z) / self.w[:-1]
+        except Exception:          # the FMU refuses the point (e.g. a speed out of range)
+            return None
         prev = math.inf
         for it in range(1, self.opts.max_iterations + 1):
             G = np.append(F, row @ (y - y_pred))
@@ -451,7 +454,10 @@ class _Continuer:
                     np.abs(y_pred[:-1])))):
                 return None
             z, p = self.unscale(y)
-            F_new = (self.f(z, p) - z) / self.w[:-1]
+            try:
+                F_new = (self.f(z, p) - z) / self.w[:-1]
+            except Exception:
+                return None
             B[:-1] += np.outer(F_new - F - B[:-1] @ step, step) / float(step @ step)
             F = F_new
         return None
@@ -623,13 +629,13 @@ def continue_branch(family: Family, z0: np.ndarray, p0: float, requested: Sequen
                 break
             continue
         y_new, it, z_end = res
-        step_len = float(np.linalg.norm(y_new - cur.y))
-        new = c.point(y_new, cur.tangent, it, cur.s + step_len, is_req, z_end)
-        if new.tangent @ cur.tangent < 0.0:      # jumped to another branch: retry smaller
-            ds *= 0.5
-            if ds < opts.ds_min:
-                break
-            continue
+        secant = y_new - cur.y
+        step_len = float(np.linalg.norm(secant))
+        if step_len == 0.0:
+            break
+        # the new tangent is oriented along the secant (the direction of travel), not the
+        # previous tangent, which a large step past a sharp resonance can turn by > 90 deg
+        new = c.point(y_new, secant / step_len, it, cur.s + step_len, is_req, z_end)
         # requested values crossed without landing on them (near folds): correct there
         p_new = p_of(new)
         extra: list[_Point] = []

@@ -159,21 +159,30 @@ def run_batch(cvt_ratio: float | None, speeds_rpm: Sequence[float],
     shooting solve per speed; "continuation": one continued branch over the batch's speeds
     (analysis.continuation; the first orbit at each speed, ``periods`` the branch's period
     integrations per speed, residual and error_estimate nan, converged = the branch
-    reached both ends)."""
+    reached both ends); a speed the branch does not reach is solved point-wise."""
     ident = None if cvt_ratio is None else identifier
     if method == "continuation":
         from .continuation import continue_frc
 
-        res = continue_frc(speeds_rpm, cvt_ratio, params, identifier=ident, path=path,
-                           cosim=cosim)
+        try:
+            res = continue_frc(speeds_rpm, cvt_ratio, params, identifier=ident, path=path,
+                               cosim=cosim)
+        except RuntimeError:                  # no start orbit: every speed point-wise
+            return run_batch(cvt_ratio, speeds_rpm, params, identifier=identifier,
+                             path=path, options=options, cosim=cosim)
         first = {p.parameter: p for p in res.first()}
         per = res.evaluations / max(len(speeds_rpm), 1)
+        missing = [float(s) for s in speeds_rpm if float(s) not in first]
+        # speeds the branch did not reach (it stopped early): point-wise shooting
+        solo = dict(zip(missing, frc_mod.frc_points(
+            missing, cvt_ratio, params, identifier=ident, path=path, options=options,
+            cosim=cosim), strict=True)) if missing else {}
         rows = []
         for s in speeds_rpm:
             p = first.get(float(s))
             if p is None:
-                rows.append((math.nan, math.nan, per, False, math.nan, math.nan, math.nan,
-                             res.inertance_kg, res.damping_Ns_m))
+                q = solo[float(s)]
+                rows.append(tuple(getattr(q, f) for f in ROW))
             else:
                 rows.append((p.amplitude_m, p.tmd_relative_amplitude_m, per, res.complete,
                              math.nan, math.nan, p.floquet_max, res.inertance_kg,

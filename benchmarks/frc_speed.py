@@ -286,6 +286,30 @@ def envelope(n_I: int, speeds: np.ndarray) -> tuple[float, float, int]:
     return wall, res.cpu_s, int(res.amplitude_m.size)
 
 
+def plot(doc: dict, path: Path) -> Path:
+    """Bar chart of CPU ms per requested speed per row (log scale), max rel err annotated."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(doc["rows"])
+    ms = [doc["rows"][k]["ms_cpu_per_speed"] for k in names]
+    err = [doc["rows"][k]["max_rel_err"] for k in names]
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.barh(names, ms, color="C0")
+    for i, (m, e) in enumerate(zip(ms, err, strict=True)):
+        ax.text(m, i, f"  {m:.3g} ms, err {e:.1e}", va="center", fontsize=8)
+    ax.set_xscale("log")
+    ax.set_xlabel("CPU ms per requested speed (I = 7.2 kg, 150-250 rpm)")
+    ax.set_title(f"FRC cost; envelope 20,200 states: {doc['envelope_cpu_s']:.0f} s CPU, "
+                 f"{doc['envelope_s']:.0f} s wall", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 # long: one linear benchmark run whose sections print their numbers in the order they run
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -368,7 +392,8 @@ def main(argv: list[str] | None = None) -> int:
            else "ok", "envelope_s": env_s, "envelope_cpu_s": env_cpu,
            "envelope_points": env_pts, "reference_speeds": speeds[idx].tolist(),
            "quick": args.quick, "load_average_end": load()}
-    results.write("frc_speed", out, quick=args.quick, path=args.results, argv=argv)
+    written = results.write("frc_speed", out, quick=args.quick, path=args.results, argv=argv)
+    plot(out, Path(written).with_suffix(".png"))
     print(f"ms_cpu_continuation={a:.3f} ms_cpu_pointwise={b:.3f} "
           f"ms_cpu_scipy_shooting={c:.3f} ms_per_speed_auto={ms_auto:.3f} "
           f"envelope_cpu_s={env_cpu:.1f} envelope_s={env_s:.1f} max_rel_err={g:.2e}")

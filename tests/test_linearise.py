@@ -48,7 +48,9 @@ def test_names_come_from_model_description(ident: str) -> None:
               .get("name") for u in ders]
     inputs = [v.get("name") for v in svs if v.get("causality") == "input"
               and v.find("Real") is not None]
-    outputs = [svs[int(u.get("index")) - 1].get("name") for u in outs]
+    outputs = [svs[int(u.get("index")) - 1].get("name") for u in outs
+               if svs[int(u.get("index")) - 1].get("variability", "continuous") == "continuous"]
+    assert len(outputs) < len(outs)    # the discrete sensitivity outputs are left out
     sys = L.linearise(ident, OFF if ident != "MainStructure" else None)
     assert list(sys.state_labels) == states and len(states) >= 2
     assert list(sys.input_labels) == inputs

@@ -28,7 +28,7 @@
 #include "fmi2Functions.h"
 #include "fmi3Functions.h"
 
-#define MAX_VARS 64
+#define MAX_VARS 256
 #define PI 3.14159265358979323846
 
 typedef void (*Function)(void);

@@ -376,6 +376,8 @@ static void eval_rows(const ModelInstance *comp, const double *z, double r_in, d
     const double r = tmd_clamp_ratio(&tp, r_in);
     RigEval e;
     rig_eval(v, comp->s.time, z, r, &e, NULL, NULL);
+    /* the sensitivity outputs are sampled quantities, not functions of the current states */
+    for (int i = 0; i < N_JAC_ROWS; i++) row[i] = 0.0;
     row[JROW_der_x] = e.dx[L_X];
     row[JROW_der_v] = e.dx[L_V];
     row[JROW_der_relative_displacement] = e.dx[L_U];

@@ -42,7 +42,7 @@ FORCING_INPUT = "excitation_force"
 @dataclass(frozen=True)
 class Structure:
     """Names of a model's states (in fmi2GetContinuousStates order), their derivatives, its Real
-    inputs and its Real outputs, all read from modelDescription.xml."""
+    inputs and its continuous Real outputs, all read from modelDescription.xml."""
 
     states: tuple[str, ...]
     derivatives: tuple[str, ...]
@@ -62,7 +62,10 @@ def model_structure(identifier: str) -> Structure:
         ders.append(der.name)
         states.append(der.derivative.name)
     inputs = [v.name for v in md.modelVariables if v.causality == "input" and v.type == "Real"]
-    outputs = [u.variable.name for u in md.outputs if u.variable.type == "Real"]
+    # continuous Real outputs only: the discrete ones (the variational-equation monodromy and
+    # sensitivities) are sampled quantities, not functions of the state at an instant
+    outputs = [u.variable.name for u in md.outputs
+               if u.variable.type == "Real" and u.variable.variability == "continuous"]
     params = [v.name for v in md.modelVariables if v.causality == "parameter"]
     return Structure(tuple(states), tuple(ders), tuple(inputs), tuple(outputs), tuple(params))
 

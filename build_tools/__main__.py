@@ -16,20 +16,30 @@ VERSION = "0.1.0"
 FMI3_MODELS = ("TMDCVT", "MainStructure", "CoupledRig")
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m build_tools", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    """The build options (also those of ``python -m pyfmu_wrapper build``)."""
     ap.add_argument("--out", type=Path, default=tables.ROOT / "build",
                     help="build directory (default: build/)")
     ap.add_argument("--sanitize", action="store_true",
                     help="ASan+UBSan build into <out>/fmus-asan/ (for the compliance suite)")
-    ap.add_argument("--only", nargs="*", default=None, help="model identifiers to build")
+    ap.add_argument("--only", nargs="*", default=None,
+                    help="model identifiers to build (default: all)")
     ap.add_argument("--no-fmi3", action="store_true",
                     help="skip the FMI 3.0 variants (<out>/fmus/fmi3/) and <out>/CoupledRig.ssp")
     ap.add_argument("--docs", action="store_true",
                     help="also rewrite the generated variable tables "
                          "(docs/variables.md, README.md)")
-    args = ap.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m build_tools", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(ap)
+    return run(ap.parse_args(argv))
+
+
+def run(args: argparse.Namespace) -> int:
+    """Build what ``args`` (the options of add_arguments) asks for; 1 on a build error."""
     try:
         models = tables.all_models()
         if args.only:

@@ -9,11 +9,12 @@ to it by that address exactly as it would to a remote one. Writes sweep.csv and 
 from __future__ import annotations
 
 import argparse
+import logging
 from pathlib import Path
 
 import numpy as np
 
-from pyfmu_wrapper import fmus
+from pyfmu_wrapper import dask_cluster, fmus
 from pyfmu_wrapper.analysis import sweep
 
 
@@ -35,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
         from dask.distributed import LocalCluster
 
         cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                               dashboard_address=":0")
+                               dashboard_address=None, silence_logs=logging.ERROR)
         address = cluster.scheduler_address
         print(f"started a LocalCluster at {address}")
     try:
@@ -45,7 +46,8 @@ def main(argv: list[str] | None = None) -> int:
                               stem="sweep")
     finally:
         if cluster is not None:
-            cluster.close()
+            with dask_cluster.quiet_shutdown():
+                cluster.close()
     print(f"{res.amplitude_m.size} steady states on {res.n_workers} workers in "
           f"{res.wall_s:.1f} s; all converged: {bool(res.converged.all())}; wrote {args.out}")
     return 0

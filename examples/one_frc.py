@@ -31,7 +31,7 @@ def main(argv: list[str] | None = None) -> int:
     first, last, step = args.speeds
     speeds = np.arange(first, last + 1e-9, step)
     r = relations.ratio_for_inertance(args.inertance)          # eq 10 inverted
-    pts = frc.frc_points(speeds, r, path=args.path, progress=True)
+    pts = frc.frc_points(speeds, r, path=args.path, progress=None)
     amp = np.array([p.amplitude_m for p in pts])
     bare = frc.frc(speeds, None)                           # eq 14, tmd_force = 0
     args.out.mkdir(parents=True, exist_ok=True)

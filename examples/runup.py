@@ -36,8 +36,8 @@ def main(argv: list[str] | None = None) -> int:
     gate = dict(controller, energy_gate_fraction=0.1, actuator_rate_decrease=0.5)
     sc_gate = runup.scenario_pair(args.duration, controller=gate)[args.direction]
     r_best, peak_best = runup.best_fixed_ratio(sc)
-    gated = runup.run_adaptive(sc_gate, progress=True)
-    plain = runup.run_adaptive(sc, progress=True, measure_tmd_velocity=False)
+    gated = runup.run_adaptive(sc_gate, progress=None)
+    plain = runup.run_adaptive(sc, progress=None, measure_tmd_velocity=False)
     print(f"best fixed ratio {r_best:.4f}: peak {peak_best * 1e3:.2f} mm (CoupledRig)")
     print(f"controller, energy gate on : peak {gated.peak_m * 1e3:.2f} mm")
     print(f"controller, x only         : peak {plain.peak_m * 1e3:.2f} mm")

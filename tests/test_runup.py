@@ -142,7 +142,7 @@ def test_scenario_validation() -> None:
 
 def test_runup_verb_writes_json_and_plots(tmp_path) -> None:
     rc = cli.main(["runup", "--out", str(tmp_path), "--duration", "6", "--hold", "2",
-                   "--tail", "1", "--no-progress"])
+                   "--tail", "1", "--quiet"])
     assert rc == 0
     doc = json.loads((tmp_path / "runup.json").read_text())
     assert set(doc) == {"up", "down"}

@@ -17,6 +17,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from .. import fmus, limits, relations
+from ..progress import progress as show_progress
 from .steady_state import (
     CosimOptions,
     MethodName,
@@ -97,14 +98,24 @@ def inertance_grid(lo_kg: float = PAPER_INERTANCE_RANGE_KG[0],
     return np.linspace(lo_kg, hi_kg, n)
 
 
+def frc_label(cvt_ratio: float | None, params: Mapping[str, float] | None = None) -> str:
+    """The progress label of one FRC: ``FRC I=7.2 kg (r=1.390)``, or ``FRC no TMD``."""
+    if cvt_ratio is None:
+        return "FRC no TMD"
+    p = relations._tmd_defaults()
+    p.update(params or {})
+    return f"FRC I={relations.inertance_of(cvt_ratio, p):.3g} kg (r={cvt_ratio:.3f})"
+
+
 def frc_points(speeds_rpm: Iterable[float], cvt_ratio: float | None,
                params: Mapping[str, float] | None = None, *,
                identifier: str | None = None, path: PathName = "coupled",
                method: MethodName = "newton", options: SteadyStateOptions | None = None,
                cosim: CosimOptions | None = None, instance: fmus.Instance | None = None,
-               progress: bool = False) -> list[SteadyState]:
+               progress: bool | None = False) -> list[SteadyState]:
     """Steady states along one FRC (one FMU instance, reset between speeds; the arguments
-    as for steady_state). cvt_ratio None: the no-TMD FRC (eq 14)."""
+    as for steady_state). cvt_ratio None: the no-TMD FRC (eq 14). progress: a bar as in
+    pyfmu_wrapper.progress (None: on a terminal only)."""
     speeds = validate_speeds(speeds_rpm)
     if cvt_ratio is not None:
         validate_ratios([cvt_ratio], params)
@@ -113,11 +124,8 @@ def frc_points(speeds_rpm: Iterable[float], cvt_ratio: float | None,
     needs_instance = cvt_ratio is None or path == "coupled"
     if needs_instance and (instance is None or instance.info.md.modelName != ident):
         instance = own = fmus.Instance(ident)
-    it: Iterable[float] = speeds
-    if progress:
-        from tqdm import tqdm
-
-        it = tqdm(speeds, desc=f"FRC r={cvt_ratio}", unit="pt")
+    it: Iterable[float] = show_progress(speeds, desc=frc_label(cvt_ratio, params), unit="pt",
+                                        enabled=progress)
     try:
         return [steady_state(float(s), cvt_ratio, params, identifier=identifier, path=path,
                              method=method, options=options, cosim=cosim,

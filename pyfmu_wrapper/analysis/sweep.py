@@ -26,7 +26,9 @@ from typing import Any
 
 import numpy as np
 
+from .. import dask_cluster
 from ..outputs import json_text
+from ..progress import progress_bar
 from . import frc as frc_mod
 from .steady_state import CosimOptions, PathName, SteadyStateOptions
 
@@ -134,12 +136,12 @@ class Execution:
     """Where and how the sweep runs: a LocalCluster of ``n_workers`` single-threaded worker
     processes (0: serially in this process, no dask), or the cluster at ``scheduler``, or an
     existing dask ``client``; tasks of ``batch_speeds`` speeds of one setting; a progress
-    bar with ``progress``."""
+    bar with ``progress`` (pyfmu_wrapper.progress: None = on a terminal only)."""
 
     scheduler: str | None = None
     n_workers: int = 2
     batch_speeds: int = 64
-    progress: bool = True
+    progress: bool | None = None
     client: Any = None
 
     def __post_init__(self) -> None:
@@ -171,16 +173,6 @@ def _run_batch_timed(cvt_ratio: float | None, speeds_rpm: Sequence[float],
     return rows, time.process_time() - t0
 
 
-def _client(scheduler: str | None, n_workers: int):
-    from dask.distributed import Client, LocalCluster
-
-    if scheduler:
-        return Client(scheduler), None
-    cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                           dashboard_address=":0")
-    return Client(cluster), cluster
-
-
 Batch = tuple[int, int, list[float]]        # setting index, first speed index, speeds
 Store = Callable[[int, int, tuple[list[tuple], float]], None]
 
@@ -196,7 +188,7 @@ def _execute(batches: Sequence[Batch], ratios: Sequence[float | None],
     from dask.distributed import as_completed
 
     client, cluster = (ex.client, None) if ex.client is not None else \
-        _client(ex.scheduler, ex.n_workers)
+        dask_cluster.start(ex.n_workers, ex.scheduler)
     try:
         workers = len(client.scheduler_info().get("workers", {})) or ex.n_workers
         futures = {client.submit(_run_batch_timed, ratios[i], sp, params, kw, pure=False):
@@ -205,9 +197,7 @@ def _execute(batches: Sequence[Batch], ratios: Sequence[float | None],
             store(*futures[fut], fut.result())
     finally:
         if ex.client is None:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+            dask_cluster.stop(client, cluster)
     return workers
 
 
@@ -234,11 +224,8 @@ def run_sweep(grid: SweepGrid, *, params: Mapping[str, float] | None = None,
     shape = (len(ratios), speeds.size)
     out = {f: np.full(shape, np.nan) for f in ROW}
     out["converged"] = np.zeros(shape, dtype=bool)
-    bar = None
-    if ex.progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=shape[0] * shape[1], desc=f"steady states ({path})", unit="pt")
+    bar = progress_bar(shape[0] * shape[1], unit="pt", enabled=ex.progress,
+                       desc=f"sweep {shape[0]} settings x {shape[1]} speeds ({path})")
     cpu = [0.0]
 
     def store(i: int, j0: int, result: tuple[list[tuple], float]) -> None:
@@ -247,15 +234,13 @@ def run_sweep(grid: SweepGrid, *, params: Mapping[str, float] | None = None,
         for dj, row in enumerate(rows):
             for f, v in zip(ROW, row, strict=True):
                 out[f][i, j0 + dj] = v
-        if bar is not None:
-            bar.update(len(rows))
+        bar.update(len(rows))
 
     t0 = time.perf_counter()
     try:
         workers = _execute(batches, ratios, params, kw, ex, store)
     finally:
-        if bar is not None:
-            bar.close()
+        bar.close()
 
     def per_setting(name: str) -> list[float | None]:
         return [None if r is None else float(out[name][i, 0]) for i, r in enumerate(ratios)]

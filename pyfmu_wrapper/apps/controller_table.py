@@ -32,6 +32,8 @@ from typing import TYPE_CHECKING
 
 from build_tools import tables
 
+from ..progress import progress as show_progress
+
 if TYPE_CHECKING:
     import numpy as np
 
@@ -47,7 +49,7 @@ def max_points() -> int:
 
 
 def compute(speeds_rpm: list[float], grid: int = 41, xatol: float = 1e-5,
-            progress: bool = True) -> dict:
+            progress: bool | None = None) -> dict:
     """Best CVT ratio [-] (minimum steady-state main-mass amplitude [m]) at each speed [rpm].
 
     Returns {"speed_rpm", "cvt_ratio", "inertance_kg", "amplitude_m", "grid_inertance_kg",
@@ -66,11 +68,8 @@ def compute(speeds_rpm: list[float], grid: int = 41, xatol: float = 1e-5,
     r_grid = np.clip(frc.ratios_for_inertances(I_grid), r_lo, r_hi)
     n_max = max_points()
     inst = fmus.Instance("CoupledRig")
-    it = speeds_rpm
-    if progress:
-        from tqdm import tqdm
-
-        it = tqdm(speeds_rpm, desc="ratio table", unit="speed")
+    it = show_progress(speeds_rpm, desc="controller ratio table", unit="speed",
+                       enabled=progress)
     try:
         def amp(s: float, r: float) -> float:
             return steady_state(float(s), float(r), instance=inst).amplitude_m

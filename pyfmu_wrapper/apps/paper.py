@@ -60,7 +60,7 @@ class Settings:
     n_workers: int = 2
     scheduler: str | None = None
     path: str = "coupled"
-    progress: bool = True
+    progress: bool | None = None
     cosim_check: bool = True
 
     def execution(self, client: Any, **kw: Any) -> Execution:
@@ -151,15 +151,9 @@ def reproduce(out_dir: Path | str, settings: Settings | None = None) -> dict[str
     summary: dict[str, Any] = {}
     details: dict[str, Any] = {"tolerance": TOLERANCE, "path": st.path,
                                "n_inertances": st.n_inertances}
-    from dask.distributed import Client, LocalCluster
+    from .. import dask_cluster
 
-    cluster = None
-    if st.scheduler:
-        client = Client(st.scheduler)
-    else:
-        cluster = LocalCluster(n_workers=st.n_workers, threads_per_worker=1, processes=True,
-                               dashboard_address=":0")
-        client = Client(cluster)
+    client, cluster = dask_cluster.start(st.n_workers, st.scheduler)
     try:
         for conv in CONVENTIONS:
             summary[conv], details[conv] = summary_numbers(conv, inertances, client, st)
@@ -194,9 +188,7 @@ def reproduce(out_dir: Path | str, settings: Settings | None = None) -> dict[str
                                      + wide.amplitude_m.size)
         details["grid_wall_s"] = grid.wall_s
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        dask_cluster.stop(client, cluster)
     if st.cosim_check:
         details["cosim_check"] = {c: _cosim_check(c, summary[c], details[c])
                                   for c in CONVENTIONS}

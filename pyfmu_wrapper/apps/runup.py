@@ -41,6 +41,7 @@ from scipy.optimize import minimize_scalar
 from .. import fmus, master
 from ..analysis.steady_state import hermite_extrema, steady_state
 from ..outputs import json_text
+from ..progress import progress as show_progress
 from ..relations import forcing_frequency
 from .controller_table import table_ratio
 
@@ -191,7 +192,7 @@ def controller_parameters(controller: Mapping[str, float] | None = None) -> dict
     return p
 
 
-def run_adaptive(sc: Scenario, progress: bool = False,
+def run_adaptive(sc: Scenario, progress: bool | None = False,
                  measure_tmd_velocity: bool = True, sensor_noise_m: float = 0.0,
                  seed: int = 0) -> Run:
     """The CVTController in the loop (module docstring), from the steady state at the start
@@ -221,12 +222,9 @@ def run_adaptive(sc: Scenario, progress: bool = False,
             out = pair.run(0.0)
             x, v, r = out["x"][-1], out["v"][-1], out["cvt_ratio"][-1]
             w = out["relative_velocity"][-1]
-            it = range(n_end + 1)
-            if progress:
-                from tqdm import tqdm
-
-                it = tqdm(it, desc=f"adaptive {sc.speed_start_rpm:g}->{sc.speed_end_rpm:g} rpm",
-                          unit="step", mininterval=1.0)
+            it = show_progress(range(n_end + 1), unit="step", enabled=progress,
+                               desc=f"controller run {sc.speed_start_rpm:g}->"
+                                    f"{sc.speed_end_rpm:g} rpm")
             for n in it:
                 t = n * sc.h
                 meas_x, meas_w = x, w
@@ -251,7 +249,7 @@ def run_adaptive(sc: Scenario, progress: bool = False,
 
 
 def best_fixed_ratio(sc: Scenario, grid: int = 15, xatol: float = 1e-3,
-                     progress: bool = False) -> tuple[float, float]:
+                     progress: bool | None = False) -> tuple[float, float]:
     """The fixed ratio [-] minimising the peak |x| [m] over the scenario and that peak, from
     CoupledRig runs: a grid of ``grid`` ratios over the CVT range, then a bounded Brent
     search between the grid neighbours of the best one (the peak is not unimodal in r)."""
@@ -259,11 +257,8 @@ def best_fixed_ratio(sc: Scenario, grid: int = 15, xatol: float = 1e-3,
     p.update(sc.tmd_params)
     lo, hi = float(p["cvt_ratio_min"]), float(p["cvt_ratio_max"])
     ratios = np.linspace(lo, hi, grid)
-    it = ratios
-    if progress:
-        from tqdm import tqdm
-
-        it = tqdm(ratios, desc="best fixed ratio", unit="run")
+    it = show_progress(ratios, desc=f"best fixed ratio {sc.speed_start_rpm:g}->"
+                                    f"{sc.speed_end_rpm:g} rpm", unit="run", enabled=progress)
     peaks = np.array([run_fixed_coupled(sc, r).peak_m for r in it])
     k = int(np.argmin(peaks))
     a, b = ratios[max(k - 1, 0)], ratios[min(k + 1, grid - 1)]
@@ -274,7 +269,7 @@ def best_fixed_ratio(sc: Scenario, grid: int = 15, xatol: float = 1e-3,
     return float(ratios[k]), float(peaks[k])
 
 
-def compare(sc: Scenario, progress: bool = False) -> tuple[dict, dict[str, Run]]:
+def compare(sc: Scenario, progress: bool | None = False) -> tuple[dict, dict[str, Run]]:
     """No TMD, best fixed ratio and controller on one scenario: the runup.json entry
     {"no_tmd": {peak_m, rms_m}, "best_fixed": {cvt_ratio, peak_m, rms_m},
     "adaptive": {peak_m, rms_m, max_ratio_rate}} and the runs."""
@@ -430,7 +425,7 @@ def scenario_pair(duration_s: float = 60.0, h: float = DEFAULT_H,
     return {"up": up, "down": up.reversed()}
 
 
-def run_all(scenarios: Mapping[str, Scenario], progress: bool = False,
+def run_all(scenarios: Mapping[str, Scenario], progress: bool | None = False,
             on_done: Callable[[str], None] | None = None
             ) -> tuple[dict, dict[str, dict[str, Run]]]:
     """compare() for each named scenario: (results by name, runs by name)."""

@@ -7,10 +7,13 @@ function; this file only lists them.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
 import sys
 
 from ..fmus import FmuError
+from .common import VerbParser
 
 # verb -> its module, which provides register(subparsers) setting defaults(func=...)
 VERBS: dict[str, str] = {verb: f"pyfmu_wrapper.cli.{verb}" for verb in (
@@ -21,7 +24,7 @@ def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="python -m pyfmu_wrapper",
         description="Co-simulation toolkit for the TMD with a CVT inerter (FMI 2.0).")
-    sub = ap.add_subparsers(dest="verb", metavar="VERB")
+    sub = ap.add_subparsers(dest="verb", metavar="VERB", parser_class=VerbParser)
     for module in VERBS.values():
         importlib.import_module(module).register(sub)
     return ap
@@ -34,6 +37,9 @@ def main(argv: list[str] | None = None) -> int:
         ap.print_help()
         return 0 if args.verb is None else 2
     try:
+        if getattr(args, "quiet", False):   # errors go to stderr, results nowhere
+            with open(os.devnull, "w") as null, contextlib.redirect_stdout(null):
+                return int(args.func(args) or 0)
         return int(args.func(args) or 0)
     except (ValueError, KeyError, OSError, FmuError) as exc:
         print(f"error: {message(exc)}", file=sys.stderr)

@@ -6,7 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from .common import add_overwrite
+from .common import add_output_control, add_overwrite, progress_setting
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -15,9 +15,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "unmodelled effect explains it (held-out), and how far the gap "
                         "shrinks. Writes DIR/diagnosis.json and DIR/report.md (+ PNG).")
     ap.add_argument("data", type=Path, help="CSV: config,ratio,speed_rpm,amplitude_m")
-    ap.add_argument("--out", type=Path, required=True, help="output directory")
+    ap.add_argument("--out", type=Path, default=Path("out/diagnosis"), help="output folder")
     ap.add_argument("--workers", type=int, default=2,
-                    help="dask worker processes (0 = serial; default 2)")
+                    help="dask LocalCluster worker processes (0 = serially, without dask; "
+                         "default: 2)")
+    add_output_control(ap)
     add_overwrite(ap)
     ap.set_defaults(func=run)
 
@@ -32,7 +34,8 @@ def run(args: argparse.Namespace) -> int:
     read_dataset(args.data)       # a malformed file is reported before anything runs
     outputs.check_out_dir(args.out, args.overwrite)
     with outputs.staged_dir(args.out, args.overwrite) as tmp:
-        js = report.run(args.data, tmp, workers=args.workers)
+        js = report.run(args.data, tmp, workers=args.workers,
+                        progress=progress_setting(args))
     v = js["verdict"]
     print(f"verdict: {v['effect']}  held-out RMS log {js['gap']['rms_log']:.4f} -> "
           f"{v['heldout_rms_log_after']:.4f} (noise floor {js['noise_floor_rms_log']:.4f})")

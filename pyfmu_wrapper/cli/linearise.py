@@ -25,11 +25,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--damping-model", type=int, choices=(0, 1), default=0,
                    help="0 = fitted c_const + c_I I, 1 = detailed c_m + (c_1 + r^2 c_2)/d_p^2")
     p.add_argument("--cvt-ratio-max", type=float, default=None,
-                   help="override the FMU's cvt_ratio_max (2.48: the paper's Fig 7 range)")
-    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+                   help="override the FMU's cvt_ratio_max (2.48: the paper's Fig 7 range; "
+                        "default: the FMU's, 1.893)")
+    p.add_argument("--json", action="store_true",
+                   help="print the result as one JSON object (default: one summary line)")
     p.add_argument("--plot", type=Path, default=None,
                    help="PNG file for omega_TMD vs I; numbers go to .csv/.json beside it "
-                        "(missing folders are created inside the current folder only)")
+                        "(missing folders are created inside the current folder only; "
+                        "default: no plot)")
     add_overwrite(p)
     p.set_defaults(func=run)
 

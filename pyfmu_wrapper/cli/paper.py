@@ -5,24 +5,22 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .common import add_overwrite
+from .common import add_execution, add_overwrite, check_execution, progress_setting
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("paper", help="reproduce the paper's figures 4-7 and numbers")
     p.add_argument("--out", type=Path, default=Path("out/paper"), help="output folder")
-    p.add_argument("--workers", type=int, default=2, help="dask LocalCluster workers")
-    p.add_argument("--scheduler", default=None,
-                   help="address of an existing dask scheduler (instead of a LocalCluster)")
+    add_execution(p, serial=False)
     p.add_argument("--n-inertances", type=int, default=200,
-                   help="inertance grid of the envelope over [2.4, 12] kg")
+                   help="number of inertances of the envelope grid over [2.4, 12] kg")
     p.add_argument("--speed-step", type=float, default=1.0,
                    help="speed step of the envelope grid over 150-250 rpm [rpm]")
     p.add_argument("--path", choices=("coupled", "cosim"), default="coupled",
                    help="CoupledRig (fast path) or the co-simulated pair for the grids")
     p.add_argument("--no-cosim-check", action="store_true",
-                   help="skip recomputing the envelope minima through the co-simulated pair")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+                   help="skip recomputing the envelope minima through the co-simulated pair "
+                        "(default: recompute them)")
     add_overwrite(p)
     p.set_defaults(func=run)
 
@@ -34,8 +32,7 @@ def run(args: argparse.Namespace) -> int:
     speeds = limits.speed_grid(150.0, 250.0, args.speed_step, option="--speed-step")
     frc_speeds = limits.speed_grid(150.0, 250.0, min(0.5, args.speed_step),
                                    option="--speed-step")
-    if args.scheduler is None:
-        limits.check_workers("--workers", args.workers, minimum=1)
+    check_execution(args, serial=False)
     if not 2 <= args.n_inertances <= limits.MAX_GRID_POINTS:
         raise ValueError(f"--n-inertances {args.n_inertances}: must be 2 .. "
                          f"{limits.MAX_GRID_POINTS}")
@@ -45,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
                          f"maximum sweep size {limits.MAX_SWEEP_POINTS}")
     st = Settings(speeds_rpm=speeds, frc_speeds_rpm=frc_speeds,
                   n_inertances=args.n_inertances, n_workers=args.workers,
-                  scheduler=args.scheduler, path=args.path, progress=not args.quiet,
+                  scheduler=args.scheduler, path=args.path, progress=progress_setting(args),
                   cosim_check=not args.no_cosim_check)
     with outputs.staged_dir(args.out, args.overwrite) as tmp:
         summary = reproduce(tmp, st)

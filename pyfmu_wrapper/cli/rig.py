@@ -10,14 +10,17 @@ from .common import add_overwrite
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from ..master import DEFAULT_SCHEME, DEFAULT_STEP
+
+    steps = ", ".join(f"{k} {v:g}" for k, v in DEFAULT_STEP.items())
     p = sub.add_parser("rig", help="co-simulate the TMD with the main structure (one setting)")
     p.add_argument("--speed-rpm", type=float, default=220.0, help="servo speed s [rpm]")
     p.add_argument("--inertance", type=float, default=7.2, help="inertance I [kg] (eq 10)")
     p.add_argument("--t-end", type=float, default=20.0, help="simulated time [s]")
     p.add_argument("--step", type=float, default=None,
-                   help="communication step [s] (default: the scheme's, master.DEFAULT_STEP)")
-    p.add_argument("--scheme", default=None, help="coupling scheme: jacobi, gauss_seidel or "
-                   "iterative (default: master.DEFAULT_SCHEME)")
+                   help=f"communication step [s] (default: the scheme's: {steps})")
+    p.add_argument("--scheme", default=None, choices=tuple(DEFAULT_STEP),
+                   help=f"coupling scheme (default: {DEFAULT_SCHEME})")
     p.add_argument("--out", type=Path, default=Path("out/rig"), help="output folder")
     add_overwrite(p)
     p.set_defaults(func=run)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .common import add_overwrite
+from .common import add_output_control, add_overwrite, progress_setting
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -15,7 +15,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Co-simulates MainStructure + TMDCVT + CVTController through a run-up and "
                     "a run-down of the servo speed and compares no TMD, the best fixed CVT "
                     "ratio and the automatic controller (pyfmu_wrapper.apps.runup).")
-    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument("--out", type=Path, default=Path("out/runup"), help="output folder")
     p.add_argument("--duration", type=float, default=60.0,
                    help="ramp duration [s] of each direction (default 60)")
     p.add_argument("--lo", type=float, default=150.0, help="low speed [rpm] (default 150)")
@@ -27,12 +27,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--h", type=float, default=5e-3,
                    help="communication step [s] (default 5e-3; see docs/controller.md)")
     p.add_argument("--actuator-rate", type=float, default=None,
-                   help="CVTController actuator_rate [1/s] (default: the FMU's)")
+                   help="CVTController actuator_rate [1/s] (default: the FMU's, 1)")
     p.add_argument("--energy-gate", type=float, default=None, metavar="FRACTION",
                    help="use the measured TMD relative velocity: lower the ratio only while "
                         "|u'| < FRACTION of its amplitude (energy_gate_fraction), at "
-                        "actuator_rate_decrease 0.5/s (measured best: 0.1)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+                        "actuator_rate_decrease 0.5/s (measured best: 0.1; default: off, "
+                        "the controller does not read u')")
+    add_output_control(p)
     add_overwrite(p)
     p.set_defaults(func=run)
 
@@ -62,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
         ctrl.update(energy_gate_fraction=args.energy_gate, actuator_rate_decrease=0.5)
     scenarios = runup.scenario_pair(args.duration, args.h, ctrl, args.lo, args.hi,
                                     args.hold, args.tail)
-    results, runs = runup.run_all(scenarios, progress=not args.no_progress)
+    results, runs = runup.run_all(scenarios, progress=progress_setting(args))
     with outputs.staged_dir(args.out, args.overwrite) as tmp:
         paths = [args.out / p.relative_to(tmp)
                  for p in runup.write_outputs(tmp, results, runs, scenarios["up"])]

@@ -4,20 +4,32 @@ from __future__ import annotations
 
 import argparse
 
-from .common import add_speed_grid, add_steady_outputs, excitation_params, speed_grid
+from .common import (
+    add_execution,
+    add_speed_grid,
+    add_steady_outputs,
+    check_execution,
+    excitation_params,
+    progress_setting,
+    speed_grid,
+    workers_text,
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from ..fmus import PAPER_INERTANCES_KG
+
     w = sub.add_parser("sweep", help="steady states over speeds x CVT settings on dask")
     add_speed_grid(w)
     g = w.add_mutually_exclusive_group()
     g.add_argument("--inertances", type=float, nargs="+", default=None,
-                   help="CVT settings as inertances I [kg] (default: the paper's six)")
-    g.add_argument("--ratios", type=float, nargs="+", default=None, help="CVT ratios r [-]")
-    w.add_argument("--no-tmd", action="store_true", help="add the structure without TMD")
-    w.add_argument("--workers", type=int, default=2,
-                   help="LocalCluster workers (0: serial, no dask)")
-    w.add_argument("--scheduler", default=None, help="address of an existing dask scheduler")
+                   help="CVT settings as inertances I [kg] (default: the paper's six, "
+                        f"{' '.join(f'{i:g}' for i in PAPER_INERTANCES_KG)})")
+    g.add_argument("--ratios", type=float, nargs="+", default=None,
+                   help="CVT settings as ratios r [-] (default: use --inertances)")
+    w.add_argument("--no-tmd", action="store_true",
+                   help="add the structure without TMD (default: TMD settings only)")
+    add_execution(w)
     add_steady_outputs(w, "out/sweep")
     w.set_defaults(func=run)
 
@@ -28,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
 
     speeds = speed_grid(args.speeds)
     params = excitation_params(args.crank_amplitude)
-    limits.check_workers("--workers", args.workers)
+    check_execution(args)
     if args.ratios is not None:
         grid = SweepGrid(speeds, cvt_ratios=args.ratios, no_tmd=args.no_tmd)
     else:
@@ -40,11 +52,12 @@ def run(args: argparse.Namespace) -> int:
                          f"sweep size {limits.MAX_SWEEP_POINTS}")
     outputs.check_out_dir(args.out, args.overwrite)
     res = run_sweep(grid, params=params, path=args.path,
-                    execution=Execution(n_workers=args.workers, scheduler=args.scheduler))
+                    execution=Execution(n_workers=args.workers, scheduler=args.scheduler,
+                                        progress=progress_setting(args)))
     with outputs.staged_dir(args.out, args.overwrite) as tmp:
         res.to_csv(tmp / "sweep.csv")
         res.to_json(tmp / "sweep.json")
-    print(f"{res.amplitude_m.size} steady states in {res.wall_s:.1f} s on {res.n_workers} "
-          f"workers; all converged: {bool(res.converged.all())}; wrote {args.out}/sweep.csv, "
-          "sweep.json")
+    print(f"{res.amplitude_m.size} steady states in {res.wall_s:.1f} s "
+          f"{workers_text(res.n_workers)}; all converged: {bool(res.converged.all())}; "
+          f"wrote {args.out}/sweep.csv, sweep.json")
     return 0 if res.converged.all() else 1

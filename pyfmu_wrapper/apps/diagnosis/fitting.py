@@ -18,6 +18,8 @@ import numpy as np
 from scipy.interpolate import PchipInterpolator
 
 from ...analysis import steady_state as ss
+from ...progress import progress as show_progress
+from ...progress import shown
 from ...relations import linear_steady_state
 from .data import Dataset
 from .effects import EFFECTS, EVAL_PARAMS, Effect, fine_grid, relaxed_states
@@ -104,8 +106,10 @@ def _eval_chunk(chunk: Sequence[Task]) -> list[Result]:
 
 
 def run_tasks(tasks: Sequence[Task], client=None, chunks_per_worker: int = 6,
-              progress: bool = False) -> list[Result]:
-    """Evaluate tasks, on ``client`` (dask.distributed) when given, else serially."""
+              progress: bool | None = False, desc: str = "diagnosis steady states"
+              ) -> list[Result]:
+    """Evaluate tasks, on ``client`` (dask.distributed) when given, else serially; with a
+    progress bar labelled ``desc`` (pyfmu_wrapper.progress) on dask."""
     if not tasks:
         return []
     if client is None:
@@ -115,12 +119,11 @@ def run_tasks(tasks: Sequence[Task], client=None, chunks_per_worker: int = 6,
     # round-robin chunks so that costly and cheap tasks mix
     idx = [list(range(i, len(tasks), n)) for i in range(n)]
     futures = client.map(_eval_chunk, [[tasks[j] for j in ii] for ii in idx], pure=False)
-    if progress:
+    if shown(progress):
         from distributed import as_completed
-        from tqdm import tqdm
 
-        for _ in tqdm(as_completed(futures), total=len(futures), desc="steady states",
-                      unit="chunk"):
+        for _ in show_progress(as_completed(futures), total=len(futures), desc=desc,
+                               unit="chunk", enabled=True):
             pass
     results = client.gather(futures)
     out: list = [None] * len(tasks)
@@ -213,7 +216,7 @@ def _nominal_params(ds: Dataset) -> dict:
 
 
 def build_surrogates(ds: Dataset, effects: Sequence[str] = tuple(EFFECTS), client=None,
-                     progress: bool = False) -> Surrogates:
+                     progress: bool | None = False) -> Surrogates:
     """Nominal and per-effect grid predictions at the dataset's (commanded) speeds."""
     pts = ds.points
     N = len(pts)
@@ -294,7 +297,7 @@ STABLE_FLOQUET = 1.02
 
 
 def _second_branch(ds: Dataset, tasks: list[Task], where: list[tuple[str, int, int]],
-                   results: list[Result], sur: Surrogates, client, progress: bool
+                   results: list[Result], sur: Surrogates, client, progress: bool | None
                    ) -> list[Result]:
     """Coexisting orbits (a hardening spring, a rattling gap): the warm start from the
     nominal orbit finds one stable orbit, the rig may sit on another. Where the grid
@@ -318,7 +321,8 @@ def _second_branch(ds: Dataset, tasks: list[Task], where: list[tuple[str, int, i
         return results
     out = list(results)
     sur.simulations += len(new_tasks)
-    for k, (a, z, fl) in zip(redo, run_tasks(new_tasks, client, progress=progress),
+    for k, (a, z, fl) in zip(redo, run_tasks(new_tasks, client, progress=progress,
+                                                    desc="diagnosis second branch"),
                              strict=True):
         y = math.log(pts[where[k][2]].amplitude_m)
         if a > 0 and fl <= STABLE_FLOQUET and abs(y - math.log(a)) < abs(

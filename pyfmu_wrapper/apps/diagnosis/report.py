@@ -18,6 +18,23 @@ from .effects import EFFECTS
 BANDS_PER_SETTING = 3
 
 
+def plus_minus(value: float, stderr: float) -> str:
+    """``value ± stderr`` with the standard error to two significant digits and the value
+    to the same decimal place: ``0.0307 ± 0.0010``; ``value`` alone (4 significant digits)
+    when the error is not a finite positive number."""
+    if not (math.isfinite(stderr) and stderr > 0) or not math.isfinite(value):
+        return f"{value:.4g}"
+    decimals = max(0, 1 - math.floor(math.log10(stderr)))
+    return f"{value:.{decimals}f} ± {stderr:.{decimals}f}"
+
+
+def with_uncertainty(parameter: dict) -> str:
+    """A fitted parameter of diagnosis.json as ``value ± stderr unit`` (no unit for 1)."""
+    unit = parameter.get("unit") or ""
+    text = plus_minus(float(parameter["value"]), float(parameter["stderr"]))
+    return text if unit in ("", "1") else f"{text} {unit}"
+
+
 def _regions(ds: Dataset, residual: np.ndarray) -> list[dict]:
     """Speed bands per setting ranked by their share of the squared nominal residual."""
     total = float(np.sum(residual ** 2)) or 1.0
@@ -38,7 +55,7 @@ def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(x ** 2))) if len(x) else math.nan
 
 
-def diagnose(ds: Dataset, client=None, progress: bool = False,
+def diagnose(ds: Dataset, client=None, progress: bool | None = False,
              effects: Sequence[str] | None = None) -> dict:
     """Full diagnosis of a dataset; returns the internal result (see write_outputs).
     ``effects``: candidate subset (default: the whole library)."""
@@ -172,8 +189,7 @@ def _markdown(res: dict, js: dict) -> str:
         L.append(f"**{v['effect']}** ({EFFECTS[v['effect']].description}) — held-out RMS "
                  f"log residual {js['gap']['rms_log']:.4f} -> "
                  f"{v['heldout_rms_log_after']:.4f} (noise floor {floor:.4f}), shrink "
-                 f"{v['shrink']:.0%}; fitted {pn} = {pv['value']:.4g} +- {pv['stderr']:.2g} "
-                 f"{pv['unit']}.")
+                 f"{v['shrink']:.0%}; fitted {pn} = {with_uncertainty(pv)}.")
         if len(js["candidates"]) > 1:
             c2 = js["candidates"][1]
             L += ["", f"Runner-up: {c2['effect']} (held-out "
@@ -206,8 +222,8 @@ def _markdown(res: dict, js: dict) -> str:
           "|---|---|---|---|---|---|"]
     for k, c in enumerate(js["candidates"]):
         (pn, pv), = c["parameters"].items()
-        L.append(f"| {k + 1} | {c['effect']} | {pn} = {pv['value']:.4g} +- {pv['stderr']:.2g} "
-                 f"{pv['unit']} | {c['heldout_rms_log_before']:.4f} | "
+        L.append(f"| {k + 1} | {c['effect']} | {pn} = {with_uncertainty(pv)} | "
+                 f"{c['heldout_rms_log_before']:.4f} | "
                  f"{c['heldout_rms_log_after']:.4f} | {c['shrink']:.0%} |")
     L += ["", "## How far it shrinks", "", "![FRC overlays](frc_overlays.png)", "",
           f"Diagnosis took {res['seconds']:.1f} s ({res['surrogates'].simulations} steady "
@@ -230,21 +246,18 @@ def write_outputs(res: dict, out: Path) -> dict:
 
 
 def run(csv_path: str | Path, out: str | Path, workers: int = 2,
-        progress: bool = True, effects: Sequence[str] | None = None) -> dict:
+        progress: bool | None = None, effects: Sequence[str] | None = None) -> dict:
     """Validate, diagnose (dask LocalCluster with ``workers`` processes; 0 = serial) and
     write the outputs. A malformed file raises before anything is written."""
     ds = read_dataset(csv_path)
     client = cluster = None
     if workers > 0:
-        from distributed import Client, LocalCluster
+        from ... import dask_cluster
 
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
-        client = Client(cluster)
+        client, cluster = dask_cluster.start(workers)
     try:
         res = diagnose(ds, client, progress=progress, effects=effects)
     finally:
         if client is not None:
-            client.close()
-            cluster.close()
+            dask_cluster.stop(client, cluster)
     return write_outputs(res, Path(out))

@@ -34,10 +34,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from benchmarks import results
 from pyfmu_wrapper import fmus, master, plots, relations
+from pyfmu_wrapper.progress import progress
 
 H_COARSE = 0.032
 STEPS = [H_COARSE / 2 ** k for k in range(6)]  # 0.032 ... 0.001 s, all on one grid
@@ -55,7 +55,7 @@ def convergence(t_end: float = 4.0, speed_rpm: float = 220.0,
     rows = []
     cases = [(d, scheme, p) for d in (11.0, 0.0) for scheme in master.SCHEMES
              for p in (0, 1, 2)]
-    for d, scheme, p in tqdm(cases, desc="convergence", file=sys.stderr):
+    for d, scheme, p in progress(cases, desc="convergence: friction x scheme x order"):
         ref = master.simulate_coupled(speed_rpm, r, t_end, H_COARSE / 32,
                                       params={"friction_force": d})
         prev = None
@@ -119,8 +119,7 @@ def steady(options: master.SchemeOptions, periods: int, speeds: list[float]) -> 
     """Steady-state amplitude of the co-simulation vs CoupledRig for the six settings."""
     rows = []
     cases = [(i, s) for i in fmus.PAPER_INERTANCES_KG for s in speeds]
-    for inertance, s in tqdm(cases, desc=f"steady {options.scheme} h={options.h:g}",
-                             file=sys.stderr):
+    for inertance, s in progress(cases, desc=f"steady states {options.scheme} h={options.h:g}"):
         r = relations.ratio_for_inertance(inertance)
         T = 60.0 / s
         settle = master.simulate_coupled(s, r, 150 * T, T / 100, record_every=100)

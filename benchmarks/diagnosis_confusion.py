@@ -24,10 +24,10 @@ import sys
 import time
 from pathlib import Path
 
-from tqdm import tqdm
-
 from benchmarks import results
+from pyfmu_wrapper import dask_cluster
 from pyfmu_wrapper.apps.diagnosis import data, report
+from pyfmu_wrapper.progress import progress
 from tests.reference import rig_emulator as em
 
 # injected magnitudes (emulator units: m, rad/s, N, -, -, -); none lie on the fit grids
@@ -146,19 +146,15 @@ def main(argv: list[str] | None = None) -> int:
     todo = [c for c in cases(args.quick, seeds)
             if (args.effects is None or c[0] in args.effects) and c[:3] not in done]
     if args.make_only:
-        for eff, mag, seed, _ in tqdm(todo, desc="datasets"):
+        for eff, mag, seed, _ in progress(todo, desc="emulated datasets"):
             _dataset(args, eff, mag, seed)
         return 0
-    from distributed import Client, LocalCluster
-
-    cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None)
-    client = Client(cluster)
+    client, cluster = dask_cluster.start(args.workers)
     runs: list[dict] = []
     failed: list[dict] = []
     t_all = time.perf_counter()
     try:
-        for eff, mag, seed, expected in tqdm(todo, desc="datasets"):
+        for eff, mag, seed, expected in progress(todo, desc="diagnosed datasets"):
             csv = _dataset(args, eff, mag, seed)
             if csv is None:
                 failed.append({"injected": eff, "magnitude": mag, "seed": seed})
@@ -181,8 +177,7 @@ def main(argv: list[str] | None = None) -> int:
                                                                  "emulator_failed": failed},
                                                                 indent=2))
     finally:
-        client.close()
-        cluster.close()
+        dask_cluster.stop(client, cluster)
     if runs:
         _summarize(runs, failed, args.out, time.perf_counter() - t_all, args, argv)
     return 0

@@ -19,11 +19,11 @@ import json
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from benchmarks import results
 from pyfmu_wrapper import fmus
 from pyfmu_wrapper.apps import runup
+from pyfmu_wrapper.progress import progress
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -43,7 +43,7 @@ def main(argv: list[str] | None = None) -> int:
     best: dict[float, tuple[float, float]] = {}
     defaults = fmus.info("CVTController").parameters()
     down = defaults["actuator_rate_decrease"] / defaults["actuator_rate"]
-    for d, rate in tqdm(cells, desc="rate x duration", unit="run"):
+    for d, rate in progress(cells, desc="actuator rate x ramp duration", unit="run"):
         ctrl = {"actuator_rate": rate, "actuator_rate_decrease": down * rate}
         sc = runup.scenario_pair(d, controller=ctrl)[args.direction]
         if d not in best:

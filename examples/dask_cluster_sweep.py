@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
         from dask.distributed import LocalCluster
 
         cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+                               dashboard_address=":0", silence_logs=logging.ERROR)
         address = cluster.scheduler_address
         print(f"started a LocalCluster at {address}")
     try:

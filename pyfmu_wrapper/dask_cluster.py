@@ -40,8 +40,10 @@ def start(n_workers: int = 2, scheduler: str | None = None) -> tuple[Any, Any]:
 
     if scheduler:
         return Client(scheduler), None
+    # a free port for the dashboard: the default 8787 may be taken by another cluster, and
+    # then distributed warns
     cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
+                           dashboard_address=":0", silence_logs=logging.ERROR)
     return Client(cluster), cluster
 
 

@@ -144,3 +144,19 @@ def test_quiet_keeps_errors() -> None:
                         "--quiet"], capture_output=True, text=True)
     assert r.returncode == 2 and r.stdout == ""
     assert r.stderr.startswith("error: --t-end 0")
+
+
+def test_report_prints_value_plus_minus_stderr() -> None:
+    """diagnose's report.md: the standard error to two significant digits, the value to the
+    same decimal place, no unit for dimensionless parameters."""
+    from pyfmu_wrapper.apps.diagnosis.report import plus_minus, with_uncertainty
+
+    assert plus_minus(0.03065, 0.001) == "0.0307 ± 0.0010"
+    assert plus_minus(0.03065, 0.00114) == "0.0307 ± 0.0011"
+    assert plus_minus(98.47, 1.26) == "98.5 ± 1.3"
+    assert plus_minus(1234.5, 37.0) == "1234 ± 37"
+    assert plus_minus(0.5, float("nan")) == "0.5"
+    assert with_uncertainty({"value": 0.03065, "stderr": 0.001, "unit": "1"}) == \
+        "0.0307 ± 0.0010"
+    assert with_uncertainty({"value": 98.47, "stderr": 1.26, "unit": "rad/s"}) == \
+        "98.5 ± 1.3 rad/s"

@@ -204,16 +204,14 @@ def setup_copy(tmp_path: Path) -> tuple[Path, dict]:
     py.parent.mkdir(parents=True)
     py.write_text(FAKE_PYTHON)
     py.chmod(0o755)
-    # the system commands setup.sh looks for, so it never calls apt here
-    tools = tmp_path / "tools"
-    tools.mkdir()
-    script = (repo / "scripts" / "setup.sh").read_text()
-    for cmd in re.findall(r'^\s*"([\w.+-]+):[\w.+-]+"\s*$', script, re.M):
-        (tools / cmd).write_text("#!/bin/sh\n")
-        (tools / cmd).chmod(0o755)
+    # the copy asks for no Debian packages, so it never calls apt here
+    setup = repo / "scripts" / "setup.sh"
+    script, n = re.subn(r"^DEBIAN_PACKAGES=\(.*?^\)", "DEBIAN_PACKAGES=()", setup.read_text(),
+                        flags=re.S | re.M)
+    assert n == 1
+    setup.write_text(script)
     built = re.search(r"^BUILT=\((.*?)\)", script, re.S | re.M).group(1).split()
-    env = dict(os.environ, PATH=f"{tools}:{os.environ['PATH']}",
-               SETUP_CALLS=str(tmp_path / "calls.log"), SETUP_BUILT=" ".join(built))
+    env = dict(os.environ, SETUP_CALLS=str(tmp_path / "calls.log"), SETUP_BUILT=" ".join(built))
     return repo, env
 
 

@@ -1,25 +1,44 @@
-"""python -m build_tools [--out build] [--sanitize] [--only ID ...]
+"""python -m build_tools [--out DIR] [--sanitize] [--only ID ...]
 
-Builds every model in fmu_src/ into build/fmus/<ModelIdentifier>.fmu (offline,
-reproducible: same sources -> byte-identical FMUs on the same compiler)."""
+Builds every model in fmu_src/ into DIR/fmus/<ModelIdentifier>.fmu (offline,
+reproducible: same sources -> byte-identical FMUs on the same compiler). DIR defaults to
+build/ in a source checkout; installed from the wheel (as pyfmu_wrapper._build) to the
+per-user cache folder $XDG_CACHE_HOME/pyfmu_wrapper (~/.cache/pyfmu_wrapper), never into
+site-packages."""
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
-from . import docs, package, ssp, tables
+from . import cross, docs, package, ssp, tables
 
 VERSION = "0.1.0"
 # models that also get an FMI 3.0 Co-Simulation FMU: the three FMUs of the paper rig
 FMI3_MODELS = ("TMDCVT", "MainStructure", "CoupledRig")
 
 
+def user_cache_dir() -> Path:
+    """``$XDG_CACHE_HOME/pyfmu_wrapper``, or ``~/.cache/pyfmu_wrapper`` when it is unset or
+    empty (the XDG base-directory rule)."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "pyfmu_wrapper"
+
+
+def default_out() -> Path:
+    """build/ of a source checkout (the folder holding pyproject.toml and fmu_src/), else
+    :func:`user_cache_dir`."""
+    if (tables.ROOT / "pyproject.toml").is_file():
+        return tables.ROOT / "build"
+    return user_cache_dir()
+
+
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     """The build options (also those of ``python -m pyfmu_wrapper build``)."""
-    ap.add_argument("--out", type=Path, default=tables.ROOT / "build",
-                    help="build directory (default: build/)")
+    ap.add_argument("--out", type=Path, default=default_out(),
+                    help=f"build directory (default: {default_out()})")
     ap.add_argument("--sanitize", action="store_true",
                     help="ASan+UBSan build into <out>/fmus-asan/ (for the compliance suite)")
     ap.add_argument("--only", nargs="*", default=None,
@@ -45,6 +64,8 @@ def run(args: argparse.Namespace) -> int:
         if args.only:
             models = [m for m in models if m.identifier in args.only]
         fmu_dir = args.out / ("fmus-asan" if args.sanitize else "fmus")
+        if not args.sanitize and cross.missing_line():
+            print(cross.missing_line())
         for m in models:
             fmu = package.package(m, args.out, fmu_dir, VERSION, sanitize=args.sanitize)
             print(f"built {fmu}")

@@ -24,6 +24,11 @@ DEBIAN_PACKAGES=(
   "gcc:gcc"
   "valgrind:valgrind"
   "cmake:cmake"
+  # cross compilers of the FMU binaries (win64, aarch64-linux) and Wine / qemu-user to test them
+  "x86_64-w64-mingw32-gcc:gcc-mingw-w64-x86-64"
+  "/usr/lib/wine/wine64:wine64"
+  "aarch64-linux-gnu-gcc:gcc-aarch64-linux-gnu"
+  "qemu-aarch64:qemu-user"
 )
 # ---- end of the Debian package list -----------------------------------------------------------
 

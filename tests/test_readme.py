@@ -150,7 +150,7 @@ def _params() -> list:
 def test_readme_command_runs(command: str, tmp_path: Path) -> None:
     # the README's commands run in order; a later one may read what an earlier one wrote
     for earlier in RUN[:RUN.index(command)]:
-        if "out/" in earlier and _feeds(earlier, command):
+        if _feeds(earlier, command):
             assert run(earlier, tmp_path).returncode == 0, earlier
     r = run(command, tmp_path)
     assert r.returncode == 0, f"{r.command}\n{r.log[-3000:]}"
@@ -160,10 +160,14 @@ def test_readme_command_runs(command: str, tmp_path: Path) -> None:
 
 
 def _feeds(earlier: str, command: str) -> bool:
-    """Whether ``command`` reads a file under out/ that ``earlier`` writes."""
-    reads = re.findall(r"out/[\w./-]+", command)
-    return any(p in earlier for p in reads if not re.search(rf"--out\s+{re.escape(p)}",
-                                                            command))
+    """Whether ``command`` reads a path under out/ that ``earlier`` writes (the same path or
+    one inside it; ``command``'s own ``--out`` folder does not count)."""
+    def paths(c: str) -> set[str]:
+        return set(re.findall(r"out/[\w.-]+(?:/[\w.-]+)*", c))
+
+    own = set(re.findall(r"--out\s+(out/[\w./-]+)", command))
+    return any(r == w or r.startswith(w + "/") for r in paths(command) - own
+               for w in paths(earlier))
 
 
 def check_main_job_log(r: Ran) -> None:

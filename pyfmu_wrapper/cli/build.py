@@ -6,17 +6,22 @@ import argparse
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from build_tools.__main__ import add_arguments
+    from ..fmus import build_tools
 
-    p = sub.add_parser("build", help="build the FMUs into build/fmus/",
-                       description="Compile and package the FMUs (FMI 2.0 into build/fmus/, "
-                                   "FMI 3.0 into build/fmus/fmi3/, the SSP into build/); the "
-                                   "same as python -m build_tools.")
-    add_arguments(p)
+    p = sub.add_parser("build",
+                       help="build the FMUs (build/fmus/ of a checkout, else the user cache)",
+                       description="Compile and package the FMUs (FMI 2.0 into DIR/fmus/, "
+                                   "FMI 3.0 into DIR/fmus/fmi3/, the SSP into DIR/); the same "
+                                   "as python -m build_tools.")
+    build_tools().add_arguments(p)
+    # the form ``build -- --sanitize``: everything after ``--`` is parsed as build options
+    p.add_argument("after_dashes", nargs="*", help=argparse.SUPPRESS)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from build_tools.__main__ import run as build_run
+    from ..fmus import build_tools
 
-    return build_run(args)
+    if args.after_dashes:
+        return build_tools().main(args.after_dashes)
+    return build_tools().run(args)

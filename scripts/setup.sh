@@ -100,8 +100,7 @@ else
   fi
   rm -f "$PYPROJECT_STAMP"
   .venv/bin/python -m pip install -q --upgrade pip >/dev/null
-  # setuptools reports every editable install as an informational UserWarning; not a problem
-  PYTHONWARNINGS="ignore:Editable installation" .venv/bin/python -m pip install -q -e ".[test]"
+  .venv/bin/python -m pip install -q -e ".[test]"
   pyproject_hash > "$PYPROJECT_STAMP"
 fi
 

@@ -172,6 +172,7 @@ def _feeds(earlier: str, command: str) -> bool:
 
 def check_main_job_log(r: Ran) -> None:
     lines = r.log.splitlines()
+    print(f"\nmain job: {len(lines)} log lines, {r.seconds:.0f} s")
     ours = [ln for ln in lines if not any(p.search(ln) for p in FOREIGN_LOG_LINES)]
     assert len(lines) < MAX_MAIN_JOB_LOG_LINES, f"{len(lines)} log lines:\n{r.log[-3000:]}"
     bad = [ln for ln in ours if re.search(r"Traceback|Warning|WARNING|Error|ERROR", ln)]

@@ -10,11 +10,12 @@ to it by that address exactly as it would to a remote one. Writes sweep.csv and 
 from __future__ import annotations
 
 import argparse
+import logging
 from pathlib import Path
 
 import numpy as np
 
-from pyfmu_wrapper import conventions, fmus
+from pyfmu_wrapper import conventions, dask_cluster, fmus
 from pyfmu_wrapper.analysis import sweep
 
 
@@ -38,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
         from dask.distributed import LocalCluster
 
         cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                               dashboard_address=":0")
+                               dashboard_address=":0", silence_logs=logging.ERROR)
         address = cluster.scheduler_address
         print(f"started a LocalCluster at {address}")
     try:
@@ -49,7 +50,8 @@ def main(argv: list[str] | None = None) -> int:
                               stem="sweep")
     finally:
         if cluster is not None:
-            cluster.close()
+            with dask_cluster.quiet_shutdown():
+                cluster.close()
     conventions.stamp_json_file(args.out / "sweep.json", conv)
     print(f"{res.amplitude_m.size} steady states on {res.n_workers} workers in "
           f"{res.wall_s:.1f} s; all converged: {bool(res.converged.all())}; {conv.name}; "

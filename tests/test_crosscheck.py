@@ -142,7 +142,5 @@ def test_cli_refuses_cross_check_of_the_sanitizer_build(tmp_path: Path,
                                                         capsys: pytest.CaptureFixture) -> None:
     from build_tools.__main__ import main
 
-    with pytest.raises(SystemExit) as exc:
-        main(["--sanitize", "--cross-check", str(tmp_path)])
-    assert exc.value.code == 2
+    assert main(["--sanitize", "--cross-check", str(tmp_path)]) == 2
     assert "--cross-check exports the regular FMUs" in capsys.readouterr().err

@@ -109,9 +109,17 @@ def test_diagnosis_finds_withheld_effect(tmp_path: Path, effect: str, magnitude:
                     effects=("ratio_offset", "support_friction"))
     saved = json.loads((tmp_path / "out" / "diagnosis.json").read_text())
     assert saved == js
-    assert set(js) == {"noise_floor_rms_log", "gap", "candidates", "verdict"}
+    assert set(js) == {"noise_floor_rms_log", "gap", "calibration", "candidates", "verdict"}
     assert set(js["gap"]) == {"rms_log", "where"}
-    assert set(js["verdict"]) == {"effect", "heldout_rms_log_after", "shrink"}
+    assert js["calibration"] == {}
+    assert set(js["verdict"]) == {"effect", "effects", "confidence", "heldout_rms_log_after",
+                                  "shrink"}
+    for c in js["candidates"]:
+        assert set(c) == {"effect", "parameters", "shape", "heldout_rms_log_before",
+                          "heldout_rms_log_after", "shrink", "weight"}
+    assert sum(c["weight"] for c in js["candidates"]) <= 1.0 + 1e-12
+    assert js["verdict"]["effects"] == ([] if effect == "none" else [effect])
+    assert 0.0 <= js["verdict"]["confidence"] <= 1.0
     assert 0.008 < js["noise_floor_rms_log"] < 0.05
     assert js["verdict"]["effect"] == effect
     assert js["verdict"]["heldout_rms_log_after"] <= 1.5 * js["noise_floor_rms_log"]

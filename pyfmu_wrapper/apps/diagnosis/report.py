@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ...outputs import json_text
-from . import fitting
+from . import fitting, weights
 from .data import Dataset, read_dataset
 from .effects import EFFECTS
 
@@ -57,7 +57,15 @@ def diagnose(ds: Dataset, client=None, progress: bool = False,
     rms_before = _rms(resid)
     effect, after, shrink = fitting.verdict(cands, floor, rms_before, len(y), resid,
                                            noise.sigma)
-    return {"dataset": ds, "surrogates": sur, "noise": noise, "residual": resid,
+    groups = [q.setting for q in ds.points]
+    held = np.vstack([c.heldout_residual for c in cands])
+    w = weights.pseudo_bma_plus([weights.NOMINAL] + [c.effect for c in cands],
+                                np.vstack([resid, held]), noise.sigma, groups)
+    p_unexplained = weights.unexplained_probability(held, noise.sigma,
+                                                    fitting.EXPLAINED_FACTOR, groups)
+    return {"weights": w, "confidence": weights.verdict_confidence(effect, w, p_unexplained),
+            "p_unexplained": p_unexplained,
+"dataset": ds, "surrogates": sur, "noise": noise, "residual": resid,
             "candidates": cands, "regions": _regions(ds, resid), "verdict": effect,
             "after": after, "shrink": shrink, "rms_before": rms_before,
             "seconds": time.perf_counter() - t0}
@@ -65,8 +73,12 @@ def diagnose(ds: Dataset, client=None, progress: bool = False,
 
 def to_json(res: dict) -> dict:
     """diagnosis.json: exactly the keys noise_floor_rms_log, gap {rms_log, where},
-    candidates [{effect, parameters, heldout_rms_log_before, heldout_rms_log_after, shrink}]
-    and verdict {effect, heldout_rms_log_after, shrink} (the contract in docs/diagnosis.md)."""
+    calibration {} (no nominal parameter is calibrated: always empty), candidates [{effect,
+    parameters, shape, heldout_rms_log_before, heldout_rms_log_after, shrink, weight}] and
+    verdict {effect, effects, confidence, heldout_rms_log_after, shrink} (the contract in
+    docs/diagnosis.md)."""
+    w: weights.ModelWeights = res["weights"]
+    conf: weights.VerdictConfidence = res["confidence"]
     cands = []
     for c in res["candidates"]:
         eff = EFFECTS[c.effect]
@@ -78,16 +90,20 @@ def to_json(res: dict) -> dict:
         cands.append({"effect": c.effect,
                       "parameters": {eff.parameter: {"value": val, "stderr": se,
                                                      "unit": eff.unit}},
+                      "shape": {},
                       "heldout_rms_log_before": c.heldout_rms_log_before,
                       "heldout_rms_log_after": c.heldout_rms_log_after,
-                      "shrink": c.shrink})
+                      "shrink": c.shrink,
+                      "weight": w.of(c.effect)})
     where = [{k: r[k] for k in ("config", "ratio", "speed_rpm_min", "speed_rpm_max", "share")}
              for r in res["regions"]]
     return {"noise_floor_rms_log": res["noise"].floor_rms_log,
             "gap": {"rms_log": res["rms_before"], "where": where},
+            "calibration": {},
             "candidates": cands,
-            "verdict": {"effect": res["verdict"], "heldout_rms_log_after": res["after"],
-                        "shrink": res["shrink"]}}
+            "verdict": {"effect": res["verdict"], "effects": list(conf.effects),
+                        "confidence": conf.confidence,
+                        "heldout_rms_log_after": res["after"], "shrink": res["shrink"]}}
 
 
 def _label(s: tuple, params: dict | None = None) -> str:
@@ -148,6 +164,36 @@ def _plots(res: dict, out: Path) -> None:
     plt.close(fig)
 
 
+#: runner-ups the Verdict section names with their weights
+RUNNERS_UP = 2
+
+
+def _model_label(name: str) -> str:
+    return "the nominal model (none)" if name == weights.NOMINAL else name
+
+
+def _confidence_text(res: dict, js: dict) -> str:
+    """The Verdict section's sentence on how sure the verdict is and what else was close."""
+    w: weights.ModelWeights = res["weights"]
+    v = js["verdict"]
+    order = sorted(range(len(w.names)), key=lambda k: -w.weight[k])
+    if v["effect"] == "unexplained":
+        head = (f"Confidence {v['confidence']:.2f}: the share of Bayesian-bootstrap "
+                f"resamplings of the settings in which no candidate reaches "
+                f"{fitting.EXPLAINED_FACTOR}x the noise floor.")
+        others = order[:RUNNERS_UP]
+        lead = "Largest weights"
+    else:
+        what = "the nominal model's" if v["effect"] == "none" else f"{v['effect']}'s"
+        head = (f"Confidence {v['confidence']:.2f} ({what} pseudo-BMA+ weight among the "
+                "nominal model and the candidates, from their held-out predictive "
+                "densities).")
+        others = [k for k in order if w.names[k] != v["effect"]][:RUNNERS_UP]
+        lead = "Closest alternatives"
+    alts = ", ".join(f"{_model_label(w.names[k])} (weight {w.weight[k]:.2f})" for k in others)
+    return f"{head} {lead}: {alts}." if alts else head
+
+
 def _markdown(res: dict, js: dict) -> str:
     n = res["noise"]
     v = js["verdict"]
@@ -179,6 +225,7 @@ def _markdown(res: dict, js: dict) -> str:
             L += ["", f"Runner-up: {c2['effect']} (held-out "
                   f"{c2['heldout_rms_log_after']:.4f}). A runner-up within 1.5x the noise "
                   "floor too means the data separate the two only by the ranking."]
+    L += ["", _confidence_text(res, js)]
     L += ["", "## Where the gap is", "",
           f"Noise floor (RMS of the per-point noise): **{floor:.4f}**; amplitude noise "
           f"{n.sigma_amp:.4f}, speed jitter std {n.sigma_speed_rpm:.3f} rpm. Obtained by: "
@@ -201,14 +248,19 @@ def _markdown(res: dict, js: dict) -> str:
     L += ["", "## Which effect", "",
           "Each candidate's magnitude is fitted with the nominal parameters fixed and scored "
           "on the setting left out (leave-one-setting-out cross-validation; a setting = "
-          "configuration + CVT ratio). Ranked by held-out RMS log residual.", "",
-          "| rank | effect | fitted parameter | held-out before | held-out after | shrink |",
-          "|---|---|---|---|---|---|"]
+          "configuration + CVT ratio). Ranked by held-out RMS log residual. Weight: "
+          "pseudo-BMA+ weight from the held-out predictive densities (docs/diagnosis.md, "
+          f"Confidence); the nominal model's is {res['weights'].of(weights.NOMINAL):.3f}.",
+          "",
+          "| rank | effect | fitted parameter | held-out before | held-out after | shrink "
+          "| weight |",
+          "|---|---|---|---|---|---|---|"]
     for k, c in enumerate(js["candidates"]):
         (pn, pv), = c["parameters"].items()
         L.append(f"| {k + 1} | {c['effect']} | {pn} = {pv['value']:.4g} +- {pv['stderr']:.2g} "
                  f"{pv['unit']} | {c['heldout_rms_log_before']:.4f} | "
-                 f"{c['heldout_rms_log_after']:.4f} | {c['shrink']:.0%} |")
+                 f"{c['heldout_rms_log_after']:.4f} | {c['shrink']:.0%} | "
+                 f"{c['weight']:.3f} |")
     L += ["", "## How far it shrinks", "", "![FRC overlays](frc_overlays.png)", "",
           f"Diagnosis took {res['seconds']:.1f} s ({res['surrogates'].simulations} steady "
           f"states; {res['surrogates'].branch_switches} candidate predictions moved to a "

@@ -229,3 +229,4 @@ def test_json_has_exactly_the_documented_keys_and_the_report_the_confidence(
         assert v["confidence"] == res["p_unexplained"]
     else:
         assert v["effects"] == [] and v["confidence"] == pytest.approx(w_none, abs=1e-12)
+        assert "1/3 = 0.33 is no evidence against `none`" in text

@@ -190,6 +190,10 @@ def _confidence_text(res: dict, js: dict) -> str:
                 "densities).")
         others = [k for k in order if w.names[k] != v["effect"]][:RUNNERS_UP]
         lead = "Closest alternatives"
+    if v["effect"] == "none":
+        head += (f" The candidates contain the nominal model (magnitude 0), so near-zero fits "
+                 f"share its weight: 1/{len(w.names)} = {1 / len(w.names):.2f} is no "
+                 "evidence against `none`.")
     alts = ", ".join(f"{_model_label(w.names[k])} (weight {w.weight[k]:.2f})" for k in others)
     return f"{head} {lead}: {alts}." if alts else head
 

@@ -264,3 +264,28 @@ def test_setup_rejects_unknown_options(setup_copy) -> None:
     repo, env = setup_copy
     r, calls = _setup(repo, env, "--bogus")
     assert r.returncode == 2 and "--bogus" in r.stderr and calls == []
+
+
+def benchmark_rows(markdown: str) -> list[tuple[str, list[str]]]:
+    """(module, options) of each row of README.md's benchmark table: the code spans of the
+    first column, ``benchmarks.<name> [--option ...]`` and ``(`--option`: ...)``."""
+    rows = []
+    for line in markdown.splitlines():
+        m = re.match(r"^\| `(benchmarks\.\w+)([^`]*)`(.*?)\|", line)
+        if m:
+            options = re.findall(r"(--[\w-]+)", m.group(2) + m.group(3))
+            rows.append((m.group(1), options))
+    return rows
+
+
+def test_benchmark_table_names_real_modules_and_options() -> None:
+    rows = benchmark_rows(README.read_text())
+    assert len(rows) >= 5, rows
+    present = {p.stem for p in (ROOT / "benchmarks").glob("*.py")}
+    for module, options in rows:
+        assert module.split(".", 1)[1] in present, f"{module}: no such benchmark"
+        proc = subprocess.run([str(ROOT / ".venv" / "bin" / "python"), "-m", module, "--help"],
+                              cwd=ROOT, capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 0, f"{module} --help: {proc.stderr[-500:]}"
+        for opt in options:
+            assert opt in proc.stdout, f"{module}: README names {opt}, --help has no such option"

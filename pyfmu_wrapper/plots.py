@@ -63,9 +63,16 @@ def time_series(path: Path, t: np.ndarray, series: dict[str, np.ndarray], ylabel
         plt.close(fig)
 
 
-def convergence(path: Path, rows: Sequence[Mapping[str, float | str]]) -> None:
+def convergence(path: Path, rows: Sequence[Mapping[str, float | str]],
+                convention_label: str | None = None) -> None:
     """Log-log error versus macro step, one panel per friction level, one line per
-    (scheme, extrapolation order); rows as written by benchmarks/cosim_convergence.py."""
+    (scheme, extrapolation order); rows as written by benchmarks/cosim_convergence.py.
+    ``convention_label``: the amplitude convention of the runs (default: the FMU's, A as
+    printed)."""
+    if convention_label is None:
+        from .conventions import get
+
+        convention_label = get("as_printed").label
     frictions = sorted({float(r["friction_N"]) for r in rows}, reverse=True)
     fig, axes = plt.subplots(1, len(frictions), figsize=(6 * len(frictions), 4.8), dpi=110,
                              squeeze=False)
@@ -95,6 +102,7 @@ def convergence(path: Path, rows: Sequence[Mapping[str, float | str]]) -> None:
             ax.set_title(f"dry friction d = {d:g} N")
             ax.grid(True, which="both", alpha=0.3)
             ax.legend(fontsize=7, ncol=2)
+        fig.suptitle(f"co-simulation error against CoupledRig; {convention_label}", fontsize=10)
         fig.tight_layout()
         save(fig, path)
     finally:

@@ -1,0 +1,41 @@
+"""Command line: python -m tests.independent_rig {make,sample} ..."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .generate import make, sample
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m tests.independent_rig",
+                                 description="Independent rig emulator: synthetic FRC datasets "
+                                             "with known unmodelled effects.")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    mk = sub.add_parser("make", help="draw and simulate N datasets (CSV + truth/NAME.json)")
+    mk.add_argument("--out", type=Path, required=True)
+    mk.add_argument("--n", type=int, default=45)
+    mk.add_argument("--seed", type=int, default=1)
+    mk.add_argument("--skip-done", action="store_true", help="keep datasets already written")
+    sm = sub.add_parser("sample", help="the new-user sample (ratio offset +0.035, sigma 2 %%)")
+    sm.add_argument("--out", type=Path, required=True)
+    sm.add_argument("--seed", type=int, default=2026)
+    a = ap.parse_args(argv)
+    if a.cmd == "make":
+        if a.n < 1:
+            ap.error("--n: must be at least 1")
+        truths = make(a.out, a.n, a.seed, a.skip_done)
+        low = [t["name"] for t in truths
+               if t["gap_over_noise"] is not None and t["gap_over_noise"] < 2.0]
+        print(json.dumps({"datasets": len(truths), "effect_gap_below_2_sigma": low}))
+    else:
+        t = sample(a.out, a.seed)
+        print(json.dumps({k: t[k] for k in ("name", "expected_verdict", "rms_gap_ln_vs_nominal")}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -20,6 +20,8 @@ def main(argv: list[str] | None = None) -> int:
     mk.add_argument("--n", type=int, default=45)
     mk.add_argument("--seed", type=int, default=1)
     mk.add_argument("--skip-done", action="store_true", help="keep datasets already written")
+    mk.add_argument("--shard", default="0/1",
+                    help="i/k: generate only datasets whose index %% k == i (parallel runs)")
     sm = sub.add_parser("sample", help="the new-user sample (ratio offset +0.035, sigma 2 %%)")
     sm.add_argument("--out", type=Path, required=True)
     sm.add_argument("--seed", type=int, default=2026)
@@ -27,7 +29,13 @@ def main(argv: list[str] | None = None) -> int:
     if a.cmd == "make":
         if a.n < 1:
             ap.error("--n: must be at least 1")
-        truths = make(a.out, a.n, a.seed, a.skip_done)
+        try:
+            i, k = (int(v) for v in a.shard.split("/"))
+            if not 0 <= i < k:
+                raise ValueError
+        except ValueError:
+            ap.error(f"--shard: expected i/k with 0 <= i < k, got {a.shard!r}")
+        truths = make(a.out, a.n, a.seed, a.skip_done, (i, k))
         low = [t["name"] for t in truths
                if t["gap_over_noise"] is not None and t["gap_over_noise"] < 2.0]
         print(json.dumps({"datasets": len(truths), "effect_gap_below_2_sigma": low}))

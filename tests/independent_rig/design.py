@@ -38,13 +38,15 @@ def _no_tmd_ok(s: float) -> bool:
 
 
 def paper_design(rng: np.random.Generator, n_settings: int | None = None) -> Design:
-    """26 no-TMD speeds and 3-6 of the paper's six inertance settings with 12-25 speeds each."""
-    jitter = rng.integers(-1, 2, size=len(_PAPER_NO_TMD))
-    no_tmd = sorted({int(min(250, max(150, s + j))) for s, j in zip(_PAPER_NO_TMD, jitter,
-                                                                      strict=True)})
-    no_tmd = [s for s in no_tmd if _no_tmd_ok(s)]
+    """26 no-TMD speeds and 3-5 of the paper's six inertance settings with 12-25 speeds each."""
+    no_tmd: list[int] = []
+    for s in _PAPER_NO_TMD:  # +-1 rpm jitter where it keeps the speeds distinct and allowed
+        j = int(s + rng.integers(-1, 2))
+        no_tmd.append(j if 150 <= j <= 250 and _no_tmd_ok(j) and j not in no_tmd
+                      and j not in _PAPER_NO_TMD else s)
+    no_tmd = sorted(no_tmd)
     sweeps = [Sweep("no_tmd", None, tuple(float(s) for s in no_tmd), "up")]
-    k = int(n_settings if n_settings is not None else rng.integers(3, 7))
+    k = int(n_settings if n_settings is not None else rng.integers(3, 6))
     chosen = sorted(rng.choice(len(PAPER_INERTANCES), size=k, replace=False))
     for i in chosen:
         n = int(rng.integers(12, 26))
@@ -67,3 +69,13 @@ def dense_design(rng: np.random.Generator) -> Design:
         if n_i == 0:
             sweeps.append(Sweep("tmd", r, speeds[::-1], "down"))
     return Design("dense", tuple(sweeps), with_tmd_amplitude=True)
+
+
+def mini_design(rng: np.random.Generator) -> Design:
+    """A few points only (tests, smoke runs): 4 no-TMD speeds and one setting at 5 speeds."""
+    shift = float(rng.integers(0, 3))
+    no_tmd = tuple(s + shift for s in (196.0, 212.0, 236.0, 244.0))
+    tmd = tuple(s + shift for s in (178.0, 198.0, 214.0, 228.0, 244.0))
+    return Design("mini", (Sweep("no_tmd", None, no_tmd, "up"),
+                           Sweep("tmd", ratio_for_inertance(7.2), tmd, "up")),
+                  with_tmd_amplitude=True)

@@ -89,13 +89,13 @@ def draw_effect(rng: np.random.Generator, effect: str, p: RigParams,
                     "smoothing_m": eps}
             flds = {"bl_k": kc, "bl_c": 2.0 * zeta * math.sqrt(kc * mu), "bl_eps": eps}
         else:
-            kh = _loguniform(rng, 1e9, 1e10)
+            kh = _loguniform(rng, 3e8, 3e9)
             e = rng.uniform(0.6, 0.9)
             mags = {"play_m": play, "k_hertz_N_per_m1.5": kh, "restitution_at_0.1m_per_s": e}
             flds = {"bl_k": kh, "bl_c": 1.5 * (1.0 - e) / V_REF}
         return EffectDraw(effect, form, mags, {"backlash": form, "bl_play": play, **flds})
     if effect == "belt_elasticity":
-        f_rpm = log(170.0, 1200.0)  # belt-mode frequency at the reference ratio
+        f_rpm = log(1200.0, 170.0)  # belt-mode frequency at the reference ratio (low: strong)
         r_ref = rng.uniform(0.6, 1.8)
         zeta = _loguniform(rng, 0.02, 0.25)
         w = f_rpm * math.pi / 30.0
@@ -124,7 +124,7 @@ def draw_effect(rng: np.random.Generator, effect: str, p: RigParams,
             flds["sf_vs"] = mags["stribeck_velocity_m_per_s"] = _loguniform(rng, 0.005, 0.05)
         return EffectDraw(effect, form, mags, flds)
     if effect == "spring_nonlinearity":
-        flds = {}
+        flds = {"k3": 0.0}
         mags = {}
         if "cubic" in form:
             e3 = lin(0.1, 1.0)
@@ -132,8 +132,12 @@ def draw_effect(rng: np.random.Generator, effect: str, p: RigParams,
             mags["cubic_stiffening_at_20mm"] = e3
         if "quadratic" in form:
             e2 = _sign(rng) * lin(0.1, 0.5)
-            flds["k2"] = e2 * p.k / U_REF
+            k2 = e2 * p.k / U_REF
+            flds["k2"] = k2
+            # an asymmetric spring stays a spring: k + 2 k2 u + 3 k3 u^2 > 0 needs k3 > k2^2/(3k)
+            flds["k3"] = max(flds["k3"], k2 * k2 / (2.0 * p.k))
             mags["quadratic_asymmetry_at_20mm"] = e2
+        mags["k3_N_per_m3"] = flds["k3"]
         return EffectDraw(effect, form, mags, flds)
     if effect == "ratio_offset":
         flds = {}

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .design import Design, dense_design, paper_design
+from .design import PAPER_INERTANCES, Design, dense_design, mini_design, paper_design
 from .effects import LIBRARY_EFFECTS, OUTSIDE_EFFECTS, EffectDraw, apply, draw_effect, perturb
-from .params import NOMINAL, RigParams
+from .params import NOMINAL, RigParams, ratio_for_inertance
 from .steady import SolverSettings, SteadyState, sweep
 
 NOMINAL_FIELDS = ("M", "K", "C", "A", "m", "k", "c_const", "c_I", "d", "d_p", "I1", "I2",
@@ -48,7 +48,7 @@ class Spec:
     name: str
     verdict: str  # none | <effect> | compound | unexplained
     effects: tuple[str, ...]
-    design: str  # paper | dense
+    design: str  # paper | dense | mini
     seed: int
     perturbed: bool = True
     sigma: float | None = None  # None: drawn
@@ -66,10 +66,47 @@ def simulate(p: RigParams, design: Design, settings: SolverSettings | None = Non
                       sum(1 for q in pts if not q.periodic))
 
 
+NOMINAL_GRID = tuple(float(v) for v in range(150, 251))
+
+
+def nominal_reference(out: Path, settings: SolverSettings | None = None) -> dict:
+    """Noiseless nominal steady states on the integer-rpm grid for no_tmd and the six settings
+    (one up-sweep each), cached in out/truth/nominal_reference.json and shared by all datasets."""
+    path = out / "truth" / "nominal_reference.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    ref: dict = {"grid_rpm": list(NOMINAL_GRID), "curves": {}}
+    for cfg, I in [("no_tmd", None)] + [("tmd", i) for i in PAPER_INERTANCES]:
+        r = None if I is None else ratio_for_inertance(I)
+        res = sweep(NOMINAL, cfg, r, list(NOMINAL_GRID), settings)
+        ref["curves"][_key(cfg, r)] = [[q.amplitude_m, q.tmd_amplitude_m] for q in res]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(ref) + "\n")
+    return ref
+
+
+def _key(config: str, ratio: float | None) -> str:
+    return config if ratio is None else f"{config}@{ratio:.6f}"
+
+
+def nominal_from_reference(ref: dict, design: Design) -> Simulation:
+    grid = {v: i for i, v in enumerate(ref["grid_rpm"])}
+    pts = []
+    for sw in design.sweeps:
+        curve = ref["curves"][_key(sw.config, sw.ratio)]
+        for sp in sw.speeds:
+            a, ta = curve[grid[float(sp)]]
+            pts.append(Point(sw.config, sw.ratio, sp, sw.direction, a,
+                             float("nan") if ta is None else ta, True))
+    return Simulation(tuple(pts), 0.0, 0)
+
+
 def rms_gap(a: Simulation, b: Simulation) -> float:
+    """RMS of ln(a/b) over the points both simulations resolved."""
     x = np.array([q.amplitude_m for q in a.points])
     y = np.array([q.amplitude_m for q in b.points])
-    return float(np.sqrt(np.mean(np.log(x / y) ** 2)))
+    ok = np.isfinite(x) & np.isfinite(y)
+    return float(np.sqrt(np.mean(np.log(x[ok] / y[ok]) ** 2)))
 
 
 def plan(n: int, seed: int) -> list[Spec]:
@@ -94,7 +131,7 @@ def plan(n: int, seed: int) -> list[Spec]:
     specs = []
     for j, k in enumerate(perm):
         verdict, effects = kinds[k]
-        design = "dense" if rng.random() < 0.25 else "paper"
+        design = "dense" if rng.random() < 0.15 else "paper"
         specs.append(Spec(f"rig_{seed}_{j:03d}", verdict, effects, design,
                           int(rng.integers(2**31))))
     return specs
@@ -104,6 +141,8 @@ def _noise(rng: np.random.Generator, sim: Simulation, sigma: float, repeats: boo
            ) -> list[dict]:
     rows = []
     for q in sim.points:
+        if not math.isfinite(q.amplitude_m):
+            continue  # the solver failed here: the point is not measured
         n_rep = 1
         if repeats and rng.random() < 0.15:
             n_rep = int(rng.integers(2, 4))
@@ -130,10 +169,14 @@ def write_csv(path: Path, rows: list[dict], with_tmd_amplitude: bool) -> None:
     tmp.replace(path)
 
 
-def build(spec: Spec, out: Path, settings: SolverSettings | None = None) -> dict:
+def build(spec: Spec, out: Path, settings: SolverSettings | None = None,
+          reference: dict | None = None) -> dict:
     """Draw, simulate and write one dataset; returns its truth record."""
     rng = np.random.default_rng(spec.seed)
-    design = dense_design(rng) if spec.design == "dense" else paper_design(rng)
+    makers = {"dense": dense_design, "paper": paper_design, "mini": mini_design}
+    if spec.design not in makers:
+        raise ValueError(f"design: expected one of {sorted(makers)}, got {spec.design!r}")
+    design = makers[spec.design](rng)
     if spec.perturbed:
         base, pert = perturb(rng)
     else:
@@ -143,7 +186,10 @@ def build(spec: Spec, out: Path, settings: SolverSettings | None = None) -> dict
     repeats = bool(rng.random() < 0.3)
     full_p = apply(base, draws)
     full = simulate(full_p, design, settings)
-    nominal = simulate(NOMINAL, design, settings)
+    if reference is not None:
+        nominal = nominal_from_reference(reference, design)
+    else:
+        nominal = simulate(NOMINAL, design, settings)
     sims = [full, nominal]
     if spec.perturbed and draws:
         baseline = simulate(base, design, settings)
@@ -179,6 +225,8 @@ def build(spec: Spec, out: Path, settings: SolverSettings | None = None) -> dict
         "gap_over_noise": (max(contrib.values()) / sigma) if contrib else None,
         "solver": {"cpu_s": sum(s.cpu_s for s in sims), "n_simulations": len(sims),
                    "points_without_stable_period1_orbit": full.n_not_periodic,
+                   "points_dropped_solver_failure": sum(
+                       1 for q in full.points if not math.isfinite(q.amplitude_m)),
                    "rtol": (settings or SolverSettings()).rtol},
         "seed": spec.seed,
     }
@@ -190,8 +238,11 @@ def build(spec: Spec, out: Path, settings: SolverSettings | None = None) -> dict
     return truth
 
 
-def make(out: Path, n: int, seed: int, skip_done: bool) -> list[dict]:
-    specs = plan(n, seed)
+def make(out: Path, n: int, seed: int, skip_done: bool, shard: tuple[int, int] = (0, 1)
+         ) -> list[dict]:
+    """Generate the plan's datasets (those of shard i of k: index % k == i)."""
+    reference = nominal_reference(out)
+    specs = [s for j, s in enumerate(plan(n, seed)) if j % shard[1] == shard[0]]
     it = specs
     if sys.stderr.isatty():
         from tqdm import tqdm
@@ -203,7 +254,7 @@ def make(out: Path, n: int, seed: int, skip_done: bool) -> list[dict]:
         if skip_done and tpath.exists() and (out / f"{spec.name}.csv").exists():
             truths.append(json.loads(tpath.read_text()))
             continue
-        truths.append(build(spec, out))
+        truths.append(build(spec, out, reference=reference))
     return truths
 
 

@@ -47,6 +47,8 @@ def library() -> ctypes.CDLL:
         dp, ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_int, dp, dp, dp, dp,
     ]
     lib.rig_shoot.restype = ctypes.c_int
+    lib.rig_linear.argtypes = [dp, dp, dp, dp, dp]
+    lib.rig_linear.restype = ctypes.c_int
     return lib
 
 
@@ -65,6 +67,18 @@ class Native:
         self.par = np.ascontiguousarray(par, dtype=float)
         self.ndof = int(self.lib.rig_ndof(_ptr(self.par)))
         self.nz = 2 * self.ndof
+
+    def linear_state(self, omega: float) -> np.ndarray:
+        """State at t=0 of the harmonic solution of the linear surrogate (a starting guess)."""
+        n = self.ndof
+        if not hasattr(self, "_lin"):
+            m, k, c, f = np.zeros(n * n), np.zeros(n * n), np.zeros(n * n), np.zeros(n)
+            if self.lib.rig_linear(_ptr(self.par), _ptr(m), _ptr(k), _ptr(c), _ptr(f)) != 0:
+                raise ValueError("parameter vector: singular mass matrix")
+            self._lin = (m.reshape(n, n), k.reshape(n, n), c.reshape(n, n), f)
+        m, k, c, f = self._lin
+        q = np.linalg.solve(k - omega * omega * m + 1j * omega * c, f.astype(complex))
+        return np.concatenate([q.real, -omega * q.imag])
 
     def march(self, omega: float, z: np.ndarray, nper: int, rtol: float
               ) -> tuple[int, np.ndarray, float, np.ndarray]:

@@ -483,16 +483,26 @@ typedef struct {
     double h; /* last step size, reused */
 } integ;
 
-/* integrate one forcing period from t=0; z in/out (nz); ext = xmin,xmax,umin,umax */
-static int period(const model *md, integ *it, double *z, double *ext)
+/*
+ * Integrate one forcing period from t=0; z in/out (nz); ext = xmin,xmax,umin,umax (optional).
+ * sens (optional, nz*nz row-major, in/out): the sensitivity dz(T)/dz(0), propagated with the
+ * same Rosenbrock stages applied to S' = J S on every accepted step (identity on entry).
+ */
+static int period(const model *md, integ *it, double *z, double *ext, double *sens)
 {
     int N = md->n, nz = md->nz;
     const double gam = 1.0 + 1.0 / sqrt(2.0);
     double T = 2.0 * RIG_PI / md->omega;
     double hmax = T / 40.0, hmin = T * 1e-12;
     double y[MAXN], f0[MAXN], k1[MAXN], k2[MAXN], yt[MAXN], ft[MAXN];
-    double jac[MAXN][MAXN], w[MAXN][MAXN];
+    double jac[MAXN][MAXN], jac1[MAXN][MAXN], w[MAXN][MAXN];
     int piv[MAXN];
+    double S[MAXN][MAXZ];
+    if (sens) {
+        for (int i = 0; i < N; i++)
+            for (int j = 0; j < nz; j++)
+                S[i][j] = (i == j) ? 1.0 : 0.0;
+    }
     memcpy(y, z, sizeof(double) * nz);
     y[nz] = 0.0;
     double h = it->h > 0.0 ? it->h : T / 400.0;
@@ -521,7 +531,7 @@ static int period(const model *md, integ *it, double *z, double *ext)
             lu_solve(N, w, piv, k1);
             for (int i = 0; i < N; i++)
                 yt[i] = y[i] + h * k1[i];
-            rhs(md, yt, ft, NULL);
+            rhs(md, yt, ft, sens ? jac1 : NULL);
             it->fevals++;
             for (int i = 0; i < N; i++)
                 k2[i] = ft[i] - 2.0 * k1[i];
@@ -547,6 +557,28 @@ static int period(const model *md, integ *it, double *z, double *ext)
                         hermite_ext(y[iy] - y[ix], y[nd + iy] - y[nd + ix], yn[iy] - yn[ix],
                                     yn[nd + iy] - yn[nd + ix], h, &ext[2], &ext[3]);
                 }
+                if (sens)
+                    for (int j = 0; j < nz; j++) {
+                        double c1[MAXN], c2[MAXN], st[MAXN];
+                        for (int i = 0; i < N; i++) {
+                            double a = 0.0;
+                            for (int k = 0; k < N; k++)
+                                a += jac[i][k] * S[k][j];
+                            c1[i] = a;
+                        }
+                        lu_solve(N, w, piv, c1);
+                        for (int i = 0; i < N; i++)
+                            st[i] = S[i][j] + h * c1[i];
+                        for (int i = 0; i < N; i++) {
+                            double a = 0.0;
+                            for (int k = 0; k < N; k++)
+                                a += jac1[i][k] * st[k];
+                            c2[i] = a - 2.0 * c1[i];
+                        }
+                        lu_solve(N, w, piv, c2);
+                        for (int i = 0; i < N; i++)
+                            S[i][j] += h * (1.5 * c1[i] + 0.5 * c2[i]);
+                    }
                 memcpy(y, yn, sizeof(double) * N);
                 t += h;
                 it->steps++;
@@ -574,6 +606,10 @@ static int period(const model *md, integ *it, double *z, double *ext)
             return -4;
     }
     memcpy(z, y, sizeof(double) * nz);
+    if (sens)
+        for (int i = 0; i < nz; i++)
+            for (int j = 0; j < nz; j++)
+                sens[i * nz + j] = S[i][j];
     return 0;
 }
 
@@ -598,7 +634,7 @@ int rig_march(const double *par, double omega, double rtol, int nper, double *z,
     double prev[MAXZ];
     for (int k = 0; k < nper; k++) {
         memcpy(prev, z, sizeof(double) * nz);
-        int rc = period(&md, &it, z, k == nper - 1 ? ext : NULL);
+        int rc = period(&md, &it, z, k == nper - 1 ? ext : NULL, NULL);
         if (rc != 0)
             return rc;
         double c = 0.0;
@@ -629,17 +665,16 @@ int rig_shoot(const double *par, double omega, double rtol, double tol, int maxi
         return -1;
     integ it = {rtol, 0, 0, 0, 0.0};
     int nz = md.nz;
-    double phi[MAXZ], res[MAXZ], zp[MAXZ], jm[MAXN][MAXN];
+    double phi[MAXZ], res[MAXZ], jm[MAXN][MAXN];
     int piv[MAXN];
-    double resn = 1e300;
+    double resn = 1e300, res_acc = 1e300, lam = 1.0;
+    double z_acc[MAXZ], dlt[MAXZ];
     int iter = 0, rc = 0, ok = 0;
-    double fd = 0.1 * sqrt(rtol);
-    if (fd < 1e-7)
-        fd = 1e-7;
     for (iter = 0; iter <= maxit; iter++) {
-        /* base period */
+        /* base period with its sensitivity (the monodromy matrix) */
+        double mloc[MAXZ * MAXZ];
         memcpy(phi, z, sizeof(double) * nz);
-        rc = period(&md, &it, phi, NULL);
+        rc = period(&md, &it, phi, ext, mloc);
         if (rc != 0)
             break;
         resn = 0.0;
@@ -650,31 +685,31 @@ int rig_shoot(const double *par, double omega, double rtol, double tol, int maxi
         }
         if (resn < tol) {
             ok = 1;
-            if (!mono)
-                break;
-        }
-        /* monodromy by forward differences, perturbations well above the integration noise */
-        for (int j = 0; j < nz; j++) {
-            memcpy(zp, z, sizeof(double) * nz);
-            double dz = fd * (md.scale[j] + fabs(z[j]));
-            zp[j] += dz;
-            rc = period(&md, &it, zp, NULL);
-            if (rc != 0)
-                break;
-            for (int i = 0; i < nz; i++) {
-                double d = (zp[i] - phi[i]) / dz;
-                if (mono)
-                    mono[i * nz + j] = d;
-                jm[i][j] = d - (i == j ? 1.0 : 0.0);
-            }
-        }
-        if (rc != 0 || ok || iter == maxit)
+            if (mono)
+                memcpy(mono, mloc, sizeof(double) * (size_t)(nz * nz));
             break;
+        }
+        if (iter == maxit)
+            break;
+        if (resn > res_acc && lam > 1.0 / 16.0) {
+            /* backtrack along the last Newton direction */
+            lam *= 0.5;
+            for (int i = 0; i < nz; i++)
+                z[i] = z_acc[i] + lam * dlt[i];
+            continue;
+        }
+        /* accept z; new Newton direction from its monodromy */
+        memcpy(z_acc, z, sizeof(double) * nz);
+        res_acc = resn;
+        if (mono)
+            memcpy(mono, mloc, sizeof(double) * (size_t)(nz * nz));
+        for (int i = 0; i < nz; i++)
+            for (int j = 0; j < nz; j++)
+                jm[i][j] = mloc[i * nz + j] - (i == j ? 1.0 : 0.0);
         if (lu(nz, jm, piv) != 0) {
             rc = -5;
             break;
         }
-        double dlt[MAXN];
         for (int i = 0; i < nz; i++)
             dlt[i] = -res[i];
         lu_solve(nz, jm, piv, dlt);
@@ -684,9 +719,9 @@ int rig_shoot(const double *par, double omega, double rtol, double tol, int maxi
             double r = fabs(dlt[i]) / (md.scale[i] * 50.0 + fabs(z[i]));
             if (r > mx) mx = r;
         }
-        double lam = mx > 1.0 ? 1.0 / mx : 1.0;
+        lam = mx > 1.0 ? 1.0 / mx : 1.0;
         for (int i = 0; i < nz; i++)
-            z[i] += lam * dlt[i];
+            z[i] = z_acc[i] + lam * dlt[i];
     }
     if (info) {
         info[0] = iter;
@@ -697,18 +732,54 @@ int rig_shoot(const double *par, double omega, double rtol, double tol, int maxi
         return rc;
     if (!ok)
         return 1;
-    /* measure on an adaptive period; its closure error tells the discretisation's effect */
-    double zz[MAXZ];
-    memcpy(zz, z, sizeof(double) * nz);
-    rc = period(&md, &it, zz, ext);
-    if (info) {
-        double c = 0.0;
-        for (int i = 0; i < nz; i++) {
-            double r = fabs(zz[i] - z[i]) / (md.scale[i] + fabs(z[i]));
-            if (r > c) c = r;
-        }
-        info[3] = c;
-        info[2] = (double)it.steps;
-    }
+    /* ext holds the extremes of the last base period, started from the converged z */
+    if (info)
+        info[3] = resn;
     return rc;
+}
+
+/*
+ * Linear surrogate for the shooting predictor: mass, stiffness and damping matrices (nd*nd,
+ * row-major) and the forcing direction, with dry friction and guide friction left out and the
+ * rack-pinion contact taken as engaged. The harmonic solution of these matrices is only a
+ * starting guess; the steady state itself always comes from the full equations.
+ */
+int rig_linear(const double *par, double *mass, double *stiff, double *damp, double *force)
+{
+    model md;
+    if (setup(&md, par, 1.0) != 0)
+        return -1;
+    int n = md.nd;
+    double mm[MAXD][MAXD];
+    if (invert(n, md.minv, mm) != 0)
+        return -1;
+    for (int i = 0; i < n * n; i++) {
+        stiff[i] = 0.0;
+        damp[i] = 0.0;
+    }
+    for (int k = 0; k < md.ne; k++) {
+        const element *e = &md.el[k];
+        double ks = 0.0, cs = 0.0;
+        if (e->law == F_LIN || e->law == F_CUBIC) {
+            ks = e->a;
+            cs = e->law == F_LIN ? e->b : 0.0;
+        } else if (e->law == F_DRY) {
+            cs = e->a;
+        } else if (e->law == F_CONTACT) {
+            int mode = (int)par[P_BL_MODE];
+            ks = mode == 3 ? 1.5 * par[P_BL_K] * sqrt(1e-5) : par[P_BL_K];
+            cs = mode == 3 ? 0.0 : par[P_BL_C];
+        }
+        for (int i = 0; i < n; i++)
+            for (int j = 0; j < n; j++) {
+                stiff[i * n + j] += e->g[i] * e->g[j] * ks;
+                damp[i * n + j] += e->g[i] * e->g[j] * cs;
+            }
+    }
+    for (int i = 0; i < n; i++) {
+        force[i] = md.gexc[i] * par[P_K] * par[P_A];
+        for (int j = 0; j < n; j++)
+            mass[i * n + j] = mm[i][j];
+    }
+    return 0;
 }

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from .generate import make, sample
+from .summary import write_summary
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -25,7 +26,14 @@ def main(argv: list[str] | None = None) -> int:
     sm = sub.add_parser("sample", help="the new-user sample (ratio offset +0.035, sigma 2 %%)")
     sm.add_argument("--out", type=Path, required=True)
     sm.add_argument("--seed", type=int, default=2026)
+    su = sub.add_parser("summary", help="summary.json + summary.png of a generated folder")
+    su.add_argument("--out", type=Path, required=True)
     a = ap.parse_args(argv)
+    if a.cmd == "summary":
+        doc = write_summary(a.out)
+        print(json.dumps({k: doc[k] for k in ("datasets", "by_verdict",
+                                              "effect_datasets_below_2_sigma")}))
+        return 0
     if a.cmd == "make":
         if a.n < 1:
             ap.error("--n: must be at least 1")

@@ -38,7 +38,7 @@ def _no_tmd_ok(s: float) -> bool:
 
 
 def paper_design(rng: np.random.Generator, n_settings: int | None = None) -> Design:
-    """26 no-TMD speeds and 3-5 of the paper's six inertance settings with 12-25 speeds each."""
+    """26 no-TMD speeds and 3-4 of the paper's six inertance settings with 12-20 speeds each."""
     no_tmd: list[int] = []
     for s in _PAPER_NO_TMD:  # +-1 rpm jitter where it keeps the speeds distinct and allowed
         j = int(s + rng.integers(-1, 2))
@@ -46,10 +46,10 @@ def paper_design(rng: np.random.Generator, n_settings: int | None = None) -> Des
                       and j not in _PAPER_NO_TMD else s)
     no_tmd = sorted(no_tmd)
     sweeps = [Sweep("no_tmd", None, tuple(float(s) for s in no_tmd), "up")]
-    k = int(n_settings if n_settings is not None else rng.integers(3, 6))
+    k = int(n_settings if n_settings is not None else rng.integers(3, 5))
     chosen = sorted(rng.choice(len(PAPER_INERTANCES), size=k, replace=False))
     for i in chosen:
-        n = int(rng.integers(12, 26))
+        n = int(rng.integers(12, 21))
         speeds = np.sort(rng.choice(np.arange(150, 251), size=n, replace=False))
         sweeps.append(Sweep("tmd", ratio_for_inertance(PAPER_INERTANCES[i]),
                             tuple(float(s) for s in speeds), "up"))
@@ -57,12 +57,12 @@ def paper_design(rng: np.random.Generator, n_settings: int | None = None) -> Des
 
 
 def dense_design(rng: np.random.Generator) -> Design:
-    """Denser: 30 no-TMD speeds, 4 settings with 26-32 speeds, one setting swept up and down."""
+    """Denser: 30 no-TMD speeds, 3 settings with 24-28 speeds, one setting swept up and down."""
     grid = [s for s in range(150, 251, 3) if _no_tmd_ok(s)]
     sweeps = [Sweep("no_tmd", None, tuple(float(s) for s in grid[:30]), "up")]
-    chosen = sorted(rng.choice(len(PAPER_INERTANCES), size=4, replace=False))
+    chosen = sorted(rng.choice(len(PAPER_INERTANCES), size=3, replace=False))
     for n_i, i in enumerate(chosen):
-        n = int(rng.integers(26, 33))
+        n = int(rng.integers(24, 29))
         speeds = tuple(float(s) for s in np.round(np.linspace(150, 250, n)))
         r = ratio_for_inertance(PAPER_INERTANCES[i])
         sweeps.append(Sweep("tmd", r, speeds, "up"))

@@ -95,7 +95,7 @@ def draw_effect(rng: np.random.Generator, effect: str, p: RigParams,
             flds = {"bl_k": kh, "bl_c": 1.5 * (1.0 - e) / V_REF}
         return EffectDraw(effect, form, mags, {"backlash": form, "bl_play": play, **flds})
     if effect == "belt_elasticity":
-        f_rpm = log(1200.0, 170.0)  # belt-mode frequency at the reference ratio (low: strong)
+        f_rpm = log(3000.0, 350.0)  # belt-mode frequency at the reference ratio (low: strong)
         r_ref = rng.uniform(0.6, 1.8)
         zeta = _loguniform(rng, 0.02, 0.25)
         w = f_rpm * math.pi / 30.0
@@ -127,11 +127,11 @@ def draw_effect(rng: np.random.Generator, effect: str, p: RigParams,
         flds = {"k3": 0.0}
         mags = {}
         if "cubic" in form:
-            e3 = lin(0.1, 1.0)
+            e3 = lin(0.02, 0.2)
             flds["k3"] = e3 * p.k / U_REF**2
             mags["cubic_stiffening_at_20mm"] = e3
         if "quadratic" in form:
-            e2 = _sign(rng) * lin(0.1, 0.5)
+            e2 = _sign(rng) * lin(0.05, 0.25)
             k2 = e2 * p.k / U_REF
             flds["k2"] = k2
             # an asymmetric spring stays a spring: k + 2 k2 u + 3 k3 u^2 > 0 needs k3 > k2^2/(3k)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .design import PAPER_INERTANCES, Design, dense_design, mini_design, paper_design
+from .design import PAPER_INERTANCES, Design, Sweep, dense_design, mini_design, paper_design
 from .effects import LIBRARY_EFFECTS, OUTSIDE_EFFECTS, EffectDraw, apply, draw_effect, perturb
 from .params import NOMINAL, RigParams, ratio_for_inertance
 from .steady import SolverSettings, SteadyState, sweep
@@ -99,6 +99,17 @@ def nominal_from_reference(ref: dict, design: Design) -> Simulation:
             pts.append(Point(sw.config, sw.ratio, sp, sw.direction, a,
                              float("nan") if ta is None else ta, True))
     return Simulation(tuple(pts), 0.0, 0)
+
+
+CONTRIB_POINTS = 36
+GENERATION = SolverSettings(rtol=1e-5, tol=3e-4)
+
+
+def subsample(design: Design, n_max: int) -> Design:
+    """Every k-th point of every sweep (k so that at most about n_max points remain)."""
+    k = max(1, math.ceil(design.n_points / n_max))
+    sweeps = tuple(Sweep(s.config, s.ratio, s.speeds[::k], s.direction) for s in design.sweeps)
+    return Design(design.kind, sweeps, design.with_tmd_amplitude)
 
 
 def rms_gap(a: Simulation, b: Simulation) -> float:
@@ -191,17 +202,16 @@ def build(spec: Spec, out: Path, settings: SolverSettings | None = None,
     else:
         nominal = simulate(NOMINAL, design, settings)
     sims = [full, nominal]
-    if spec.perturbed and draws:
-        baseline = simulate(base, design, settings)
-        sims.append(baseline)
-    else:
-        baseline = nominal if draws else full
+    # each effect's contribution (alone, against the perturbed nominal rig) on a subsample
+    sub = subsample(design, CONTRIB_POINTS)
     contrib: dict[str, float] = {}
-    for d in draws:
-        if len(draws) == 1:
-            contrib[d.effect] = rms_gap(full, baseline)
-        else:
-            alone = simulate(apply(base, [d]), design, settings)
+    if draws:
+        baseline = simulate(base, sub, settings) if spec.perturbed else (
+            nominal_from_reference(reference, sub) if reference is not None
+            else simulate(NOMINAL, sub, settings))
+        sims.append(baseline)
+        for d in draws:
+            alone = simulate(apply(base, [d]), sub, settings)
             sims.append(alone)
             contrib[d.effect] = rms_gap(alone, baseline)
     draws.sort(key=lambda d: -contrib[d.effect])
@@ -221,7 +231,7 @@ def build(spec: Spec, out: Path, settings: SolverSettings | None = None,
                    "sweeps": [{"config": s.config, "ratio": s.ratio, "direction": s.direction,
                                "n": len(s.speeds)} for s in design.sweeps]},
         "rms_gap_ln_vs_nominal": rms_gap(full, nominal),
-        "rms_gap_ln_vs_perturbed_nominal": rms_gap(full, baseline),
+        "contribution_points": sub.n_points,
         "gap_over_noise": (max(contrib.values()) / sigma) if contrib else None,
         "solver": {"cpu_s": sum(s.cpu_s for s in sims), "n_simulations": len(sims),
                    "points_without_stable_period1_orbit": full.n_not_periodic,
@@ -254,7 +264,7 @@ def make(out: Path, n: int, seed: int, skip_done: bool, shard: tuple[int, int] =
         if skip_done and tpath.exists() and (out / f"{spec.name}.csv").exists():
             truths.append(json.loads(tpath.read_text()))
             continue
-        truths.append(build(spec, out, reference=reference))
+        truths.append(build(spec, out, GENERATION, reference=reference))
     return truths
 
 
@@ -264,4 +274,4 @@ def sample(out: Path, seed: int = 2026) -> dict:
     rng = np.random.default_rng(seed)
     spec = Spec("rig_sample", "ratio_offset", ("ratio_offset",), "paper",
                 int(rng.integers(2**31)), perturbed=False, sigma=0.02, fixed_draws=(draw,))
-    return build(spec, out)
+    return build(spec, out, GENERATION)

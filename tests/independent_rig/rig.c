@@ -667,14 +667,20 @@ int rig_shoot(const double *par, double omega, double rtol, double tol, int maxi
     int nz = md.nz;
     double phi[MAXZ], res[MAXZ], jm[MAXN][MAXN];
     int piv[MAXN];
+    /*
+     * Newton-Broyden: the Jacobian B = M - I comes from the propagated monodromy M at the first
+     * iterate (and again whenever the residual grows); between these, rank-one Broyden updates
+     * correct it with the observed residual changes, which also absorbs the part of the
+     * sensitivity the step sequence resolves poorly (dry-friction reversals).
+     */
     double resn = 1e300, res_acc = 1e300, lam = 1.0;
-    double z_acc[MAXZ], dlt[MAXZ];
-    int iter = 0, rc = 0, ok = 0;
+    double z_acc[MAXZ], dlt[MAXZ], res_prev[MAXZ], bm[MAXZ][MAXZ], step[MAXZ];
+    int iter = 0, rc = 0, ok = 0, have_b = 0, fresh = 0;
     for (iter = 0; iter <= maxit; iter++) {
-        /* base period with its sensitivity (the monodromy matrix) */
         double mloc[MAXZ * MAXZ];
+        int want_sens = !have_b;
         memcpy(phi, z, sizeof(double) * nz);
-        rc = period(&md, &it, phi, ext, mloc);
+        rc = period(&md, &it, phi, ext, want_sens ? mloc : NULL);
         if (rc != 0)
             break;
         resn = 0.0;
@@ -683,29 +689,51 @@ int rig_shoot(const double *par, double omega, double rtol, double tol, int maxi
             double r = fabs(res[i]) / (md.scale[i] + fabs(z[i]));
             if (r > resn) resn = r;
         }
+        if (want_sens) {
+            for (int i = 0; i < nz; i++)
+                for (int j = 0; j < nz; j++)
+                    bm[i][j] = mloc[i * nz + j] - (i == j ? 1.0 : 0.0);
+            have_b = 1;
+            fresh = 1;
+        } else {
+            /* Broyden update with the last step */
+            double ss = 0.0;
+            for (int i = 0; i < nz; i++)
+                ss += step[i] * step[i];
+            if (ss > 0.0)
+                for (int i = 0; i < nz; i++) {
+                    double bs = 0.0;
+                    for (int j = 0; j < nz; j++)
+                        bs += bm[i][j] * step[j];
+                    double y = res[i] - res_prev[i];
+                    for (int j = 0; j < nz; j++)
+                        bm[i][j] += (y - bs) * step[j] / ss;
+                }
+            fresh = 0;
+        }
         if (resn < tol) {
             ok = 1;
-            if (mono)
-                memcpy(mono, mloc, sizeof(double) * (size_t)(nz * nz));
             break;
         }
         if (iter == maxit)
             break;
-        if (resn > res_acc && lam > 1.0 / 16.0) {
-            /* backtrack along the last Newton direction */
-            lam *= 0.5;
-            for (int i = 0; i < nz; i++)
-                z[i] = z_acc[i] + lam * dlt[i];
-            continue;
+        if (resn > res_acc && !fresh) {
+            /* the model failed: a fresh monodromy at this point next time */
+            have_b = 0;
         }
-        /* accept z; new Newton direction from its monodromy */
         memcpy(z_acc, z, sizeof(double) * nz);
         res_acc = resn;
-        if (mono)
-            memcpy(mono, mloc, sizeof(double) * (size_t)(nz * nz));
+        memcpy(res_prev, res, sizeof(double) * nz);
+        if (!have_b) {
+            iter--; /* re-evaluate here with sensitivities; bounded by the maxit on fresh ones */
+            if (iter < -1)
+                break;
+            have_b = 0;
+            continue;
+        }
         for (int i = 0; i < nz; i++)
             for (int j = 0; j < nz; j++)
-                jm[i][j] = mloc[i * nz + j] - (i == j ? 1.0 : 0.0);
+                jm[i][j] = bm[i][j];
         if (lu(nz, jm, piv) != 0) {
             rc = -5;
             break;
@@ -713,16 +741,21 @@ int rig_shoot(const double *par, double omega, double rtol, double tol, int maxi
         for (int i = 0; i < nz; i++)
             dlt[i] = -res[i];
         lu_solve(nz, jm, piv, dlt);
-        /* limit the step to a sensible size */
         double mx = 0.0;
         for (int i = 0; i < nz; i++) {
             double r = fabs(dlt[i]) / (md.scale[i] * 50.0 + fabs(z[i]));
             if (r > mx) mx = r;
         }
         lam = mx > 1.0 ? 1.0 / mx : 1.0;
-        for (int i = 0; i < nz; i++)
-            z[i] = z_acc[i] + lam * dlt[i];
+        for (int i = 0; i < nz; i++) {
+            step[i] = lam * dlt[i];
+            z[i] = z_acc[i] + step[i];
+        }
     }
+    if (mono && have_b)
+        for (int i = 0; i < nz; i++)
+            for (int j = 0; j < nz; j++)
+                mono[i * nz + j] = bm[i][j] + (i == j ? 1.0 : 0.0);
     if (info) {
         info[0] = iter;
         info[1] = resn;

@@ -15,7 +15,7 @@ from .params import RigParams
 class SolverSettings:
     rtol: float = 3e-6  # integrator relative tolerance
     tol: float = 5e-5  # shooting residual (relative, per state component)
-    maxit: int = 8
+    maxit: int = 12
     pre_periods: int = 2  # periods marched before each shooting attempt
     attempts: int = 3  # shooting attempts, each after marching march_chunk more periods
     march_chunk: int = 25

@@ -17,7 +17,7 @@ import pytest
 
 from tests.independent_rig.design import mini_design
 from tests.independent_rig.effects import LIBRARY_EFFECTS, OUTSIDE_EFFECTS, apply, draw_effect
-from tests.independent_rig.generate import Spec, build, rms_gap, simulate
+from tests.independent_rig.generate import GENERATION, Spec, build, rms_gap, simulate
 from tests.independent_rig.linear import linear_response
 from tests.independent_rig.params import NOMINAL, R_MAX, R_MIN, ratio_for_inertance
 from tests.independent_rig.steady import SolverSettings, sweep
@@ -83,7 +83,7 @@ def _read(path: Path) -> list[dict]:
 def _mini(tmp: Path, seed: int, effects: tuple[str, ...] = ("ratio_offset",)) -> tuple[Path, dict]:
     verdict = {0: "none", 1: effects[0] if effects else ""}.get(len(effects), "compound")
     spec = Spec("mini", verdict, effects, "mini", seed)
-    truth = build(spec, tmp)
+    truth = build(spec, tmp, GENERATION)
     return tmp / "mini.csv", truth
 
 
@@ -145,7 +145,7 @@ def test_bad_input_names_the_field() -> None:
 def test_each_effect_at_large_magnitude_exceeds_the_noise(effect: str) -> None:
     rng = np.random.default_rng(11)
     design = mini_design(rng)
-    base = simulate(NOMINAL, design)
+    base = simulate(NOMINAL, design, GENERATION)
     draw = draw_effect(rng, effect, NOMINAL, strength=1.0)
-    changed = simulate(apply(NOMINAL, [draw]), design)
+    changed = simulate(apply(NOMINAL, [draw]), design, GENERATION)
     assert rms_gap(changed, base) > 0.04  # the largest noise sigma the generator draws

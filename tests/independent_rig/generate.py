@@ -101,8 +101,8 @@ def nominal_from_reference(ref: dict, design: Design) -> Simulation:
     return Simulation(tuple(pts), 0.0, 0)
 
 
-CONTRIB_POINTS = 36
-GENERATION = SolverSettings(rtol=1e-5, tol=3e-4)
+CONTRIB_POINTS = 24
+GENERATION = SolverSettings(rtol=1e-5, tol=3e-4, attempts=2, march_chunk=20)
 
 
 def subsample(design: Design, n_max: int) -> Design:

@@ -27,7 +27,7 @@ FORMULATIONS = {
 PERTURBATION = {"d": 0.30, "c_const": 0.20, "c_I": 0.20, "k": 0.03, "m": 0.02, "M": 0.01,
                 "K": 0.015, "C": 0.25, "I1": 0.05, "I2": 0.05}
 
-U_REF = 0.02  # reference TMD stroke for the spring-nonlinearity strengths [m]
+U_REF = 0.1  # reference TMD stroke for the spring-nonlinearity strengths [m]
 V_REF = 0.1  # reference impact velocity for the Hunt-Crossley damping [m/s]
 I_REF = 7.0  # inertance used to size contact damping [kg]
 
@@ -127,16 +127,16 @@ def draw_effect(rng: np.random.Generator, effect: str, p: RigParams,
         flds = {"k3": 0.0}
         mags = {}
         if "cubic" in form:
-            e3 = lin(0.02, 0.2)
+            e3 = lin(0.05, 0.5)
             flds["k3"] = e3 * p.k / U_REF**2
-            mags["cubic_stiffening_at_20mm"] = e3
+            mags["cubic_stiffening_at_100mm"] = e3
         if "quadratic" in form:
             e2 = _sign(rng) * lin(0.05, 0.25)
             k2 = e2 * p.k / U_REF
             flds["k2"] = k2
             # an asymmetric spring stays a spring: k + 2 k2 u + 3 k3 u^2 > 0 needs k3 > k2^2/(3k)
             flds["k3"] = max(flds["k3"], k2 * k2 / (2.0 * p.k))
-            mags["quadratic_asymmetry_at_20mm"] = e2
+            mags["quadratic_asymmetry_at_100mm"] = e2
         mags["k3_N_per_m3"] = flds["k3"]
         return EffectDraw(effect, form, mags, flds)
     if effect == "ratio_offset":

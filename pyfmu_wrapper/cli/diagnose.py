@@ -37,7 +37,8 @@ def run(args: argparse.Namespace) -> int:
         js = report.run(args.data, tmp, workers=args.workers,
                         progress=progress_setting(args))
     v = js["verdict"]
-    print(f"verdict: {v['effect']} (confidence {v['confidence']:.2f})  held-out RMS log {js['gap']['rms_log']:.4f} -> "
+    print(f"verdict: {v['effect']} (confidence {v['confidence']:.2f})  held-out RMS log "
+          f"{js['gap']['rms_log']:.4f} -> "
           f"{v['heldout_rms_log_after']:.4f} (noise floor {js['noise_floor_rms_log']:.4f})")
     print(f"wrote {args.out / 'diagnosis.json'} and {args.out / 'report.md'} "
           f"in {time.perf_counter() - t0:.1f} s")

@@ -80,7 +80,13 @@ class ContinuationOptions:
     ds, ds_min, ds_max: first, smallest and largest arclength step [-].
     grow, shrink: step factors after a fast / slow correction [-].
     fast_iterations, slow_iterations: what counts as fast / slow [-].
-    tol: bound on the scaled Newton step that ends a correction [-].
+    tol: bound on the estimated error of the chord iterate that ends a correction [-].
+    accept_tol: bound on the scaled Newton step at the orbit integrated once more after
+        the correction (the reported orbit, its samples and its monodromy) [-].
+    refresh_every: at requested values, the monodromy is refreshed by a variational flow
+        at least every this many points (else the last one's multipliers are reported) [-].
+    refresh_margin: ... and at every point whose predecessor had a multiplier with
+        |mu| > 1 - refresh_margin [-].
     max_iterations: corrector iterations before the step is halved [-].
     max_points: branch points before the continuation stops [-].
     parameter_scale: unit of p in the scaled coordinates (None: 1 rpm for speed_rpm, 1 %
@@ -99,7 +105,10 @@ class ContinuationOptions:
     shrink: float = 0.6
     fast_iterations: int = 6
     slow_iterations: int = 9
-    tol: float = 1e-9
+    tol: float = 1e-8
+    accept_tol: float = 1e-7
+    refresh_every: int = 1
+    refresh_margin: float = 0.05
     max_iterations: int = 12
     max_points: int = 4000
     parameter_scale: float | None = None
@@ -109,7 +118,8 @@ class ContinuationOptions:
     sample_branch: bool = False
 
     def __post_init__(self) -> None:
-        for name in ("ds", "ds_min", "ds_max", "tol", "fd_step", "locate_tol"):
+        for name in ("ds", "ds_min", "ds_max", "tol", "accept_tol", "fd_step",
+                     "locate_tol", "refresh_margin"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} = {value!r} must be a finite number > 0")
@@ -121,7 +131,7 @@ class ContinuationOptions:
         if not 0.0 < self.shrink <= 1.0:
             raise ValueError(f"shrink = {self.shrink!r} must be in (0, 1]")
         for name, low in (("fast_iterations", 1), ("slow_iterations", 1),
-                          ("max_iterations", 1), ("max_points", 1),
+                          ("max_iterations", 1), ("max_points", 1), ("refresh_every", 1),
                           ("samples_per_period", 2)):
             value = getattr(self, name)
             if isinstance(value, bool) or int(value) != value or value < low:
@@ -375,7 +385,7 @@ def flow(family: Family, z: np.ndarray, p: float, scale: np.ndarray, p_scale: fl
 @dataclass
 class _Point:
     y: np.ndarray            # scaled (z, p)
-    fl: Flow
+    jac: np.ndarray          # scaled [M - I, dP/dp] for the next chord corrector
     tangent: np.ndarray
     iterations: int
     s: float
@@ -383,12 +393,26 @@ class _Point:
     pd_test: float
     bp_test: float
     mult: np.ndarray
+    fresh: bool              # multipliers from a flow at this orbit (else the last one's)
+    samples: tuple[np.ndarray, np.ndarray] | None = None
+
+
+@dataclass
+class _Corrected:
+    """A corrected orbit: y (scaled), the iterations, the Jacobian rows for the next chord
+    correction, the flow at y (when refreshed there) and the samples of its period."""
+
+    y: np.ndarray
+    iterations: int
+    jac: np.ndarray
+    fl: Flow | None
+    samples: tuple[np.ndarray, np.ndarray] | None
 
 
 class _Continuer:
     def __init__(self, family: Family, z0: np.ndarray, p0: float, scale: np.ndarray,
                  p_scale: float, opts: ContinuationOptions, inactive: np.ndarray | None,
-                 sample: Callable[[np.ndarray, float], BranchPoint]) -> None:
+                 sample: Callable[..., BranchPoint]) -> None:
         self.f, self.opts, self.inactive = family, opts, inactive
         self.w = np.append(scale, p_scale)          # y = (z, p) / w
         self.n = len(z0)
@@ -422,12 +446,25 @@ class _Continuer:
         t /= np.linalg.norm(t)
         return t if t @ prev >= 0 else -t
 
-    def correct(self, y_pred: np.ndarray, row: np.ndarray, A: np.ndarray
-                ) -> tuple[np.ndarray, int, np.ndarray | None] | None:
-        """Newton (chord + Broyden) on [F(y); row . (y - y_pred)] from y_pred. Ends when the
-        estimated error of the iterate y + step (the step times the observed contraction)
-        or the step itself is below tol; returns y + step, the iterations and None for its
-        P(z) (not evaluated), or None on failure."""
+    def _flow(self, y: np.ndarray, sampled: bool) -> Flow:
+        z, p = self.unscale(y)
+        n = self.opts.samples_per_period if sampled else 0
+        pm = self.f.at(p)
+        if isinstance(pm, FmuPeriodMap) and getattr(pm, "_sens", None) is not None \
+                and self.f.name != "inertance_kg":
+            return pm.flow(z, parameter=self.f.name, samples=n)
+        fl = flow(self.f, z, p, self.w[:-1], self.w[-1], self.opts, self.inactive)
+        return replace(fl, samples=pm.sample(z, n)) if n else fl
+
+    def correct(self, y_pred: np.ndarray, row: np.ndarray, A: np.ndarray, *,
+                fresh: bool = True, sampled: bool = False) -> _Corrected | None:
+        """Newton (chord + Broyden) on [F(y); row . (y - y_pred)] from y_pred, with the
+        Jacobian rows A. When the estimated error of y + step (the step times the observed
+        contraction) or the step itself is below tol, the period from y + step is
+        integrated once more: a variational flow (``fresh``; sampled with ``sampled``) or
+        a sampled plain period; its residual gives the Newton step there (with the fresh
+        Jacobian, else the Broyden one), and the orbit is accepted when that step is below
+        accept_tol, else the iteration goes on from there. None on failure."""
         y = y_pred.copy()
         B = np.vstack([A, row])
         z, p = self.unscale(y)
@@ -436,6 +473,9 @@ class _Continuer:
         except Exception:          # the FMU refuses the point (e.g. a speed out of range)
             return None
         prev = math.inf
+        verified = False
+        fl: Flow | None = None
+        samples: tuple[np.ndarray, np.ndarray] | None = None
         for it in range(1, self.opts.max_iterations + 1):
             G = np.append(F, row @ (y - y_pred))
             if not np.all(np.isfinite(G)):
@@ -445,9 +485,11 @@ class _Continuer:
             except np.linalg.LinAlgError:
                 return None
             norm = float(np.max(np.abs(step)))
-            if norm < self.opts.tol or (norm < prev < math.inf
-                                        and norm * norm / prev < self.opts.tol):
-                return y + step, it, None
+            if verified and norm < self.opts.accept_tol:
+                return _Corrected(y, it, B[:-1].copy(), fl, samples)
+            if not verified and (norm < self.opts.tol or (
+                    norm < prev < math.inf and norm * norm / prev < self.opts.tol)):
+                verified = True
             prev = norm
             y = y + step
             if float(np.max(np.abs(y - y_pred))) > 10.0 * max(1.0, float(np.max(
@@ -455,28 +497,47 @@ class _Continuer:
                 return None
             z, p = self.unscale(y)
             try:
-                F_new = (self.f(z, p) - z) / self.w[:-1]
+                if verified:
+                    if fresh:
+                        fl = self._flow(y, sampled)
+                        z_end, samples = fl.z_end, fl.samples
+                    elif sampled:
+                        samples = self.f.at(p).sample(z, self.opts.samples_per_period)
+                        z_end = samples[1][-1]
+                    else:
+                        z_end = self.f(z, p)
+                    F_new = (np.asarray(z_end, float) - z) / self.w[:-1]
+                else:
+                    F_new = (self.f(z, p) - z) / self.w[:-1]
             except Exception:
                 return None
-            B[:-1] += np.outer(F_new - F - B[:-1] @ step, step) / float(step @ step)
+            if verified and fresh:
+                assert fl is not None
+                B[:-1] = self.jacobian(fl)
+            else:
+                B[:-1] += np.outer(F_new - F - B[:-1] @ step, step) / float(step @ step)
             F = F_new
         return None
 
-    def point(self, y: np.ndarray, prev_t: np.ndarray, it: int, s: float, requested: bool,
-              z_end: np.ndarray | None = None) -> _Point:
-        z, p = self.unscale(y)
-        fl = flow(self.f, z, p, self.w[:-1], self.w[-1], self.opts, self.inactive, z_end)
-        A = self.jacobian(fl)
-        t = self.tangent(A, prev_t)
-        mult = np.linalg.eigvals(fl.monodromy)
-        mult = mult[np.argsort(-np.abs(mult))]
+    def point(self, res: _Corrected, prev_t: np.ndarray, s: float, requested: bool,
+              last: _Point | None = None) -> _Point:
+        """The branch point of a corrected orbit: tangent from its Jacobian rows; the
+        multipliers from its flow, else (not refreshed) those of ``last``."""
+        t = self.tangent(res.jac, prev_t)
+        if res.fl is not None:
+            mult = np.linalg.eigvals(res.fl.monodromy)
+            mult = mult[np.argsort(-np.abs(mult))]
+        else:
+            assert last is not None
+            mult = last.mult
         pd = float(np.real(np.prod(mult + 1.0)))
         bp = float(np.real(np.prod(mult - 1.0)))
-        return _Point(y, fl, t, it, s, requested, pd, bp, mult)
+        return _Point(res.y, res.jac, t, res.iterations, s, requested, pd, bp, mult,
+                      res.fl is not None, res.samples)
 
     def branch_point(self, pt: _Point, sampled: bool) -> BranchPoint:
         z, p = self.unscale(pt.y)
-        bp = self.sample(z, p) if sampled else None
+        bp = self.sample(z, p, pt.samples) if sampled else None
         stable = bool(np.max(np.abs(pt.mult)) < 1.0 - STABILITY_TOL)
         return BranchPoint(
             parameter=p, speed_rpm=bp.speed_rpm if bp else math.nan,
@@ -496,7 +557,7 @@ def _locate(c: _Continuer, a: _Point, b: _Point, test: Callable[[_Point], float]
     (on the hyperplane t_a . (y - y_a - ds t_a) = 0); ends when the parameter values of the
     two bracketing points differ by less than tol_p (at a fold p is extremal, so it
     changes only quadratically with the arclength error)."""
-    A = c.jacobian(a.fl)
+    A = a.jac
     lo = (0.0, test(a), a)
     hi = (float((b.y - a.y) @ a.tangent), test(b), b)
     side = 0
@@ -512,7 +573,7 @@ def _locate(c: _Continuer, a: _Point, b: _Point, test: Callable[[_Point], float]
         res = c.correct(a.y + ds * a.tangent, a.tangent, A)
         if res is None:
             break
-        trial = c.point(res[0], a.tangent, res[1], a.s + ds, False, res[2])
+        trial = c.point(res, a.tangent, a.s + ds, False)
         ft = test(trial)
         best = trial
         if (ft > 0) == (f0 > 0):
@@ -556,7 +617,7 @@ def _extrapolate(points: Sequence[_Point], cur: _Point, p_target: float,
 def continue_branch(family: Family, z0: np.ndarray, p0: float, requested: Sequence[float],
                     scale: np.ndarray, *, options: ContinuationOptions | None = None,
                     inactive: np.ndarray | None = None,
-                    sample: Callable[[np.ndarray, float], BranchPoint] | None = None,
+                    sample: Callable[..., BranchPoint] | None = None,
                     direction: float = 1.0) -> ContinuationResult:
     """Continue the orbit z0 at p0 (a fixed point of family.at(p0), to be corrected here)
     in the parameter family.name towards increasing p (direction > 0) or decreasing p,
@@ -570,7 +631,7 @@ def continue_branch(family: Family, z0: np.ndarray, p0: float, requested: Sequen
         p_scale = opts.parameter_scale or 1.0
     else:
         p_scale = opts.parameter_scale or max(abs(p0) * 1e-2, 1e-3)
-    samp = sample or (lambda z, p: None)   # type: ignore[return-value]
+    samp = sample or (lambda z, p, got=None: None)   # type: ignore[return-value]
     c = _Continuer(family, np.asarray(z0, float), float(p0), scale, p_scale, opts,
                    inactive, samp)
     n = c.n
@@ -580,11 +641,13 @@ def continue_branch(family: Family, z0: np.ndarray, p0: float, requested: Sequen
     # the start: corrected at fixed p0 from z0 with a fresh Jacobian
     first_flow = flow(family, np.asarray(z0, float), float(p0), scale, p_scale, opts,
                       inactive)
-    res = c.correct(c.y0, e_p, c.jacobian(first_flow))
+    start_req = bool(np.any(req == p0))
+    res = c.correct(c.y0, e_p, c.jacobian(first_flow), sampled=start_req)
     if res is None:
         raise RuntimeError(f"continuation: the start at {family.name} = {p0:g} did not "
                            "converge")
-    cur = c.point(res[0], sgn * e_p, res[1], 0.0, bool(np.any(req == p0)), res[2])
+    cur = c.point(res, sgn * e_p, 0.0, start_req)
+    stale = 0                      # points since the last refreshed monodromy
     branch: list[tuple[_Point, bool]] = [(cur, cur.requested)]
     bifs: list[tuple[BifurcationKind, _Point, tuple[float, float]]] = []
     ds = opts.ds
@@ -605,7 +668,7 @@ def continue_branch(family: Family, z0: np.ndarray, p0: float, requested: Sequen
     seen_lo = p_of(cur) <= lo + 1e-12
     seen_hi = p_of(cur) >= hi - 1e-12
     while len(branch) < opts.max_points:
-        A = c.jacobian(cur.fl)
+        A = cur.jac
         y_pred = cur.y + ds * cur.tangent
         p_a, p_pred = p_of(cur), float((y_pred * c.w)[-1])
         # land on a requested value within reach of a grown step
@@ -618,24 +681,30 @@ def continue_branch(family: Family, z0: np.ndarray, p0: float, requested: Sequen
             if y_pred is None:
                 y_pred = cur.y + frac * ds * cur.tangent
                 y_pred[-1] = target / c.w[-1]
-            res = c.correct(y_pred, e_p, A)
+            # the monodromy is refreshed (a variational flow at the orbit) every
+            # refresh_every points, and at every point where the last multipliers come
+            # within refresh_margin of the unit circle or the last correction was slow
+            fresh = (stale + 1 >= opts.refresh_every or cur.iterations >= opts.fast_iterations
+                     or float(np.max(np.abs(cur.mult))) > 1.0 - opts.refresh_margin)
+            res = c.correct(y_pred, e_p, A, fresh=fresh, sampled=True)
             is_req = True
         else:
-            res = c.correct(y_pred, cur.tangent, A)
+            res = c.correct(y_pred, cur.tangent, A, sampled=opts.sample_branch)
             is_req = False
         if res is None:
             ds *= 0.5
             if ds < opts.ds_min:
                 break
             continue
-        y_new, it, z_end = res
+        y_new, it = res.y, res.iterations
         secant = y_new - cur.y
         step_len = float(np.linalg.norm(secant))
         if step_len == 0.0:
             break
         # the new tangent is oriented along the secant (the direction of travel), not the
         # previous tangent, which a large step past a sharp resonance can turn by > 90 deg
-        new = c.point(y_new, secant / step_len, it, cur.s + step_len, is_req, z_end)
+        new = c.point(res, secant / step_len, cur.s + step_len, is_req, cur)
+        stale = 0 if new.fresh else stale + 1
         # requested values crossed without landing on them (near folds): correct there
         p_new = p_of(new)
         extra: list[_Point] = []
@@ -647,12 +716,11 @@ def continue_branch(family: Family, z0: np.ndarray, p0: float, requested: Sequen
             frac = (tgt - p_of(base)) / (p_new - p_of(base))
             y_guess = base.y + frac * (new.y - base.y)
             y_guess[-1] = tgt / c.w[-1]
-            r2 = c.correct(y_guess, e_p, c.jacobian(base.fl))
+            r2 = c.correct(y_guess, e_p, base.jac, sampled=True)
             if r2 is None:
                 break
-            extra.append(c.point(r2[0], base.tangent, r2[1],
-                                 base.s + float(np.linalg.norm(r2[0] - base.y)), True,
-                                 r2[2]))
+            extra.append(c.point(r2, base.tangent,
+                                 base.s + float(np.linalg.norm(r2.y - base.y)), True))
         for pt in extra:
             branch.append((pt, True))
         # test functions between cur and new
@@ -709,9 +777,9 @@ def continue_branch(family: Family, z0: np.ndarray, p0: float, requested: Sequen
 def _sampler(family: Family, speed_rpm: float, cvt_ratio: float | None, name: str,
              samples: int, params: Mapping[str, float] | None
              ) -> Callable[[np.ndarray, float], BranchPoint]:
-    def sample(z: np.ndarray, p: float) -> BranchPoint:
-        pm = family.at(p)
-        t, Z = pm.sample(z, samples)
+    def sample(z: np.ndarray, p: float,
+               got: tuple[np.ndarray, np.ndarray] | None = None) -> BranchPoint:
+        t, Z = got if got is not None else family.at(p).sample(z, samples)
         amp, max_abs, tmd = _amplitudes(family.states, (t, Z), cvt_ratio is not None)
         speed = p if name == "speed_rpm" else speed_rpm
         ratio = cvt_ratio

@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -57,6 +57,8 @@ class Flow:
     parameter: the name of p.
     evaluations: period integrations this flow cost (1 when the FMU integrates the
         variational equations, n + 2 by forward differences).
+    samples: (times (m + 1,) [s], states (m + 1, n)) of the orbit from z over the period,
+        as :meth:`PeriodMap.sample` gives them, when the flow was asked for samples.
     """
 
     z_end: np.ndarray
@@ -64,6 +66,7 @@ class Flow:
     d_parameter: np.ndarray
     parameter: str
     evaluations: int
+    samples: tuple[np.ndarray, np.ndarray] | None = None
 
 
 def state_names(identifier: str) -> list[str]:
@@ -286,16 +289,23 @@ class FmuPeriodMap(PeriodMap):
         self.instance.fmu.doStep(0.0, self.T)
         return np.array(self.instance.fmu.getReal(self._state_vrs))
 
-    def flow(self, z: np.ndarray, parameter: str = "speed_rpm") -> Flow:
+    def flow(self, z: np.ndarray, parameter: str = "speed_rpm", samples: int = 0) -> Flow:
         """P(z), dP/dz and dP/d``parameter`` from one period with the FMU's variational
         equations (solver_sensitivities) when it has them: speed_rpm from its
         speed_sensitivity outputs plus the change of the period, f(P(z)) dT/ds with
         dT/ds = -60 / s^2; cvt_ratio from ratio_sensitivity (0 where the ratio is clamped);
         any other parameter by a forward difference in that parameter alone (one more
-        period). Without sensitivity outputs: :meth:`PeriodMap.flow`."""
+        period). ``samples`` > 0: the same integration is stepped over the communication
+        points of :meth:`sample` (``samples`` equal steps) and the orbit there is returned
+        in Flow.samples. Without sensitivity outputs: :meth:`PeriodMap.flow` (and
+        :meth:`sample` for the samples)."""
         sens = self._sens
         if sens is None:
-            return super().flow(z, parameter)
+            fl = super().flow(z, parameter)
+            if samples > 0:
+                fl = replace(fl, samples=self.sample(z, samples),
+                             evaluations=fl.evaluations + 1)
+            return fl
         z = np.asarray(z, dtype=float)
         if z.shape != (len(self.states),):
             raise ValueError(f"z: {len(self.states)} states expected, got shape {z.shape}")
@@ -307,8 +317,13 @@ class FmuPeriodMap(PeriodMap):
             switches.append(sens.ratio_switch_vr)
         self._restart(z, switches)
         fmu = self.instance.fmu
-        fmu.doStep(0.0, self.T)
-        z_end = np.array(fmu.getReal(self._state_vrs))
+        sampled = None
+        if samples > 0:
+            sampled = self._stepped(z, samples)
+            z_end = sampled[1][-1].copy()
+        else:
+            fmu.doStep(0.0, self.T)
+            z_end = np.array(fmu.getReal(self._state_vrs))
         phi = np.array(fmu.getReal(sens.monodromy_vrs)).reshape(sens.n, sens.n)
         phi = phi[np.ix_(sens.index, sens.index)]
         if analytic:
@@ -324,10 +339,14 @@ class FmuPeriodMap(PeriodMap):
             dp = FD_STEP * max(abs(p), 1.0)
             d_par = (self.map_with(z, parameter, p + dp) - z_end) / ((p + dp) - p)
         return Flow(z_end=z_end, monodromy=phi, d_parameter=d_par, parameter=parameter,
-                    evaluations=self.evaluations - before)
+                    evaluations=self.evaluations - before, samples=sampled)
 
     def sample(self, z: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
         self._restart(z)
+        return self._stepped(z, n)
+
+    def _stepped(self, z: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Step the restarted instance over one period in n equal communication steps."""
         fmu = self.instance.fmu
         t = self.T * np.arange(n + 1) / n          # communication points t0 + i h
         out = np.empty((n + 1, len(self.states)))

@@ -453,8 +453,14 @@ class _Continuer:
         if isinstance(pm, FmuPeriodMap) and getattr(pm, "_sens", None) is not None \
                 and self.f.name != "inertance_kg":
             return pm.flow(z, parameter=self.f.name, samples=n)
-        fl = flow(self.f, z, p, self.w[:-1], self.w[-1], self.opts, self.inactive)
-        return replace(fl, samples=pm.sample(z, n)) if n else fl
+        if not n:
+            return flow(self.f, z, p, self.w[:-1], self.w[-1], self.opts, self.inactive)
+        # the sampled period first (the forward differences move the family to p + dp);
+        # its last state is P(z)
+        got = pm.sample(z, n)
+        fl = flow(self.f, z, p, self.w[:-1], self.w[-1], self.opts, self.inactive,
+                  np.asarray(got[1][-1], float))
+        return replace(fl, samples=got, evaluations=fl.evaluations + 1)
 
     def correct(self, y_pred: np.ndarray, row: np.ndarray, A: np.ndarray, *,
                 fresh: bool = True, sampled: bool = False) -> _Corrected | None:

@@ -190,3 +190,44 @@ def test_frc_verb_writes_stability(tmp_path):
     head = (out / "frc.csv").read_text().splitlines()[0]
     assert head.startswith("speed_rpm,amplitude_m,stable,floquet_max")
     assert (out / "frc.png").stat().st_size > 0 and (out / "branch.csv").exists()
+
+
+def test_sampled_flow_is_the_sampled_period_and_the_flow():
+    """The corrector's last integration: one variational period stepped over the
+    amplitude's communication points gives the same samples as a plain sampled period and
+    the monodromy of the one-step flow (to the integrator's restarts at the points)."""
+    r = _ratio(7.2)
+    inst = fmus.Instance("CoupledRig")
+    try:
+        pm = FmuPeriodMap(inst, 197.0, {"cvt_ratio": r}, state_names("CoupledRig"))
+        z = np.zeros(len(pm.states))
+        for _ in range(40):
+            z = pm(z)
+        one, sampled = pm.flow(z), pm.flow(z, samples=48)
+        t, Z = pm.sample(z, 48)
+    finally:
+        inst.free()
+    assert one.samples is None and sampled.samples is not None
+    np.testing.assert_allclose(sampled.samples[0], t, rtol=0, atol=0)
+    np.testing.assert_allclose(sampled.samples[1], Z, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(sampled.z_end, Z[-1], rtol=0, atol=0)
+    scale = np.max(np.abs(one.monodromy))
+    np.testing.assert_allclose(sampled.monodromy, one.monodromy, rtol=0, atol=1e-4 * scale)
+
+
+def test_stale_monodromy_between_refreshes():
+    """refresh_every = 3: the same orbits and amplitudes; a point without its own flow
+    reports the multipliers of the last refreshed one, and stability agrees with the
+    refreshed-everywhere branch (every |mu| stays well inside the unit circle here)."""
+    speeds = np.linspace(210.0, 230.0, 11)
+    r = _ratio(7.2)
+    every = continue_frc(speeds, r)
+    some = continue_frc(speeds, r, options=ContinuationOptions(refresh_every=3))
+    np.testing.assert_allclose(some.amplitude_m, every.amplitude_m, rtol=1e-7, atol=0)
+    np.testing.assert_array_equal(some.stable, every.stable)
+    mus = [p.multipliers for p in some.first()]
+    repeated = sum(np.array_equal(a, b) for a, b in zip(mus, mus[1:], strict=False))
+    assert repeated >= 3                       # stale points carry the last multipliers
+    fresh = [p.floquet_max for p in every.first()]
+    stale = [p.floquet_max for p in some.first()]
+    assert np.max(np.abs(np.subtract(fresh, stale))) < 0.05

@@ -12,13 +12,17 @@ in its arclength s (docs/continuation.md):
   (z by the linear steady-state amplitudes, p by ``parameter_scale``);
 - corrector: Newton on G(y) = [P(z; p) - z, t . (y - y_pred)] (the pseudo-arclength
   condition), with the bordered Jacobian of the last point (chord) and Broyden rank-1 updates
-  of its top rows, until the scaled Newton step is below ``tol``; at a requested parameter
-  value the last row is e_p . (y - y_pred) = 0 instead (correction at fixed p), so the
-  requested values are hit exactly;
+  of its top rows, until the estimated error of the iterate is below ``tol``; the period
+  from it is then integrated once more as the variational flow (at requested values sampled
+  for the amplitude), whose Newton step with the fresh Jacobian must be below
+  ``accept_tol``; at a requested parameter value the last row is e_p . (y - y_pred) = 0
+  instead (correction at fixed p), so the requested values are hit exactly; the predictor
+  there is the cubic Hermite interpolant through the last two points and their tangents;
 - step control: the step grows by ``grow`` after a correction in <= ``fast_iterations``
   iterations, shrinks by ``shrink`` after a slow one, halves on failure, within
   [ds_min, ds_max];
-- at every point the monodromy M and dP/dp come from ``flow``: the FMU's variational
+- at every point (``refresh_every``) the monodromy M and dP/dp come from ``flow``: the
+  FMU's variational
   equations (FmuPeriodMap.flow, one period) where the FMU has them, else forward
   differences (one period per state plus one for the parameter). The Floquet multipliers
   are the eigenvalues of M; the point is ``stable`` when every |mu| < 1 - STABILITY_TOL

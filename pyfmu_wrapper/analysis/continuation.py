@@ -22,10 +22,10 @@ in its arclength s (docs/continuation.md):
   iterations, shrinks by ``shrink`` after a slow one, halves on failure, within
   [ds_min, ds_max];
 - at every point (``refresh_every``) the monodromy M and dP/dp come from ``flow``: the
-  FMU's variational
-  equations (FmuPeriodMap.flow, one period) where the FMU has them, else forward
-  differences (one period per state plus one for the parameter). The Floquet multipliers
-  are the eigenvalues of M; the point is ``stable`` when every |mu| < 1 - STABILITY_TOL
+  FMU's variational equations (FmuPeriodMap.flow, one period) where the FMU has them,
+  else forward differences (one period per state plus one for the parameter).
+  The Floquet multipliers are the eigenvalues of M; the point is ``stable`` when every
+  |mu| < 1 - STABILITY_TOL
   (marginal points count as unstable);
 - test functions: the parameter component of the tangent (a fold, saddle-node: a real
   multiplier crosses +1 and p turns), det(M - I) without a turn of p (a branch point, e.g.

@@ -27,28 +27,9 @@ void fmu_emit(const ModelInstance *comp, fmi2Status status, const char *category
                      out);
 }
 
-/* Validate instance pointer, interface kind and life state. */
-static int allowed(const ModelInstance *comp, const char *fn, int mask, int kinds) {
-    if (!comp) return 0;
-    if (comp->s.magic != STATE_MAGIC) return 0;
-    if (kinds == ME_ONLY && comp->s.is_cosim) {
-        fmu_error(comp, "%s: not available, instance was instantiated for Co-Simulation", fn);
-        return 0;
-    }
-    if (kinds == CS_ONLY && !comp->s.is_cosim) {
-        fmu_error(comp, "%s: not available, instance was instantiated for Model Exchange", fn);
-        return 0;
-    }
-    if (!(comp->s.life & mask)) {
-        fmu_error(comp, "%s: illegal call in state %s", fn, core_life_name(comp->s.life));
-        return 0;
-    }
-    return 1;
-}
-
 #define CHECK(fn, mask, kinds)                                              \
     ModelInstance *comp = (ModelInstance *)c;                               \
-    if (!allowed(comp, fn, mask, kinds)) return fmi2Error
+    if (!core_allowed(comp, fn, mask, kinds)) return fmi2Error
 
 #define CHECK_ARRAY(fn, ptr, n)                                             \
     if ((n) > 0 && !(ptr)) return fmu_error(comp, "%s: NULL array", fn)

@@ -28,27 +28,9 @@ void fmu_emit(const ModelInstance *comp, fmi2Status status, const char *category
 /* ---------- state checks (FMI 3.0 sec 3.2 Model Exchange, sec 4.2 Co-Simulation without
  * Event Mode) ---------- */
 
-/* Validate instance pointer, interface kind and life state. */
-static int allowed_kind(const ModelInstance *comp, const char *fn, int mask, int kinds) {
-    if (!comp || comp->s.magic != STATE_MAGIC) return 0;
-    if (kinds == ME_ONLY && comp->s.is_cosim) {
-        fmu_error(comp, "%s: not available, instance was instantiated for Co-Simulation", fn);
-        return 0;
-    }
-    if (kinds == CS_ONLY && !comp->s.is_cosim) {
-        fmu_error(comp, "%s: not available, instance was instantiated for Model Exchange", fn);
-        return 0;
-    }
-    if (!(comp->s.life & mask)) {
-        fmu_error(comp, "%s: illegal call in state %s", fn, core_life_name(comp->s.life));
-        return 0;
-    }
-    return 1;
-}
-
 #define CHECK_KIND(fn, mask, kinds)                         \
     ModelInstance *comp = (ModelInstance *)instance;        \
-    if (!allowed_kind(comp, fn, mask, kinds)) return fmi3Error
+    if (!core_allowed(comp, fn, mask, kinds)) return fmi3Error
 
 #define CHECK(fn, mask) CHECK_KIND(fn, mask, BOTH)
 #define CHECK_ME(fn, mask) CHECK_KIND(fn, mask, ME_ONLY)

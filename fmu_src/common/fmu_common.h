@@ -122,6 +122,10 @@ int core_input_index(unsigned vr);
  * modelDescription.xml, or -1 */
 int core_unknown_category(const char *const categories[], size_t n);
 const char *core_life_name(int life);
+/* 1 if fn may be called on comp now: comp is a live instance, of the interface kind kinds
+ * (ME_ONLY, CS_ONLY, BOTH) and in one of the life states of mask; else 0 (logged when comp
+ * is an instance) */
+int core_allowed(const ModelInstance *comp, const char *fn, int mask, int kinds);
 /* 1 if an instance may be created: the instance name is given and token (the GUID /
  * instantiationToken, named token_name in the message) is MODEL_GUID; else 0, logged
  * through the stand-in instance tmp */

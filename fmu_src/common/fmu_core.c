@@ -111,6 +111,23 @@ const char *core_life_name(int life) {
     }
 }
 
+int core_allowed(const ModelInstance *comp, const char *fn, int mask, int kinds) {
+    if (!comp || comp->s.magic != STATE_MAGIC) return 0;
+    if (kinds == ME_ONLY && comp->s.is_cosim) {
+        fmu_error(comp, "%s: not available, instance was instantiated for Co-Simulation", fn);
+        return 0;
+    }
+    if (kinds == CS_ONLY && !comp->s.is_cosim) {
+        fmu_error(comp, "%s: not available, instance was instantiated for Model Exchange", fn);
+        return 0;
+    }
+    if (!(comp->s.life & mask)) {
+        fmu_error(comp, "%s: illegal call in state %s", fn, core_life_name(comp->s.life));
+        return 0;
+    }
+    return 1;
+}
+
 void core_reset(ModelInstance *comp) {
     int is_cosim = comp->s.is_cosim;
     memset(&comp->s, 0, sizeof comp->s);

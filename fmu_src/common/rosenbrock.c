@@ -68,85 +68,6 @@ static void lu_solve(int n, const double *a, const int *piv, double *b) {
     }
 }
 
-int ros_integrate(RosRhs rhs, const void *ctx, int n, double *y, double t0, double t1,
-                  double *h_io, RosOptions *opt) {
-    double f[ROS_MAX_N], J[ROS_MAX_N * ROS_MAX_N], ft[ROS_MAX_N], G[ROS_MAX_N * ROS_MAX_N];
-    double K[S][ROS_MAX_N], Y[ROS_MAX_N], ynew[ROS_MAX_N];
-    int piv[ROS_MAX_N];
-    double t = t0;
-    const double span = t1 - t0;
-    double h = *h_io;
-    if (!(h > 0.0) || !isfinite(h)) h = span * 1e-3;
-    if (opt->h_max > 0.0 && h > opt->h_max) h = opt->h_max;
-    long steps = 0;
-    int reject_streak = 0;
-
-    while (t < t1) {
-        /* end exactly on t1; stretch by up to 10 % rather than leave a sliver */
-        double h_try = h;
-        int last = 0;
-        if (t + 1.1 * h_try >= t1) { h_try = t1 - t; last = 1; }
-        if (h_try <= 1e-14 * fmax(1.0, fabs(t))) return -1;
-        if (++steps > opt->max_steps) return -2;
-
-        rhs(ctx, t, y, f, J, ft);
-        for (int i = 0; i < n * n; i++) G[i] = -J[i];
-        for (int i = 0; i < n; i++) G[i * n + i] += 1.0 / (h_try * GAMMA);
-        if (lu_factor(n, G, piv) != 0) return -3;
-
-        for (int s = 0; s < S; s++) {
-            double fs[ROS_MAX_N];
-            if (s == 0) {
-                memcpy(fs, f, sizeof(double) * (size_t)n);
-            } else {
-                for (int i = 0; i < n; i++) {
-                    double acc = y[i];
-                    for (int j = 0; j < s; j++) acc += A[s][j] * K[j][i];
-                    Y[i] = acc;
-                }
-                rhs(ctx, t + ALPHA[s] * h_try, Y, fs, NULL, NULL);
-            }
-            for (int i = 0; i < n; i++) {
-                double acc = fs[i] + h_try * GAMMA_I[s] * ft[i];
-                for (int j = 0; j < s; j++) acc += (C[s][j] / h_try) * K[j][i];
-                K[s][i] = acc;
-            }
-            lu_solve(n, G, piv, K[s]);
-        }
-        double enorm = 0.0;
-        int finite = 1;
-        for (int i = 0; i < n; i++) {
-            double acc = y[i], e = 0.0;
-            for (int s = 0; s < S; s++) { acc += M[s] * K[s][i]; e += E[s] * K[s][i]; }
-            ynew[i] = acc;
-            if (!isfinite(acc)) finite = 0;
-            double sc = opt->atol + opt->rtol * fmax(fabs(y[i]), fabs(acc));
-            enorm += (e / sc) * (e / sc);
-        }
-        enorm = sqrt(enorm / n);
-        if (!finite || !isfinite(enorm)) enorm = 1e10;
-
-        double fac = 0.9 * pow(fmax(enorm, 1e-12), -1.0 / ELO);
-        if (enorm <= 1.0) {
-            memcpy(y, ynew, sizeof(double) * (size_t)n);
-            t = last ? t1 : t + h_try;
-            opt->n_steps++;
-            reject_streak = 0;
-            double grow = fmin(6.0, fmax(0.2, fac));
-            /* keep the unclipped step for the next call when the last step was clipped */
-            if (!(last && h_try < h)) h = h_try * grow;
-        } else {
-            opt->n_rejected++;
-            reject_streak++;
-            h = h_try * fmin(1.0, fmax(0.1, fac));
-            if (reject_streak > 50 && !finite) return -4;
-        }
-        if (opt->h_max > 0.0 && h > opt->h_max) h = opt->h_max;
-    }
-    *h_io = h;
-    return 0;
-}
-
 /* ---- sensitivities (rosenbrock.h) ---- */
 
 typedef struct {
@@ -318,13 +239,61 @@ static int sens_step(const SensCtx *c, double t, double h, const double *y, cons
 #undef SENS_CASE
 }
 
-int ros_integrate_sens(RosRhs rhs, const void *ctx, int n, double *y, double t0, double t1,
-                       double *h_io, RosOptions *opt, RosSensitivity *sens) {
-    SensCtx c = {rhs, ctx, n, n + sens->np, sens};
+/* the stage loop of one step of size h from (t, y), f = f(t, y), ft = df/dt there, G
+ * factored: K_s for s = 0..S-1; stage points into Ys[s] (Ys[0] left unset), with Jz and Fz
+ * not NULL also J and df/dt at the stage points s > 0 */
+static void ros_stages(RosRhs rhs, const void *ctx, int n, double t, double h,
+                       const double *y, const double *f, const double *ft, const double *G,
+                       const int *piv, double K[S][ROS_MAX_N], double Ys[S][ROS_MAX_N],
+                       double Jz[S][ROS_MAX_N * ROS_MAX_N], double Fz[S][ROS_MAX_N]) {
+    for (int s = 0; s < S; s++) {
+        double fs[ROS_MAX_N];
+        if (s == 0) {
+            memcpy(fs, f, sizeof(double) * (size_t)n);
+        } else {
+            for (int i = 0; i < n; i++) {
+                double acc = y[i];
+                for (int j = 0; j < s; j++) acc += A[s][j] * K[j][i];
+                Ys[s][i] = acc;
+            }
+            rhs(ctx, t + ALPHA[s] * h, Ys[s], fs, Jz ? Jz[s] : NULL, Fz ? Fz[s] : NULL);
+        }
+        for (int i = 0; i < n; i++) {
+            double acc = fs[i] + h * GAMMA_I[s] * ft[i];
+            for (int j = 0; j < s; j++) acc += (C[s][j] / h) * K[j][i];
+            K[s][i] = acc;
+        }
+        lu_solve(n, G, piv, K[s]);
+    }
+}
+
+/* ynew = y + sum_s m_s K_s; returns the RMS error norm of sum_s e_s K_s (1e10 if anything
+ * is not finite) and sets *finite to whether ynew is */
+static double ros_error(int n, const double *y, const double K[S][ROS_MAX_N],
+                        const RosOptions *opt, double *ynew, int *finite) {
+    double enorm = 0.0;
+    *finite = 1;
+    for (int i = 0; i < n; i++) {
+        double acc = y[i], e = 0.0;
+        for (int s = 0; s < S; s++) { acc += M[s] * K[s][i]; e += E[s] * K[s][i]; }
+        ynew[i] = acc;
+        if (!isfinite(acc)) *finite = 0;
+        double sc = opt->atol + opt->rtol * fmax(fabs(y[i]), fabs(acc));
+        enorm += (e / sc) * (e / sc);
+    }
+    enorm = sqrt(enorm / n);
+    if (!*finite || !isfinite(enorm)) enorm = 1e10;
+    return enorm;
+}
+
+/* ros_integrate, and with c not NULL ros_integrate_sens: the states' arithmetic is the same
+ * operation for operation either way; c adds one sens_step per accepted step */
+static int ros_drive(RosRhs rhs, const void *ctx, int n, double *y, double t0, double t1,
+                     double *h_io, RosOptions *opt, const SensCtx *c) {
     double f[ROS_MAX_N], J[ROS_MAX_N * ROS_MAX_N], ft[ROS_MAX_N], G[ROS_MAX_N * ROS_MAX_N];
     double K[S][ROS_MAX_N], Ys[S][ROS_MAX_N], ynew[ROS_MAX_N];
-    double Jz[S][ROS_MAX_N * ROS_MAX_N];  /* J at the stage points */
-    double Fz[S][ROS_MAX_N];              /* df/dt at the stage points */
+    double Jz[S][ROS_MAX_N * ROS_MAX_N];  /* J at the stage points (sensitivities only) */
+    double Fz[S][ROS_MAX_N];              /* df/dt at the stage points (sensitivities only) */
     int piv[ROS_MAX_N];
     double t = t0;
     const double span = t1 - t0;
@@ -334,9 +303,8 @@ int ros_integrate_sens(RosRhs rhs, const void *ctx, int n, double *y, double t0,
     long steps = 0;
     int reject_streak = 0;
 
-    /* the states: ros_integrate's arithmetic operation for operation (stage points kept);
-     * S: one sens_step per accepted step */
     while (t < t1) {
+        /* end exactly on t1; stretch by up to 10 % rather than leave a sliver */
         double h_try = h;
         int last = 0;
         if (t + 1.1 * h_try >= t1) { h_try = t1 - t; last = 1; }
@@ -348,53 +316,31 @@ int ros_integrate_sens(RosRhs rhs, const void *ctx, int n, double *y, double t0,
         for (int i = 0; i < n; i++) G[i * n + i] += 1.0 / (h_try * GAMMA);
         if (lu_factor(n, G, piv) != 0) return -3;
 
-        memcpy(Ys[0], y, sizeof(double) * (size_t)n);
-        memcpy(Jz[0], J, sizeof(double) * (size_t)(n * n));
-        memcpy(Fz[0], ft, sizeof(double) * (size_t)n);
-        for (int s = 0; s < S; s++) {
-            double fs[ROS_MAX_N];
-            if (s == 0) {
-                memcpy(fs, f, sizeof(double) * (size_t)n);
-            } else {
-                for (int i = 0; i < n; i++) {
-                    double acc = y[i];
-                    for (int j = 0; j < s; j++) acc += A[s][j] * K[j][i];
-                    Ys[s][i] = acc;
-                }
-                rhs(ctx, t + ALPHA[s] * h_try, Ys[s], fs, Jz[s], Fz[s]);
-            }
-            for (int i = 0; i < n; i++) {
-                double acc = fs[i] + h_try * GAMMA_I[s] * ft[i];
-                for (int j = 0; j < s; j++) acc += (C[s][j] / h_try) * K[j][i];
-                K[s][i] = acc;
-            }
-            lu_solve(n, G, piv, K[s]);
+        if (c) {
+            memcpy(Ys[0], y, sizeof(double) * (size_t)n);
+            memcpy(Jz[0], J, sizeof(double) * (size_t)(n * n));
+            memcpy(Fz[0], ft, sizeof(double) * (size_t)n);
         }
-        double enorm = 0.0;
-        int finite = 1;
-        for (int i = 0; i < n; i++) {
-            double acc = y[i], e = 0.0;
-            for (int s = 0; s < S; s++) { acc += M[s] * K[s][i]; e += E[s] * K[s][i]; }
-            ynew[i] = acc;
-            if (!isfinite(acc)) finite = 0;
-            double sc = opt->atol + opt->rtol * fmax(fabs(y[i]), fabs(acc));
-            enorm += (e / sc) * (e / sc);
-        }
-        enorm = sqrt(enorm / n);
-        if (!finite || !isfinite(enorm)) enorm = 1e10;
+        ros_stages(rhs, ctx, n, t, h_try, y, f, ft, G, piv, K, Ys, c ? Jz : NULL,
+                   c ? Fz : NULL);
+        int finite;
+        const double enorm = ros_error(n, y, (const double (*)[ROS_MAX_N])K, opt, ynew, &finite);
 
         double fac = 0.9 * pow(fmax(enorm, 1e-12), -1.0 / ELO);
         if (enorm <= 1.0) {
-            const int rc = sens_step(&c, t, h_try, y, f, (const double (*)[ROS_MAX_N])Ys,
-                                     (const double (*)[ROS_MAX_N])K,
-                                     (const double (*)[ROS_MAX_N * ROS_MAX_N])Jz,
-                                     (const double (*)[ROS_MAX_N])Fz);
-            if (rc != 0) return rc;
+            if (c) {
+                const int rc = sens_step(c, t, h_try, y, f, (const double (*)[ROS_MAX_N])Ys,
+                                         (const double (*)[ROS_MAX_N])K,
+                                         (const double (*)[ROS_MAX_N * ROS_MAX_N])Jz,
+                                         (const double (*)[ROS_MAX_N])Fz);
+                if (rc != 0) return rc;
+            }
             memcpy(y, ynew, sizeof(double) * (size_t)n);
             t = last ? t1 : t + h_try;
             opt->n_steps++;
             reject_streak = 0;
             double grow = fmin(6.0, fmax(0.2, fac));
+            /* keep the unclipped step for the next call when the last step was clipped */
             if (!(last && h_try < h)) h = h_try * grow;
         } else {
             opt->n_rejected++;
@@ -406,4 +352,15 @@ int ros_integrate_sens(RosRhs rhs, const void *ctx, int n, double *y, double t0,
     }
     *h_io = h;
     return 0;
+}
+
+int ros_integrate(RosRhs rhs, const void *ctx, int n, double *y, double t0, double t1,
+                  double *h_io, RosOptions *opt) {
+    return ros_drive(rhs, ctx, n, y, t0, t1, h_io, opt, NULL);
+}
+
+int ros_integrate_sens(RosRhs rhs, const void *ctx, int n, double *y, double t0, double t1,
+                       double *h_io, RosOptions *opt, RosSensitivity *sens) {
+    SensCtx c = {rhs, ctx, n, n + sens->np, sens};
+    return ros_drive(rhs, ctx, n, y, t0, t1, h_io, opt, &c);
 }

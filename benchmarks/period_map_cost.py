@@ -31,7 +31,13 @@ import numpy as np
 
 from benchmarks import results
 from pyfmu_wrapper import fmus
-from pyfmu_wrapper.analysis.period_map import FmuPeriodMap, PeriodMap, state_names
+from pyfmu_wrapper.analysis.period_map import (
+    FmuPeriodMap,
+    PeriodMap,
+    central_monodromy,
+    central_parameter,
+    state_names,
+)
 from pyfmu_wrapper.relations import ratio_for_inertance
 
 INERTANCE_KG = 7.2
@@ -63,18 +69,9 @@ def flow_errors(ident: str, speed: float, fixed: dict, z: np.ndarray,
     """Relative errors of the flows against central differences at solver_rtol 1e-12."""
     with fmus.Instance(ident) as inst:
         ref = FmuPeriodMap(inst, speed, {**fixed, "solver_rtol": 1e-12}, state_names(ident))
-        n = len(z)
         nom = np.maximum(np.abs(z), 1e-6)
-        phi = np.empty((n, n))
-        for j in range(n):
-            d = 1e-5 * nom[j]
-            zp, zm = z.copy(), z.copy()
-            zp[j] += d
-            zm[j] -= d
-            phi[:, j] = (ref(zp) - ref(zm)) / (zp[j] - zm[j])
-        ds = 1e-5 * speed
-        dps = (ref.map_with(z, "speed_rpm", speed + ds) -
-               ref.map_with(z, "speed_rpm", speed - ds)) / (2 * ds)
+        phi = central_monodromy(ref, z, nom)
+        dps = central_parameter(ref, z, "speed_rpm")
     w = nom[None, :] / nom[:, None]
     out = {}
     for kind, flow in flows.items():

@@ -17,6 +17,7 @@ import pytest
 from pyfmu_wrapper import fmus
 from pyfmu_wrapper.analysis import steady_state as ss
 from pyfmu_wrapper.apps.diagnosis import data, effects, fitting, report
+from tests.diagnosis_json import assert_documented_keys
 from tests.reference import rig_emulator as em
 
 
@@ -109,14 +110,8 @@ def test_diagnosis_finds_withheld_effect(tmp_path: Path, effect: str, magnitude:
                     effects=("ratio_offset", "support_friction"))
     saved = json.loads((tmp_path / "out" / "diagnosis.json").read_text())
     assert saved == js
-    assert set(js) == {"noise_floor_rms_log", "gap", "calibration", "candidates", "verdict"}
+    assert_documented_keys(js)
     assert set(js["gap"]) == {"rms_log", "where"}
-    assert js["calibration"] == {}
-    assert set(js["verdict"]) == {"effect", "effects", "confidence", "heldout_rms_log_after",
-                                  "shrink"}
-    for c in js["candidates"]:
-        assert set(c) == {"effect", "parameters", "shape", "heldout_rms_log_before",
-                          "heldout_rms_log_after", "shrink", "weight"}
     assert sum(c["weight"] for c in js["candidates"]) <= 1.0 + 1e-12
     assert js["verdict"]["effects"] == ([] if effect == "none" else [effect])
     assert 0.0 <= js["verdict"]["confidence"] <= 1.0

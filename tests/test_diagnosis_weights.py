@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from pyfmu_wrapper.apps.diagnosis import data, fitting, report, weights
+from tests.diagnosis_json import assert_documented_keys
 
 SIG = 0.035
 
@@ -205,13 +206,8 @@ def test_json_has_exactly_the_documented_keys_and_the_report_the_confidence(
     res = _result(tmp_path, kind)
     js = report.write_outputs(res, tmp_path / "out")
     assert json.loads((tmp_path / "out" / "diagnosis.json").read_text()) == js
-    assert set(js) == {"noise_floor_rms_log", "gap", "calibration", "candidates", "verdict"}
-    assert js["calibration"] == {}
-    assert set(js["verdict"]) == {"effect", "effects", "confidence", "heldout_rms_log_after",
-                                  "shrink"}
+    assert_documented_keys(js)
     for c in js["candidates"]:
-        assert set(c) == {"effect", "parameters", "shape", "heldout_rms_log_before",
-                          "heldout_rms_log_after", "shrink", "weight"}
         assert c["shape"] == {}
     v = js["verdict"]
     w_none = 1.0 - sum(c["weight"] for c in js["candidates"])

@@ -20,6 +20,8 @@ from pyfmu_wrapper.analysis.period_map import (
     CosimPeriodMap,
     FmuPeriodMap,
     PeriodMap,
+    central_monodromy,
+    central_parameter,
     state_names,
 )
 
@@ -48,24 +50,6 @@ def scales(z: np.ndarray, pm: PeriodMap) -> np.ndarray:
     nominal = {v.name: float(v.nominal) if v.nominal else 1.0 for v in md.modelVariables}
     return np.array([max(abs(float(z[i])), 1e-3 * nominal.get(s, 1.0))
                      for i, s in enumerate(pm.states)])
-
-
-def central_monodromy(pm: FmuPeriodMap, z: np.ndarray, nom: np.ndarray) -> np.ndarray:
-    n = len(z)
-    phi = np.empty((n, n))
-    for j in range(n):
-        d = 1e-5 * nom[j]
-        zp, zm = z.copy(), z.copy()
-        zp[j] += d
-        zm[j] -= d
-        phi[:, j] = (pm(zp) - pm(zm)) / (zp[j] - zm[j])
-    return phi
-
-
-def central_parameter(pm: FmuPeriodMap, z: np.ndarray, parameter: str) -> np.ndarray:
-    p = pm.parameter_value(parameter)
-    d = 1e-5 * max(abs(p), 1.0)
-    return (pm.map_with(z, parameter, p + d) - pm.map_with(z, parameter, p - d)) / (2 * d)
 
 
 def scaled_error(a: np.ndarray, ref: np.ndarray, nom: np.ndarray) -> float:

@@ -468,3 +468,29 @@ class CosimPeriodMap(PeriodMap):
 
     def free(self) -> None:
         self.pair.free()
+
+
+#: relative step of :func:`central_monodromy` and :func:`central_parameter`
+CENTRAL_STEP = 1e-5
+
+
+def central_monodromy(pm: PeriodMap, z: np.ndarray, nominal: np.ndarray) -> np.ndarray:
+    """dP/dz at z by central differences, state j perturbed by ``CENTRAL_STEP * nominal[j]``
+    (2 n period maps): a reference for the monodromy of :meth:`PeriodMap.flow`."""
+    n = len(z)
+    phi = np.empty((n, n))
+    for j in range(n):
+        d = CENTRAL_STEP * nominal[j]
+        zp, zm = z.copy(), z.copy()
+        zp[j] += d
+        zm[j] -= d
+        phi[:, j] = (pm(zp) - pm(zm)) / (zp[j] - zm[j])
+    return phi
+
+
+def central_parameter(pm: PeriodMap, z: np.ndarray, parameter: str) -> np.ndarray:
+    """dP/dp at z for the parameter p by central differences, step
+    ``CENTRAL_STEP * max(|p|, 1)`` (2 period maps)."""
+    p = pm.parameter_value(parameter)
+    d = CENTRAL_STEP * max(abs(p), 1.0)
+    return (pm.map_with(z, parameter, p + d) - pm.map_with(z, parameter, p - d)) / (2 * d)

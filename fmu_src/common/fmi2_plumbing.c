@@ -432,14 +432,7 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx
         return fmu_error(comp, "fmi2GetDerivatives: nx = %zu, the model has %d states", nx,
                          N_STATES);
     CHECK_ARRAY("fmi2GetDerivatives", derivatives, nx);
-    double x[N_STATES > 0 ? N_STATES : 1];
-    core_gather_states(comp, x);
-    model_rhs(comp, comp->s.time, x, derivatives, NULL, NULL);
-    for (size_t i = 0; i < nx; i++)
-        if (!isfinite(derivatives[i]))
-            return fmu_error(comp, "fmi2GetDerivatives: %s = %g is not finite",
-                             VAR_INFO[DERIVATIVE_VRS[i]].name, derivatives[i]);
-    return fmi2OK;
+    return core_derivatives(comp, "fmi2GetDerivatives", derivatives, nx);
 }
 
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {

@@ -664,15 +664,7 @@ fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 
     CHECK_ME("fmi3GetContinuousStateDerivatives", STATE_GETTABLE);
     if (!check_nx(comp, "fmi3GetContinuousStateDerivatives", n)) return fmi3Error;
     CHECK_ARRAY("fmi3GetContinuousStateDerivatives", d, n);
-    double x[N_STATES > 0 ? N_STATES : 1];
-    core_gather_states(comp, x);
-    model_rhs(comp, comp->s.time, x, d, NULL, NULL);
-    for (size_t i = 0; i < n; i++)
-        if (!isfinite(d[i]))
-            return (fmi3Status)fmu_error(comp, "fmi3GetContinuousStateDerivatives: %s = %g is "
-                                               "not finite", VAR_INFO[DERIVATIVE_VRS[i]].name,
-                                         d[i]);
-    return fmi3OK;
+    return (fmi3Status)core_derivatives(comp, "fmi3GetContinuousStateDerivatives", d, n);
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 e[], size_t n) {

@@ -141,6 +141,9 @@ int core_check_set(const ModelInstance *comp, const char *fn, unsigned vr, VarTy
 int core_store(ModelInstance *comp, unsigned vr, double x); /* 1 if an input changed */
 void core_gather_states(const ModelInstance *comp, double *x);
 void core_scatter_states(ModelInstance *comp, const double *x);
+/* d (n = N_STATES entries) = the state derivatives now; fmi2Error (logged as "fn: <name> =
+ * <value> is not finite") if one is not finite, else fmi2OK */
+fmi2Status core_derivatives(const ModelInstance *comp, const char *fn, double *d, size_t n);
 /* 1 if state (an FMUstate pointer handed in by the importer) is a state of this model:
  * magic, size and GUID of the header; else 0, logged naming fn */
 int core_state_is_ours(const ModelInstance *comp, const char *fn, const void *state);

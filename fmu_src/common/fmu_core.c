@@ -236,6 +236,17 @@ void core_scatter_states(ModelInstance *comp, const double *x) {
         *(double *)((char *)&comp->s.v + VAR_INFO[STATE_VRS[i]].offset) = x[i];
 }
 
+fmi2Status core_derivatives(const ModelInstance *comp, const char *fn, double *d, size_t n) {
+    double x[N_STATES > 0 ? N_STATES : 1];
+    core_gather_states(comp, x);
+    model_rhs(comp, comp->s.time, x, d, NULL, NULL);
+    for (size_t i = 0; i < n; i++)
+        if (!isfinite(d[i]))
+            return fmu_error(comp, "%s: %s = %g is not finite", fn,
+                             VAR_INFO[DERIVATIVE_VRS[i]].name, d[i]);
+    return fmi2OK;
+}
+
 /* ---- FMU states: identity and validation ---- */
 
 /* The header is read field by field so that a block of another model (all models share

@@ -36,6 +36,7 @@ from pyfmu_wrapper.analysis.period_map import (
     PeriodMap,
     central_monodromy,
     central_parameter,
+    near_orbit,
     state_names,
 )
 from pyfmu_wrapper.relations import ratio_for_inertance
@@ -43,14 +44,6 @@ from pyfmu_wrapper.relations import ratio_for_inertance
 INERTANCE_KG = 7.2
 SPEEDS = (150.0, 200.0, 250.0)
 KINDS = ("map", "flow_variational", "flow_fd")
-
-
-def near_orbit(pm: PeriodMap, periods: int = 5) -> np.ndarray:
-    z = np.zeros(len(pm.states))
-    z[0] = 2e-3
-    for _ in range(periods):
-        z = pm(z)
-    return z
 
 
 def solver_steps(ident: str, speed: float, fixed: dict, z: np.ndarray,
@@ -147,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
     for speed in SPEEDS:
         with fmus.Instance(ident) as inst:
             pm = FmuPeriodMap(inst, speed, fixed, state_names(ident))
-            z = near_orbit(pm)
+            z = near_orbit(pm, 5)
             runs = {"map": pm.__call__, "flow_variational": pm.flow,
                     "flow_fd": lambda z, pm=pm: PeriodMap.flow(pm, z)}
             cpu = {k: 0.0 for k in KINDS}

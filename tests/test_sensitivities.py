@@ -22,6 +22,7 @@ from pyfmu_wrapper.analysis.period_map import (
     PeriodMap,
     central_monodromy,
     central_parameter,
+    near_orbit,
     state_names,
 )
 
@@ -34,15 +35,6 @@ def period_map(ident: str, speed: float, fixed: dict, rtol: float) -> FmuPeriodM
     inst = fmus.Instance(ident)
     return FmuPeriodMap(inst, speed, {**fixed, "solver_rtol": rtol}, state_names(ident),
                         owns_instance=True)
-
-
-def near_orbit(pm: PeriodMap, periods: int = 4) -> np.ndarray:
-    """A state on the way to the steady orbit: a few periods from rest with an offset."""
-    z = np.zeros(len(pm.states))
-    z[0] = 2e-3
-    for _ in range(periods):
-        z = pm(z)
-    return z
 
 
 def scales(z: np.ndarray, pm: PeriodMap) -> np.ndarray:
@@ -70,7 +62,7 @@ def check_flow(ident: str, speed: float, fixed: dict, parameters: tuple[str, ...
     ref = period_map(ident, speed, fixed, TIGHT)
     sens = period_map(ident, speed, fixed, SENS_RTOL)
     try:
-        z = near_orbit(ref)
+        z = near_orbit(ref, 4)
         nom = scales(z, ref)
         phi_ref = central_monodromy(ref, z, nom)
         for parameter in parameters:
@@ -118,7 +110,7 @@ def test_main_structure_flow_matches_central_differences() -> None:
 def test_other_parameter_falls_back_to_a_difference_in_that_parameter() -> None:
     pm = period_map("CoupledRig", 215.0, {"cvt_ratio": 1.0}, SENS_RTOL)
     try:
-        z = near_orbit(pm)
+        z = near_orbit(pm, 4)
         flow = pm.flow(z, "main_damping")
         assert flow.evaluations == 2            # the variational period + one difference
         fd = PeriodMap.flow(pm, z, "main_damping")
@@ -235,7 +227,7 @@ def test_forward_difference_flow_of_any_map() -> None:
     accuracy of forward differences."""
     pm = period_map("CoupledRig", 215.0, {"cvt_ratio": 1.0}, SENS_RTOL)
     try:
-        z = near_orbit(pm)
+        z = near_orbit(pm, 4)
         fd = PeriodMap.flow(pm, z, "speed_rpm")
         var = pm.flow(z, "speed_rpm")
         assert fd.evaluations == 6
@@ -259,7 +251,7 @@ def test_co_simulated_pair_flow_by_forward_differences() -> None:
     pair = CosimPeriodMap(215.0, 1.0, {}, 1e-3, None)
     rig = period_map("CoupledRig", 215.0, {"cvt_ratio": 1.0}, 1e-8)
     try:
-        z = near_orbit(pair)
+        z = near_orbit(pair, 4)
         fd = pair.flow(z)
         var = rig.flow(z)
         assert fd.evaluations == 6

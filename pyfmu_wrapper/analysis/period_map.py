@@ -470,6 +470,16 @@ class CosimPeriodMap(PeriodMap):
         self.pair.free()
 
 
+def near_orbit(pm: PeriodMap, periods: int) -> np.ndarray:
+    """A state on the way to the steady orbit: ``periods`` period maps from rest with
+    x = 2 mm."""
+    z = np.zeros(len(pm.states))
+    z[0] = 2e-3
+    for _ in range(periods):
+        z = pm(z)
+    return z
+
+
 #: relative step of :func:`central_monodromy` and :func:`central_parameter`
 CENTRAL_STEP = 1e-5
 

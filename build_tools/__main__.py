@@ -47,7 +47,8 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                     help="skip the FMI 3.0 variants (<out>/fmus/fmi3/) and <out>/CoupledRig.ssp")
     ap.add_argument("--cross-check", type=Path, default=None, metavar="DIR",
                     help="also export the FMI 2.0 FMUs in the FMI cross-check layout under "
-                         "DIR (fmus/2.0/{cs,me}/<platform>/tmd-cvt/<version>/<model>/)")
+                         "DIR (fmus/2.0/{cs,me}/<platform>/tmd-cvt/<version>/<model>/; "
+                         "default: no export)")
     ap.add_argument("--fmucheck", default=os.environ.get("FMUCHECK"), metavar="EXE",
                     help="FMI Compliance Checker for --cross-check (default: $FMUCHECK; "
                          "without it no _cc.log is written)")

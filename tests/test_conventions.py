@@ -151,7 +151,7 @@ def test_the_convention_reaches_the_simulation_of_rig(tmp_path):
 def test_runup_verb_states_the_convention(tmp_path):
     out = tmp_path / "runup"
     assert cli.main(["runup", "--out", str(out), "--duration", "2", "--hold", "0.5",
-                     "--tail", "0.5", "--lo", "215", "--hi", "225", "--no-progress",
+                     "--tail", "0.5", "--lo", "215", "--hi", "225", "--quiet",
                      "--convention", "paper_scale"]) == 0
     for name in ("runup.json", "runup_details.json"):
         stated(json.loads((out / name).read_text()), "paper_scale")

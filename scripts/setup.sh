@@ -44,7 +44,8 @@ SOURCES_STAMP=build/.setup-sources.sha256
 # the outputs of `python -m build_tools` that must exist
 BUILT=(build/fmus/TMDCVT.fmu build/fmus/MainStructure.fmu build/fmus/CoupledRig.fmu
        build/fmus/CVTController.fmu build/fmus/RigEffects.fmu build/fmus/fmi3/TMDCVT.fmu
-       build/fmus/fmi3/MainStructure.fmu build/fmus/fmi3/CoupledRig.fmu build/CoupledRig.ssp)
+       build/fmus/fmi3/MainStructure.fmu build/fmus/fmi3/CoupledRig.fmu
+       build/fmus/fmi3/CVTController.fmu build/fmus/fmi3/RigEffects.fmu build/CoupledRig.ssp)
 
 pyproject_hash() { sha256sum pyproject.toml | cut -d' ' -f1; }
 sources_hash() {

@@ -56,6 +56,7 @@ from .period_map import (
     Flow,
     FmuPeriodMap,
     PeriodMap,
+    setting_inputs,
     state_names,
 )
 from .steady_state import (
@@ -309,11 +310,7 @@ def fmu_family(name: str, identifier: str, speed_rpm: float, cvt_ratio: float | 
         if own:
             inst.free()
         raise KeyError(f"parameter: {identifier} has no variable {name!r}")
-    base = dict(pool)
-    if cvt_ratio is None:
-        base["tmd_force"] = 0.0
-    else:
-        base["cvt_ratio"] = float(cvt_ratio)
+    base = setting_inputs(pool, cvt_ratio)
     states = state_names(identifier)
 
     def make(p: float) -> PeriodMap:

@@ -69,6 +69,17 @@ class Flow:
     samples: tuple[np.ndarray, np.ndarray] | None = None
 
 
+def setting_inputs(pool: Mapping[str, float], cvt_ratio: float | None) -> dict[str, float]:
+    """``pool`` plus the TMD setting of a period map: ``cvt_ratio``, or without the TMD
+    (``cvt_ratio`` None) a zero ``tmd_force``."""
+    fixed = dict(pool)
+    if cvt_ratio is None:
+        fixed["tmd_force"] = 0.0
+    else:
+        fixed["cvt_ratio"] = float(cvt_ratio)
+    return fixed
+
+
 def state_names(identifier: str) -> list[str]:
     """Continuous states of an FMU, from its model description's derivatives."""
     md = fmus.info(identifier).md

@@ -53,7 +53,14 @@ import numpy as np
 
 from .. import fmus, limits
 from ..relations import forcing_frequency, linear_steady_state
-from .period_map import CORE_STATES, CosimPeriodMap, FmuPeriodMap, PeriodMap, state_names
+from .period_map import (
+    CORE_STATES,
+    CosimPeriodMap,
+    FmuPeriodMap,
+    PeriodMap,
+    setting_inputs,
+    state_names,
+)
 
 DEFAULT_RTOL = 1e-6
 # sample the orbit (for the amplitude) only at iterates predicted to be the last: those
@@ -393,11 +400,7 @@ def _period_map(path: str, ident: str, speed_rpm: float, cvt_ratio: float | None
         instance = fmus.Instance(ident)
     elif instance.info.md.modelName != fmus.info(ident).md.modelName:
         raise ValueError(f"instance is a {instance.info.md.modelName}, not {ident}")
-    fixed = dict(pool)
-    if cvt_ratio is None:
-        fixed["tmd_force"] = 0.0
-    else:
-        fixed["cvt_ratio"] = float(cvt_ratio)
+    fixed = setting_inputs(pool, cvt_ratio)
     try:
         return FmuPeriodMap(instance, speed_rpm, fixed, state_names(ident),
                             owns_instance=own)

@@ -21,8 +21,12 @@ from pyfmu_wrapper.analysis.continuation import (
     continue_frc,
     continue_parameter,
 )
-from pyfmu_wrapper.analysis.period_map import FmuPeriodMap, state_names
-from pyfmu_wrapper.analysis.steady_state import SteadyStateOptions, steady_state
+from pyfmu_wrapper.analysis.period_map import Extrema, FmuPeriodMap, state_names
+from pyfmu_wrapper.analysis.steady_state import (
+    SteadyStateOptions,
+    hermite_extrema,
+    steady_state,
+)
 
 PAPER_INERTANCES = (2.4, 4.2, 5.2, 7.2, 9.3, 12.0)
 INACTIVE = ("inerter_displacement", "inerter_velocity", "flywheel_displacement",
@@ -192,10 +196,11 @@ def test_frc_verb_writes_stability(tmp_path):
     assert (out / "frc.png").stat().st_size > 0 and (out / "branch.csv").exists()
 
 
-def test_sampled_flow_is_the_sampled_period_and_the_flow():
-    """The corrector's last integration: one variational period stepped over the
-    amplitude's communication points gives the same samples as a plain sampled period and
-    the monodromy of the one-step flow (to the integrator's restarts at the points)."""
+def test_recorded_flow_is_the_one_step_flow_with_the_extrema_of_its_period():
+    """The corrector's last integration: a variational period asked for its orbit record
+    is the same single doStep as the plain flow (bitwise the same end state and monodromy)
+    and carries the extrema the solver tracked over it: those of x agree with the Hermite
+    interpolant of (x, v) sampled at 2000 communication points to 1e-8 of the range."""
     r = _ratio(7.2)
     inst = fmus.Instance("CoupledRig")
     try:
@@ -203,16 +208,18 @@ def test_sampled_flow_is_the_sampled_period_and_the_flow():
         z = np.zeros(len(pm.states))
         for _ in range(40):
             z = pm(z)
-        one, sampled = pm.flow(z), pm.flow(z, samples=48)
-        t, Z = pm.sample(z, 48)
+        one, recorded = pm.flow(z), pm.flow(z, samples=48)
+        t, Z = pm.sample(z, 2000)
     finally:
         inst.free()
-    assert one.samples is None and sampled.samples is not None
-    np.testing.assert_allclose(sampled.samples[0], t, rtol=0, atol=0)
-    np.testing.assert_allclose(sampled.samples[1], Z, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(sampled.z_end, Z[-1], rtol=0, atol=0)
-    scale = np.max(np.abs(one.monodromy))
-    np.testing.assert_allclose(sampled.monodromy, one.monodromy, rtol=0, atol=1e-4 * scale)
+    assert one.samples is None and isinstance(recorded.samples, Extrema)
+    np.testing.assert_array_equal(recorded.z_end, one.z_end)
+    np.testing.assert_array_equal(recorded.monodromy, one.monodromy)
+    ix, iv = pm.states.index("x"), pm.states.index("v")
+    lo, hi = hermite_extrema(t, Z[:, ix], Z[:, iv])
+    span = hi - lo
+    assert abs(recorded.samples.hi[ix] - hi) < 1e-8 * span
+    assert abs(recorded.samples.lo[ix] - lo) < 1e-8 * span
 
 
 def test_stale_monodromy_between_refreshes():

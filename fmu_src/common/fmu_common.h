@@ -196,6 +196,14 @@ const char *model_validate_state(const InstanceState *st, char *why, size_t n);
  * df/ds = (t / s) df/dt exactly; 0 otherwise (df/ds by central differences). */
 int model_speed_is_phase(const ModelInstance *comp);
 #endif
+#ifdef LEN_monodromy
+/* Models with monodromy outputs: which states the sensitivity integration's extended
+ * Jacobian J~ = [df/dz | df/dp] (p: speed_rpm, and applied_cvt_ratio with
+ * solver_ratio_sensitivity) depends on, from the model's equations: depends[k] = 1 if it
+ * may depend on state k; 0 promises dJ~/dz_k = 0 and saves a Jacobian difference per
+ * solver step. */
+void model_jacobian_dependence(const ModelInstance *comp, unsigned char *depends);
+#endif
 #ifdef MODEL_TIME_EVENTS
 /* Model Exchange time events ([model] time_events in variables.toml): called by
  * fmi2NewDiscreteStates; performs what is due at comp->s.time and returns the time of the

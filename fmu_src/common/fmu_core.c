@@ -455,7 +455,9 @@ static int sens_integrate(ModelInstance *comp, double *x, double t0, double t1,
         for (int j = 0; j < N_STATES; j++) S[i * m + j] = comp->s.v.monodromy[i * N_STATES + j];
         for (int k = 0; k < np; k++) S[i * m + N_STATES + k] = out[k][i];
     }
-    RosSensitivity sens = {np, sens_prhs, dp, phase, p_value, nominal, S, 0};
+    unsigned char depends[N_STATES];
+    model_jacobian_dependence(comp, depends);
+    RosSensitivity sens = {np, sens_prhs, dp, phase, p_value, nominal, depends, S, 0};
     const int rc = ros_integrate_sens(sens_rhs, &ctx, N_STATES, x, t0, t1, &comp->s.h_solver,
                                       opt, &sens);
     if (rc != 0) return rc;
@@ -469,7 +471,22 @@ static int sens_integrate(ModelInstance *comp, double *x, double t0, double t1,
 }
 #endif
 
+static fmi2Status start_extrema(ModelInstance *comp, const char *fn) {
+    if (!comp->s.v.solver_extrema) return fmi2OK;
+#if defined(LEN_state_max)
+    if (!comp->s.is_cosim)
+        return fmu_error(comp, "%s: solver_extrema = true needs a Co-Simulation instance "
+                               "(the extrema follow the internal solver)", fn);
+    return fmi2OK;
+#else
+    return fmu_error(comp, "%s: solver_extrema = true: this model has no state_max / "
+                           "state_min outputs", fn);
+#endif
+}
+
 fmi2Status core_start_sensitivities(ModelInstance *comp, const char *fn) {
+    const fmi2Status ext = start_extrema(comp, fn);
+    if (ext != fmi2OK) return ext;
     if (!comp->s.v.solver_sensitivities) return fmi2OK;
 #if defined(LEN_monodromy)
     if (!comp->s.is_cosim)
@@ -505,7 +522,14 @@ fmi2Status core_do_step(ModelInstance *comp, const char *fn, double t0, double h
     if (st > fmi2Warning) return st;
     comp->s.step_start = t0;
     core_gather_states(comp, x);
-    RosOptions opt = {comp->s.v.solver_rtol, comp->s.v.solver_atol, 0.0, 10000000L, 0, 0};
+    RosOptions opt = {comp->s.v.solver_rtol, comp->s.v.solver_atol, 0.0, 10000000L, 0, 0,
+                      NULL, NULL};
+#if defined(LEN_state_max)
+    if (comp->s.v.solver_extrema) {
+        opt.ext_min = comp->s.v.state_min;
+        opt.ext_max = comp->s.v.state_max;
+    }
+#endif
     if (comp->s.h_solver <= 0.0) comp->s.h_solver = fmin(h, 1e-4);
     int rc;
 #if defined(LEN_monodromy)

@@ -181,7 +181,9 @@ static SENS_INLINE int sens_step_nm(const SensCtx *c, const int n, const int m, 
     }
     /* coupling blocks of the augmented Jacobian: forward differences of J~ (df/dp forward
      * too; these blocks enter the iteration matrix only) */
+    const unsigned char *dep = c->sens->depends;
     for (int k = 0; k < n; k++) {
+        if (dep && !dep[k]) continue;
         double yk[ROS_MAX_N];
         memcpy(yk, y, sizeof(double) * (size_t)n);
         yk[k] += 1e-7 * fmax(fabs(y[k]), c->sens->nominal[k]);
@@ -209,7 +211,8 @@ static SENS_INLINE int sens_step_nm(const SensCtx *c, const int n, const int m, 
         times_ext(n, m, Jstage, Ss, rS);
         axpy(nm, h * GAMMA_I[s], JtS, rS);
         for (int j = 0; j < s; j++) axpy(nm, C[s][j] / h, KS[j], rS);
-        for (int k = 0; k < n; k++) axpy(nm, K[s][k], TS[k], rS);
+        for (int k = 0; k < n; k++)
+            if (!dep || dep[k]) axpy(nm, K[s][k], TS[k], rS);
         for (int i = 0; i < n; i++) {
             double *row = KS[s] + i * m;
             for (int j = 0; j < m; j++) row[j] = 0.0;
@@ -286,6 +289,40 @@ static double ros_error(int n, const double *y, const double K[S][ROS_MAX_N],
     return enorm;
 }
 
+/* the extrema of each component of the cubic Hermite interpolant over a step of size h
+ * from (y0, f0) to (y1, f1) into lo / hi */
+static void hermite_extrema(int n, double h, const double *y0, const double *f0,
+                            const double *y1, const double *f1, double *lo, double *hi) {
+    for (int i = 0; i < n; i++) {
+        /* p(th) = y0 + d0 th + b th^2 + c th^3 on [0, 1]; p' = d0 + 2 b th + 3 c th^2 */
+        const double d0 = h * f0[i], d1 = h * f1[i], dy = y1[i] - y0[i];
+        const double b = 3.0 * dy - 2.0 * d0 - d1, c = d0 + d1 - 2.0 * dy;
+        double th[2];
+        int nr = 0;
+        const double qa = 3.0 * c, qb = 2.0 * b, qc = d0;
+        if (fabs(qa) <= 1e-12 * (fabs(qb) + fabs(qc))) {
+            if (qb != 0.0) th[nr++] = -qc / qb;
+        } else {
+            const double disc = qb * qb - 4.0 * qa * qc;
+            if (disc >= 0.0) {
+                const double q = -0.5 * (qb + copysign(sqrt(disc), qb));
+                th[nr++] = q / qa;
+                if (q != 0.0) th[nr++] = qc / q;
+            }
+        }
+        double l = fmin(y0[i], y1[i]), u = fmax(y0[i], y1[i]);
+        for (int r = 0; r < nr; r++) {
+            const double x = th[r];
+            if (!(x > 0.0 && x < 1.0)) continue;
+            const double p = y0[i] + x * (d0 + x * (b + x * c));
+            l = fmin(l, p);
+            u = fmax(u, p);
+        }
+        lo[i] = fmin(lo[i], l);
+        hi[i] = fmax(hi[i], u);
+    }
+}
+
 /* ros_integrate, and with c not NULL ros_integrate_sens: the states' arithmetic is the same
  * operation for operation either way; c adds one sens_step per accepted step */
 static int ros_drive(RosRhs rhs, const void *ctx, int n, double *y, double t0, double t1,
@@ -302,6 +339,12 @@ static int ros_drive(RosRhs rhs, const void *ctx, int n, double *y, double t0, d
     if (opt->h_max > 0.0 && h > opt->h_max) h = opt->h_max;
     long steps = 0;
     int reject_streak = 0;
+    /* extrema: the last accepted step, interpolated once f at its end is known */
+    const int extrema = opt->ext_min != NULL && opt->ext_max != NULL;
+    double y_prev[ROS_MAX_N], f_prev[ROS_MAX_N], h_prev = 0.0;
+    int pending = 0;
+    if (extrema)
+        for (int i = 0; i < n; i++) opt->ext_min[i] = opt->ext_max[i] = y[i];
 
     while (t < t1) {
         /* end exactly on t1; stretch by up to 10 % rather than leave a sliver */
@@ -312,6 +355,10 @@ static int ros_drive(RosRhs rhs, const void *ctx, int n, double *y, double t0, d
         if (++steps > opt->max_steps) return -2;
 
         rhs(ctx, t, y, f, J, ft);
+        if (pending) {
+            hermite_extrema(n, h_prev, y_prev, f_prev, y, f, opt->ext_min, opt->ext_max);
+            pending = 0;
+        }
         for (int i = 0; i < n * n; i++) G[i] = -J[i];
         for (int i = 0; i < n; i++) G[i * n + i] += 1.0 / (h_try * GAMMA);
         if (lu_factor(n, G, piv) != 0) return -3;
@@ -335,6 +382,12 @@ static int ros_drive(RosRhs rhs, const void *ctx, int n, double *y, double t0, d
                                          (const double (*)[ROS_MAX_N])Fz);
                 if (rc != 0) return rc;
             }
+            if (extrema) {
+                memcpy(y_prev, y, sizeof(double) * (size_t)n);
+                memcpy(f_prev, f, sizeof(double) * (size_t)n);
+                h_prev = h_try;
+                pending = 1;
+            }
             memcpy(y, ynew, sizeof(double) * (size_t)n);
             t = last ? t1 : t + h_try;
             opt->n_steps++;
@@ -349,6 +402,10 @@ static int ros_drive(RosRhs rhs, const void *ctx, int n, double *y, double t0, d
             if (reject_streak > 50 && !finite) return -4;
         }
         if (opt->h_max > 0.0 && h > opt->h_max) h = opt->h_max;
+    }
+    if (pending) {
+        rhs(ctx, t, y, f, NULL, NULL);
+        hermite_extrema(n, h_prev, y_prev, f_prev, y, f, opt->ext_min, opt->ext_max);
     }
     *h_io = h;
     return 0;

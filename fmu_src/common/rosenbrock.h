@@ -15,6 +15,10 @@ typedef struct {
     double h_max;          /* 0: no limit */
     long max_steps;        /* per call */
     long n_steps, n_rejected;
+    /* n each, or NULL: set to the smallest and largest value of each state over [t0, t1],
+     * the extrema of the cubic Hermite interpolant of (y, f) over every accepted step
+     * (one more right-hand side at t1) */
+    double *ext_min, *ext_max;
 } RosOptions;
 
 /* Integrate y from t0 to t1 (t1 > t0). *h is the step size to try first and, on return,
@@ -49,6 +53,9 @@ typedef struct {
     const int *phase;
     const double *p;
     const double *nominal;  /* n state scales (differences of J in z_k: 1e-7 max(|z_k|, nominal)) */
+    /* n flags, NULL for all: J~ depends on z_k; a 0 promises dJ~/dz_k = 0 (the model's
+     * equations, not a numerical finding), so that difference is not formed */
+    const unsigned char *depends;
     double *dz;             /* S: n x m, updated in place */
     long n_evaluations;     /* right-hand side and Jacobian evaluations, accumulated */
 } RosSensitivity;

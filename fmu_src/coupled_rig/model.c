@@ -138,3 +138,13 @@ int model_speed_is_phase(const ModelInstance *comp) {
     /* eq 14: t enters only through the excitation K A cos(s pi t / 30) without run-up */
     return !(comp->s.v.runup_duration > 0.0);
 }
+
+void model_jacobian_dependence(const ModelInstance *comp, unsigned char *depends) {
+    /* J of eqs 12-13 depends on the states only through the dry friction's slope in the
+     * relative velocity; the speed column (t / s) df/dt on none. d f / d r (ratio
+     * sensitivity) and d f / d s of a run-up (central differences) involve the whole
+     * state. */
+    const int all = comp->s.v.solver_ratio_sensitivity || !model_speed_is_phase(comp);
+    for (int k = 0; k < N_STATES; k++) depends[k] = (unsigned char)all;
+    depends[SX_relative_velocity] = 1;
+}

@@ -76,3 +76,10 @@ int model_speed_is_phase(const ModelInstance *comp) {
     /* eq 14: t enters only through the excitation K A cos(s pi t / 30) without run-up */
     return !(comp->s.v.runup_duration > 0.0);
 }
+
+void model_jacobian_dependence(const ModelInstance *comp, unsigned char *depends) {
+    /* eq 14 is linear in the states: J is constant, the speed column (t / s) df/dt does
+     * not involve the states; d f / d s of a run-up (central differences) may */
+    const int all = !model_speed_is_phase(comp);
+    for (int k = 0; k < N_STATES; k++) depends[k] = (unsigned char)all;
+}

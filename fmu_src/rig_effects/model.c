@@ -466,3 +466,10 @@ int model_speed_is_phase(const ModelInstance *comp) {
     /* eq 14: t enters only through the excitation K A cos(s pi t / 30) without run-up */
     return !(comp->s.v.runup_duration > 0.0);
 }
+
+void model_jacobian_dependence(const ModelInstance *comp, unsigned char *depends) {
+    /* the effects (contact, belt, support friction, spring nonlinearity) make J depend on
+     * every state */
+    (void)comp;
+    for (int k = 0; k < N_STATES; k++) depends[k] = 1;
+}

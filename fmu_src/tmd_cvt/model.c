@@ -89,3 +89,11 @@ const char *model_validate_state(const InstanceState *st, char *why, size_t n) {
     (void)st; (void)why; (void)n;
     return NULL;
 }
+
+void model_jacobian_dependence(const ModelInstance *comp, unsigned char *depends) {
+    /* J depends on the states only through the dry friction's slope in the relative
+     * velocity; d f / d r (ratio sensitivity) involves both states */
+    for (int k = 0; k < N_STATES; k++)
+        depends[k] = (unsigned char)(comp->s.v.solver_ratio_sensitivity != 0);
+    depends[SX_relative_velocity] = 1;
+}

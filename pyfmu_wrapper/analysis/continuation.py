@@ -55,6 +55,7 @@ from .period_map import (
     CosimPeriodMap,
     Flow,
     FmuPeriodMap,
+    OrbitRecord,
     PeriodMap,
     setting_inputs,
     state_names,
@@ -395,7 +396,7 @@ class _Point:
     bp_test: float
     mult: np.ndarray
     fresh: bool              # multipliers from a flow at this orbit (else the last one's)
-    samples: tuple[np.ndarray, np.ndarray] | None = None
+    samples: OrbitRecord | None = None
 
 
 @dataclass
@@ -407,7 +408,7 @@ class _Corrected:
     iterations: int
     jac: np.ndarray
     fl: Flow | None
-    samples: tuple[np.ndarray, np.ndarray] | None
+    samples: OrbitRecord | None
 
 
 class _Continuer:
@@ -456,11 +457,10 @@ class _Continuer:
             return pm.flow(z, parameter=self.f.name, samples=n)
         if not n:
             return flow(self.f, z, p, self.w[:-1], self.w[-1], self.opts, self.inactive)
-        # the sampled period first (the forward differences move the family to p + dp);
-        # its last state is P(z)
-        got = pm.sample(z, n)
-        fl = flow(self.f, z, p, self.w[:-1], self.w[-1], self.opts, self.inactive,
-                  np.asarray(got[1][-1], float))
+        # the recorded period first (the forward differences move the family to p + dp);
+        # it gives P(z)
+        z_end, got = pm.orbit(z, n)
+        fl = flow(self.f, z, p, self.w[:-1], self.w[-1], self.opts, self.inactive, z_end)
         return replace(fl, samples=got, evaluations=fl.evaluations + 1)
 
     def correct(self, y_pred: np.ndarray, row: np.ndarray, A: np.ndarray, *,
@@ -482,7 +482,7 @@ class _Continuer:
         prev = math.inf
         verified = False
         fl: Flow | None = None
-        samples: tuple[np.ndarray, np.ndarray] | None = None
+        samples: OrbitRecord | None = None
         for it in range(1, self.opts.max_iterations + 1):
             G = np.append(F, row @ (y - y_pred))
             if not np.all(np.isfinite(G)):
@@ -511,8 +511,7 @@ class _Continuer:
                         fl = self._flow(y, sampled)
                         z_end, samples = fl.z_end, fl.samples
                     elif sampled:
-                        samples = self.f.at(p).sample(z, self.opts.samples_per_period)
-                        z_end = samples[1][-1]
+                        z_end, samples = self.f.at(p).orbit(z, self.opts.samples_per_period)
                     else:
                         z_end = self.f(z, p)
                     F_new = (np.asarray(z_end, float) - z) / self.w[:-1]
@@ -802,9 +801,9 @@ def _sampler(family: Family, speed_rpm: float, cvt_ratio: float | None, name: st
              samples: int, params: Mapping[str, float] | None
              ) -> Callable[[np.ndarray, float], BranchPoint]:
     def sample(z: np.ndarray, p: float,
-               got: tuple[np.ndarray, np.ndarray] | None = None) -> BranchPoint:
-        t, Z = got if got is not None else family.at(p).sample(z, samples)
-        amp, max_abs, tmd = _amplitudes(family.states, (t, Z), cvt_ratio is not None)
+               got: OrbitRecord | None = None) -> BranchPoint:
+        record = got if got is not None else family.at(p).orbit(z, samples)[1]
+        amp, max_abs, tmd = _amplitudes(family.states, record, cvt_ratio is not None)
         speed = p if name == "speed_rpm" else speed_rpm
         ratio = cvt_ratio
         if name == "cvt_ratio":

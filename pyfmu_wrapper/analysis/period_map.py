@@ -46,6 +46,21 @@ FD_STEP = 1e-6
 
 
 @dataclass(frozen=True)
+class Extrema:
+    """The smallest and largest value of each state of a map over one period (lo, hi: one
+    entry per state of the map, in its order), as the FMU's solver tracks them
+    (solver_extrema: the cubic Hermite interpolant of every solver step)."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+
+
+#: what an orbit's amplitudes are computed from: samples (times (m + 1,), states
+#: (m + 1, n)) over one period, or the extrema of the period
+OrbitRecord = tuple[np.ndarray, np.ndarray] | Extrema
+
+
+@dataclass(frozen=True)
 class Flow:
     """The period map at z with its first derivatives.
 
@@ -66,7 +81,7 @@ class Flow:
     d_parameter: np.ndarray
     parameter: str
     evaluations: int
-    samples: tuple[np.ndarray, np.ndarray] | None = None
+    samples: OrbitRecord | None = None
 
 
 def setting_inputs(pool: Mapping[str, float], cvt_ratio: float | None) -> dict[str, float]:
@@ -111,6 +126,13 @@ class PeriodMap(ABC):
     def sample(self, z: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
         """Times (m + 1,) [s] and states (m + 1, n_states) over one period from z, at about
         n equal steps (m = n for an FMU; the pair samples on its macro-step grid)."""
+
+    def orbit(self, z: np.ndarray, n: int) -> tuple[np.ndarray, OrbitRecord]:
+        """(P(z), what the amplitudes of the orbit from z are computed from): the
+        :meth:`sample` of n steps here; the extrema of one period where the FMU tracks them
+        (:class:`FmuPeriodMap`)."""
+        got = self.sample(z, n)
+        return np.asarray(got[1][-1], dtype=float), got
 
     def tmd_setting(self) -> tuple[float, float]:
         """(inertance [kg], damping [N s/m]) the model applies; nan, nan without TMD."""
@@ -238,7 +260,57 @@ class FmuPeriodMap(PeriodMap):
                         {**fixed, "speed_rpm": speed_rpm}.items()}
         self._state_vrs = [instance.vr(n) for n in self.states]
         self._sens = _SensitivityOutputs.of(instance, self.states)
+        self._extrema_vrs = self._extrema_outputs()
+        if self._extrema_vrs is not None and "solver_extrema" not in self._values:
+            groups["Boolean"][0].append(variables["solver_extrema"].valueReference)
+            groups["Boolean"][1].append(True)
         self.evaluations = 0
+
+    def _extrema_outputs(self) -> tuple[list[int], list[int]] | None:
+        """Value references of state_min_* / state_max_* in the map's state order (None
+        when the FMU has no such outputs)."""
+        variables = self.instance.info.variables
+        if "state_max_0" not in variables:
+            return None
+        order = state_names(self.instance.info.md.modelName)
+        width = len(str(len(order) - 1))
+        index = [order.index(s) for s in self.states]
+        return ([variables[f"state_min_{i:0{width}d}"].valueReference for i in index],
+                [variables[f"state_max_{i:0{width}d}"].valueReference for i in index])
+
+    def set_value(self, name: str, value: float) -> None:
+        """Set the Real parameter or input ``name`` (speed_rpm: and the period) for every
+        later evaluation: the map moves along a family without a new map."""
+        var = self.instance.info.variables.get(name)
+        if var is None or var.type != "Real":
+            raise KeyError(f"{self.instance.info.md.modelName} has no Real variable {name!r}")
+        vrs, vals = self._groups["Real"]
+        if var.valueReference in vrs:
+            vals[vrs.index(var.valueReference)] = float(value)
+        else:
+            vrs.append(var.valueReference)
+            vals.append(float(value))
+        self._values[name] = float(value)
+        if name == "speed_rpm":
+            self.T = forcing_period(float(value))
+        if name == "cvt_ratio":
+            self._has_tmd = True
+
+    def extrema(self) -> Extrema:
+        """The extrema of the states over the last evaluation (one doStep over the period;
+        RuntimeError if the FMU does not track them)."""
+        if self._extrema_vrs is None or self._values.get("solver_extrema", 1.0) == 0.0:
+            raise RuntimeError(f"{self.instance.info.md.modelName} does not track extrema")
+        lo_vrs, hi_vrs = self._extrema_vrs
+        got = self.instance.fmu.getReal(lo_vrs + hi_vrs)
+        n = len(lo_vrs)
+        return Extrema(np.array(got[:n]), np.array(got[n:]))
+
+    def orbit(self, z: np.ndarray, n: int) -> tuple[np.ndarray, OrbitRecord]:
+        if self._extrema_vrs is None or self._values.get("solver_extrema", 1.0) == 0.0:
+            return super().orbit(z, n)
+        z_end = self(z)
+        return z_end, self.extrema()
 
     def parameter_value(self, parameter: str) -> float:
         """The value set at every restart, else the FMU's start value (a Real parameter or
@@ -306,9 +378,10 @@ class FmuPeriodMap(PeriodMap):
         speed_sensitivity outputs plus the change of the period, f(P(z)) dT/ds with
         dT/ds = -60 / s^2; cvt_ratio from ratio_sensitivity (0 where the ratio is clamped);
         any other parameter by a forward difference in that parameter alone (one more
-        period). ``samples`` > 0: the same integration is stepped over the communication
-        points of :meth:`sample` (``samples`` equal steps) and the orbit there is returned
-        in Flow.samples. Without sensitivity outputs: :meth:`PeriodMap.flow` (and
+        period). ``samples`` > 0: Flow.samples is what the amplitudes are computed from:
+        the extrema of the period where the FMU tracks them (solver_extrema), else the same
+        integration stepped over the communication points of :meth:`sample` (``samples``
+        equal steps) and the orbit there. Without sensitivity outputs: :meth:`PeriodMap.flow` (and
         :meth:`sample` for the samples)."""
         sens = self._sens
         if sens is None:
@@ -328,13 +401,17 @@ class FmuPeriodMap(PeriodMap):
             switches.append(sens.ratio_switch_vr)
         self._restart(z, switches)
         fmu = self.instance.fmu
-        sampled = None
-        if samples > 0:
+        sampled: OrbitRecord | None = None
+        tracked = self._extrema_vrs is not None and self._values.get("solver_extrema",
+                                                                       1.0) != 0.0
+        if samples > 0 and not tracked:
             sampled = self._stepped(z, samples)
             z_end = sampled[1][-1].copy()
         else:
             fmu.doStep(0.0, self.T)
             z_end = np.array(fmu.getReal(self._state_vrs))
+            if samples > 0:
+                sampled = self.extrema()
         phi = np.array(fmu.getReal(sens.monodromy_vrs)).reshape(sens.n, sens.n)
         phi = phi[np.ix_(sens.index, sens.index)]
         if analytic:

@@ -32,14 +32,19 @@ components are scaled by their linear steady-state amplitudes (x by |X|, v by w|
   D_now rho / (1 - rho). Windows (not single periods) keep the beating of complex multiplier
   pairs from faking a fast decay; rho >= 1 never stops.
 
-The amplitude is half the peak-to-peak x over one period of the converged orbit, sampled at
-``samples_per_period`` communication points with the extrema refined by the cubic Hermite
-interpolant of (x, v) (error ~ (2 pi / n)^4 / 384, 1e-6 relative at n = 48). Dry friction
+The amplitude is half the peak-to-peak x over one period of the converged orbit. FMUs with
+state_max / state_min outputs track the extrema of every state in their solver
+(solver_extrema: the cubic Hermite interpolant of (x, x') over each solver step, a few
+hundred per period, error ~ (h w)^4 / 384 < 1e-9 relative), so one doStep per period gives
+them; other maps (the co-simulated pair) are sampled at ``samples_per_period``
+communication points with the extrema refined by the cubic Hermite interpolant of (x, v)
+(error ~ (2 pi / n)^4 / 384, 1e-6 relative at n = 48). Dry friction
 is odd and the forcing is harmonic, so the orbit is half-wave symmetric and this equals
-max |x| (both are returned). Newton iterates are integrated with one doStep per period; only
-the iterate predicted to be the last (reached by a step < LAZY_SAMPLING * rtol) is sampled,
-and the returned orbit is sampled in any case. The inertance and damping of the setting are
-the FMU's own outputs (``inertance``, ``damping``; TMDCVT's on the co-simulated path).
+max |x| (both are returned). Newton iterates are integrated with one doStep per period;
+only the iterate predicted to be the last (reached by a step < LAZY_SAMPLING * rtol) is
+sampled (or has its extrema read), and the returned orbit is in any case. The inertance
+and damping of the setting are the FMU's own outputs (``inertance``, ``damping``; TMDCVT's
+on the co-simulated path).
 """
 
 from __future__ import annotations
@@ -56,7 +61,9 @@ from ..relations import forcing_frequency, linear_steady_state
 from .period_map import (
     CORE_STATES,
     CosimPeriodMap,
+    Extrema,
     FmuPeriodMap,
+    OrbitRecord,
     PeriodMap,
     setting_inputs,
     state_names,
@@ -172,11 +179,12 @@ class SteadyState:
 @dataclass(frozen=True)
 class SolverResult:
     """What a solver of METHODS returns: the orbit's start z, its samples (t, Z) over one
-    period, the criterion (converged, residual, error_estimate; module docstring), and for
-    Newton the largest |Floquet multiplier| and the final Jacobian estimate."""
+    period or the extrema of the period (PeriodMap.orbit), the criterion (converged,
+    residual, error_estimate; module docstring), and for Newton the largest |Floquet
+    multiplier| and the final Jacobian estimate."""
 
     z: np.ndarray
-    samples: tuple[np.ndarray, np.ndarray]
+    samples: OrbitRecord
     converged: bool
     residual: float
     error_estimate: float
@@ -283,9 +291,11 @@ def _newton(pmap: PeriodMap, z: np.ndarray, scale: np.ndarray, opts: SteadyState
             done = True
             break
         z_new = z + step
-        samples_new = (pmap.sample(z_new, opts.samples_per_period)
-                       if est < LAZY_SAMPLING * rtol else None)
-        p_new = pmap(z_new) if samples_new is None else samples_new[1][-1]
+        samples_new = None
+        if est < LAZY_SAMPLING * rtol:
+            p_new, samples_new = pmap.orbit(z_new, opts.samples_per_period)
+        else:
+            p_new = pmap(z_new)
         F_new = p_new - z_new
         res_new = _scaled_norm(F_new, scale)
         if not np.all(np.isfinite(F_new)):
@@ -302,7 +312,7 @@ def _newton(pmap: PeriodMap, z: np.ndarray, scale: np.ndarray, opts: SteadyState
         except np.linalg.LinAlgError:
             est = math.inf
     if samples is None:
-        samples = pmap.sample(z, opts.samples_per_period)
+        samples = pmap.orbit(z, opts.samples_per_period)[1]
     return SolverResult(z, samples, est < rtol, res, est, mu, A + eye)
 
 
@@ -327,8 +337,8 @@ def _time_stepping(pmap: PeriodMap, z: np.ndarray, scale: np.ndarray,
             if est < opts.rtol:
                 converged = True
                 break
-    t, Z = pmap.sample(z, opts.samples_per_period)
-    return SolverResult(z, (t, Z), converged, _scaled_norm(Z[-1] - z, scale), est)
+    z_end, record = pmap.orbit(z, opts.samples_per_period)
+    return SolverResult(z, record, converged, _scaled_norm(z_end - z, scale), est)
 
 
 Solver = Callable[..., SolverResult]
@@ -449,9 +459,18 @@ def _inactive_mask(states: Sequence[str], inactive_states: Sequence[str], ident:
     return np.array([name in inactive_states for name in states])
 
 
-def _amplitudes(states: Sequence[str], samples: tuple[np.ndarray, np.ndarray],
+def _amplitudes(states: Sequence[str], samples: OrbitRecord,
                 with_tmd: bool) -> tuple[float, float, float]:
-    """(main-mass amplitude, max |x|, TMD relative amplitude or nan) [m] of a sampled orbit."""
+    """(main-mass amplitude, max |x|, TMD relative amplitude or nan) [m] of a sampled orbit
+    or of the extrema of its period."""
+    if isinstance(samples, Extrema):
+        ix = states.index("x")
+        lo, hi = float(samples.lo[ix]), float(samples.hi[ix])
+        amp, max_abs = 0.5 * (hi - lo), max(abs(lo), abs(hi))
+        if not with_tmd:
+            return amp, max_abs, math.nan
+        iu = states.index("relative_displacement")
+        return amp, max_abs, 0.5 * float(samples.hi[iu] - samples.lo[iu])
     t, Z = samples
     ix, iv = states.index("x"), states.index("v")
     amp, max_abs = half_peak_to_peak(t, Z[:, ix], Z[:, iv])

@@ -148,7 +148,7 @@ def compile_host(source: Path, out: Path, target: Target | None) -> None:
         if found is None:
             raise package.BuildError(f"{target.cc} not found on PATH")
         cc, flags, libs = found, target.exe_flags, target.exe_libs
-    cmd = [cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror", *flags,
+    cmd = [cc, "-std=c99", "-O3", "-Wall", "-Wextra", "-Wpedantic", "-Werror", *flags,
            f"-I{package.fmi_header_dir()}", str(source), "-o", str(out), *libs, "-lm"]
     out.parent.mkdir(parents=True, exist_ok=True)
     proc = subprocess.run(cmd, capture_output=True, text=True)

@@ -28,7 +28,7 @@ CORE_SOURCES = ["common/fmu_core.c", "common/rosenbrock.c"]
 # headers shipped with every model (a model source's own header goes with it)
 SHARED_HEADERS = ["common/fmu_common.h", "common/fmu_types.h", "common/rosenbrock.h",
                   "blocks/constants.h", "blocks/param_check.h"]
-CFLAGS = ["-std=c99", "-O2", "-fPIC", "-fvisibility=hidden",
+CFLAGS = ["-std=c99", "-O3", "-fPIC", "-fvisibility=hidden",
           "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
 SANITIZE_FLAGS = ["-O1", "-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined",
                   "-fno-sanitize-recover=undefined"]

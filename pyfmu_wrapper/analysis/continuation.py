@@ -100,6 +100,8 @@ class ContinuationOptions:
     fd_step: forward-difference step of the fallback flow, relative to the scales [-].
     locate_tol: a fold or period doubling is located to this accuracy in p [p's unit].
     samples_per_period: samples of the orbit for its amplitude (as steady_state) [-].
+    monodromy_tol: at a requested value, the reported monodromy (multipliers) is one
+        integrated at a point within this (relative) distance of the orbit [-].
     sample_branch: sample every branch point (amplitude along the whole branch), not only
         the requested ones and the bifurcations.
     """
@@ -122,10 +124,11 @@ class ContinuationOptions:
     locate_tol: float = 0.01
     samples_per_period: int = 48
     sample_branch: bool = False
+    monodromy_tol: float = 1e-4
 
     def __post_init__(self) -> None:
         for name in ("ds", "ds_min", "ds_max", "tol", "accept_tol", "fd_step",
-                     "locate_tol", "refresh_margin"):
+                     "locate_tol", "refresh_margin", "monodromy_tol"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} = {value!r} must be a finite number > 0")
@@ -268,15 +271,20 @@ class Family:
     the family (:meth:`free`). ``fixed`` are the other parameters and inputs."""
 
     def __init__(self, name: str, make: Callable[[float], PeriodMap], states: Sequence[str],
-                 release: Callable[[], None] = lambda: None) -> None:
+                 release: Callable[[], None] = lambda: None,
+                 move: Callable[[PeriodMap, float], None] | None = None) -> None:
         self.name = name
         self._make = make
         self.states = list(states)
         self._release = release
+        self._move = move            # moves a map to another p in place (no new map)
         self._cache: tuple[float, PeriodMap] | None = None
         self.evaluations = 0
 
     def at(self, p: float) -> PeriodMap:
+        if self._cache is not None and self._cache[0] != p and self._move is not None:
+            self._move(self._cache[1], p)
+            self._cache = (p, self._cache[1])
         if self._cache is None or self._cache[0] != p:
             if self._cache is not None:
                 self.evaluations += self._cache[1].evaluations
@@ -324,7 +332,16 @@ def fmu_family(name: str, identifier: str, speed_rpm: float, cvt_ratio: float | 
             fixed[name] = p
         return FmuPeriodMap(inst, speed, fixed, states)
 
-    return Family(name, make, states, inst.free if own else (lambda: None))
+    def move(pm: PeriodMap, p: float) -> None:
+        assert isinstance(pm, FmuPeriodMap)
+        if name == "inertance_kg":
+            pm.set_value("cvt_ratio", relations.ratio_for_inertance(p, params))
+        else:
+            pm.set_value(name, p)
+
+    real = name in ("speed_rpm", "cvt_ratio", "inertance_kg") or variables[name].type == "Real"
+    return Family(name, make, states, inst.free if own else (lambda: None),
+                  move if real else None)
 
 
 def cosim_family(name: str, speed_rpm: float, cvt_ratio: float, pool: Mapping[str, float],
@@ -527,6 +544,59 @@ class _Continuer:
             F = F_new
         return None
 
+    def land(self, y_pred: np.ndarray) -> _Corrected | None:
+        """Newton at fixed p from y_pred (a requested value): the variational flow at y_pred
+        gives the residual and the exact bordered Jacobian; each further iterate is
+        integrated once more (with its extrema), as a variational flow while the last step
+        was larger than ``monodromy_tol`` (so the reported monodromy is one integrated
+        within that distance of the orbit), else as a plain period with a chord step
+        (Broyden-updated Jacobian). Accepted when the step is below accept_tol times the
+        orbit's size (scaled, at least 1); the reported orbit is the iterate plus that
+        step, its amplitudes those of the iterate's period. None on failure."""
+        opts, n = self.opts, self.n
+        e_p = np.zeros(n + 1)
+        e_p[-1] = 1.0
+        y = y_pred.copy()
+        size = max(float(np.max(np.abs(y[:-1]))), 1e-3)
+        limit = opts.accept_tol * size
+        try:
+            fl = self._flow(y, True)
+        except Exception:          # the FMU refuses the point (e.g. a speed out of range)
+            return None
+        z, _ = self.unscale(y)
+        F = (np.asarray(fl.z_end, float) - z) / self.w[:-1]
+        B = np.vstack([self.jacobian(fl), e_p])
+        kept, record = fl, fl.samples
+        for it in range(1, opts.max_iterations + 1):
+            if not np.all(np.isfinite(F)):
+                return None
+            try:
+                step = -np.linalg.solve(B, np.append(F, 0.0))
+            except np.linalg.LinAlgError:
+                return None
+            norm = float(np.max(np.abs(step)))
+            if norm < limit:
+                return _Corrected(y + step, it, B[:-1].copy(), kept, record)
+            y = y + step
+            if float(np.max(np.abs(y - y_pred))) > 10.0 * max(1.0, float(np.max(
+                    np.abs(y_pred[:-1])))):
+                return None
+            z, p = self.unscale(y)
+            try:
+                if norm > opts.monodromy_tol * size:
+                    kept = self._flow(y, True)
+                    z_end, record = kept.z_end, kept.samples
+                    B[:-1] = self.jacobian(kept)
+                    F = (np.asarray(z_end, float) - z) / self.w[:-1]
+                    continue
+                z_end, record = self.f.at(p).orbit(z, opts.samples_per_period)
+            except Exception:
+                return None
+            F_new = (np.asarray(z_end, float) - z) / self.w[:-1]
+            B[:-1] += np.outer(F_new - F - B[:-1] @ step, step) / float(step @ step)
+            F = F_new
+        return None
+
     def point(self, res: _Corrected, prev_t: np.ndarray, s: float, requested: bool,
               last: _Point | None = None) -> _Point:
         """The branch point of a corrected orbit: tangent from its Jacobian rows; the
@@ -709,7 +779,8 @@ def continue_branch(family: Family, z0: np.ndarray, p0: float, requested: Sequen
             # within refresh_margin of the unit circle or the last correction was slow
             fresh = (stale + 1 >= opts.refresh_every or cur.iterations >= opts.fast_iterations
                      or float(np.max(np.abs(cur.mult))) > 1.0 - opts.refresh_margin)
-            res = c.correct(y_pred, e_p, A, fresh=fresh, sampled=True)
+            res = (c.land(y_pred) if fresh else
+                   c.correct(y_pred, e_p, A, fresh=False, sampled=True))
             is_req = True
         else:
             res = c.correct(y_pred, cur.tangent, A, sampled=opts.sample_branch)
@@ -815,6 +886,25 @@ def _sampler(family: Family, speed_rpm: float, cvt_ratio: float | None, name: st
     return sample
 
 
+def _frc_scale(states: Sequence[str], scale: np.ndarray, speeds: np.ndarray,
+               cvt_ratio: float | None, params: Mapping[str, float]) -> np.ndarray:
+    """Scales of the core states over an FRC: the largest linear steady-state amplitudes
+    over the requested speeds (at the resonance), so that the scaled orbit is at most ~1
+    along the whole curve and the steep resonance flank does not look like a fold."""
+    out = scale.copy()
+    grid = np.linspace(float(speeds.min()), float(speeds.max()), 201)
+    for s in grid:
+        lin = relations.linear_steady_state(float(s), cvt_ratio, params)
+        w = relations.forcing_frequency(float(s))
+        X, U = abs(lin["X"]), abs(lin.get("U", 0.0))
+        for name, value in (("x", X), ("v", w * X), ("relative_displacement", U),
+                            ("relative_velocity", w * U)):
+            if name in states and value > 0:
+                i = states.index(name)
+                out[i] = max(out[i], value)
+    return out
+
+
 def continue_frc(speeds_rpm: Sequence[float], cvt_ratio: float | None,
                  params: Mapping[str, float] | None = None, *,
                  identifier: str | None = None, path: PathName = "coupled",
@@ -883,6 +973,8 @@ def continue_parameter(name: str, values: Sequence[float], speed_rpm: float,
     try:
         z0 = np.array([st.initial_state[s] for s in fam.states])
         _, scale = _start(fam.at(p0), ident, speed0, ratio0, p_all, None, False)
+        if name == "speed_rpm":
+            scale = _frc_scale(fam.states, scale, vals, ratio0, p_all)
         inactive = np.array([s in inactive_states for s in fam.states])
         sample = _sampler(fam, speed0, cvt_ratio, name, opts.samples_per_period, params)
         res = continue_branch(fam, z0, p0, vals, scale, options=opts,

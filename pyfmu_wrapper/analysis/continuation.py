@@ -53,6 +53,7 @@ from .. import fmus, relations
 from .period_map import (
     CORE_STATES,
     CosimPeriodMap,
+    Extrema,
     Flow,
     FmuPeriodMap,
     OrbitRecord,
@@ -544,21 +545,34 @@ class _Continuer:
             F = F_new
         return None
 
+    def _amplitudes(self, record: OrbitRecord | None, size: float) -> np.ndarray:
+        """Scaled half peak-to-peak of every state over the recorded period (at least
+        1e-3 of the largest), else ``size`` for all: what the steps are measured against."""
+        if isinstance(record, Extrema):
+            amp = 0.5 * (record.hi - record.lo) / self.w[:-1]
+        elif record is not None:
+            Z = np.asarray(record[1])
+            amp = 0.5 * (Z.max(axis=0) - Z.min(axis=0)) / self.w[:-1]
+        else:
+            return np.full(self.n, size)
+        return np.maximum(amp, 1e-3 * max(float(np.max(amp)), 1e-12))
+
     def land(self, y_pred: np.ndarray) -> _Corrected | None:
         """Newton at fixed p from y_pred (a requested value): the variational flow at y_pred
         gives the residual and the exact bordered Jacobian; each further iterate is
         integrated once more (with its extrema), as a variational flow while the last step
-        was larger than ``monodromy_tol`` (so the reported monodromy is one integrated
-        within that distance of the orbit), else as a plain period with a chord step
-        (Broyden-updated Jacobian). Accepted when the step is below accept_tol times the
-        orbit's size (scaled, at least 1); the reported orbit is the iterate plus that
-        step, its amplitudes those of the iterate's period. None on failure."""
+        was larger than ``monodromy_tol`` times the orbit's size (so the reported monodromy
+        is one integrated within that distance of the orbit), else as a plain period with a
+        chord step (Broyden-updated Jacobian). Accepted when every state's step is below
+        accept_tol times that state's half peak-to-peak over the iterate's period; the
+        reported orbit is the iterate plus that step, its amplitudes those of the iterate's
+        period (so they are within accept_tol, relative, of the orbit's). None on
+        failure."""
         opts, n = self.opts, self.n
         e_p = np.zeros(n + 1)
         e_p[-1] = 1.0
         y = y_pred.copy()
         size = max(float(np.max(np.abs(y[:-1]))), 1e-3)
-        limit = opts.accept_tol * size
         try:
             fl = self._flow(y, True)
         except Exception:          # the FMU refuses the point (e.g. a speed out of range)
@@ -575,7 +589,7 @@ class _Continuer:
             except np.linalg.LinAlgError:
                 return None
             norm = float(np.max(np.abs(step)))
-            if norm < limit:
+            if np.all(np.abs(step[:-1]) < opts.accept_tol * self._amplitudes(record, size)):
                 return _Corrected(y + step, it, B[:-1].copy(), kept, record)
             y = y + step
             if float(np.max(np.abs(y - y_pred))) > 10.0 * max(1.0, float(np.max(
@@ -679,6 +693,32 @@ def _extrapolate(points: Sequence[_Point], cur: _Point, p_target: float,
     if len(pts) < 2:
         return None
     prev = pts[-2]
+    last3 = pts[-3:]
+    if len(last3) == 3 and all(q.fresh and abs(q.tangent[-1]) > 0.2 for q in last3):
+        # quintic Hermite through the last three points and their slopes dz/dp, if they
+        # are monotone in p along the tangents: an extrapolation error ~ h^6 instead of h^4
+        ps = np.array([q.y[-1] for q in last3])
+        d = np.diff(ps)
+        if (np.all(d > 0) or np.all(d < 0)) and all(
+                (q.tangent[-1] > 0) == (d[0] > 0) for q in last3):
+            h = d[-1]
+            x = (ps - ps[-1]) / h
+            V = np.zeros((6, 6))
+            R = np.zeros((6, cur.y.size))
+            for j, q in enumerate(last3):
+                V[2 * j] = x[j] ** np.arange(6)
+                V[2 * j + 1, 1:] = np.arange(1, 6) * x[j] ** np.arange(5)
+                R[2 * j] = q.y
+                R[2 * j + 1] = q.tangent / q.tangent[-1] * h
+            try:
+                coef = np.linalg.solve(V, R)
+            except np.linalg.LinAlgError:
+                coef = None
+            if coef is not None:
+                xt = (p_target - ps[-1]) / h
+                out = (xt ** np.arange(6)) @ coef
+                out[-1] = p_target
+                return out
     if prev.fresh and cur.fresh and min(abs(prev.tangent[-1]), abs(cur.tangent[-1])) > 0.2 \
             and (cur.y[-1] - prev.y[-1]) * cur.tangent[-1] > 0:
         # cubic Hermite through the last two points with their slopes dz/dp (the tangents

@@ -309,12 +309,14 @@ class Family:
 
 def fmu_family(name: str, identifier: str, speed_rpm: float, cvt_ratio: float | None,
                pool: Mapping[str, float], instance: fmus.Instance | None = None,
-               params: Mapping[str, float] | None = None) -> Family:
+               params: Mapping[str, float] | None = None, *,
+               owns_instance: bool = False) -> Family:
     """Family of :class:`FmuPeriodMap` of ``identifier`` (one instance, reset per period)
     in the parameter ``name`` (speed_rpm, cvt_ratio, inertance_kg or an FMU parameter),
-    the others fixed at speed_rpm, cvt_ratio (None: no TMD, tmd_force 0) and ``pool``."""
-    own = instance is None
-    inst = fmus.Instance(identifier) if own else instance
+    the others fixed at speed_rpm, cvt_ratio (None: no TMD, tmd_force 0) and ``pool``.
+    The family frees the instance if it made it or ``owns_instance``."""
+    own = instance is None or owns_instance
+    inst = fmus.Instance(identifier) if instance is None else instance
     variables = inst.info.variables
     if name not in ("speed_rpm", "cvt_ratio", "inertance_kg") and name not in variables:
         if own:
@@ -932,7 +934,7 @@ def _frc_scale(states: Sequence[str], scale: np.ndarray, speeds: np.ndarray,
     over the requested speeds (at the resonance), so that the scaled orbit is at most ~1
     along the whole curve and the steep resonance flank does not look like a fold."""
     out = scale.copy()
-    grid = np.linspace(float(speeds.min()), float(speeds.max()), 201)
+    grid = np.linspace(float(speeds.min()), float(speeds.max()), 51)
     for s in grid:
         lin = relations.linear_steady_state(float(s), cvt_ratio, params)
         w = relations.forcing_frequency(float(s))
@@ -996,20 +998,29 @@ def continue_parameter(name: str, values: Sequence[float], speed_rpm: float,
     start_params = dict(params or {})
     if name not in ("speed_rpm", "cvt_ratio", "inertance_kg"):
         start_params[name] = p0
-    st = steady_state(speed0, ratio0, start_params, identifier=identifier, path=path,
-                      options=SteadyStateOptions(rtol=1e-8), cosim=cosim,
-                      inactive_states=inactive_states)
     paired = path == "cosim" and cvt_ratio is not None
     ident = "CoupledRig" if paired else (
         ("MainStructure" if cvt_ratio is None and identifier is None else identifier)
         or "CoupledRig")
-    pool, p_all = _parameters(ident, ratio0, params)
-    validate_point(speed0, ratio0, p_all)
+    # one FMU instance for the start and the branch (unless the caller gives one)
+    own = None if paired or instance is not None else fmus.Instance(ident)
+    inst = instance if own is None else own
+    try:
+        st = steady_state(speed0, ratio0, start_params, identifier=identifier, path=path,
+                          options=SteadyStateOptions(rtol=1e-8), cosim=cosim,
+                          instance=None if paired else inst,
+                          inactive_states=inactive_states)
+        pool, p_all = _parameters(ident, ratio0, params)
+        validate_point(speed0, ratio0, p_all)
+    except BaseException:
+        if own is not None:
+            own.free()
+        raise
     if paired:
         fam = cosim_family(name, speed0, float(ratio0), pool, cosim or CosimOptions())
     else:
         fam = fmu_family(name, ident, speed0, cvt_ratio if name != "cvt_ratio" else ratio0,
-                         pool, instance, params)
+                         pool, inst, params, owns_instance=own is not None)
     try:
         z0 = np.array([st.initial_state[s] for s in fam.states])
         _, scale = _start(fam.at(p0), ident, speed0, ratio0, p_all, None, False)

@@ -21,7 +21,12 @@ from pyfmu_wrapper.analysis.continuation import (
     continue_frc,
     continue_parameter,
 )
-from pyfmu_wrapper.analysis.period_map import Extrema, FmuPeriodMap, state_names
+from pyfmu_wrapper.analysis.period_map import (
+    Extrema,
+    FmuPeriodMap,
+    central_monodromy,
+    state_names,
+)
 from pyfmu_wrapper.analysis.steady_state import (
     SteadyStateOptions,
     hermite_extrema,
@@ -67,27 +72,26 @@ def test_reproduces_pointwise_frc_paper_settings(inertance):
 
 
 def test_multipliers_match_central_difference_monodromy():
+    """The multipliers of a continued point (default tolerances, requested values 5 rpm
+    apart) against the eigenvalues of a central-difference monodromy of the FMU's period
+    map at solver_rtol 1e-12, at the reported orbit: within 1e-6."""
     r = _ratio(7.2)
-    res = continue_frc([215.0, 225.0], r)
+    res = continue_frc([215.0, 220.0, 225.0], r)
     pt = res.at(225.0)[0]
     inst = fmus.Instance("CoupledRig")
     try:
-        pm = FmuPeriodMap(inst, 225.0, {"cvt_ratio": r}, state_names("CoupledRig"))
+        pm = FmuPeriodMap(inst, 225.0, {"cvt_ratio": r, "solver_rtol": 1e-12},
+                          state_names("CoupledRig"))
         z = np.array([pt.state[s] for s in pm.states])
-        n = z.size
-        M = np.empty((n, n))
-        for j in range(n):
-            h = 1e-5 * max(abs(z[j]), 1e-6)
-            dz = np.zeros(n)
-            dz[j] = h
-            M[:, j] = (pm(z + dz) - pm(z - dz)) / (2 * h)
-        np.testing.assert_allclose(pm(z), z, rtol=0, atol=1e-8 * np.max(np.abs(z)))
+        # the orbit of the rtol 1e-8 map is one of the rtol 1e-12 map to ~1e-8
+        np.testing.assert_allclose(pm(z), z, rtol=0, atol=1e-7 * np.max(np.abs(z)))
+        M = central_monodromy(pm, z, np.maximum(np.abs(z), 1e-3 * np.max(np.abs(z))))
     finally:
         inst.free()
     mu = np.linalg.eigvals(M)
     got = np.sort_complex(pt.multipliers)
     want = np.sort_complex(mu)
-    np.testing.assert_allclose(got, want, rtol=0, atol=1e-4)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-6)
     assert pt.stable == bool(np.max(np.abs(mu)) < 1 - STABILITY_TOL)
 
 

@@ -92,9 +92,11 @@ def summary_numbers(convention: str, inertances: np.ndarray, client: Any,
     p = _params(convention)
     s_res = frc_mod.resonance(None, p).speed_rpm
     speeds = np.array([220.0, s_res, 230.0])
+    # three speeds several rpm apart per setting: point-wise shooting costs less than a
+    # continued branch there (its start and the arclength steps between the speeds)
     res = run_sweep(SweepGrid(speeds, inertances_kg=inertances, no_tmd=True), params=p,
                     path=settings.path, execution=settings.execution(client, batch_speeds=3),
-                    method=settings.method)
+                    method="pointwise")
     no_tmd = res.amplitude_m[0]
     env, env_I = frc_mod.envelope(res.amplitude_m[1:], res.inertances_kg[1:])
     _, env_r = frc_mod.envelope(res.amplitude_m[1:], res.cvt_ratios[1:])

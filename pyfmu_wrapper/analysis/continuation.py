@@ -101,6 +101,9 @@ class ContinuationOptions:
     fd_step: forward-difference step of the fallback flow, relative to the scales [-].
     locate_tol: a fold or period doubling is located to this accuracy in p [p's unit].
     samples_per_period: samples of the orbit for its amplitude (as steady_state) [-].
+    range_margin: a branch that leaves the requested range [lo, hi] is followed up to this
+        fraction of hi - lo beyond it before the continuation stops (it may turn back
+        through a fold there and re-enter the range) [-].
     monodromy_tol: at a requested value, the reported monodromy (multipliers) is one
         integrated at a point within this (relative) distance of the orbit [-].
     sample_branch: sample every branch point (amplitude along the whole branch), not only
@@ -126,10 +129,11 @@ class ContinuationOptions:
     samples_per_period: int = 48
     sample_branch: bool = False
     monodromy_tol: float = 1e-4
+    range_margin: float = 0.1
 
     def __post_init__(self) -> None:
         for name in ("ds", "ds_min", "ds_max", "tol", "accept_tol", "fd_step",
-                     "locate_tol", "refresh_margin", "monodromy_tol"):
+                     "locate_tol", "refresh_margin", "monodromy_tol", "range_margin"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} = {value!r} must be a finite number > 0")
@@ -800,6 +804,7 @@ def continue_branch(family: Family, z0: np.ndarray, p0: float, requested: Sequen
         sel = req[(req < p_a - 1e-12) & (req >= p_b)]
         return float(sel[-1]) if sel.size else None
 
+    margin = max(opts.range_margin * (hi - lo), 1e-12)
     seen_lo = p_of(cur) <= lo + 1e-12
     seen_hi = p_of(cur) >= hi - 1e-12
     while len(branch) < opts.max_points:
@@ -886,7 +891,9 @@ def continue_branch(family: Family, z0: np.ndarray, p0: float, requested: Sequen
                 (p_cur <= lo + 1e-12 and not moving_up and sgn < 0):
             complete = seen_lo and seen_hi
             break
-        if p_cur > hi + 1e-12 and moving_up or p_cur < lo - 1e-12 and not moving_up:
+        # beyond the requested range in the direction of travel: the branch may still turn
+        # back (the far fold of an S-curve), so it is followed up to range_margin out
+        if p_cur > hi + margin and moving_up or p_cur < lo - margin and not moving_up:
             complete = seen_lo and seen_hi
             break
     branch.sort(key=lambda q: q[0].s)

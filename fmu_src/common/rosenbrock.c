@@ -33,8 +33,19 @@ static const double M[S] = {1.221224509226641, 6.019134481288629, 12.53708332932
 static const double E[S] = {0, 0, 0, 0, 0, 1.0};
 #define ELO 4.0
 
+/* The integrator and the variational step are compiled for the state counts of the models
+ * (2, 4, 8: constant loop bounds, unrolled by the compiler; the same operations in the same
+ * order, so bitwise the same results): their helpers are inlined into each instance. */
+#if defined(__GNUC__)
+#define ROS_INLINE inline __attribute__((always_inline))
+#elif defined(_MSC_VER)
+#define ROS_INLINE __forceinline
+#else
+#define ROS_INLINE inline
+#endif
+
 /* LU with partial pivoting, in place; returns -1 if singular. */
-static int lu_factor(int n, double *a, int *piv) {
+static ROS_INLINE int lu_factor(int n, double *a, int *piv) {
     for (int k = 0; k < n; k++) {
         int p = k;
         double best = fabs(a[k * n + k]);
@@ -57,7 +68,7 @@ static int lu_factor(int n, double *a, int *piv) {
     return 0;
 }
 
-static void lu_solve(int n, const double *a, const int *piv, double *b) {
+static ROS_INLINE void lu_solve(int n, const double *a, const int *piv, double *b) {
     for (int k = 0; k < n; k++) {
         if (piv[k] != k) { double t = b[k]; b[k] = b[piv[k]]; b[piv[k]] = t; }
         for (int i = k + 1; i < n; i++) b[i] -= a[i * n + k] * b[k];
@@ -127,23 +138,14 @@ static void jac_params(const SensCtx *c, double t, const double *y, const double
     }
 }
 
-/* the variational step is compiled for the state counts of the models (constant loop
- * bounds): its helpers are inlined into each instance */
-#if defined(__GNUC__)
-#define SENS_INLINE inline __attribute__((always_inline))
-#elif defined(_MSC_VER)
-#define SENS_INLINE __forceinline
-#else
-#define SENS_INLINE inline
-#endif
 
 /* y += a x (len entries) */
-static SENS_INLINE void axpy(int len, double a, const double *x, double *y) {
+static ROS_INLINE void axpy(int len, double a, const double *x, double *y) {
     for (int i = 0; i < len; i++) y[i] += a * x[i];
 }
 
 /* out (n x m) = Jm (n x m) S~, S~ = [Sv; 0 I] (m x m), row by row */
-static SENS_INLINE void times_ext(int n, int m, const double *Jm, const double *Sv,
+static ROS_INLINE void times_ext(int n, int m, const double *Jm, const double *Sv,
                                   double *out) {
     for (int i = 0; i < n; i++) {
         double *row = out + i * m;
@@ -154,7 +156,7 @@ static SENS_INLINE void times_ext(int n, int m, const double *Jm, const double *
 
 /* S += the RODAS4 step of the variational equations over [t, t + h] along the accepted
  * step of the states from y with stage points Ys (stage 0: y) and increments K */
-static SENS_INLINE int sens_step_nm(const SensCtx *c, const int n, const int m, double t,
+static ROS_INLINE int sens_step_nm(const SensCtx *c, const int n, const int m, double t,
                                     double h, const double *y, const double *f,
                                     const double Ys[S][ROS_MAX_N], const double K[S][ROS_MAX_N],
                                     const double Jz[S][ROS_MAX_N * ROS_MAX_N],
@@ -245,7 +247,7 @@ static int sens_step(const SensCtx *c, double t, double h, const double *y, cons
 /* the stage loop of one step of size h from (t, y), f = f(t, y), ft = df/dt there, G
  * factored: K_s for s = 0..S-1; stage points into Ys[s] (Ys[0] left unset), with Jz and Fz
  * not NULL also J and df/dt at the stage points s > 0 */
-static void ros_stages(RosRhs rhs, const void *ctx, int n, double t, double h,
+static ROS_INLINE void ros_stages(RosRhs rhs, const void *ctx, int n, double t, double h,
                        const double *y, const double *f, const double *ft, const double *G,
                        const int *piv, double K[S][ROS_MAX_N], double Ys[S][ROS_MAX_N],
                        double Jz[S][ROS_MAX_N * ROS_MAX_N], double Fz[S][ROS_MAX_N]) {
@@ -272,7 +274,7 @@ static void ros_stages(RosRhs rhs, const void *ctx, int n, double t, double h,
 
 /* ynew = y + sum_s m_s K_s; returns the RMS error norm of sum_s e_s K_s (1e10 if anything
  * is not finite) and sets *finite to whether ynew is */
-static double ros_error(int n, const double *y, const double K[S][ROS_MAX_N],
+static ROS_INLINE double ros_error(int n, const double *y, const double K[S][ROS_MAX_N],
                         const RosOptions *opt, double *ynew, int *finite) {
     double enorm = 0.0;
     *finite = 1;
@@ -291,7 +293,7 @@ static double ros_error(int n, const double *y, const double K[S][ROS_MAX_N],
 
 /* the extrema of each component of the cubic Hermite interpolant over a step of size h
  * from (y0, f0) to (y1, f1) into lo / hi */
-static void hermite_extrema(int n, double h, const double *y0, const double *f0,
+static ROS_INLINE void hermite_extrema(int n, double h, const double *y0, const double *f0,
                             const double *y1, const double *f1, double *lo, double *hi) {
     for (int i = 0; i < n; i++) {
         /* p(th) = y0 + d0 th + b th^2 + c th^3 on [0, 1]; p' = d0 + 2 b th + 3 c th^2 */
@@ -325,8 +327,9 @@ static void hermite_extrema(int n, double h, const double *y0, const double *f0,
 
 /* ros_integrate, and with c not NULL ros_integrate_sens: the states' arithmetic is the same
  * operation for operation either way; c adds one sens_step per accepted step */
-static int ros_drive(RosRhs rhs, const void *ctx, int n, double *y, double t0, double t1,
-                     double *h_io, RosOptions *opt, const SensCtx *c) {
+static ROS_INLINE int ros_drive_n(RosRhs rhs, const void *ctx, const int n, double *y,
+                                  double t0, double t1, double *h_io, RosOptions *opt,
+                                  const SensCtx *c) {
     double f[ROS_MAX_N], J[ROS_MAX_N * ROS_MAX_N], ft[ROS_MAX_N], G[ROS_MAX_N * ROS_MAX_N];
     double K[S][ROS_MAX_N], Ys[S][ROS_MAX_N], ynew[ROS_MAX_N];
     double Jz[S][ROS_MAX_N * ROS_MAX_N];  /* J at the stage points (sensitivities only) */
@@ -409,6 +412,16 @@ static int ros_drive(RosRhs rhs, const void *ctx, int n, double *y, double t0, d
     }
     *h_io = h;
     return 0;
+}
+
+static int ros_drive(RosRhs rhs, const void *ctx, int n, double *y, double t0, double t1,
+                     double *h_io, RosOptions *opt, const SensCtx *c) {
+    switch (n) {
+    case 2: return ros_drive_n(rhs, ctx, 2, y, t0, t1, h_io, opt, c);
+    case 4: return ros_drive_n(rhs, ctx, 4, y, t0, t1, h_io, opt, c);
+    case 8: return ros_drive_n(rhs, ctx, 8, y, t0, t1, h_io, opt, c);
+    default: return ros_drive_n(rhs, ctx, n, y, t0, t1, h_io, opt, c);
+    }
 }
 
 int ros_integrate(RosRhs rhs, const void *ctx, int n, double *y, double t0, double t1,

@@ -441,6 +441,9 @@ class _Continuer:
                  sample: Callable[..., BranchPoint]) -> None:
         self.f, self.opts, self.inactive = family, opts, inactive
         self.w = np.append(scale, p_scale)          # y = (z, p) / w
+        # scaled [M - I, dP/dp] = (([M, dP/dp] - [I, 0]) * W): W_ij = w_j / w_i
+        self._W = self.w[None, :] / self.w[:-1][:, None]
+        self._I = np.eye(len(scale), len(scale) + 1)
         self.n = len(z0)
         self.sample = sample
         self.y0 = np.append(z0, p0) / self.w
@@ -455,10 +458,9 @@ class _Continuer:
 
     def jacobian(self, fl: Flow) -> np.ndarray:
         """Scaled [M - I, dP/dp] (n x n+1)."""
-        n = self.n
-        A = np.empty((n, n + 1))
-        A[:, :n] = (fl.monodromy - np.eye(n)) * self.w[:-1][None, :] / self.w[:-1][:, None]
-        A[:, n] = fl.d_parameter * self.w[-1] / self.w[:-1]
+        A = np.column_stack([fl.monodromy, fl.d_parameter])
+        A -= self._I
+        A *= self._W
         return A
 
     def tangent(self, A: np.ndarray, prev: np.ndarray) -> np.ndarray:
@@ -688,6 +690,9 @@ def _locate(c: _Continuer, a: _Point, b: _Point, test: Callable[[_Point], float]
     return best, (min(p_lo, p_hi), max(p_lo, p_hi))
 
 
+_POW6 = np.arange(6.0)
+
+
 def _extrapolate(points: Sequence[_Point], cur: _Point, p_target: float,
                  order: int = 3) -> np.ndarray | None:
     """Predictor at the (scaled) parameter value p_target: the cubic Hermite interpolant of
@@ -710,12 +715,11 @@ def _extrapolate(points: Sequence[_Point], cur: _Point, p_target: float,
             h = d[-1]
             x = (ps - ps[-1]) / h
             V = np.zeros((6, 6))
-            R = np.zeros((6, cur.y.size))
-            for j, q in enumerate(last3):
-                V[2 * j] = x[j] ** np.arange(6)
-                V[2 * j + 1, 1:] = np.arange(1, 6) * x[j] ** np.arange(5)
-                R[2 * j] = q.y
-                R[2 * j + 1] = q.tangent / q.tangent[-1] * h
+            V[0::2] = x[:, None] ** _POW6
+            V[1::2, 1:] = _POW6[1:] * x[:, None] ** _POW6[:-1]
+            R = np.empty((6, cur.y.size))
+            R[0::2] = [q.y for q in last3]
+            R[1::2] = [q.tangent * (h / q.tangent[-1]) for q in last3]
             try:
                 coef = np.linalg.solve(V, R)
             except np.linalg.LinAlgError:

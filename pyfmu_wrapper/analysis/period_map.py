@@ -261,6 +261,7 @@ class FmuPeriodMap(PeriodMap):
         self._state_vrs = [instance.vr(n) for n in self.states]
         self._sens = _SensitivityOutputs.of(instance, self.states)
         self._extrema_vrs = self._extrema_outputs()
+        self._reads: dict[tuple[str, bool, bool], tuple[list[int], list[int]]] = {}
         if self._extrema_vrs is not None and "solver_extrema" not in self._values:
             groups["Boolean"][0].append(variables["solver_extrema"].valueReference)
             groups["Boolean"][1].append(True)
@@ -407,27 +408,59 @@ class FmuPeriodMap(PeriodMap):
         if samples > 0 and not tracked:
             sampled = self._stepped(z, samples)
             z_end = sampled[1][-1].copy()
+            phi_flat = np.array(fmu.getReal(sens.monodromy_vrs))
+            par_raw = (np.array(fmu.getReal(sens.parameter_vrs[parameter])) if analytic
+                       else None)
+            extra = (fmu.getReal(sens.derivative_vrs) if parameter == "speed_rpm" else
+                     fmu.getReal([sens.applied_ratio_vr])) if analytic else []
         else:
+            # one period, then everything the flow needs in one getReal
             fmu.doStep(0.0, self.T)
-            z_end = np.array(fmu.getReal(self._state_vrs))
+            vrs, cuts = self._flow_reads(parameter, analytic, samples > 0)
+            got = np.array(fmu.getReal(vrs))
+            parts = np.split(got, cuts)
+            z_end, phi_flat = parts[0], parts[1]
+            par_raw = parts[2] if analytic else None
+            extra = parts[3] if analytic else []
             if samples > 0:
-                sampled = self.extrema()
-        phi = np.array(fmu.getReal(sens.monodromy_vrs)).reshape(sens.n, sens.n)
-        phi = phi[np.ix_(sens.index, sens.index)]
+                m = len(self.states)
+                sampled = Extrema(parts[-1][:m].copy(), parts[-1][m:].copy())
+        phi = phi_flat.reshape(sens.n, sens.n)[np.ix_(sens.index, sens.index)]
         if analytic:
-            d_par = np.array(fmu.getReal(sens.parameter_vrs[parameter]))[sens.index]
+            assert par_raw is not None
+            d_par = par_raw[sens.index]
             if parameter == "speed_rpm":
-                f_end = np.array(fmu.getReal(sens.derivative_vrs))
-                d_par = d_par + f_end * (-60.0 / p**2)
-            else:
-                applied, = fmu.getReal([sens.applied_ratio_vr])
-                if applied != p:                   # clamped: the ratio has no effect
-                    d_par = np.zeros_like(d_par)
+                d_par = d_par + np.asarray(extra, dtype=float) * (-60.0 / p**2)
+            elif float(extra[0]) != p:             # clamped: the ratio has no effect
+                d_par = np.zeros_like(d_par)
         else:
             dp = FD_STEP * max(abs(p), 1.0)
             d_par = (self.map_with(z, parameter, p + dp) - z_end) / ((p + dp) - p)
         return Flow(z_end=z_end, monodromy=phi, d_parameter=d_par, parameter=parameter,
                     evaluations=self.evaluations - before, samples=sampled)
+
+    def _flow_reads(self, parameter: str, analytic: bool, extrema: bool
+                    ) -> tuple[list[int], list[int]]:
+        """Value references a flow reads after its period (states, monodromy, the
+        parameter's sensitivity, the derivatives or the applied ratio, the extrema) and the
+        split points between them; cached per (parameter, analytic, extrema)."""
+        key = (parameter, analytic, extrema)
+        cached = self._reads.get(key)
+        if cached is None:
+            sens = self._sens
+            assert sens is not None
+            groups = [self._state_vrs, sens.monodromy_vrs]
+            if analytic:
+                groups.append(sens.parameter_vrs[parameter])
+                groups.append(sens.derivative_vrs if parameter == "speed_rpm"
+                              else [sens.applied_ratio_vr])
+            if extrema:
+                assert self._extrema_vrs is not None
+                groups.append(self._extrema_vrs[0] + self._extrema_vrs[1])
+            cuts = list(np.cumsum([len(g) for g in groups])[:-1])
+            cached = ([v for g in groups for v in g], [int(c) for c in cuts])
+            self._reads[key] = cached
+        return cached
 
     def sample(self, z: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
         self._restart(z)

@@ -341,6 +341,10 @@ class Instance:
         self.time = 0.0
 
     def free(self) -> None:
+        """Terminate and free the instance (a second call does nothing)."""
+        if getattr(self, "_freed", False):
+            return
+        self._freed = True
         try:
             self.fmu.terminate()
         except Exception:

@@ -60,6 +60,21 @@ def test_reproduces_pointwise_frc_quick():
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("inertance", [2.4, 12.0])
+def test_landings_on_one_flow_keep_the_amplitudes(inertance):
+    """At 1 rpm most landings end on the Newton step from one variational flow, their
+    extrema moved by the flow's extremum sensitivities (no verifying period): the FRC still
+    equals the point-wise one at Newton tolerance 1e-10 to 1e-7, and both kinds of landing
+    occur."""
+    speeds = np.linspace(150.0, 250.0, 101)
+    r = _ratio(inertance)
+    res = continue_frc(speeds, r)
+    iterations = [p.iterations for p in res.first()]
+    assert iterations.count(1) >= 20 and sum(i >= 2 for i in iterations) >= 20
+    np.testing.assert_allclose(res.amplitude_m, _pointwise(speeds, r), rtol=1e-7, atol=0)
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("inertance", PAPER_INERTANCES)
 def test_reproduces_pointwise_frc_paper_settings(inertance):
     speeds = np.linspace(150.0, 250.0, 21)

@@ -91,3 +91,52 @@ def test_model_exchange_refuses_the_switch() -> None:
     with fmus.Instance("CoupledRig", "ME") as inst:
         with pytest.raises(FMICallException, match="solver_extrema = true needs a Co-Sim"):
             inst.initialize({"solver_extrema": True})
+
+
+@pytest.mark.parametrize("ident, speed, fixed", [
+    ("CoupledRig", 196.0, {"cvt_ratio": 1.2}), ("CoupledRig", 250.0, {"cvt_ratio": 1.39}),
+    ("MainStructure", 210.0, {"tmd_force": 0.0})])
+def test_extremum_sensitivities_match_central_differences_of_the_extrema(ident, speed,
+                                                                          fixed) -> None:
+    """With solver_sensitivities the FMU also reports d extremum / d z0 (row i of the
+    monodromy at the extremum's time): against central differences of the tracked extrema
+    in each initial state, to 3e-4 of the largest entry (scaled by the states' magnitudes
+    and the extrema's ranges; the differences' own noise at rtol 1e-10 is ~1e-5)."""
+    inst = fmus.Instance(ident)
+    try:
+        pm = FmuPeriodMap(inst, speed, {**fixed, "solver_rtol": 1e-10}, state_names(ident))
+        z = pm(near_orbit(pm, 40))
+        ext = pm.flow(z, samples=48).samples
+        assert ext.d_lo is not None and ext.d_hi is not None
+        n = z.size
+        nom = np.maximum(np.abs(z), 1e-3 * np.max(np.abs(z)))
+        fd_lo, fd_hi = np.empty((n, n)), np.empty((n, n))
+        for j in range(n):
+            d = 1e-6 * nom[j]
+            zp, zm = z.copy(), z.copy()
+            zp[j] += d
+            zm[j] -= d
+            pm(zp)
+            ep = pm.extrema()
+            pm(zm)
+            em = pm.extrema()
+            fd_lo[:, j] = (ep.lo - em.lo) / (zp[j] - zm[j])
+            fd_hi[:, j] = (ep.hi - em.hi) / (zp[j] - zm[j])
+    finally:
+        inst.free()
+    w = nom[None, :] / (ext.hi - ext.lo)[:, None]
+    for got, ref in ((ext.d_lo, fd_lo), (ext.d_hi, fd_hi)):
+        assert np.max(np.abs((got - ref) * w)) < 3e-4 * np.max(np.abs(ref * w))
+    # first order: the extrema from z + dz
+    dz = 1e-5 * nom * np.array([1.0, -1.0] * (n // 2))
+    moved = ext.moved(dz)
+    inst = fmus.Instance(ident)
+    try:
+        pm = FmuPeriodMap(inst, speed, {**fixed, "solver_rtol": 1e-10}, state_names(ident))
+        pm(z + dz)
+        there = pm.extrema()
+    finally:
+        inst.free()
+    span = ext.hi - ext.lo
+    assert np.max(np.abs(moved.hi - there.hi) / span) < 1e-8
+    assert np.max(np.abs(moved.lo - there.lo) / span) < 1e-8

@@ -458,9 +458,25 @@ static int sens_integrate(ModelInstance *comp, double *x, double t0, double t1,
     unsigned char depends[N_STATES];
     model_jacobian_dependence(comp, depends);
     RosSensitivity sens = {np, sens_prhs, dp, phase, p_value, nominal, depends, S, 0};
+#if defined(LEN_state_max_sensitivity)
+    double ext_lo_s[N_STATES * (N_STATES + SENS_MAX_P)];
+    double ext_hi_s[N_STATES * (N_STATES + SENS_MAX_P)];
+    if (opt->ext_min) {
+        opt->ext_min_s = ext_lo_s;
+        opt->ext_max_s = ext_hi_s;
+    }
+#endif
     const int rc = ros_integrate_sens(sens_rhs, &ctx, N_STATES, x, t0, t1, &comp->s.h_solver,
                                       opt, &sens);
     if (rc != 0) return rc;
+#if defined(LEN_state_max_sensitivity)
+    if (opt->ext_min)
+        for (int i = 0; i < N_STATES; i++)
+            for (int j = 0; j < N_STATES; j++) {
+                comp->s.v.state_min_sensitivity[i * N_STATES + j] = ext_lo_s[i * m + j];
+                comp->s.v.state_max_sensitivity[i * N_STATES + j] = ext_hi_s[i * m + j];
+            }
+#endif
     fmu_log(comp, fmi2OK, "logSolver", "sensitivities over [%g, %g]: %d parameter(s), %ld "
             "extra right-hand side evaluations", t0, t1, np, sens.n_evaluations);
     for (int i = 0; i < N_STATES; i++) {
@@ -523,7 +539,7 @@ fmi2Status core_do_step(ModelInstance *comp, const char *fn, double t0, double h
     comp->s.step_start = t0;
     core_gather_states(comp, x);
     RosOptions opt = {comp->s.v.solver_rtol, comp->s.v.solver_atol, 0.0, 10000000L, 0, 0,
-                      NULL, NULL};
+                      NULL, NULL, NULL, NULL};
 #if defined(LEN_state_max)
     if (comp->s.v.solver_extrema) {
         opt.ext_min = comp->s.v.state_min;

@@ -291,37 +291,56 @@ static ROS_INLINE double ros_error(int n, const double *y, const double K[S][ROS
     return enorm;
 }
 
+/* row i of out (m columns) = S at theta in [0, 1] within the step, S linearly
+ * interpolated between its values S0, S1 at the step's ends */
+static ROS_INLINE void sens_row(int m, int i, double theta, const double *S0,
+                                const double *S1, double *out) {
+    for (int j = 0; j < m; j++)
+        out[i * m + j] = (1.0 - theta) * S0[i * m + j] + theta * S1[i * m + j];
+}
+
 /* the extrema of each component of the cubic Hermite interpolant over a step of size h
- * from (y0, f0) to (y1, f1) into lo / hi */
+ * from (y0, f0) to (y1, f1) into lo / hi; with lo_s / hi_s (n x m) also the sensitivity
+ * rows at a new extremum, from S0 / S1 (n x m) at the step's ends */
 static ROS_INLINE void hermite_extrema(int n, double h, const double *y0, const double *f0,
-                            const double *y1, const double *f1, double *lo, double *hi) {
+                                       const double *y1, const double *f1, double *lo,
+                                       double *hi, int m, const double *S0,
+                                       const double *S1, double *lo_s, double *hi_s) {
     for (int i = 0; i < n; i++) {
         /* p(th) = y0 + d0 th + b th^2 + c th^3 on [0, 1]; p' = d0 + 2 b th + 3 c th^2 */
         const double d0 = h * f0[i], d1 = h * f1[i], dy = y1[i] - y0[i];
         const double b = 3.0 * dy - 2.0 * d0 - d1, c = d0 + d1 - 2.0 * dy;
-        double th[2];
-        int nr = 0;
+        double th[4] = {0.0, 1.0, 0.0, 0.0}, val[4] = {y0[i], y1[i], 0.0, 0.0};
+        int nr = 2;
         const double qa = 3.0 * c, qb = 2.0 * b, qc = d0;
+        double root[2];
+        int nroot = 0;
         if (fabs(qa) <= 1e-12 * (fabs(qb) + fabs(qc))) {
-            if (qb != 0.0) th[nr++] = -qc / qb;
+            if (qb != 0.0) root[nroot++] = -qc / qb;
         } else {
             const double disc = qb * qb - 4.0 * qa * qc;
             if (disc >= 0.0) {
                 const double q = -0.5 * (qb + copysign(sqrt(disc), qb));
-                th[nr++] = q / qa;
-                if (q != 0.0) th[nr++] = qc / q;
+                root[nroot++] = q / qa;
+                if (q != 0.0) root[nroot++] = qc / q;
             }
         }
-        double l = fmin(y0[i], y1[i]), u = fmax(y0[i], y1[i]);
-        for (int r = 0; r < nr; r++) {
-            const double x = th[r];
+        for (int r = 0; r < nroot; r++) {
+            const double x = root[r];
             if (!(x > 0.0 && x < 1.0)) continue;
-            const double p = y0[i] + x * (d0 + x * (b + x * c));
-            l = fmin(l, p);
-            u = fmax(u, p);
+            th[nr] = x;
+            val[nr++] = y0[i] + x * (d0 + x * (b + x * c));
         }
-        lo[i] = fmin(lo[i], l);
-        hi[i] = fmax(hi[i], u);
+        for (int r = 0; r < nr; r++) {
+            if (val[r] < lo[i]) {
+                lo[i] = val[r];
+                if (lo_s) sens_row(m, i, th[r], S0, S1, lo_s);
+            }
+            if (val[r] > hi[i]) {
+                hi[i] = val[r];
+                if (hi_s) sens_row(m, i, th[r], S0, S1, hi_s);
+            }
+        }
     }
 }
 
@@ -342,12 +361,21 @@ static ROS_INLINE int ros_drive_n(RosRhs rhs, const void *ctx, const int n, doub
     if (opt->h_max > 0.0 && h > opt->h_max) h = opt->h_max;
     long steps = 0;
     int reject_streak = 0;
-    /* extrema: the last accepted step, interpolated once f at its end is known */
+    /* extrema: the last accepted step, interpolated once f at its end is known; with
+     * sensitivities also S at the extrema (S_prev: S at the start of that step) */
     const int extrema = opt->ext_min != NULL && opt->ext_max != NULL;
+    const int ext_sens = extrema && c != NULL && opt->ext_min_s != NULL &&
+                         opt->ext_max_s != NULL;
+    const int m = c ? c->m : 0;
     double y_prev[ROS_MAX_N], f_prev[ROS_MAX_N], h_prev = 0.0;
+    double S_prev[ROS_MAX_N * ROS_MAX_M];
     int pending = 0;
     if (extrema)
         for (int i = 0; i < n; i++) opt->ext_min[i] = opt->ext_max[i] = y[i];
+    if (ext_sens) {
+        memcpy(opt->ext_min_s, c->sens->dz, sizeof(double) * (size_t)(n * m));
+        memcpy(opt->ext_max_s, c->sens->dz, sizeof(double) * (size_t)(n * m));
+    }
 
     while (t < t1) {
         /* end exactly on t1; stretch by up to 10 % rather than leave a sliver */
@@ -359,7 +387,10 @@ static ROS_INLINE int ros_drive_n(RosRhs rhs, const void *ctx, const int n, doub
 
         rhs(ctx, t, y, f, J, ft);
         if (pending) {
-            hermite_extrema(n, h_prev, y_prev, f_prev, y, f, opt->ext_min, opt->ext_max);
+            hermite_extrema(n, h_prev, y_prev, f_prev, y, f, opt->ext_min, opt->ext_max, m,
+                            S_prev, ext_sens ? c->sens->dz : NULL,
+                            ext_sens ? opt->ext_min_s : NULL,
+                            ext_sens ? opt->ext_max_s : NULL);
             pending = 0;
         }
         for (int i = 0; i < n * n; i++) G[i] = -J[i];
@@ -378,6 +409,7 @@ static ROS_INLINE int ros_drive_n(RosRhs rhs, const void *ctx, const int n, doub
 
         double fac = 0.9 * pow(fmax(enorm, 1e-12), -1.0 / ELO);
         if (enorm <= 1.0) {
+            if (ext_sens) memcpy(S_prev, c->sens->dz, sizeof(double) * (size_t)(n * m));
             if (c) {
                 const int rc = sens_step(c, t, h_try, y, f, (const double (*)[ROS_MAX_N])Ys,
                                          (const double (*)[ROS_MAX_N])K,
@@ -408,7 +440,9 @@ static ROS_INLINE int ros_drive_n(RosRhs rhs, const void *ctx, const int n, doub
     }
     if (pending) {
         rhs(ctx, t, y, f, NULL, NULL);
-        hermite_extrema(n, h_prev, y_prev, f_prev, y, f, opt->ext_min, opt->ext_max);
+        hermite_extrema(n, h_prev, y_prev, f_prev, y, f, opt->ext_min, opt->ext_max, m,
+                        S_prev, ext_sens ? c->sens->dz : NULL,
+                        ext_sens ? opt->ext_min_s : NULL, ext_sens ? opt->ext_max_s : NULL);
     }
     *h_io = h;
     return 0;

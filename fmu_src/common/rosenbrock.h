@@ -19,6 +19,11 @@ typedef struct {
      * the extrema of the cubic Hermite interpolant of (y, f) over every accepted step
      * (one more right-hand side at t1) */
     double *ext_min, *ext_max;
+    /* with ext_min / ext_max and ros_integrate_sens, n x m each or NULL: the rows of the
+     * sensitivities S (sens->dz layout) at those extrema, S linearly interpolated within
+     * the step (by the envelope theorem the derivative of an interior extremum of z_i is
+     * row i of S at its time) */
+    double *ext_min_s, *ext_max_s;
 } RosOptions;
 
 /* Integrate y from t0 to t1 (t1 > t0). *h is the step size to try first and, on return,

@@ -58,6 +58,7 @@ from .period_map import (
     FmuPeriodMap,
     OrbitRecord,
     PeriodMap,
+    fmu_tmd_setting,
     setting_inputs,
     state_names,
 )
@@ -443,6 +444,8 @@ class _Continuer:
         self.w = np.append(scale, p_scale)          # y = (z, p) / w
         # scaled [M - I, dP/dp] = (([M, dP/dp] - [I, 0]) * W): W_ij = w_j / w_i
         self._W = self.w[None, :] / self.w[:-1][:, None]
+        self._kappa_seen: list[float] = []   # Newton constants of verified landings
+        self._skipped = 0                    # landings in a row that ended on a flow
         self._I = np.eye(len(scale), len(scale) + 1)
         self.n = len(z0)
         self.sample = sample
@@ -565,6 +568,19 @@ class _Continuer:
             return np.full(self.n, size)
         return np.maximum(amp, 1e-3 * max(float(np.max(amp)), 1e-12))
 
+    def _may_skip(self, rel: float, record: OrbitRecord | None) -> bool:
+        """Whether a landing may end on the Newton step from a fresh flow without
+        integrating the period once more: the flow has extremum sensitivities, the step is
+        within monodromy_tol, the quadratic error bound kappa rel^2 (kappa: the largest
+        Newton constant seen at the last verified landings) is below accept_tol / 10, and
+        the last two landings did not skip (every third one is verified)."""
+        if not (isinstance(record, Extrema) and record.d_lo is not None):
+            return False
+        if len(self._kappa_seen) < 2 or self._skipped >= 2:
+            return False
+        kappa = max(self._kappa_seen[-8:])
+        return rel <= self.opts.monodromy_tol and kappa * rel * rel < 0.1 * self.opts.accept_tol
+
     def land(self, y_pred: np.ndarray) -> _Corrected | None:
         """Newton at fixed p from y_pred (a requested value): the variational flow at y_pred
         gives the residual and the exact bordered Jacobian; each further iterate is
@@ -589,6 +605,7 @@ class _Continuer:
         F = (np.asarray(fl.z_end, float) - z) / self.w[:-1]
         B = np.vstack([self.jacobian(fl), e_p])
         kept, record = fl, fl.samples
+        fresh_step = 0.0           # relative size of the last step from a fresh Jacobian
         for it in range(1, opts.max_iterations + 1):
             if not np.all(np.isfinite(F)):
                 return None
@@ -597,8 +614,22 @@ class _Continuer:
             except np.linalg.LinAlgError:
                 return None
             norm = float(np.max(np.abs(step)))
-            if np.all(np.abs(step[:-1]) < opts.accept_tol * self._amplitudes(record, size)):
+            rel = float(np.max(np.abs(step[:-1]) / self._amplitudes(record, size)))
+            if rel < opts.accept_tol:
+                if fresh_step > 0.0 and record is not kept.samples:
+                    # a chord step after a fresh one: Newton's quadratic constant
+                    self._kappa_seen.append(rel / fresh_step**2)
+                self._skipped = 0
                 return _Corrected(y + step, it, B[:-1].copy(), kept, record)
+            fresh = record is kept.samples
+            if fresh and self._may_skip(rel, record):
+                # Newton from the flow at y: y + step is within kappa rel^2 of the orbit;
+                # its extrema follow to first order from the flow's extremum sensitivities
+                assert isinstance(record, Extrema)
+                self._skipped += 1
+                return _Corrected(y + step, it, B[:-1].copy(), kept,
+                                  record.moved(step[:-1] * self.w[:-1]))
+            fresh_step = rel if fresh else 0.0
             y = y + step
             if float(np.max(np.abs(y - y_pred))) > 10.0 * max(1.0, float(np.max(
                     np.abs(y_pred[:-1])))):
@@ -761,12 +792,15 @@ def continue_branch(family: Family, z0: np.ndarray, p0: float, requested: Sequen
                     scale: np.ndarray, *, options: ContinuationOptions | None = None,
                     inactive: np.ndarray | None = None,
                     sample: Callable[..., BranchPoint] | None = None,
-                    direction: float = 1.0) -> ContinuationResult:
+                    direction: float = 1.0, guess: bool = False) -> ContinuationResult:
     """Continue the orbit z0 at p0 (a fixed point of family.at(p0), to be corrected here)
     in the parameter family.name towards increasing p (direction > 0) or decreasing p,
     through folds, until p leaves [min(requested), max(requested)]. ``sample(z, p)`` gives
     a BranchPoint with the orbit's amplitudes (used at requested values and bifurcations,
-    and along the branch with options.sample_branch)."""
+    and along the branch with options.sample_branch). ``guess``: z0 is a guess (e.g. the
+    linear steady state) rather than an orbit; the start is then found by Newton with the
+    flow at every iterate (:meth:`_Continuer.land`). RuntimeError if the start does not
+    converge."""
     opts = options or ContinuationOptions()
     req = np.unique(np.asarray(requested, float))
     lo, hi = float(req[0]), float(req[-1])
@@ -781,11 +815,15 @@ def continue_branch(family: Family, z0: np.ndarray, p0: float, requested: Sequen
     e_p = np.zeros(n + 1)
     e_p[-1] = 1.0
     sgn = 1.0 if direction >= 0 else -1.0
-    # the start: corrected at fixed p0 from z0 with a fresh Jacobian
-    first_flow = flow(family, np.asarray(z0, float), float(p0), scale, p_scale, opts,
-                      inactive)
+    # the start: corrected at fixed p0 from z0, by Newton with fresh flows from a guess,
+    # else (z0 an orbit already) by the chord corrector with a fresh Jacobian
     start_req = bool(np.any(req == p0))
-    res = c.correct(c.y0, e_p, c.jacobian(first_flow), sampled=start_req)
+    if guess:
+        res = c.land(c.y0)
+    else:
+        first_flow = flow(family, np.asarray(z0, float), float(p0), scale, p_scale, opts,
+                          inactive)
+        res = c.correct(c.y0, e_p, c.jacobian(first_flow), sampled=start_req)
     if res is None:
         raise RuntimeError(f"continuation: the start at {family.name} = {p0:g} did not "
                            "converge")
@@ -1017,32 +1055,59 @@ def continue_parameter(name: str, values: Sequence[float], speed_rpm: float,
     own = None if paired or instance is not None else fmus.Instance(ident)
     inst = instance if own is None else own
     try:
-        st = steady_state(speed0, ratio0, start_params, identifier=identifier, path=path,
-                          options=SteadyStateOptions(rtol=1e-8), cosim=cosim,
-                          instance=None if paired else inst,
-                          inactive_states=inactive_states)
         pool, p_all = _parameters(ident, ratio0, params)
         validate_point(speed0, ratio0, p_all)
+        if paired:
+            fam = cosim_family(name, speed0, float(ratio0), pool, cosim or CosimOptions())
+        else:
+            fam = fmu_family(name, ident, speed0,
+                             cvt_ratio if name != "cvt_ratio" else ratio0, pool, inst,
+                             params, owns_instance=own is not None)
     except BaseException:
         if own is not None:
-            own.free()
+            own.free()             # (fmu_family frees an instance it owns; idempotent)
         raise
-    if paired:
-        fam = cosim_family(name, speed0, float(ratio0), pool, cosim or CosimOptions())
-    else:
-        fam = fmu_family(name, ident, speed0, cvt_ratio if name != "cvt_ratio" else ratio0,
-                         pool, inst, params, owns_instance=own is not None)
     try:
-        z0 = np.array([st.initial_state[s] for s in fam.states])
-        _, scale = _start(fam.at(p0), ident, speed0, ratio0, p_all, None, False)
+        guess, scale = _start(fam.at(p0), ident, speed0, ratio0, p_all, None, True)
         if name == "speed_rpm":
             scale = _frc_scale(fam.states, scale, vals, ratio0, p_all)
         inactive = np.array([s in inactive_states for s in fam.states])
         sample = _sampler(fam, speed0, cvt_ratio, name, opts.samples_per_period, params)
-        res = continue_branch(fam, z0, p0, vals, scale, options=opts,
-                              inactive=inactive if inactive.any() else None, sample=sample)
-        res.evaluations += int(st.periods)
-        res.inertance_kg, res.damping_Ns_m = st.inertance_kg, st.damping_Ns_m
+        kw = dict(options=opts, inactive=inactive if inactive.any() else None,
+                  sample=sample)
+        extra = 0
+        try:
+            # the start by Newton with the flow from the describing-function linear
+            # steady state (FMU families: a few flows)
+            if paired:
+                raise RuntimeError("the co-simulated pair starts from steady_state")
+            res = continue_branch(fam, guess, p0, vals, scale, guess=True, **kw)
+        except RuntimeError:
+            # steady_state's shooting (with its time-stepping fallback), then the branch
+            st = steady_state(speed0, ratio0, start_params, identifier=identifier,
+                              path=path, options=SteadyStateOptions(rtol=1e-8),
+                              cosim=cosim, instance=None if paired else inst,
+                              inactive_states=inactive_states)
+            z0 = np.array([st.initial_state[s] for s in fam.states])
+            res = continue_branch(fam, z0, p0, vals, scale, **kw)
+            extra = int(st.periods)
+        res.evaluations += extra
+        res.inertance_kg, res.damping_Ns_m = _tmd_setting(fam, name, ident, p_all,
+                                                          cvt_ratio, ratio0)
     finally:
         fam.free()
     return res
+
+
+def _tmd_setting(fam: Family, name: str, ident: str, params: Mapping[str, float],
+                 cvt_ratio: float | None, ratio0: float | None) -> tuple[float, float]:
+    """(inertance, damping) the model applies at the start's setting: the FMU's outputs
+    (constant along a speed family; else at the start's CVT ratio); nan without TMD."""
+    if cvt_ratio is None or ratio0 is None:
+        return math.nan, math.nan
+    pm = fam._cache[1] if fam._cache is not None else None
+    if name == "speed_rpm" and pm is not None:
+        return pm.tmd_setting()
+    model = "TMDCVT" if isinstance(pm, CosimPeriodMap) else ident
+    tmd = {k: v for k, v in params.items() if k in fmus.info(model).variables}
+    return fmu_tmd_setting(model, tmd, float(ratio0))

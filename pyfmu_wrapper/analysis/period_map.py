@@ -53,6 +53,16 @@ class Extrema:
 
     lo: np.ndarray
     hi: np.ndarray
+    #: from a variational flow of an FMU with state_min/max_sensitivity outputs: d lo / d z
+    #: and d hi / d z at t = 0 (n x n; by the envelope theorem row i of the monodromy at the
+    #: time of that extremum), else None
+    d_lo: np.ndarray | None = None
+    d_hi: np.ndarray | None = None
+
+    def moved(self, dz: np.ndarray) -> Extrema:
+        """The extrema of the orbit from z + dz to first order (needs d_lo, d_hi)."""
+        assert self.d_lo is not None and self.d_hi is not None
+        return Extrema(self.lo + self.d_lo @ dz, self.hi + self.d_hi @ dz)
 
 
 #: what an orbit's amplitudes are computed from: samples (times (m + 1,), states
@@ -260,6 +270,7 @@ class FmuPeriodMap(PeriodMap):
                         {**fixed, "speed_rpm": speed_rpm}.items()}
         self._state_vrs = [instance.vr(n) for n in self.states]
         self._sens = _SensitivityOutputs.of(instance, self.states)
+        self._extrema_sens_vrs: list[int] | None = None   # set by _extrema_outputs
         self._extrema_vrs = self._extrema_outputs()
         self._reads: dict[tuple[str, bool, bool], tuple[list[int], list[int]]] = {}
         if self._extrema_vrs is not None and "solver_extrema" not in self._values:
@@ -276,6 +287,15 @@ class FmuPeriodMap(PeriodMap):
         order = state_names(self.instance.info.md.modelName)
         width = len(str(len(order) - 1))
         index = [order.index(s) for s in self.states]
+        self._extrema_sens_vrs = None
+        n = len(order)
+        w2 = len(str(n * n - 1))
+        if f"state_max_sensitivity_{0:0{w2}d}" in variables:
+            def rows(name: str) -> list[int]:
+                return [variables[f"{name}_{i * n + j:0{w2}d}"].valueReference
+                        for i in index for j in index]
+            self._extrema_sens_vrs = rows("state_min_sensitivity") + rows(
+                "state_max_sensitivity")
         return ([variables[f"state_min_{i:0{width}d}"].valueReference for i in index],
                 [variables[f"state_max_{i:0{width}d}"].valueReference for i in index])
 
@@ -424,7 +444,12 @@ class FmuPeriodMap(PeriodMap):
             extra = parts[3] if analytic else []
             if samples > 0:
                 m = len(self.states)
-                sampled = Extrema(parts[-1][:m].copy(), parts[-1][m:].copy())
+                ext = parts[4 if analytic else 2]
+                d_lo = d_hi = None
+                if self._extrema_sens_vrs is not None:
+                    ds = parts[-1].reshape(2, m, m)
+                    d_lo, d_hi = ds[0].copy(), ds[1].copy()
+                sampled = Extrema(ext[:m].copy(), ext[m:].copy(), d_lo, d_hi)
         phi = phi_flat.reshape(sens.n, sens.n)[np.ix_(sens.index, sens.index)]
         if analytic:
             assert par_raw is not None
@@ -457,6 +482,8 @@ class FmuPeriodMap(PeriodMap):
             if extrema:
                 assert self._extrema_vrs is not None
                 groups.append(self._extrema_vrs[0] + self._extrema_vrs[1])
+                if self._extrema_sens_vrs is not None:
+                    groups.append(self._extrema_sens_vrs)
             cuts = list(np.cumsum([len(g) for g in groups])[:-1])
             cached = ([v for g in groups for v in g], [int(c) for c in cuts])
             self._reads[key] = cached

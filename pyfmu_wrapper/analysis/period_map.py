@@ -299,6 +299,11 @@ class FmuPeriodMap(PeriodMap):
         return ([variables[f"state_min_{i:0{width}d}"].valueReference for i in index],
                 [variables[f"state_max_{i:0{width}d}"].valueReference for i in index])
 
+    @property
+    def has_sensitivities(self) -> bool:
+        """Whether :meth:`flow` integrates the FMU's variational equations."""
+        return self._sens is not None
+
     def set_value(self, name: str, value: float) -> None:
         """Set the Real parameter or input ``name`` (speed_rpm: and the period) for every
         later evaluation: the map moves along a family without a new map."""

@@ -11,9 +11,11 @@ hold the tolerances and the co-simulation settings.
 Method ``"newton"`` (default): start from the linear (d = 0) steady state (the analytic
 complex 2x2 solve, :func:`linear_steady_state`; with the dry friction replaced by its
 describing-function damping by default), then quasi-Newton iterations on F(z) = P(z) - z:
-the Jacobian dP/dz from forward differences (one extra period per state) at the start,
-improved by Broyden rank-1 updates after each iteration (free), and recomputed when an
-iteration fails to halve the residual. (Where dry friction makes the linear start poor, e.g.
+the Jacobian dP/dz at the start, improved by Broyden rank-1 updates after each iteration
+(free), and recomputed when an iteration fails to halve the residual. The Jacobian is the
+monodromy of the FMU's variational equations where the period map has them and no state is
+inactive (one period, about two plain periods of cost), else forward differences (one extra
+period per active state). (Where dry friction makes the linear start poor, e.g.
 sticking phases at 150 rpm, the start Jacobian alone converges only linearly.) When Newton
 does not converge, time-stepping continues from its last iterate ("newton->time-stepping").
 
@@ -152,7 +154,8 @@ class SteadyState:
     residual: scaled infinity norm of P(z) - z at the returned orbit [-].
     error_estimate: the criterion's estimated scaled distance to the orbit [-].
     max_abs_m: max |x| over the orbit [m].
-    floquet_max: largest |eigenvalue| of the forward-difference period-map Jacobian [-].
+    floquet_max: largest |eigenvalue| of the period-map Jacobian (variational or forward
+        differences) [-].
     monodromy: the final period-map Jacobian estimate dP/dz (Newton only).
     initial_state: the orbit's states at t = 0, by name.
     inertance_kg, damping_Ns_m: the FMU's ``inertance`` [kg] and ``damping`` [N s/m]
@@ -263,7 +266,14 @@ def _newton(pmap: PeriodMap, z: np.ndarray, scale: np.ndarray, opts: SteadyState
     eye = np.eye(n)
     skip = np.zeros(n, bool) if inactive is None else inactive
 
+    # an FMU with variational equations gives the monodromy from one period (about two
+    # plain periods of cost) instead of one period per active state
+    variational = (isinstance(pmap, FmuPeriodMap) and pmap.has_sensitivities
+                   and not skip.any())
+
     def forward_differences(z0: np.ndarray, p0: np.ndarray) -> np.ndarray:
+        if variational:
+            return pmap.flow(z0).monodromy
         J = np.zeros((n, n))
         for j in np.flatnonzero(~skip):
             dz = np.zeros(n)
@@ -275,9 +285,14 @@ def _newton(pmap: PeriodMap, z: np.ndarray, scale: np.ndarray, opts: SteadyState
         return float(np.max(np.abs(np.linalg.eigvals(J))))
 
     samples = None                  # sampling costs ~1 doStep per sample: only when needed
-    p = pmap(z)
+    if jacobian is None and variational:
+        fl = pmap.flow(z)
+        p, J = fl.z_end, fl.monodromy
+    else:
+        p = pmap(z)
+        J = forward_differences(z, p) if jacobian is None else np.array(jacobian,
+                                                                        dtype=float)
     F = p - z
-    J = forward_differences(z, p) if jacobian is None else np.array(jacobian, dtype=float)
     A, mu = J - eye, floquet(J)
     res = _scaled_norm(F, scale)
     done = False

@@ -183,17 +183,21 @@ def test_weak_effect_detected_by_heldout_chi2_within_the_noise() -> None:
 
 
 def test_switched_off_dof_columns_are_skipped_without_changing_the_orbit() -> None:
-    """Belt on, backlash off: the inerter DOF relaxes to zero, its two Jacobian columns are
-    not perturbed (two periods fewer), the orbit is the same; a name that is no state is
-    refused by name."""
+    """Belt on, backlash off: the inerter DOF relaxes to zero, its two forward-difference
+    Jacobian columns are not perturbed (two periods fewer), the orbit is the same (also as
+    with the variational Jacobian); a name that is no state is refused by name."""
     r = round(em.ratio_of(7.2), 4)
     p = {**effects.EVAL_PARAMS, **effects.EFFECTS["belt_elasticity"].to_fmu(0.1)}
     assert effects.relaxed_states(p) == effects.INERTER_STATES
-    kw = dict(identifier="RigEffects", options=ss.SteadyStateOptions(rtol=1e-6))
+    kw = dict(identifier="RigEffects",
+              options=ss.SteadyStateOptions(rtol=1e-6, variational=False))
     full = ss.steady_state(200.0, r, p, **kw)
     fast = ss.steady_state(200.0, r, p, inactive_states=effects.relaxed_states(p), **kw)
-    assert full.converged and fast.converged
+    var = ss.steady_state(200.0, r, p, identifier="RigEffects",
+                          options=ss.SteadyStateOptions(rtol=1e-6))
+    assert full.converged and fast.converged and var.converged
     assert fast.amplitude_m == pytest.approx(full.amplitude_m, rel=1e-5)
+    assert var.amplitude_m == pytest.approx(full.amplitude_m, rel=1e-5)
     assert fast.periods <= full.periods - 2
     with pytest.raises(KeyError, match="flywheel_angle"):
         ss.steady_state(200.0, r, p, inactive_states=("flywheel_angle",), **kw)

@@ -96,6 +96,8 @@ class SteadyStateOptions:
     fd_step: forward-difference step of the Jacobian, relative to each state's scale [-].
     describing_function: start Newton from the linear steady state with the dry friction
         replaced by its describing-function damping instead of friction 0.
+    variational: Newton's Jacobian from the FMU's variational equations where the period
+        map has them and no state is inactive (else forward differences).
     """
 
     rtol: float | None = None
@@ -105,6 +107,7 @@ class SteadyStateOptions:
     window: int = 10
     fd_step: float = 1e-5
     describing_function: bool = True
+    variational: bool = True
 
     def __post_init__(self) -> None:
         if self.rtol is not None and not self.rtol > 0:
@@ -268,8 +271,8 @@ def _newton(pmap: PeriodMap, z: np.ndarray, scale: np.ndarray, opts: SteadyState
 
     # an FMU with variational equations gives the monodromy from one period (about two
     # plain periods of cost) instead of one period per active state
-    variational = (isinstance(pmap, FmuPeriodMap) and pmap.has_sensitivities
-                   and not skip.any())
+    variational = (opts.variational and isinstance(pmap, FmuPeriodMap)
+                   and pmap.has_sensitivities and not skip.any())
 
     def forward_differences(z0: np.ndarray, p0: np.ndarray) -> np.ndarray:
         if variational:

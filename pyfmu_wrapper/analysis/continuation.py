@@ -530,8 +530,7 @@ class _Continuer:
                 verified = True
             prev = norm
             y = y + step
-            if float(np.max(np.abs(y - y_pred))) > 10.0 * max(1.0, float(np.max(
-                    np.abs(y_pred[:-1])))):
+            if self._diverged(y, y_pred):
                 return None
             z, p = self.unscale(y)
             try:
@@ -567,6 +566,12 @@ class _Continuer:
         else:
             return np.full(self.n, size)
         return np.maximum(amp, 1e-3 * max(float(np.max(amp)), 1e-12))
+
+    @staticmethod
+    def _diverged(y: np.ndarray, y_pred: np.ndarray) -> bool:
+        """The iterate ran away from the predictor (more than 10 times its size)."""
+        return float(np.max(np.abs(y - y_pred))) > 10.0 * max(1.0, float(np.max(
+            np.abs(y_pred[:-1]))))
 
     def _may_skip(self, rel: float, record: OrbitRecord | None) -> bool:
         """Whether a landing may end on the Newton step from a fresh flow without
@@ -631,8 +636,7 @@ class _Continuer:
                                   record.moved(step[:-1] * self.w[:-1]))
             fresh_step = rel if fresh else 0.0
             y = y + step
-            if float(np.max(np.abs(y - y_pred))) > 10.0 * max(1.0, float(np.max(
-                    np.abs(y_pred[:-1])))):
+            if self._diverged(y, y_pred):
                 return None
             z, p = self.unscale(y)
             try:

@@ -69,6 +69,7 @@ from .steady_state import (
     _amplitudes,
     _parameters,
     _start,
+    linear_scales,
     steady_state,
     validate_point,
 )
@@ -297,6 +298,10 @@ class Family:
                 self._cache[1].free()
             self._cache = (p, self._make(p))
         return self._cache[1]
+
+    def current(self) -> PeriodMap | None:
+        """The period map last used (None before the first)."""
+        return self._cache[1] if self._cache is not None else None
 
     def total_evaluations(self) -> int:
         return self.evaluations + (self._cache[1].evaluations if self._cache else 0)
@@ -990,10 +995,7 @@ def _frc_scale(states: Sequence[str], scale: np.ndarray, speeds: np.ndarray,
     grid = np.linspace(float(speeds.min()), float(speeds.max()), 51)
     for s in grid:
         lin = relations.linear_steady_state(float(s), cvt_ratio, params)
-        w = relations.forcing_frequency(float(s))
-        X, U = abs(lin["X"]), abs(lin.get("U", 0.0))
-        for name, value in (("x", X), ("v", w * X), ("relative_displacement", U),
-                            ("relative_velocity", w * U)):
+        for name, value in linear_scales(float(s), lin).items():
             if name in states and value > 0:
                 i = states.index(name)
                 out[i] = max(out[i], value)
@@ -1109,7 +1111,7 @@ def _tmd_setting(fam: Family, name: str, ident: str, params: Mapping[str, float]
     (constant along a speed family; else at the start's CVT ratio); nan without TMD."""
     if cvt_ratio is None or ratio0 is None:
         return math.nan, math.nan
-    pm = fam._cache[1] if fam._cache is not None else None
+    pm = fam.current()
     if name == "speed_rpm" and pm is not None:
         return pm.tmd_setting()
     model = "TMDCVT" if isinstance(pm, CosimPeriodMap) else ident

@@ -54,7 +54,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -438,18 +438,25 @@ def _period_map(path: str, ident: str, speed_rpm: float, cvt_ratio: float | None
         raise
 
 
+def linear_scales(speed_rpm: float, lin: Mapping[str, Any]) -> dict[str, float]:
+    """Amplitudes of the core states in the linear steady state ``lin``
+    (:func:`linear_steady_state` at ``speed_rpm``): |X|, w |X|, |U|, w |U|."""
+    w = forcing_frequency(speed_rpm)
+    X, U = abs(lin["X"]), abs(lin["U"])
+    return {"x": X, "v": w * X, "relative_displacement": U, "relative_velocity": w * U}
+
+
 def _start(pmap: PeriodMap, ident: str, speed_rpm: float, cvt_ratio: float | None,
            p: Mapping[str, float], initial_state: Mapping[str, float] | None,
            describing_function: bool) -> tuple[np.ndarray, np.ndarray]:
     """Start z0 (initial_state, else the linear steady state, else the FMU's start values)
     and the scales (the linear amplitudes; extra states from one period of the map)."""
     lin = linear_steady_state(speed_rpm, cvt_ratio, p)
-    w = forcing_frequency(speed_rpm)
-    X, U = abs(lin["X"]), abs(lin["U"])            # the scales stay the linear ones
+    nominal = linear_scales(speed_rpm, lin)          # the scales stay the linear ones
+    X = nominal["x"]
     if describing_function and cvt_ratio is not None:
         lin = linear_steady_state(speed_rpm, cvt_ratio, p, describing_function=True)
     start_values = fmus.info(ident).variables
-    nominal = {"x": X, "v": w * X, "relative_displacement": U, "relative_velocity": w * U}
     z0 = np.empty(len(pmap.states))
     scale = np.empty(len(pmap.states))
     for i, name in enumerate(pmap.states):

@@ -124,6 +124,8 @@ def compile_model(t: ModelTable, gen_dir: Path, out: Path, sanitize: bool = Fals
     include_dirs = sorted({str(f.parent) for f in files} | {str(gen_dir), str(fmi_header_dir())})
     sources = [str(f) for f in files if f.suffix == ".c"] + [str(gen_dir / "model_vars.c")]
     defs = [f"-D{k}={v}" for k, v in FMI_VERSIONS[fmi_version].definitions.items()]
+    if t.states:  # the RODAS4 driver specialised for this model's state count only
+        defs.append(f"-DROS_STATES={len(t.states)}")
     cmd = [cc, *cflags, *(SANITIZE_FLAGS if sanitize else []), *defs, "-shared",
            *[f"-I{d}" for d in include_dirs], *sources, "-o", str(out), "-lm"]
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -236,9 +236,14 @@ static int sens_step(const SensCtx *c, double t, double h, const double *y, cons
 #define SENS_CASE(N, MM) \
     case (N) * 16 + (MM): return sens_step_nm(c, N, MM, t, h, y, f, Ys, K, Jz, Fz)
     switch (c->n * 16 + c->m) {
+#if defined(ROS_STATES)
+        SENS_CASE(ROS_STATES, ROS_STATES); SENS_CASE(ROS_STATES, ROS_STATES + 1);
+        SENS_CASE(ROS_STATES, ROS_STATES + 2);
+#else
         SENS_CASE(2, 2); SENS_CASE(2, 3); SENS_CASE(2, 4);
         SENS_CASE(4, 4); SENS_CASE(4, 5); SENS_CASE(4, 6);
         SENS_CASE(8, 8); SENS_CASE(8, 9); SENS_CASE(8, 10);
+#endif
         default: return sens_step_nm(c, c->n, c->m, t, h, y, f, Ys, K, Jz, Fz);
     }
 #undef SENS_CASE
@@ -448,12 +453,20 @@ static ROS_INLINE int ros_drive_n(RosRhs rhs, const void *ctx, const int n, doub
     return 0;
 }
 
+/* ros_drive_n with n a compile-time constant for the common state counts: the loops unroll.
+ * A build for one model defines ROS_STATES (its state count) and compiles only that one;
+ * without it (the shipped sources) 2, 4 and 8 are specialised. Any other n takes the generic
+ * path, with the same arithmetic. */
 static int ros_drive(RosRhs rhs, const void *ctx, int n, double *y, double t0, double t1,
                      double *h_io, RosOptions *opt, const SensCtx *c) {
     switch (n) {
+#if defined(ROS_STATES)
+    case ROS_STATES: return ros_drive_n(rhs, ctx, ROS_STATES, y, t0, t1, h_io, opt, c);
+#else
     case 2: return ros_drive_n(rhs, ctx, 2, y, t0, t1, h_io, opt, c);
     case 4: return ros_drive_n(rhs, ctx, 4, y, t0, t1, h_io, opt, c);
     case 8: return ros_drive_n(rhs, ctx, 8, y, t0, t1, h_io, opt, c);
+#endif
     default: return ros_drive_n(rhs, ctx, n, y, t0, t1, h_io, opt, c);
     }
 }

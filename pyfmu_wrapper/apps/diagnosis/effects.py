@@ -15,6 +15,28 @@ OMEGA_REF = 25.0
 
 
 @dataclass(frozen=True)
+class Shape:
+    """A shape parameter of an effect's law (a RigEffects parameter): ``base`` is its value in
+    the single-parameter law, ``alt`` the value of the second surrogate table. The fitted
+    shape is base + t (alt - base) with t in LEVELS, the model's ln A interpolated linearly
+    in t between the two tables (docs/diagnosis.md, "Effect families")."""
+
+    parameter: str
+    base: float
+    alt: float
+
+    def value(self, t: float) -> float:
+        return self.base + t * (self.alt - self.base)
+
+
+#: fractions t of a shape's range [base, alt] the fits try
+LEVELS = (0.0, 0.25, 0.5, 0.75, 1.0)
+#: ratio_bias values the ratio_offset family tries (no table: the true ratio r_set (1 + delta)
+#: + beta is the table's at delta' = delta + beta / r_set, exact)
+RATIO_BIAS_LEVELS = (-0.03, -0.015, 0.0, 0.015, 0.03)
+
+
+@dataclass(frozen=True)
 class Effect:
     """One candidate effect with a single fitted magnitude.
 
@@ -37,6 +59,7 @@ class Effect:
     description: str = ""
     warm_start: bool = True
     branch_jumps: bool = False
+    shapes: tuple[Shape, ...] = ()
 
 
 def _belt_fmu(phi: float) -> dict[str, float]:
@@ -66,14 +89,17 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
     Effect("belt_elasticity", "belt_mode_frequency", "rad/s", (0.0, 0.04, 0.1, 0.2),
            _belt_fmu, lambda phi: OMEGA_REF / math.sqrt(phi) if phi > 0 else math.inf,
            description="torsional belt spring between drive shaft and driven shaft + "
-                       "flywheel; fitted as flexibility phi = (25 rad/s / omega_b)^2"),
+                       "flywheel; fitted as flexibility phi = (25 rad/s / omega_b)^2",
+           shapes=(Shape("belt_ratio_exponent", 2.0, 0.0),
+                   Shape("belt_damping_ratio", 0.0, 0.2))),
     Effect("support_friction", "support_friction_force", "N", (0.0, 3.0, 8.0, 16.0),
            lambda f: {"support_friction_force": f}, lambda f: f, affects_no_tmd=True,
            description="dry friction F_s (2/pi) atan(v / v_s) in the main mass's bearings"),
     Effect("spring_nonlinearity", "tmd_spring_hardening", "1",
-           (0.0, 0.00015, 0.0003, 0.00045, 0.0006, 0.0008, 0.0011, 0.0015),
+           (-0.0002, -0.0001, 0.0, 0.00015, 0.0003, 0.00045, 0.0006, 0.0008, 0.0011, 0.0015),
            lambda h: {"tmd_spring_hardening": h}, lambda h: h, branch_jumps=True,
-           description="TMD spring k u (1 + h (u / 0.01 m)^2)"),
+           description="TMD spring k u (1 + h (u / 0.01 m)^2), hardening (h > 0) or "
+                       "softening (h < 0)"),
     Effect("ratio_offset", "ratio_offset", "1", (-0.06, -0.03, 0.0, 0.03, 0.06),
            lambda d: {"ratio_offset": d}, lambda d: d,
            description="CVT read-out mis-calibration: true r = r_set (1 + delta)"),

@@ -49,6 +49,9 @@ TRANSIENT_PERIODS = 60
 #: wanders off to a huge orbit cost 7 s per point at 61 ms per period, so where the second
 #: one fails the marched state is the answer)
 FIRST_NEWTON = 6
+#: speed stride of the shape tables (the shape's change of ln A is interpolated in speed
+#: between every third speed, refined where the nominal curve bends: fitting._strided)
+SHAPE_STRIDE = 3
 #: steady-state tolerance (scaled distance to the orbit, pyfmu_wrapper.analysis.steady_state): 1e-4
 #: of the amplitude (1e-3 measured no faster)
 SOLVE_RTOL = 1e-4
@@ -150,10 +153,23 @@ class Surrogates:
     simulations: int = 0
     failed: int = 0
     branch_switches: int = 0
+    #: per effect, one table per shape (effects.Effect.shapes) at the shape's alt value
+    shape_tables: dict[str, list[np.ndarray]] = field(default_factory=dict)
 
-    def interpolant(self, name: str, data: np.ndarray | None = None
+    def keys(self) -> list[tuple[str, int]]:
+        """(effect, variant) of every table: variant 0 the effect's base law, j > 0 its
+        shape j - 1 at the alt value."""
+        return [(n, 0) for n in self.tables] + [
+            (n, j + 1) for n, tabs in self.shape_tables.items() for j in range(len(tabs))]
+
+    def table_of(self, key: tuple[str, int]) -> np.ndarray:
+        name, v = key
+        return self.tables[name] if v == 0 else self.shape_tables[name][v - 1]
+
+    def interpolant(self, name: str, data: np.ndarray | None = None, variant: int = 0
                     ) -> BranchAwareInterpolant:
-        return BranchAwareInterpolant(np.array(EFFECTS[name].grid), self.tables[name],
+        return BranchAwareInterpolant(np.array(EFFECTS[name].grid),
+                                      self.table_of((name, variant)),
                                       EFFECTS[name].branch_jumps, data)
 
 
@@ -216,75 +232,97 @@ def _nominal_params(ds: Dataset) -> dict:
 
 
 def build_surrogates(ds: Dataset, effects: Sequence[str] = tuple(EFFECTS), client=None,
-                     progress: bool | None = False) -> Surrogates:
-    """Nominal and per-effect grid predictions at the dataset's (commanded) speeds."""
+                     progress: bool | None = False,
+                     nominal: tuple[np.ndarray, dict[int, dict]] | None = None,
+                     params: dict[str, float] | None = None, shapes: bool = True
+                     ) -> Surrogates:
+    """Nominal and per-effect grid predictions at the dataset's (commanded) speeds.
+
+    params: FMU parameter overrides of the nominal model (default: the dataset's sidecar;
+    the diagnosis passes the calibrated ones); nominal: its ln A at every point and the
+    TMD orbits (index -> initial state) when already computed (calibration.evaluate);
+    shapes: also the tables of every effect's shape variants (effects.Shape)."""
     pts = ds.points
     N = len(pts)
-    pnom = _nominal_params(ds)
-    over = dict(ds.params)
-    nominal = np.empty(N)
+    over = dict(ds.params) if params is None else dict(params)
+    pnom = {**_nominal_params(ds), **over}
     tmd_idx = [i for i, p in enumerate(pts) if p.config == "tmd"]
     no_idx = [i for i, p in enumerate(pts) if p.config == "no_tmd"]
-    for i in no_idx:                        # eq 14 is linear: exact steady state
-        nominal[i] = linear_log_amplitude(pts[i].speed_rpm, None, pnom)
-    res = run_tasks([(pts[i].speed_rpm, pts[i].ratio, over, None) for i in tmd_idx], client,
-                    progress=progress)
-    init = {}
-    for i, (a, z, _) in zip(tmd_idx, res, strict=True):
-        nominal[i] = math.log(a)
-        init[i] = z
-    sur = Surrogates(nominal, simulations=len(tmd_idx))
+    if nominal is None:
+        nominal_log = np.empty(N)
+        for i in no_idx:                        # eq 14 is linear: exact steady state
+            nominal_log[i] = linear_log_amplitude(pts[i].speed_rpm, None, pnom)
+        res = run_tasks([(pts[i].speed_rpm, pts[i].ratio, over, None) for i in tmd_idx],
+                        client, progress=progress)
+        init = {}
+        for i, (a, z, _) in zip(tmd_idx, res, strict=True):
+            nominal_log[i] = math.log(a)
+            init[i] = z
+        sims = len(tmd_idx)
+    else:
+        nominal_log, init = np.asarray(nominal[0], float), dict(nominal[1])
+        sims = 0
+    sur = Surrogates(nominal_log, simulations=sims)
     tasks, where = [], []
     for name in effects:
         eff = EFFECTS[name]
-        table = np.tile(nominal, (len(eff.grid), 1))
-        sur.tables[name] = table
-        chosen = _strided(pts, tmd_idx, eff.speed_stride, nominal)
-        if eff.affects_no_tmd:
-            chosen = no_idx + chosen
-        for g, mag in enumerate(eff.grid):
-            if mag == 0.0:
-                continue
-            for i in chosen:
-                z0 = None
-                if i in init and eff.warm_start:
-                    z0 = dict(init[i])
-                    u, w = z0["relative_displacement"], z0["relative_velocity"]
-                    z0.update(inerter_displacement=u, inerter_velocity=w,
-                              flywheel_displacement=u, flywheel_velocity=w)
-                tasks.append((pts[i].speed_rpm, pts[i].ratio, {**over, **eff.to_fmu(mag)},
-                              z0))
-                where.append((name, g, i))
-    # costly effects first inside each chunk is irrelevant; round-robin balances the load
+        variants: list[dict[str, float]] = [{}]
+        if shapes:
+            variants += [{sh.parameter: sh.alt} for sh in eff.shapes]
+        for v, extra in enumerate(variants):
+            key = (name, v)
+            table = np.tile(nominal_log, (len(eff.grid), 1))
+            if v == 0:
+                sur.tables[name] = table
+            else:
+                sur.shape_tables.setdefault(name, []).append(table)
+            stride = eff.speed_stride if v == 0 else max(eff.speed_stride, SHAPE_STRIDE)
+            chosen = _strided(pts, tmd_idx, stride, nominal_log)
+            if eff.affects_no_tmd:
+                chosen = no_idx + chosen
+            for g, mag in enumerate(eff.grid):
+                if mag == 0.0:
+                    continue
+                for i in chosen:
+                    z0 = None
+                    if i in init and eff.warm_start:
+                        z0 = dict(init[i])
+                        u, w = z0["relative_displacement"], z0["relative_velocity"]
+                        z0.update(inerter_displacement=u, inerter_velocity=w,
+                                  flywheel_displacement=u, flywheel_velocity=w)
+                    tasks.append((pts[i].speed_rpm, pts[i].ratio,
+                                  {**over, **eff.to_fmu(mag), **extra}, z0))
+                    where.append((key, g, i))
+    # round-robin chunks balance the load of costly and cheap effects
     results = run_tasks(tasks, client, progress=progress)
     sur.simulations += len(tasks)
     results = _second_branch(ds, tasks, where, results, sur, client, progress)
-    filled: dict[tuple[str, int], list[int]] = {}
-    for (name, g, i), (a, _, _) in zip(where, results, strict=True):
-        sur.tables[name][g, i] = math.log(a) if a > 0 else math.nan
-        filled.setdefault((name, g), []).append(i)
+    filled: dict[tuple[tuple[str, int], int], list[int]] = {}
+    for (key, g, i), (a, _, _) in zip(where, results, strict=True):
+        sur.table_of(key)[g, i] = math.log(a) if a > 0 else math.nan
+        filled.setdefault((key, g), []).append(i)
     sur.failed = int(sum(not (a > 0) for a, _, _ in results))
-    for name in effects:                    # failed solves: interpolate over the magnitude
-        tab, grid = sur.tables[name], np.array(EFFECTS[name].grid)
+    for key in sur.keys():                  # failed solves: interpolate over the magnitude
+        tab, grid = sur.table_of(key), np.array(EFFECTS[key[0]].grid)
         for i in np.where(np.any(~np.isfinite(tab), axis=0))[0]:
             ok = np.isfinite(tab[:, i])
-            tab[~ok, i] = np.interp(grid[~ok], grid[ok], tab[ok, i])
-    # strided effects: interpolate the log change in speed within each setting
-    for (name, g), done in filled.items():
-        eff = EFFECTS[name]
-        if eff.speed_stride == 1:
-            continue
+            tab[~ok, i] = np.interp(grid[~ok], grid[ok], tab[ok, i]) if ok.any() else \
+                nominal_log[i]
+    # strided tables: interpolate the log change in speed within each setting
+    for (key, g), done in filled.items():
         done_set = set(done)
+        if all(i in done_set for i in tmd_idx):
+            continue
+        tab = sur.table_of(key)
         for setting in {pts[i].setting for i in tmd_idx}:
             ii = sorted((i for i in tmd_idx if pts[i].setting == setting),
                         key=lambda i: pts[i].speed_rpm)
             have = [i for i in ii if i in done_set]
             s_have = np.array([pts[i].speed_rpm for i in have])
-            d_have = np.array([sur.tables[name][g, i] - nominal[i] for i in have])
+            d_have = np.array([tab[g, i] - nominal_log[i] for i in have])
             for i in ii:
                 if i not in done_set:
-                    sur.tables[name][g, i] = nominal[i] + np.interp(pts[i].speed_rpm, s_have,
-                                                                   d_have)
+                    tab[g, i] = nominal_log[i] + np.interp(pts[i].speed_rpm, s_have, d_have)
     return sur
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ...outputs import json_text
-from . import fitting, weights
+from . import calibration, fitting, selection, weights
 from .data import Dataset, read_dataset
 from .effects import EFFECTS
 
@@ -56,71 +56,108 @@ def _rms(x: np.ndarray) -> float:
 
 
 def diagnose(ds: Dataset, client=None, progress: bool | None = False,
-             effects: Sequence[str] | None = None) -> dict:
+             effects: Sequence[str] | None = None, pairs: bool = True) -> dict:
     """Full diagnosis of a dataset; returns the internal result (see write_outputs).
-    ``effects``: candidate subset (default: the whole library)."""
+    ``effects``: candidate subset (default: the whole library); ``pairs``: consider two
+    effects at once where the best single leaves a significant held-out residual."""
     t0 = time.perf_counter()
     effects = tuple(EFFECTS) if effects is None else tuple(effects)
     unknown = set(effects) - set(EFFECTS)
     if unknown or not effects:
         raise ValueError(f"effects: unknown {sorted(unknown)}; known: {', '.join(EFFECTS)}")
-    sur = fitting.build_surrogates(ds, effects, client=client, progress=progress)
+    pnom = fitting._nominal_params(ds)
     y = np.log([q.amplitude_m for q in ds.points])
-    resid = y - sur.nominal
+    nominal_log, init = calibration.evaluate(ds, pnom, {}, client, progress)
+    resid = y - nominal_log
     noise = fitting.estimate_noise(ds, resid)
-    cands = sorted((fitting.cross_validate(ds, sur, noise, n) for n in effects),
-                   key=lambda c: c.heldout_rms_log_after)
-    floor = noise.floor_rms_log
-    rms_before = _rms(resid)
-    effect, after, shrink = fitting.verdict(cands, floor, rms_before, len(y), resid,
-                                           noise.sigma)
+    cal = calibration.calibrate(ds, pnom, nominal_log, init, noise.sigma, client, progress)
+    sur = fitting.build_surrogates(ds, effects, client=client, progress=progress,
+                                   nominal=(cal.log_amplitude, cal.init),
+                                   params=calibration.overrides(ds, cal.params))
+    sur.simulations += len(init) + cal.simulations
     groups = [q.setting for q in ds.points]
-    held = np.vstack([c.heldout_residual for c in cands])
-    w = weights.pseudo_bma_plus([weights.NOMINAL] + [c.effect for c in cands],
-                                np.vstack([resid, held]), noise.sigma, groups)
+    ratios = np.array([q.ratio if q.ratio is not None else 1.0 for q in ds.points])
+    eng = selection.Engine(y, noise.sigma, groups, cal.jacobian, cal.z,
+                           calibration.prior_sd())
+    sel = selection.select(eng, sur, y, ratios, effects, pairs=pairs)
+    models = sel.models()
+    floor = noise.floor_rms_log
+    named = sel.named
+    after = _rms(named.heldout)
+    if after > fitting.EXPLAINED_FACTOR * floor:
+        verdict = "unexplained"
+    elif named.family.name == "none":
+        verdict = "none"
+    elif len(named.family.effects) == 2:
+        verdict = "compound"
+    else:
+        verdict = named.family.name
+    held = np.vstack([m.heldout for m in models])
+    w = weights.pseudo_bma_plus([m.family.name for m in models], held, noise.sigma, groups,
+                                penalty=[m.penalty for m in models])
     p_unexplained = weights.unexplained_probability(held, noise.sigma,
                                                     fitting.EXPLAINED_FACTOR, groups)
-    return {"weights": w, "confidence": weights.verdict_confidence(effect, w, p_unexplained),
-            "p_unexplained": p_unexplained,
-"dataset": ds, "surrogates": sur, "noise": noise, "residual": resid,
-            "candidates": cands, "regions": _regions(ds, resid), "verdict": effect,
-            "after": after, "shrink": shrink, "rms_before": rms_before,
-            "seconds": time.perf_counter() - t0}
+    conf = weights.verdict_confidence("unexplained" if verdict == "unexplained"
+                                      else named.family.name, w, p_unexplained)
+    rms_before = _rms(resid)
+    return {"weights": w, "confidence": conf, "p_unexplained": p_unexplained,
+            "dataset": ds, "surrogates": sur, "noise": noise, "residual": resid,
+            "calibration": cal, "selection": sel, "models": models, "named": named,
+            "regions": _regions(ds, resid), "verdict": verdict, "after": after,
+            "shrink": 1.0 - after / rms_before if rms_before > 0 else 0.0,
+            "rms_before": rms_before, "seconds": time.perf_counter() - t0}
+
+
+def _parameters(fit: selection.FamilyFit) -> dict:
+    """The fitted magnitudes of a model as diagnosis.json's `parameters`."""
+    out = {}
+    se = fit.magnitude_stderr()
+    for k, name in enumerate(fit.family.effects):
+        eff = EFFECTS[name]
+        mag, mse = float(fit.magnitudes[k]), float(se[k])
+        val = eff.to_reported(mag)
+        if name == "belt_elasticity" and mag > 0:   # delta method for omega_b
+            mse = 0.5 * val / mag * mse
+        out[eff.parameter] = {"value": val, "stderr": mse, "unit": eff.unit}
+    return out
 
 
 def to_json(res: dict) -> dict:
-    """diagnosis.json: exactly the keys noise_floor_rms_log, gap {rms_log, where},
-    calibration {} (no nominal parameter is calibrated: always empty), candidates [{effect,
-    parameters, shape, heldout_rms_log_before, heldout_rms_log_after, shrink, weight}] and
-    verdict {effect, effects, confidence, heldout_rms_log_after, shrink} (the contract in
-    docs/diagnosis.md)."""
+    """diagnosis.json: the keys noise_floor_rms_log, gap {rms_log, where}, calibration
+    {parameter: {nominal, fitted, se}}, candidates [{effect, effects, parameters, shape,
+    heldout_rms_log_before, heldout_rms_log_after, shrink, heldout_elpd, penalty, weight}]
+    and verdict {effect, effects, confidence, heldout_rms_log_after, shrink, margins} (the
+    contract in docs/diagnosis.md)."""
     w: weights.ModelWeights = res["weights"]
     conf: weights.VerdictConfidence = res["confidence"]
+    before = res["rms_before"]
     cands = []
-    for c in res["candidates"]:
-        eff = EFFECTS[c.effect]
-        val = eff.to_reported(c.magnitude)
-        if c.effect == "belt_elasticity" and c.magnitude > 0:   # delta method for omega_b
-            se = 0.5 * val / c.magnitude * c.magnitude_stderr
-        else:
-            se = c.magnitude_stderr
-        cands.append({"effect": c.effect,
-                      "parameters": {eff.parameter: {"value": val, "stderr": se,
-                                                     "unit": eff.unit}},
-                      "shape": {},
-                      "heldout_rms_log_before": c.heldout_rms_log_before,
-                      "heldout_rms_log_after": c.heldout_rms_log_after,
-                      "shrink": c.shrink,
-                      "weight": w.of(c.effect)})
+    for m in res["models"]:
+        if m.family.name == weights.NOMINAL:
+            continue
+        after = _rms(m.heldout)
+        cands.append({"effect": m.family.name, "effects": list(m.family.effects),
+                      "parameters": _parameters(m),
+                      "shape": dict(m.shape),
+                      "heldout_rms_log_before": before,
+                      "heldout_rms_log_after": after,
+                      "shrink": 1.0 - after / before if before > 0 else 0.0,
+                      "heldout_elpd": m.elpd, "penalty": m.penalty,
+                      "weight": w.of(m.family.name)})
     where = [{k: r[k] for k in ("config", "ratio", "speed_rpm_min", "speed_rpm_max", "share")}
              for r in res["regions"]]
+    cal: calibration.Calibration = res["calibration"]
+    mg: selection.Margins = res["selection"].margins
     return {"noise_floor_rms_log": res["noise"].floor_rms_log,
-            "gap": {"rms_log": res["rms_before"], "where": where},
-            "calibration": {},
+            "gap": {"rms_log": before, "where": where},
+            "calibration": cal.moved(cal.z + res["named"].dz),
             "candidates": cands,
             "verdict": {"effect": res["verdict"], "effects": list(conf.effects),
                         "confidence": conf.confidence,
-                        "heldout_rms_log_after": res["after"], "shrink": res["shrink"]}}
+                        "heldout_rms_log_after": res["after"], "shrink": res["shrink"],
+                        "margins": {"single": mg.single,
+                                    "pair": mg.pair if math.isfinite(mg.pair) else None,
+                                    "shape_penalty": mg.shape_penalty}}}
 
 
 def _label(s: tuple, params: dict | None = None) -> str:
@@ -142,17 +179,21 @@ def _plots(res: dict, out: Path) -> None:
     import matplotlib.pyplot as plt
 
     ds: Dataset = res["dataset"]
-    best = res["candidates"][0]
+    named = res["named"]
+    none_fit = res["selection"].none
     settings = ds.settings()
     prm = fitting._nominal_params(ds)
+    uncal = np.log([q.amplitude_m for q in ds.points]) - res["residual"]
     fig, axes = plt.subplots(2, math.ceil(len(settings) / 2), figsize=(16, 7.5), squeeze=False)
     for ax, s in zip(axes.flat, settings, strict=False):
         ii = sorted((i for i, q in enumerate(ds.points) if q.setting == s),
                     key=lambda i: ds.points[i].speed_rpm)
         sp = [ds.points[i].speed_rpm for i in ii]
         ax.semilogy(sp, [ds.points[i].amplitude_m for i in ii], "ko", ms=4, label="data")
-        ax.semilogy(sp, np.exp(res["surrogates"].nominal[ii]), "b-", label="nominal model")
-        ax.semilogy(sp, np.exp(best.fitted_log[ii]), "r--", label=f"+ {best.effect}")
+        ax.semilogy(sp, np.exp(uncal[ii]), "b:", label="nominal model")
+        ax.semilogy(sp, np.exp(none_fit.fitted[ii]), "b-", label="calibrated nominal")
+        if named.family.name != weights.NOMINAL:
+            ax.semilogy(sp, np.exp(named.fitted[ii]), "r--", label=f"+ {named.family.name}")
         ax.set_title(_label(s, prm))
         ax.set_xlabel("servo speed [rpm]")
         ax.set_ylabel("main-mass amplitude [m]")
@@ -160,8 +201,8 @@ def _plots(res: dict, out: Path) -> None:
     for ax in list(axes.flat)[len(settings):]:
         ax.axis("off")
     axes.flat[0].legend(fontsize=8)
-    fig.suptitle("Frequency response: data vs nominal vs best augmented model (models "
-                 "evaluated at the measured speeds)")
+    fig.suptitle("Frequency response: data vs nominal, calibrated nominal and the named model "
+                 "(models evaluated at the measured speeds, fitted on all settings)")
     fig.tight_layout()
     fig.savefig(out / "frc_overlays.png", dpi=90)
     plt.close(fig)
@@ -186,104 +227,121 @@ RUNNERS_UP = 2
 
 
 def _model_label(name: str) -> str:
-    return "the nominal model (none)" if name == weights.NOMINAL else name
+    return "the calibrated nominal model (none)" if name == weights.NOMINAL else name
 
 
 def _confidence_text(res: dict, js: dict) -> str:
     """The Verdict section's sentence on how sure the verdict is and what else was close."""
     w: weights.ModelWeights = res["weights"]
     v = js["verdict"]
+    named = res["named"].family.name
     order = sorted(range(len(w.names)), key=lambda k: -w.weight[k])
     if v["effect"] == "unexplained":
         head = (f"Confidence {v['confidence']:.2f}: the share of Bayesian-bootstrap "
-                f"resamplings of the settings in which no candidate reaches "
+                f"resamplings of the settings in which no model reaches "
                 f"{fitting.EXPLAINED_FACTOR}x the noise floor.")
         others = order[:RUNNERS_UP]
         lead = "Largest weights"
     else:
-        what = "the nominal model's" if v["effect"] == "none" else f"{v['effect']}'s"
-        head = (f"Confidence {v['confidence']:.2f} ({what} pseudo-BMA+ weight among the "
-                "nominal model and the candidates, from their held-out predictive "
-                "densities).")
-        others = [k for k in order if w.names[k] != v["effect"]][:RUNNERS_UP]
+        what = "the calibrated nominal model's" if named == weights.NOMINAL else f"{named}'s"
+        head = (f"Confidence {v['confidence']:.2f} ({what} pseudo-BMA+ weight from the "
+                "penalised held-out predictive densities, the criterion that names it).")
+        top = w.names[order[0]]
+        if top != named:
+            head += (f" The largest weight is {_model_label(top)}'s ({w.weight[order[0]]:.2f}):"
+                     " the bootstrap over settings averages the weights, the verdict takes "
+                     "the total held-out density.")
+        others = [k for k in order if w.names[k] != named][:RUNNERS_UP]
         lead = "Closest alternatives"
-    if v["effect"] == "none":
-        head += (f" The candidates contain the nominal model (magnitude 0), so near-zero fits "
-                 f"share its weight: 1/{len(w.names)} = {1 / len(w.names):.2f} is no "
-                 "evidence against `none`.")
     alts = ", ".join(f"{_model_label(w.names[k])} (weight {w.weight[k]:.2f})" for k in others)
     return f"{head} {lead}: {alts}." if alts else head
+
+
+def _parameter_text(c: dict) -> str:
+    parts = [f"{pn} = {with_uncertainty(pv)}" for pn, pv in c["parameters"].items()]
+    parts += [f"{k} = {v:.4g}" for k, v in c["shape"].items()]
+    return ", ".join(parts)
 
 
 def _markdown(res: dict, js: dict) -> str:
     n = res["noise"]
     v = js["verdict"]
     floor = js["noise_floor_rms_log"]
+    named = res["named"]
+    mg = v["margins"]
     L = ["# Sim-to-real gap diagnosis", "",
          f"Data: `{res['dataset'].path}` ({len(res['dataset'].points)} points, "
          f"{len(res['dataset'].settings())} settings). Residuals are natural-log amplitude "
          "ratios ln(data / model); 0.01 is about a 1 % amplitude error.", "",
          "## Verdict", ""]
+    cal_text = ", ".join(f"{k} {c['nominal']:.4g} -> {c['fitted']:.4g} ± {c['se']:.2g}"
+                         for k, c in js["calibration"].items()) or "no parameter moved"
     if v["effect"] == "none":
-        L.append(f"**none** — the nominal model fits within the noise floor "
-                 f"(RMS {js['gap']['rms_log']:.4f} vs noise floor {floor:.4f}).")
+        L.append(f"**none** — the calibrated nominal model predicts the held-out settings "
+                 f"within the noise (held-out RMS {v['heldout_rms_log_after']:.4f}, noise "
+                 f"floor {floor:.4f}; uncalibrated nominal {js['gap']['rms_log']:.4f}) and no "
+                 f"effect beats it by the noise-calibrated margin ({mg['single']:.2f} in "
+                 "held-out log density).")
     elif v["effect"] == "unexplained":
-        c = js["candidates"][0]
-        L.append(f"**unexplained** — no candidate brings the held-out residual within "
-                 f"{fitting.EXPLAINED_FACTOR}x the noise floor ({floor:.4f}). Best partial "
-                 f"candidate: **{c['effect']}** (held-out {c['heldout_rms_log_after']:.4f}, "
-                 f"shrink {c['shrink']:.0%}).")
+        L.append(f"**unexplained** — the best model, **{named.family.name}**, leaves a "
+                 f"held-out RMS {v['heldout_rms_log_after']:.4f} above "
+                 f"{fitting.EXPLAINED_FACTOR}x the noise floor ({floor:.4f}).")
     else:
-        c = js["candidates"][0]
-        (pn, pv), = c["parameters"].items()
-        L.append(f"**{v['effect']}** ({EFFECTS[v['effect']].description}) — held-out RMS "
-                 f"log residual {js['gap']['rms_log']:.4f} -> "
+        c = next(c for c in js["candidates"] if c["effect"] == named.family.name)
+        what = (f"**compound**: {' and '.join(v['effects'])} (by contribution)"
+                if v["effect"] == "compound" else
+                f"**{v['effect']}** ({EFFECTS[v['effect']].description})")
+        L.append(f"{what} — held-out RMS log residual {js['gap']['rms_log']:.4f} -> "
                  f"{v['heldout_rms_log_after']:.4f} (noise floor {floor:.4f}), shrink "
-                 f"{v['shrink']:.0%}; fitted {pn} = {with_uncertainty(pv)}.")
-        if len(js["candidates"]) > 1:
-            c2 = js["candidates"][1]
-            L += ["", f"Runner-up: {c2['effect']} (held-out "
-                  f"{c2['heldout_rms_log_after']:.4f}). A runner-up within 1.5x the noise "
-                  "floor too means the data separate the two only by the ranking."]
+                 f"{v['shrink']:.0%}; fitted {_parameter_text(c)}.")
+    L += ["", f"Calibration (nominal parameters, MAP with the priors of docs/diagnosis.md; "
+          f"moved = more than {calibration.MOVED_SE:g} standard errors): {cal_text}."]
     L += ["", _confidence_text(res, js)]
     L += ["", "## Where the gap is", "",
           f"Noise floor (RMS of the per-point noise): **{floor:.4f}**; amplitude noise "
           f"{n.sigma_amp:.4f}, speed jitter std {n.sigma_speed_rpm:.3f} rpm. Obtained by: "
           f"{n.method}.", "",
           f"Gap (RMS of ln(data/nominal)): **{js['gap']['rms_log']:.4f}** = "
-          f"{js['gap']['rms_log'] / floor:.2f} x the noise floor.", "",
+          f"{js['gap']['rms_log'] / floor:.2f} x the noise floor; calibrated nominal, held "
+          f"out: {_rms(res['selection'].none.heldout):.4f}.", "",
           "![residual map](residual_map.png)", "",
-          "| rank | setting | speeds [rpm] | share of squared residual | held-out RMS before "
-          "| after (best candidate) | shrink |", "|---|---|---|---|---|---|---|"]
-    best = res["candidates"][0]
+          "| rank | setting | speeds [rpm] | share of squared residual | RMS before "
+          "| held-out after (named model) | shrink |", "|---|---|---|---|---|---|---|"]
     prm = fitting._nominal_params(res["dataset"])
-    y = np.log([q.amplitude_m for q in res["dataset"].points])
     for k, r in enumerate(res["regions"][:10]):
         idx = r["_idx"]
-        b = _rms(y[idx] - res["surrogates"].nominal[idx])
-        a = _rms(best.heldout_residual[idx])
+        b = _rms(res["residual"][idx])
+        a = _rms(named.heldout[idx])
         L.append(f"| {k + 1} | {_label((r['config'], r['ratio']), prm)} | {r['speed_rpm_min']:g}-"
                  f"{r['speed_rpm_max']:g} | {r['share']:.1%} | {b:.4f} | {a:.4f} | "
                  f"{1 - a / b:.0%} |")
+    pair_note = (f"pairs of the {selection.PAIR_TOP} best singles were considered (the best "
+                 f"single left a significant held-out residual), margin {mg['pair']:.2f}"
+                 if res["selection"].pairs_considered else
+                 "pairs were not considered (the best single's held-out residual is within "
+                 "the noise)")
     L += ["", "## Which effect", "",
-          "Each candidate's magnitude is fitted with the nominal parameters fixed and scored "
-          "on the setting left out (leave-one-setting-out cross-validation; a setting = "
-          "configuration + CVT ratio). Ranked by held-out RMS log residual. Weight: "
-          "pseudo-BMA+ weight from the held-out predictive densities (docs/diagnosis.md, "
-          f"Confidence); the nominal model's is {res['weights'].of(weights.NOMINAL):.3f}.",
-          "",
-          "| rank | effect | fitted parameter | held-out before | held-out after | shrink "
+          "Every model is fitted on top of the calibrated nominal (calibration re-adjusted "
+          "jointly, priors kept) on all settings but one and scored on the setting left out "
+          "(leave-one-setting-out; a setting = configuration + CVT ratio). Score: held-out "
+          "log predictive density (elpd) minus the noise-calibrated penalty: "
+          f"{mg['single']:.2f} for an effect, {mg['shape_penalty']:.2f} per fitted shape "
+          f"parameter; {pair_note}. The verdict names the highest score; weight: its "
+          "pseudo-BMA+ weight (docs/diagnosis.md, Confidence); the calibrated nominal's "
+          f"weight is {res['weights'].of(weights.NOMINAL):.3f} (elpd "
+          f"{res['selection'].none.elpd:.1f}).", "",
+          "| rank | model | fitted parameters | held-out RMS after | shrink | elpd | penalty "
           "| weight |",
-          "|---|---|---|---|---|---|---|"]
+          "|---|---|---|---|---|---|---|---|"]
     for k, c in enumerate(js["candidates"]):
-        (pn, pv), = c["parameters"].items()
-        L.append(f"| {k + 1} | {c['effect']} | {pn} = {with_uncertainty(pv)} | "
-                 f"{c['heldout_rms_log_before']:.4f} | "
+        L.append(f"| {k + 1} | {c['effect']} | {_parameter_text(c)} | "
                  f"{c['heldout_rms_log_after']:.4f} | {c['shrink']:.0%} | "
-                 f"{c['weight']:.3f} |")
+                 f"{c['heldout_elpd']:.1f} | {c['penalty']:.2f} | {c['weight']:.3f} |")
     L += ["", "## How far it shrinks", "", "![FRC overlays](frc_overlays.png)", "",
           f"Diagnosis took {res['seconds']:.1f} s ({res['surrogates'].simulations} steady "
-          f"states; {res['surrogates'].branch_switches} candidate predictions moved to a "
+          f"states, of which {res['calibration'].simulations} for the calibration in "
+          f"{res['calibration'].iterations} Gauss-Newton iterations; "
+          f"{res['surrogates'].branch_switches} candidate predictions moved to a "
           f"second stable orbit nearer the data, {res['surrogates'].failed} failed solves "
           "interpolated over the magnitude). Effect equations: docs/diagnosis.md.", ""]
     return "\n".join(L)
@@ -302,7 +360,8 @@ def write_outputs(res: dict, out: Path) -> dict:
 
 
 def run(csv_path: str | Path, out: str | Path, workers: int = 2,
-        progress: bool | None = None, effects: Sequence[str] | None = None) -> dict:
+        progress: bool | None = None, effects: Sequence[str] | None = None,
+        pairs: bool = True) -> dict:
     """Validate, diagnose (dask LocalCluster with ``workers`` processes; 0 = serial) and
     write the outputs. A malformed file raises before anything is written."""
     ds = read_dataset(csv_path)
@@ -312,7 +371,7 @@ def run(csv_path: str | Path, out: str | Path, workers: int = 2,
 
         client, cluster = dask_cluster.start(workers)
     try:
-        res = diagnose(ds, client, progress=progress, effects=effects)
+        res = diagnose(ds, client, progress=progress, effects=effects, pairs=pairs)
     finally:
         if client is not None:
             dask_cluster.stop(client, cluster)

@@ -92,26 +92,31 @@ def _softmax(x: np.ndarray) -> np.ndarray:
 
 def pseudo_bma_plus(names: Sequence[str], residuals: np.ndarray, sigma: np.ndarray,
                     groups: Sequence[Hashable] | None = None,
-                    draws: int = BOOTSTRAP_DRAWS, seed: int = BOOTSTRAP_SEED
-                    ) -> ModelWeights:
+                    draws: int = BOOTSTRAP_DRAWS, seed: int = BOOTSTRAP_SEED,
+                    penalty: Sequence[float] | None = None) -> ModelWeights:
     """Pseudo-BMA+ weights of the models whose held-out residuals in ln A are the rows of
     ``residuals`` (models, points), per-point noise ``sigma``; ``groups`` labels the points
-    held out together (the settings; None = every point alone)."""
+    held out together (the settings; None = every point alone). ``penalty``: per model a
+    log-density subtracted from its elpd (the noise-calibrated complexity margins, a log
+    prior odds; None = 0); ``elpd`` is reported without it."""
     r = np.asarray(residuals, float)
     s = np.asarray(sigma, float)
     _check(r, s)
     if len(names) != r.shape[0] or len(set(names)) != len(names):
         raise ValueError(f"names: need {r.shape[0]} distinct names, got {list(names)}")
+    pen = np.zeros(r.shape[0]) if penalty is None else np.asarray(penalty, float)
+    if pen.shape != (r.shape[0],) or not np.all(np.isfinite(pen)):
+        raise ValueError(f"penalty: need {r.shape[0]} finite values, got {penalty!r}")
     g = _groups(groups, r.shape[1])
     n_g = int(g.max()) + 1
     lpd = pointwise_lpd(r, s)
     elpd_g = np.zeros((r.shape[0], n_g))
     np.add.at(elpd_g, (slice(None), g), lpd)
     alpha = dirichlet_draws(n_g, draws, seed)                       # (B, G)
-    elpd_b = n_g * alpha @ elpd_g.T                                 # (B, K)
+    elpd_b = n_g * alpha @ elpd_g.T - pen[None, :]                  # (B, K)
     w = _softmax(elpd_b).mean(axis=0)
     elpd = elpd_g.sum(axis=1)
-    return ModelWeights(tuple(names), elpd, w / w.sum(), _softmax(elpd), n_g)
+    return ModelWeights(tuple(names), elpd, w / w.sum(), _softmax(elpd - pen), n_g)
 
 
 def unexplained_probability(residuals: np.ndarray, sigma: np.ndarray, factor: float,
@@ -149,20 +154,26 @@ NOMINAL = "none"
 class VerdictConfidence:
     """What the verdict names and how sure it is (docs/diagnosis.md, "Confidence")."""
 
-    #: effect names ordered by contribution: [effect] for one effect, [] for none/unexplained
+    #: effect names ordered by contribution: [effect] for one effect, [a, b] for a pair
+    #: ("compound", model name "a+b"), [] for none/unexplained
     effects: list[str]
     #: in [0, 1]: the named effect's weight; for `none` the nominal model's weight; for
     #: `unexplained` the bootstrap probability that no candidate reaches the noise
     confidence: float
 
 
+#: separator of the two effect names in a pair's model name
+PAIR_SEPARATOR = "+"
+
+
 def verdict_confidence(verdict: str, weights: ModelWeights, unexplained: float
                        ) -> VerdictConfidence:
-    """Confidence of the verdict ``verdict`` (an effect name, `none` or `unexplained`)."""
+    """Confidence of the verdict ``verdict`` (a model name: an effect, a pair "a+b",
+    `none`; or `unexplained`)."""
     if verdict == "unexplained":
         return VerdictConfidence([], unexplained)
     if verdict not in weights.names:
         raise ValueError(f"verdict: {verdict!r} is not among the weighted models "
                          f"{list(weights.names)}")
-    effects = [] if verdict == NOMINAL else [verdict]
+    effects = [] if verdict == NOMINAL else verdict.split(PAIR_SEPARATOR)
     return VerdictConfidence(effects, weights.of(verdict))

@@ -1,0 +1,383 @@
+"""Model families, their leave-one-setting-out fits on top of the calibrated nominal, the
+noise-calibrated margins and the verdict: one criterion, the held-out log predictive density
+(docs/diagnosis.md, "Method" and "Confidence").
+
+A model family is a finite set of configurations c (magnitudes and shape values on grids),
+each with a prediction P_c of ln A at every data point (surrogate tables at the calibrated
+nominal parameters, no simulation). Every family also re-adjusts the calibration linearly,
+ln A = P_c + J dz, with the prior of the nominal parameters centred on their nominal values
+(calibration.PRIORS). For a training set T the fit minimises over c and dz
+
+    sum_{i in T} ((y_i - P_ci - J_i dz) / sigma_i)^2 + (z_cal + dz)' diag(1/s^2) (z_cal + dz),
+
+dz in closed form for every c (the normal matrix depends on T only), c by enumeration. The
+fit leaves out one setting at a time and predicts it; the held-out residuals give the
+held-out log predictive density (elpd, weights.pointwise_lpd) -- the one criterion for the
+verdict and the weights. Everything is vectorised over replicate data sets, so the margins
+are calibrated on simulated data with the data's noise at little cost.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.interpolate import PchipInterpolator
+
+from .effects import EFFECTS, LEVELS, RATIO_BIAS_LEVELS, fine_grid
+from .fitting import Surrogates
+
+#: magnitudes per effect in the single-effect fits (the surrogate range, evenly)
+SINGLE_GRID = 121
+#: magnitudes per effect in the pair fits
+PAIR_GRID = 41
+#: replicate data sets of every margin calibration, their seed, and the quantile taken
+#: (a richer family wins on noise with probability 1 - MARGIN_QUANTILE)
+REPLICATES = 200
+REPLICATE_SEED = 4242
+MARGIN_QUANTILE = 0.99
+#: singles the pairs are formed from (the best by score)
+PAIR_TOP = 3
+#: replicate x configuration x point elements per vectorised block (memory bound)
+BLOCK = 4_000_000
+
+
+@dataclass
+class Family:
+    """Configurations of one model: name ("none", an effect, or "a+b"), its effects, the
+    predictions pred (C, N), per configuration the magnitudes (C, n_effects) and the shape
+    values (C dicts), and the number of shape parameters the family fits."""
+
+    name: str
+    effects: tuple[str, ...]
+    pred: np.ndarray
+    magnitudes: np.ndarray
+    shapes: list[dict[str, float]]
+    n_shapes: int = 0
+    #: pairs: the magnitude grid (G_a, G_b) the configurations enumerate, row-major
+    grid_shape: tuple[int, ...] = ()
+
+
+@dataclass
+class FamilyFit:
+    """Leave-one-setting-out fit of a family on one data set (or, vectorised, on B)."""
+
+    family: Family
+    index: int                      # full-data configuration
+    dz: np.ndarray                  # full-data calibration shift (P,)
+    fitted: np.ndarray              # full-data prediction (N,)
+    heldout: np.ndarray             # held-out residual y - prediction (N,)
+    fold_index: list[int]           # configuration of each fold
+    elpd: float
+    penalty: float = 0.0
+
+    @property
+    def score(self) -> float:
+        return self.elpd - self.penalty
+
+    @property
+    def magnitudes(self) -> np.ndarray:
+        return self.family.magnitudes[self.index]
+
+    @property
+    def shape(self) -> dict[str, float]:
+        return self.family.shapes[self.index]
+
+    def magnitude_stderr(self) -> np.ndarray:
+        """Jackknife standard error of the magnitudes over the folds."""
+        m = self.family.magnitudes[self.fold_index]
+        n = len(m)
+        return np.sqrt((n - 1) / n * np.sum((m - m.mean(axis=0)) ** 2, axis=0))
+
+
+class Engine:
+    """The leave-one-setting-out fits for data y (N,), noise sigma (N,), settings ``groups``
+    (a label per point), calibration Jacobian J (N, P) at the calibrated z_cal and the prior
+    standard deviations s (P,)."""
+
+    def __init__(self, y: np.ndarray, sigma: np.ndarray, groups: Sequence, J: np.ndarray,
+                 z_cal: np.ndarray, s: np.ndarray) -> None:
+        self.y, self.sigma, self.J = np.asarray(y, float), np.asarray(sigma, float), J
+        labels: dict = {}
+        self.g = np.array([labels.setdefault(k, len(labels)) for k in groups])
+        self.n_groups = len(labels)
+        lam = 1.0 / s ** 2
+        self.lz = lam * z_cal
+        self.masks = [self.g != k for k in range(self.n_groups)] + [np.ones(len(y), bool)]
+        self.Hinv = []
+        for m in self.masks:
+            A = J[m] / sigma[m, None]
+            self.Hinv.append(np.linalg.inv(A.T @ A + np.diag(lam)))
+
+    def _solve(self, pred: np.ndarray, Y: np.ndarray, k: int
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """Best configuration (B,) and calibration shift (B, P) on training mask k."""
+        m = self.masks[k]
+        w = 1.0 / self.sigma[m]
+        Ps, Ys = pred[:, m] * w, Y[:, m] * w
+        A = self.J[m] * w[:, None]
+        gp, gy = Ps @ A, Ys @ A                                    # (C, P), (B, P)
+        pp = np.einsum("cn,cn->c", Ps, Ps)
+        H = self.Hinv[k]
+        best = np.empty(len(Y), int)
+        step = max(1, BLOCK // max(1, len(pred) * A.shape[1]))
+        for b0 in range(0, len(Y), step):
+            sl = slice(b0, b0 + step)
+            g = gy[sl, None, :] - gp[None, :, :] - self.lz        # (b, C, P)
+            obj = pp[None, :] - 2.0 * (Ys[sl] @ Ps.T) - np.sum((g @ H) * g, axis=2)
+            best[sl] = np.argmin(obj, axis=1)
+        g = gy - gp[best] - self.lz
+        return best, g @ H
+
+    def fit_many(self, fam: Family, Y: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """For B data sets Y (B, N): held-out residuals (B, N), fold configurations
+        (B, G), full-data configuration (B,), full-data shift (B, P) and fitted (B, N)."""
+        B, N = Y.shape
+        held = np.empty((B, N))
+        folds = np.empty((B, self.n_groups), int)
+        for k in range(self.n_groups):
+            best, dz = self._solve(fam.pred, Y, k)
+            test = ~self.masks[k]
+            held[:, test] = Y[:, test] - fam.pred[best][:, test] - dz @ self.J[test].T
+            folds[:, k] = best
+        best, dz = self._solve(fam.pred, Y, self.n_groups)
+        fitted = fam.pred[best] + dz @ self.J.T
+        return held, folds, best, dz, fitted
+
+    def elpd(self, held: np.ndarray) -> np.ndarray:
+        """Held-out log predictive density summed over points, per row of ``held``."""
+        z = held / self.sigma
+        return np.sum(-0.5 * z ** 2 - np.log(self.sigma) - 0.5 * math.log(2 * math.pi),
+                      axis=-1)
+
+    def fit(self, fam: Family) -> FamilyFit:
+        held, folds, best, dz, fitted = self.fit_many(fam, self.y[None])
+        return FamilyFit(fam, int(best[0]), dz[0], fitted[0], held[0],
+                         [int(c) for c in folds[0]], float(self.elpd(held)[0]))
+
+    def replicates(self, mean: np.ndarray, draws: int = REPLICATES,
+                   seed: int = REPLICATE_SEED) -> np.ndarray:
+        """Data sets mean + sigma * standard normal (draws, N), fixed seed."""
+        rng = np.random.default_rng(seed)
+        return mean[None] + self.sigma[None] * rng.standard_normal((draws, len(mean)))
+
+    def replicate_elpd(self, fam: Family, Y: np.ndarray) -> np.ndarray:
+        return self.elpd(self.fit_many(fam, Y)[0])
+
+
+# -- the families ------------------------------------------------------------------------------
+
+def _effect_delta(sur: Surrogates, name: str, y: np.ndarray, mags: np.ndarray,
+                  variant: int = 0) -> np.ndarray:
+    """ln A change of one effect table over the nominal at magnitudes ``mags`` (len, N)."""
+    return sur.interpolant(name, y, variant)(mags) - sur.nominal[None]
+
+
+def _ratio_with_bias(sur: Surrogates, ratios: np.ndarray, mags: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, list[dict[str, float]]]:
+    """ratio_offset with ratio_bias beta: the true ratio r (1 + delta) + beta is the table's
+    at delta' = delta + beta / r (per point; no_tmd points do not depend on the ratio)."""
+    grid = np.array(EFFECTS["ratio_offset"].grid)
+    pchip = PchipInterpolator(grid, sur.tables["ratio_offset"], axis=0)
+    N = len(ratios)
+    rows, conf, shp = [], [], []
+    for beta in RATIO_BIAS_LEVELS:
+        X = mags[:, None] + beta / ratios[None, :]                 # (G, N)
+        ok = np.all((X >= grid[0] - 1e-12) & (X <= grid[-1] + 1e-12), axis=1)
+        Xc = np.clip(X, grid[0], grid[-1])
+        vals = pchip(Xc.ravel()).reshape(len(mags), N, N)[:, np.arange(N), np.arange(N)]
+        rows.append(vals[ok] - sur.nominal[None])
+        conf.append(mags[ok])
+        shp += [{"ratio_bias": beta}] * int(ok.sum())
+    return np.vstack(rows), np.concatenate(conf), shp
+
+
+def single_families(sur: Surrogates, y: np.ndarray, ratios: np.ndarray,
+                    effects: Sequence[str]) -> dict[str, list[Family]]:
+    """Per effect: [base law] or [base law, law with its shape parameters]."""
+    out: dict[str, list[Family]] = {}
+    for name in effects:
+        eff = EFFECTS[name]
+        mags = fine_grid(eff, SINGLE_GRID)
+        base_delta = _effect_delta(sur, name, y, mags)
+        base_shape = {sh.parameter: sh.base for sh in eff.shapes}
+        if name == "ratio_offset":
+            base_shape = {"ratio_bias": 0.0}
+        fams = [Family(name, (name,), sur.nominal[None] + base_delta, mags[:, None],
+                       [dict(base_shape)] * len(mags))]
+        if name == "ratio_offset":
+            d, m, shp = _ratio_with_bias(sur, ratios, mags)
+            fams.append(Family(name, (name,), sur.nominal[None] + d, m[:, None], shp, 1))
+        elif eff.shapes and name in sur.shape_tables:
+            alts = [_effect_delta(sur, name, y, mags, j + 1) - base_delta
+                    for j in range(len(eff.shapes))]
+            rows, conf, shp = [], [], []
+            for ts in np.array(np.meshgrid(*[LEVELS] * len(eff.shapes),
+                                           indexing="ij")).reshape(len(eff.shapes), -1).T:
+                d = base_delta + sum(t * a for t, a in zip(ts, alts, strict=True))
+                rows.append(d)
+                conf.append(mags)
+                shp += [{sh.parameter: sh.value(t) for sh, t in zip(eff.shapes, ts,
+                                                                     strict=True)}] * len(mags)
+            fams.append(Family(name, (name,), sur.nominal[None] + np.vstack(rows),
+                               np.concatenate(conf)[:, None], shp, len(eff.shapes)))
+        out[name] = fams
+    return out
+
+
+def none_family(sur: Surrogates) -> Family:
+    return Family("none", (), sur.nominal[None], np.zeros((1, 0)), [{}])
+
+
+def pair_family(sur: Surrogates, y: np.ndarray, a: FamilyFit, b: FamilyFit) -> Family:
+    """Two effects at once: ln A = nominal + change_a + change_b (additive in ln A; each
+    effect's shape held at its single fit), magnitudes on PAIR_GRID x PAIR_GRID."""
+    parts = []
+    for f in (a, b):
+        name = f.family.name
+        mags = fine_grid(EFFECTS[name], PAIR_GRID)
+        same = [i for i, sh in enumerate(f.family.shapes) if sh == f.shape]
+        fam_mags = f.family.magnitudes[same, 0]
+        idx = np.array([same[int(np.argmin(np.abs(fam_mags - m)))] for m in mags])
+        parts.append((f.family.pred[idx] - sur.nominal[None], f.family.magnitudes[idx, 0]))
+    (da, ma), (db, mb) = parts
+    pred = sur.nominal[None, None] + da[:, None, :] + db[None, :, :]
+    mags = np.stack(np.meshgrid(ma, mb, indexing="ij"), axis=-1).reshape(-1, 2)
+    shape = {**a.shape, **b.shape}
+    return Family(f"{a.family.name}+{b.family.name}", (a.family.name, b.family.name),
+                  pred.reshape(-1, len(sur.nominal)), mags, [shape] * len(mags),
+                  a.family.n_shapes + b.family.n_shapes, (len(ma), len(mb)))
+
+
+# -- margins and the verdict -----------------------------------------------------------------
+
+@dataclass
+class Margins:
+    """Noise-calibrated margins in held-out log density (docs/diagnosis.md, "Method"):
+    shape_penalty per fitted shape parameter, single (an effect over the calibrated
+    nominal), pair (two effects over the best single); and the replicates behind them."""
+
+    shape_penalty: float
+    single: float
+    pair: float = math.nan
+    replicates: int = REPLICATES
+    quantile: float = MARGIN_QUANTILE
+
+
+def _q(x: np.ndarray) -> float:
+    return max(0.0, float(np.quantile(x, MARGIN_QUANTILE)))
+
+
+def calibrate_single_margins(eng: Engine, none_fit: FamilyFit,
+                             singles: dict[str, list[Family]]) -> Margins:
+    """On REPLICATES data sets simulated from the calibrated nominal fit with the data's
+    noise: the shape penalty per shape parameter is the MARGIN_QUANTILE of the held-out
+    gain of a law with shapes over its base law (per shape parameter, pooled over the
+    effects); the single margin that of the best single's penalised gain over the nominal."""
+    Y = eng.replicates(none_fit.fitted)
+    e_none = eng.replicate_elpd(none_fit.family, Y)
+    base = {n: eng.replicate_elpd(f[0], Y) for n, f in singles.items()}
+    rich = {n: eng.replicate_elpd(f[1], Y) for n, f in singles.items() if len(f) > 1}
+    gains = [(rich[n] - base[n]) / singles[n][1].n_shapes for n in rich]
+    lam = _q(np.concatenate(gains)) if gains else 0.0
+    scores = np.vstack([np.maximum(base[n], rich[n] - lam * singles[n][1].n_shapes)
+                        if n in rich else base[n] for n in singles])
+    return Margins(lam, _q(scores.max(axis=0) - e_none))
+
+
+def calibrate_pair_margin(eng: Engine, best: FamilyFit, chosen: dict[str, FamilyFit],
+                          pairs: list[Family], lam: float) -> float:
+    """On REPLICATES data sets simulated from the best single's fit: the MARGIN_QUANTILE of
+    the best pair's held-out gain (each with its shape penalty) over the best single's."""
+    Y = eng.replicates(best.fitted)
+    singles = np.vstack([eng.replicate_elpd(f.family, Y) - lam * f.family.n_shapes
+                         for f in chosen.values()])
+    pr = np.vstack([eng.replicate_elpd(p, Y) - lam * p.n_shapes for p in pairs])
+    return _q(pr.max(axis=0) - singles.max(axis=0))
+
+
+def none_threshold(n_points: int) -> float:
+    """RMS of z-scores above which the residual is significant: the mean square of n
+    standard normal residuals exceeds 1 + 3 sqrt(2/n) with probability ~0.1 %."""
+    return math.sqrt(1.0 + 3.0 * math.sqrt(2.0 / n_points))
+
+
+@dataclass
+class Selection:
+    """Everything the verdict rests on: the fits (none, the singles' chosen laws, the pairs
+    considered), the margins, the named model and why pairs were (not) considered."""
+
+    none: FamilyFit
+    singles: dict[str, FamilyFit]
+    pairs: list[FamilyFit]
+    margins: Margins
+    named: FamilyFit
+    pairs_considered: bool
+    all_single_fits: dict[str, list[FamilyFit]] = field(default_factory=dict)
+
+    def models(self) -> list[FamilyFit]:
+        """All scored models, best score first."""
+        return sorted([self.none, *self.singles.values(), *self.pairs],
+                      key=lambda f: -f.score)
+
+
+def select(eng: Engine, sur: Surrogates, y: np.ndarray, ratios: np.ndarray,
+           effects: Sequence[str], pairs: bool = True) -> Selection:
+    """Fit every family, calibrate the margins and name the model of the highest penalised
+    held-out elpd (penalties: the single margin for an effect, + the pair margin for a pair,
+    + the shape penalty per shape parameter)."""
+    none_fit = eng.fit(none_family(sur))
+    fams = single_families(sur, y, ratios, effects)
+    margins = calibrate_single_margins(eng, none_fit, fams)
+    fits = {n: [eng.fit(f) for f in fl] for n, fl in fams.items()}
+    chosen: dict[str, FamilyFit] = {}
+    for n, fl in fits.items():
+        for f in fl:
+            f.penalty = margins.single + margins.shape_penalty * f.family.n_shapes
+        chosen[n] = max(fl, key=lambda f: f.score)
+    ranked = sorted(chosen.values(), key=lambda f: -f.score)
+    best = ranked[0]
+    z = best.heldout / eng.sigma
+    consider = bool(pairs and len(ranked) > 1
+                    and math.sqrt(float(np.mean(z ** 2))) > none_threshold(len(z)))
+    pair_fits: list[FamilyFit] = []
+    if consider:
+        top = ranked[:PAIR_TOP]
+        pfams = [pair_family(sur, y, a, b) for i, a in enumerate(top) for b in top[i + 1:]]
+        margins.pair = calibrate_pair_margin(eng, best, chosen, pfams, margins.shape_penalty)
+        for pf in pfams:
+            fit = eng.fit(pf)
+            # the larger contribution first: the effect whose removal costs more chi-square
+            fit.penalty = margins.single + margins.pair + margins.shape_penalty * pf.n_shapes
+            pair_fits.append(_ordered(eng, sur, fit))
+    models = [none_fit, *chosen.values(), *pair_fits]
+    named = max(models, key=lambda f: f.score)
+    return Selection(none_fit, chosen, pair_fits, margins, named, consider, fits)
+
+
+def _ordered(eng: Engine, sur: Surrogates, fit: FamilyFit) -> FamilyFit:
+    """A pair fit with its effects ordered by contribution: the squared ln A change each
+    effect makes at the fitted magnitudes, weighted by 1/sigma^2."""
+    fam = fit.family
+    a, b = fam.effects
+    ga, gb = fam.grid_shape
+    ia, ib = divmod(fit.index, gb)
+    pred = fam.pred.reshape(ga, gb, -1)
+    mags = fam.magnitudes.reshape(ga, gb, 2)
+    ia0 = int(np.argmin(np.abs(mags[:, 0, 0])))
+    ib0 = int(np.argmin(np.abs(mags[0, :, 1])))
+    ca = float(np.sum(((pred[ia, ib0] - sur.nominal) / eng.sigma) ** 2))
+    cb = float(np.sum(((pred[ia0, ib] - sur.nominal) / eng.sigma) ** 2))
+    if cb > ca:
+        # reorder configurations so that index keeps pointing to the same model
+        order = np.arange(ga * gb).reshape(ga, gb).T.ravel()
+        new = Family(f"{b}+{a}", (b, a), fam.pred[order], fam.magnitudes[order][:, ::-1],
+                     [fam.shapes[i] for i in order], fam.n_shapes, (gb, ga))
+        inv = np.empty_like(order)
+        inv[order] = np.arange(len(order))
+        return FamilyFit(new, int(inv[fit.index]), fit.dz, fit.fitted, fit.heldout,
+                         [int(inv[c]) for c in fit.fold_index], fit.elpd, fit.penalty)
+    return fit

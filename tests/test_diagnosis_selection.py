@@ -1,0 +1,150 @@
+"""Model selection of the diagnosis (selection.py) on hand-made surrogate tables: the
+complexity penalty (a richer family does not win on noise), pairs (named on two-effect data,
+not on one-effect data), the one criterion (the named model has the top weight) and the
+leave-one-setting-out algebra against a direct least-squares solve."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pyfmu_wrapper.apps.diagnosis import calibration, fitting, selection, weights
+from pyfmu_wrapper.apps.diagnosis.effects import EFFECTS
+
+RATIOS = (None, 0.6, 1.0, 1.4, 1.8)
+SPEEDS = np.linspace(160.0, 240.0, 15)
+SIGMA = 0.015
+
+
+def _setup() -> tuple[fitting.Surrogates, np.ndarray, list, np.ndarray, np.ndarray]:
+    """Nominal ln A, per-effect tables linear in the magnitude with an effect-specific
+    signature (smooth in speed, differing between the settings), one shape table for the
+    belt, and a smooth calibration Jacobian."""
+    pts = [(r, s) for r in RATIOS for s in SPEEDS]
+    n = len(pts)
+    x = np.array([(s - 200.0) / 40.0 for _, s in pts])
+    rr = np.array([0.0 if r is None else r for r, _ in pts])
+    nominal = np.log(0.01) - 0.5 * x ** 2 + 0.1 * rr
+    sur = fitting.Surrogates(nominal)
+    sig = {"backlash": np.cos(3 * x + rr), "belt_elasticity": np.sin(2 * x + 2 * rr),
+           "support_friction": np.where(rr == 0, 1.0, -0.3) * np.cos(4 * x),
+           "spring_nonlinearity": np.exp(-4 * x ** 2) * rr,
+           "ratio_offset": np.sin(3 * x) * rr}
+    for name, eff in EFFECTS.items():
+        grid = np.array(eff.grid)
+        scale = grid / np.max(np.abs(grid))
+        sur.tables[name] = nominal[None] + 0.2 * scale[:, None] * sig[name][None]
+    belt = np.array(EFFECTS["belt_elasticity"].grid) / max(EFFECTS["belt_elasticity"].grid)
+    sur.shape_tables["belt_elasticity"] = [
+        sur.tables["belt_elasticity"] + 0.2 * belt[:, None] * (np.cos(5 * x) * rr)[None],
+        sur.tables["belt_elasticity"] + 0.1 * belt[:, None] * x[None]]
+    J = np.column_stack([np.ones(n), x, x ** 2, rr, rr * x, np.exp(-x ** 2),
+                         np.sin(x), rr ** 2, np.cos(x) * rr, x ** 3]) * 0.3
+    groups = [("no_tmd", None) if r is None else ("tmd", r) for r, _ in pts]
+    ratios = np.where(rr == 0, 1.0, rr)
+    return sur, J, groups, ratios, x
+
+
+def _select(y: np.ndarray, effects=tuple(EFFECTS), pairs: bool = True) -> selection.Selection:
+    """As the diagnosis does it: calibrate the nominal model first (MAP, bounded; the
+    hand-made model is linear in z, so one step is the MAP), move every table to the
+    calibrated nominal, then select."""
+    sur, J, groups, ratios, _ = _setup()
+    s = calibration.prior_sd()
+    sigma = np.full(len(y), SIGMA)
+    z_cal, _ = calibration.map_step(y, sigma, sur.nominal, J, np.zeros(J.shape[1]), s)
+    shift = J @ z_cal
+    sur.nominal = sur.nominal + shift
+    for name in sur.tables:
+        sur.tables[name] = sur.tables[name] + shift[None]
+    for tabs in sur.shape_tables.values():
+        tabs[:] = [t + shift[None] for t in tabs]
+    eng = selection.Engine(y, sigma, groups, J, z_cal, s)
+    return selection.select(eng, sur, y, ratios, effects, pairs=pairs)
+
+
+def _data(seed: int, **mags: float) -> np.ndarray:
+    """ln A of the hand-made model with the given effects' magnitudes (their tables' PCHIP,
+    additive in ln A) plus noise."""
+    sur, *_ = _setup()
+    y = sur.nominal.copy()
+    for name, m in mags.items():
+        y += sur.interpolant(name)(m) - sur.nominal
+    return y + SIGMA * np.random.default_rng(seed).standard_normal(len(y))
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_no_family_wins_on_nominal_noise(seed: int) -> None:
+    """Nominal model + noise: the verdict's model is the nominal one, and the richer belt
+    law (two shape parameters) does not beat the base law after its penalty."""
+    sel = _select(_data(seed))
+    assert sel.named.family.name == "none"
+    assert sel.singles["belt_elasticity"].family.n_shapes == 0
+    assert sel.margins.single > 0 and sel.margins.shape_penalty >= 0
+
+
+def test_a_shape_is_fitted_only_when_the_data_have_it() -> None:
+    sel = _select(_data(4, belt_elasticity=0.15))
+    assert sel.named.family.name == "belt_elasticity"
+    assert sel.named.family.n_shapes == 0                      # base law data
+    sur, *_ = _setup()
+    y = sur.nominal + 0.75 * (sur.tables["belt_elasticity"][3] - sur.nominal) + 0.6 * (
+        sur.shape_tables["belt_elasticity"][0][3] - sur.tables["belt_elasticity"][3])
+    y = y + SIGMA * np.random.default_rng(5).standard_normal(len(y))
+    sel = _select(y)
+    assert sel.named.family.name == "belt_elasticity" and sel.named.family.n_shapes == 2
+    alpha = sel.named.shape["belt_ratio_exponent"]              # t = 0.6 -> alpha = 0.8
+    assert alpha == pytest.approx(0.8, abs=0.51)
+
+
+def test_a_pair_is_named_on_two_effect_data_and_not_on_one_effect_data() -> None:
+    sel = _select(_data(6, ratio_offset=0.03, support_friction=10.0))
+    assert sel.pairs_considered
+    assert sel.named.family.effects == ("ratio_offset", "support_friction")
+    m = dict(zip(sel.named.family.effects, sel.named.magnitudes, strict=True))
+    assert m["ratio_offset"] == pytest.approx(0.03, abs=0.006)
+    assert m["support_friction"] == pytest.approx(10.0, abs=2.0)
+    one = _select(_data(7, ratio_offset=0.03))
+    assert one.named.family.name == "ratio_offset"
+    assert all(p.score < one.named.score for p in one.pairs)
+
+
+def test_pair_effects_are_ordered_by_contribution() -> None:
+    sel = _select(_data(8, ratio_offset=0.012, belt_elasticity=0.18))
+    assert sel.named.family.effects == ("belt_elasticity", "ratio_offset")
+
+
+@pytest.mark.parametrize("mags", [{}, {"ratio_offset": 0.02},
+                                  {"ratio_offset": 0.03, "support_friction": 10.0}])
+def test_the_named_model_has_the_top_weight(mags: dict) -> None:
+    """One criterion: the verdict is the highest penalised held-out elpd, and the weights are
+    that criterion's pseudo-BMA(+) weights."""
+    y = _data(9, **mags)
+    sel = _select(y)
+    models = sel.models()
+    _, _, groups, _, _ = _setup()
+    w = weights.pseudo_bma_plus([m.family.name for m in models],
+                                np.vstack([m.heldout for m in models]),
+                                np.full(len(y), SIGMA), groups,
+                                penalty=[m.penalty for m in models])
+    top = w.names[int(np.argmax(w.weight_plain))]
+    assert top == sel.named.family.name == models[0].family.name
+    assert w.names[int(np.argmax(w.weight))] == sel.named.family.name
+
+
+def test_heldout_fit_equals_direct_least_squares() -> None:
+    """One configuration, one fold: the engine's calibration shift and held-out residual
+    are those of the ridge problem solved directly."""
+    sur, J, groups, _, _ = _setup()
+    y = _data(10, ratio_offset=0.02)
+    s = calibration.prior_sd()
+    z0 = 0.1 * np.ones(J.shape[1])
+    eng = selection.Engine(y, np.full(len(y), SIGMA), groups, J, z0, s)
+    fam = selection.none_family(sur)
+    fit = eng.fit(fam)
+    test = np.array([g == ("tmd", 1.0) for g in groups])
+    A = np.vstack([J[~test] / SIGMA, np.diag(1 / s)])
+    b = np.concatenate([(y - sur.nominal)[~test] / SIGMA, -z0 / s])
+    dz = np.linalg.lstsq(A, b, rcond=None)[0]
+    expect = (y - sur.nominal - J @ dz)[test]
+    assert fit.heldout[test] == pytest.approx(expect, abs=1e-10)

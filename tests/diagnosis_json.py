@@ -3,16 +3,23 @@
 from __future__ import annotations
 
 TOP_KEYS = {"noise_floor_rms_log", "gap", "calibration", "candidates", "verdict"}
-VERDICT_KEYS = {"effect", "effects", "confidence", "heldout_rms_log_after", "shrink"}
-CANDIDATE_KEYS = {"effect", "parameters", "shape", "heldout_rms_log_before",
-                  "heldout_rms_log_after", "shrink", "weight"}
+VERDICT_KEYS = {"effect", "effects", "confidence", "heldout_rms_log_after", "shrink",
+                "margins"}
+MARGIN_KEYS = {"single", "pair", "shape_penalty"}
+CANDIDATE_KEYS = {"effect", "effects", "parameters", "shape", "heldout_rms_log_before",
+                  "heldout_rms_log_after", "shrink", "heldout_elpd", "penalty", "weight"}
+CALIBRATION_KEYS = {"nominal", "fitted", "se"}
 
 
 def assert_documented_keys(js: dict) -> None:
-    """diagnosis.json has exactly the documented keys at the top, in the verdict and in
-    every candidate, and an empty calibration."""
+    """diagnosis.json has exactly the documented keys at the top, in the verdict, its
+    margins, every calibrated parameter and every candidate; a candidate's effect is its
+    effects joined by "+"."""
     assert set(js) == TOP_KEYS
-    assert js["calibration"] == {}
+    for entry in js["calibration"].values():
+        assert set(entry) == CALIBRATION_KEYS
     assert set(js["verdict"]) == VERDICT_KEYS
+    assert set(js["verdict"]["margins"]) == MARGIN_KEYS
     for c in js["candidates"]:
         assert set(c) == CANDIDATE_KEYS
+        assert c["effect"] == "+".join(c["effects"])

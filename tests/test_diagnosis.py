@@ -157,31 +157,6 @@ def test_noise_floor_amplitude_part_unbiased_under_speed_jitter(tmp_path: Path) 
     assert all(0.6 < e / 0.015 < 1.4 for e in est), est
 
 
-def test_weak_effect_detected_by_heldout_chi2_within_the_noise() -> None:
-    """A gap within the omnibus RMS test's noise band is still attributed to a candidate
-    whose held-out chi-square improvement exceeds DETECT_DCHI2; a candidate that only
-    matches the noise leaves the verdict `none`."""
-    rng = np.random.default_rng(0)
-    n, sig = 176, 0.035
-    sigma = np.full(n, sig)
-    noise = sig * rng.standard_normal(n)
-    weak = 0.012 * np.sin(np.linspace(0, 6, n))            # a small systematic gap
-    resid = noise + weak
-    rms = float(np.sqrt(np.mean(resid ** 2)))
-    assert rms <= fitting.none_threshold(n) * sig          # the RMS test alone says none
-
-    def cand(held: np.ndarray) -> fitting.CandidateResult:
-        return fitting.CandidateResult("support_friction", 1.0, 0.1, [1.0], held, held, rms,
-                                       float(np.sqrt(np.mean(held ** 2))))
-
-    good = cand(noise)                                      # explains the systematic part
-    assert fitting.heldout_dchi2(good, resid, sigma) > fitting.DETECT_DCHI2
-    assert fitting.verdict([good], sig, rms, n, resid, sigma)[0] == "support_friction"
-    spurious = cand(resid + 0.002 * rng.standard_normal(n))
-    assert fitting.verdict([spurious], sig, rms, n, resid, sigma)[0] == "none"
-    assert fitting.verdict([good], sig, rms, n)[0] == "none"   # without the residuals
-
-
 def test_switched_off_dof_columns_are_skipped_without_changing_the_orbit() -> None:
     """Belt on, backlash off: the inerter DOF relaxes to zero, its two forward-difference
     Jacobian columns are not perturbed (two periods fewer), the orbit is the same (also as

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pyfmu_wrapper.apps.diagnosis import data, fitting, report, weights
+from pyfmu_wrapper.apps.diagnosis import calibration, data, fitting, report, weights
 from tests.diagnosis_json import assert_documented_keys
 
 SIG = 0.035
@@ -150,65 +150,52 @@ def test_bad_input_names_the_field(kwargs: dict, field: str) -> None:
 # -- the contract: diagnosis.json and report.md from a hand-made result ---------------------
 
 def _result(tmp_path: Path, verdict_kind: str) -> dict:
-    """A diagnosis result as report.diagnose returns it, for 3 settings x 6 speeds, with
-    hand-made model predictions (no steady states): the data are the nominal model times a
-    systematic error that candidate ratio_offset reproduces ('effect'), none ('unexplained'),
-    or no error ('none')."""
+    """A diagnosis result as report.diagnose returns it (report.decide on hand-made
+    surrogates, no steady states), for 5 settings x 12 speeds: the data are the nominal
+    model plus noise ('none'), plus the ratio_offset table's change at 0.04 ('effect'), plus
+    it and the support_friction table's at 16 N, the larger change ('compound'), or plus a
+    systematic error no candidate has ('unexplained'). Candidates ratio_offset and
+    support_friction."""
     rng = np.random.default_rng(6)
-    speeds = np.arange(180.0, 216.0, 6.0)
-    ratios = [1.2, 1.5, 1.8]
-    pts, nominal = [], []
-    for r in ratios:
-        for s in speeds:
-            pts.append((r, s))
-            nominal.append(math.log(0.01) + 0.002 * (s - 180.0) - 0.1 * r)
-    nominal = np.array(nominal)
+    speeds = np.linspace(170.0, 230.0, 12)
+    ratios = [0.6, 1.0, 1.4, 1.8, 1.2]
+    pts = [(r, s) for r in ratios for s in speeds]
     n = len(pts)
-    gap = {"effect": 0.12, "unexplained": 0.12, "none": 0.0}[verdict_kind]
-    systematic = gap * np.sin(np.arange(n))
-    y = nominal + systematic + 0.01 * rng.standard_normal(n)
+    x = np.array([(s - 200.0) / 30.0 for _, s in pts])
+    rr = np.array([r for r, _ in pts])
+    nominal = np.log(0.01) - 0.5 * x ** 2 + 0.1 * rr
+    sur = fitting.Surrogates(nominal)
+    for name, sig in (("ratio_offset", np.sin(3 * x) * rr), ("support_friction", np.cos(4 * x))):
+        grid = np.array(report.EFFECTS[name].grid)
+        sur.tables[name] = nominal[None] + 0.2 * (grid / grid.max())[:, None] * sig[None]
+    y = nominal + 0.01 * rng.standard_normal(n)
+    if verdict_kind in ("effect", "compound"):
+        y = y + sur.interpolant("ratio_offset")(0.04) - nominal
+    if verdict_kind == "compound":
+        y = y + sur.interpolant("support_friction")(16.0) - nominal
+    if verdict_kind == "unexplained":
+        y = y + 0.12 * np.sin(np.arange(n))
     ds = data.Dataset([data.Point("tmd", r, float(s), float(math.exp(v)), line=i + 2)
                        for i, ((r, s), v) in enumerate(zip(pts, y, strict=True))],
                       path=tmp_path / "hand.csv")
     sigma = np.full(n, 0.01)
     noise = fitting.NoiseModel(0.01, 1 / math.sqrt(12), sigma, "given")
-    resid = y - nominal
-    explains = verdict_kind == "effect"
-
-    def cand(name: str, fitted: np.ndarray) -> fitting.CandidateResult:
-        held = y - fitted
-        return fitting.CandidateResult(name, 0.01, 0.001, [0.01] * 3, held, fitted,
-                                       report._rms(resid), report._rms(held))
-
-    cands = sorted([cand("ratio_offset", nominal + (systematic if explains else 0.3 * systematic)),
-                    cand("support_friction", nominal + 0.2 * systematic)],
-                   key=lambda c: c.heldout_rms_log_after)
-    floor, rms_before = noise.floor_rms_log, report._rms(resid)
-    effect, after, shrink = fitting.verdict(cands, floor, rms_before, n, resid, sigma)
-    assert effect == {"effect": "ratio_offset", "unexplained": "unexplained",
-                      "none": "none"}[verdict_kind]
-    groups = [q.setting for q in ds.points]
-    held = np.vstack([c.heldout_residual for c in cands])
-    w = weights.pseudo_bma_plus(["none"] + [c.effect for c in cands], np.vstack([resid, held]),
-                                sigma, groups)
-    p_un = weights.unexplained_probability(held, sigma, fitting.EXPLAINED_FACTOR, groups)
-    sur = fitting.Surrogates(nominal)
-    return {"weights": w, "confidence": weights.verdict_confidence(effect, w, p_un),
-            "p_unexplained": p_un, "dataset": ds, "surrogates": sur, "noise": noise,
-            "residual": resid, "candidates": cands, "regions": report._regions(ds, resid),
-            "verdict": effect, "after": after, "shrink": shrink, "rms_before": rms_before,
-            "seconds": 0.0}
+    P = len(calibration.PRIORS)
+    J = 0.3 * np.column_stack([x ** k for k in range(P)])
+    cal = calibration.Calibration(dict(fitting._nominal_params(ds)), np.zeros(P),
+                                  0.01 * np.ones(P), dict(fitting._nominal_params(ds)),
+                                  nominal, {}, J, 0, 0)
+    return report.decide(ds, y - nominal, noise, cal, sur,
+                         ("ratio_offset", "support_friction"))
 
 
-@pytest.mark.parametrize("kind", ["effect", "unexplained", "none"])
+@pytest.mark.parametrize("kind", ["effect", "unexplained", "none", "compound"])
 def test_json_has_exactly_the_documented_keys_and_the_report_the_confidence(
         tmp_path: Path, kind: str) -> None:
     res = _result(tmp_path, kind)
     js = report.write_outputs(res, tmp_path / "out")
     assert json.loads((tmp_path / "out" / "diagnosis.json").read_text()) == js
     assert_documented_keys(js)
-    for c in js["candidates"]:
-        assert c["shape"] == {}
     v = js["verdict"]
     w_none = 1.0 - sum(c["weight"] for c in js["candidates"])
     assert res["weights"].of("none") == pytest.approx(w_none, abs=1e-12)
@@ -216,13 +203,27 @@ def test_json_has_exactly_the_documented_keys_and_the_report_the_confidence(
     text = (tmp_path / "out" / "report.md").read_text()
     assert f"Confidence {v['confidence']:.2f}" in text
     assert "| weight |" in text
+    assert v["effect"] == ("ratio_offset" if kind == "effect" else kind)
+    named = res["named"].family.name
+    top = max(res["weights"].names, key=res["weights"].of)
     if kind == "effect":
-        assert v["effect"] == "ratio_offset" and v["effects"] == ["ratio_offset"]
-        assert v["confidence"] == js["candidates"][0]["weight"] > 0.99
-        assert "the nominal model (none) (weight" in text and "support_friction (weight" in text
+        assert v["effects"] == ["ratio_offset"] and named == top == "ratio_offset"
+        assert v["confidence"] == js["candidates"][0]["weight"] > 0.9
+        assert js["candidates"][0]["shape"] == {"ratio_bias": 0.0}
+        fitted = js["candidates"][0]["parameters"]["ratio_offset"]
+        assert abs(fitted["value"] - 0.04) < 0.005
+        assert "Closest alternatives" in text
+    elif kind == "compound":
+        assert v["effects"] == ["support_friction", "ratio_offset"]    # by contribution
+        assert named == top == "support_friction+ratio_offset"
+        c = js["candidates"][0]
+        assert c["effect"] == "support_friction+ratio_offset"
+        assert set(c["parameters"]) == {"ratio_offset", "support_friction_force"}
+        assert "**compound**: support_friction and ratio_offset" in text
     elif kind == "unexplained":
-        assert v["effects"] == [] and v["confidence"] == pytest.approx(1.0)
-        assert v["confidence"] == res["p_unexplained"]
+        assert v["effects"] == [] and v["confidence"] == res["p_unexplained"] > 0.9
     else:
-        assert v["effects"] == [] and v["confidence"] == pytest.approx(w_none, abs=1e-12)
-        assert "1/3 = 0.33 is no evidence against `none`" in text
+        assert v["effects"] == [] and named == top == "none"
+        assert v["confidence"] == pytest.approx(w_none, abs=1e-12)
+        assert v["confidence"] > 0.5
+        assert js["calibration"] == {}

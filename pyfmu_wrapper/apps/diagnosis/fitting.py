@@ -1,11 +1,11 @@
-"""Model evaluation, surrogates over effect magnitude, noise floor, leave-one-setting-out
-cross-validation and the verdict.
+"""Model evaluation, surrogates over effect magnitude and shape, and the noise floor.
 
-Cost plan (issue item 5): every candidate has one magnitude. The RigEffects FMU's steady
-state (pyfmu_wrapper.analysis.steady_state, Newton shooting) is computed once per data point and
-grid magnitude (effects.EFFECTS[...].grid), in parallel on a dask LocalCluster, warm-started
-from the nominal orbit; all fits and all folds then use a monotone (PCHIP) interpolant of
-ln(amplitude) over the magnitude, so cross-validation costs no further simulations.
+Cost plan: the RigEffects FMU's steady state (pyfmu_wrapper.analysis.steady_state, Newton
+shooting) is computed once per data point and grid magnitude (effects.EFFECTS[...].grid),
+and for every shape parameter once more at its alternative value (effects.Shape), in
+parallel on a dask LocalCluster, warm-started from the calibrated nominal orbit; all fits
+and all folds (selection.py) then use a monotone (PCHIP) interpolant of ln(amplitude) over
+the magnitude, linear in the shape, so cross-validation costs no further simulations.
 """
 
 from __future__ import annotations
@@ -22,12 +22,13 @@ from ...progress import progress as show_progress
 from ...progress import shown
 from ...relations import linear_steady_state
 from .data import Dataset
-from .effects import EFFECTS, EVAL_PARAMS, Effect, fine_grid, relaxed_states
+from .effects import EFFECTS, EVAL_PARAMS, relaxed_states
 
 #: servo speed resolution of the rig (paper Sec 4: 1.0 rpm); the true speed is uniform
 #: within +-0.5 rpm of the commanded one, std 1/sqrt(12) rpm
 SPEED_RESOLUTION_RPM = 1.0
-#: verdict thresholds, in units of the noise floor
+#: the named model must bring the held-out RMS log residual within this factor of the noise
+#: floor, else the verdict is `unexplained`
 EXPLAINED_FACTOR = 1.5
 
 
@@ -492,98 +493,3 @@ def estimate_noise(ds: Dataset, residual: np.ndarray,
                   "res/sqrt(12)) times the linear model's d ln A / d s")
     sigma = np.sqrt(var_a + jit)
     return NoiseModel(math.sqrt(var_a), sig_s, sigma, method)
-
-
-# -- cross-validation ------------------------------------------------------------------------
-
-@dataclass
-class CandidateResult:
-    """Fit and held-out score of one effect."""
-
-    effect: str
-    magnitude: float
-    magnitude_stderr: float
-    fold_magnitudes: list[float]
-    heldout_residual: np.ndarray
-    fitted_log: np.ndarray
-    heldout_rms_log_before: float
-    heldout_rms_log_after: float
-
-    @property
-    def shrink(self) -> float:
-        return 1.0 - self.heldout_rms_log_after / self.heldout_rms_log_before
-
-
-def _fit(y: np.ndarray, sigma: np.ndarray, P: np.ndarray, mask: np.ndarray, f: np.ndarray
-         ) -> float:
-    """Magnitude minimising the weighted squared log residual on ``mask``; P (n_f, N)."""
-    chi = np.sum(((y[mask] - P[:, mask]) / sigma[mask]) ** 2, axis=1)
-    k = int(np.argmin(chi))
-    if 0 < k < len(f) - 1:                              # parabolic refinement
-        c0, c1, c2 = chi[k - 1], chi[k], chi[k + 1]
-        den = c0 - 2 * c1 + c2
-        if den > 0:
-            return float(f[k] + 0.5 * (c0 - c2) / den * (f[1] - f[0]))
-    return float(f[k])
-
-
-def cross_validate(ds: Dataset, sur: Surrogates, noise: NoiseModel, name: str
-                   ) -> CandidateResult:
-    """Leave-one-setting-out: fit the magnitude without setting k, predict setting k."""
-    eff: Effect = EFFECTS[name]
-    y = np.log([q.amplitude_m for q in ds.points])
-    f = fine_grid(eff)
-    interp = sur.interpolant(name, y)
-    P = interp(f)
-    held = np.empty(len(y))
-    folds = []
-    settings = [q.setting for q in ds.points]
-    for s in ds.settings():
-        test = np.array([t == s for t in settings])
-        theta = _fit(y, noise.sigma, P, ~test, f)
-        folds.append(theta)
-        held[test] = y[test] - interp(theta)[test]
-    theta = _fit(y, noise.sigma, P, np.ones(len(y), bool), f)
-    n = len(folds)
-    se = math.sqrt((n - 1) / n * sum((t - np.mean(folds)) ** 2 for t in folds))
-    before = float(np.sqrt(np.mean((y - sur.nominal) ** 2)))
-    return CandidateResult(name, theta, se, folds, held, interp(theta), before,
-                           float(np.sqrt(np.mean(held ** 2))))
-
-
-def none_threshold(n_points: int) -> float:
-    """Nominal RMS / noise floor below which the nominal model 'fits within the noise':
-    the mean square of n standard normal residuals exceeds 1 + 3 sqrt(2/n) with
-    probability ~0.1 %."""
-    return math.sqrt(1.0 + 3.0 * math.sqrt(2.0 / n_points))
-
-
-#: held-out chi-square improvement (sum over points of (nominal^2 - held-out^2) / sigma_i^2)
-#: above which a candidate is detected even when the nominal RMS is within the noise: for a
-#: one-parameter in-sample fit to pure noise P(delta chi^2 > 10) = 0.16 % per candidate; the
-#: held-out improvement of a spurious candidate is lower still (usually negative)
-DETECT_DCHI2 = 10.0
-
-
-def heldout_dchi2(cand: CandidateResult, nominal_residual: np.ndarray, sigma: np.ndarray
-                  ) -> float:
-    """Held-out chi-square improvement of a candidate over the nominal model."""
-    return float(np.sum((nominal_residual ** 2 - cand.heldout_residual ** 2) / sigma ** 2))
-
-
-def verdict(candidates: Sequence[CandidateResult], floor: float, rms_before: float,
-            n_points: int, nominal_residual: np.ndarray | None = None,
-            sigma: np.ndarray | None = None) -> tuple[str, float, float]:
-    """(effect | "none" | "unexplained", held-out RMS after, shrink). With the nominal
-    residual and the per-point noise given, a gap within the noise floor is still
-    attributed to the best candidate when its held-out chi-square improvement exceeds
-    DETECT_DCHI2 (a weak effect the omnibus RMS test cannot see)."""
-    best = candidates[0]
-    if rms_before <= none_threshold(n_points) * floor:
-        if (nominal_residual is not None and sigma is not None
-                and heldout_dchi2(best, nominal_residual, sigma) > DETECT_DCHI2):
-            return best.effect, best.heldout_rms_log_after, best.shrink
-        return "none", rms_before, 0.0
-    if best.heldout_rms_log_after <= EXPLAINED_FACTOR * floor:
-        return best.effect, best.heldout_rms_log_after, best.shrink
-    return "unexplained", best.heldout_rms_log_after, best.shrink

@@ -75,6 +75,16 @@ def diagnose(ds: Dataset, client=None, progress: bool | None = False,
                                    nominal=(cal.log_amplitude, cal.init),
                                    params=calibration.overrides(ds, cal.params))
     sur.simulations += len(init) + cal.simulations
+    return decide(ds, resid, noise, cal, sur, effects, pairs, t0)
+
+
+def decide(ds: Dataset, resid: np.ndarray, noise: fitting.NoiseModel,
+           cal: calibration.Calibration, sur: fitting.Surrogates, effects: Sequence[str],
+           pairs: bool = True, t0: float | None = None) -> dict:
+    """Everything after the simulations: the families' fits on top of the calibrated nominal
+    (selection.select), the verdict, the weights and the confidence. ``resid``: ln(data /
+    uncalibrated nominal); ``sur``: the surrogates at the calibrated nominal."""
+    y = np.log([q.amplitude_m for q in ds.points])
     groups = [q.setting for q in ds.points]
     ratios = np.array([q.ratio if q.ratio is not None else 1.0 for q in ds.points])
     eng = selection.Engine(y, noise.sigma, groups, cal.jacobian, cal.z,
@@ -105,7 +115,8 @@ def diagnose(ds: Dataset, client=None, progress: bool | None = False,
             "calibration": cal, "selection": sel, "models": models, "named": named,
             "regions": _regions(ds, resid), "verdict": verdict, "after": after,
             "shrink": 1.0 - after / rms_before if rms_before > 0 else 0.0,
-            "rms_before": rms_before, "seconds": time.perf_counter() - t0}
+            "rms_before": rms_before,
+            "seconds": 0.0 if t0 is None else time.perf_counter() - t0}
 
 
 def _parameters(fit: selection.FamilyFit) -> dict:

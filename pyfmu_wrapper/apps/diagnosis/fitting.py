@@ -157,6 +157,13 @@ class Surrogates:
     #: per effect, one table per shape (effects.Effect.shapes) at the shape's alt value
     shape_tables: dict[str, list[np.ndarray]] = field(default_factory=dict)
 
+    def shift(self, delta: np.ndarray) -> None:
+        """Add ``delta`` (N,) to the nominal and to every table: the effects' changes of ln A,
+        computed at the nominal parameters, moved onto another nominal (the calibrated one)."""
+        self.nominal = self.nominal + delta
+        for key in self.keys():
+            self.table_of(key)[...] += delta[None]
+
     def keys(self) -> list[tuple[str, int]]:
         """(effect, variant) of every table: variant 0 the effect's base law, j > 0 its
         shape j - 1 at the alt value."""

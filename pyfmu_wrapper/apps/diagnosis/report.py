@@ -71,9 +71,11 @@ def diagnose(ds: Dataset, client=None, progress: bool | None = False,
     resid = y - nominal_log
     noise = fitting.estimate_noise(ds, resid)
     cal = calibration.calibrate(ds, pnom, nominal_log, init, noise.sigma, client, progress)
+    # the effects' changes of ln A at the nominal parameters, added to the calibrated nominal
+    # (docs/diagnosis.md, "Calibration": why not at the calibrated parameters)
     sur = fitting.build_surrogates(ds, effects, client=client, progress=progress,
-                                   nominal=(cal.log_amplitude, cal.init),
-                                   params=calibration.overrides(ds, cal.params))
+                                   nominal=(nominal_log, init))
+    sur.shift(cal.log_amplitude - nominal_log)
     sur.simulations += len(init) + cal.simulations
     return decide(ds, resid, noise, cal, sur, effects, pairs, t0)
 

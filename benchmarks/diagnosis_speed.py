@@ -7,7 +7,10 @@ Makes a paper-shaped dataset with the independent emulator (tests/reference/rig_
 its time is printed separately, it is not part of the diagnosis), then times the full
 diagnosis (all five candidates, dask LocalCluster with --workers processes, cluster start-up
 included) and, as a baseline measured in the same run, the nominal-model evaluation alone.
-Target: <= 60 s on 2 cores. Prints the measured times and writes them to
+The diagnosis runs as ``python -m pyfmu_wrapper diagnose`` in a subprocess, so that its CPU
+time is that of the whole process tree (the dask workers included: resource.getrusage of the
+reaped children). Targets: <= 60 s wall and <= 120 s CPU on 2 cores. Prints the measured
+times and writes them to
 docs/results/diagnosis_speed.json (benchmarks/results.py); the dataset and the diagnosis
 outputs go to a temporary directory.
 """
@@ -15,14 +18,22 @@ outputs go to a temporary directory.
 from __future__ import annotations
 
 import argparse
+import json
+import resource
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 from benchmarks import results
-from pyfmu_wrapper.apps.diagnosis import data, fitting, report
+from pyfmu_wrapper.apps.diagnosis import data, fitting
 from tests.reference import rig_emulator as em
+
+
+def _children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -45,22 +56,28 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         fitting.build_surrogates(ds, effects=())
         t_nom = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        js = report.run(csv, Path(tmp) / "out", workers=args.workers, progress=False)
-        t_diag = time.perf_counter() - t0
+        t0, c0 = time.perf_counter(), _children_cpu()
+        subprocess.run([sys.executable, "-m", "pyfmu_wrapper", "diagnose", str(csv), "--out",
+                        str(Path(tmp) / "out"), "--workers", str(args.workers), "--quiet"],
+                       check=True)
+        t_diag, cpu_diag = time.perf_counter() - t0, _children_cpu() - c0
+        js = json.loads((Path(tmp) / "out" / "diagnosis.json").read_text())
     print(f"dataset: {len(ds.points)} points, {len(ds.settings())} settings "
           f"(emulator {args.effect} = {args.magnitude}, made in {t_emu:.1f} s)")
     print(f"baseline, nominal model only (serial): {t_nom:.1f} s")
-    print(f"full diagnosis ({args.workers} workers): {t_diag:.1f} s "
+    print(f"full diagnosis ({args.workers} workers): {t_diag:.1f} s wall "
           f"= {t_diag / t_nom:.1f}x the nominal baseline; target 60 s: "
-          f"{'met' if t_diag <= 60 else 'NOT met'}")
+          f"{'met' if t_diag <= 60 else 'NOT met'}; CPU of the process tree {cpu_diag:.1f} s, "
+          f"target 120 s: {'met' if cpu_diag <= 120 else 'NOT met'}")
     print(f"verdict: {js['verdict']['effect']}")
     results.write("diagnosis_speed",
                   {"points": len(ds.points), "settings": len(ds.settings()),
                    "effect": args.effect, "magnitude": args.magnitude, "seed": args.seed,
                    "workers": args.workers, "emulator_s": t_emu,
                    "nominal_baseline_serial_s": t_nom, "diagnosis_s": t_diag,
-                   "target_s": 60.0, "target_met": t_diag <= 60.0,
+                   "diagnosis_cpu_s": cpu_diag, "target_s": 60.0,
+                   "target_cpu_s": 120.0,
+                   "target_met": t_diag <= 60.0 and cpu_diag <= 120.0,
                    "verdict": js["verdict"]["effect"]}, path=args.results, argv=argv)
     return 0
 

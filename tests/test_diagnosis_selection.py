@@ -134,11 +134,11 @@ def test_the_named_model_has_the_top_weight(mags: dict) -> None:
 
 def test_heldout_fit_equals_direct_least_squares() -> None:
     """One configuration, one fold: the engine's calibration shift and held-out residual
-    are those of the ridge problem solved directly."""
+    are those of the ridge problem solved directly (inside the trust region)."""
     sur, J, groups, _, _ = _setup()
-    y = _data(10, ratio_offset=0.02)
     s = calibration.prior_sd()
-    z0 = 0.1 * np.ones(J.shape[1])
+    y = _data(10) + J @ (0.3 * s)
+    z0 = 0.5 * s
     eng = selection.Engine(y, np.full(len(y), SIGMA), groups, J, z0, s)
     fam = selection.none_family(sur)
     fit = eng.fit(fam)
@@ -146,5 +146,18 @@ def test_heldout_fit_equals_direct_least_squares() -> None:
     A = np.vstack([J[~test] / SIGMA, np.diag(1 / s)])
     b = np.concatenate([(y - sur.nominal)[~test] / SIGMA, -z0 / s])
     dz = np.linalg.lstsq(A, b, rcond=None)[0]
+    assert np.all(np.abs(z0 + dz) < calibration.BOUND_SD * s)
     expect = (y - sur.nominal - J @ dz)[test]
     assert fit.heldout[test] == pytest.approx(expect, abs=1e-10)
+
+
+def test_calibration_shift_stays_in_the_trust_region() -> None:
+    """Data far off the nominal in a calibration direction: the shift is clipped to
+    |z_cal + dz| <= BOUND_SD s in every fold and in the full fit."""
+    sur, J, groups, _, _ = _setup()
+    s = calibration.prior_sd()
+    y = sur.nominal + J @ (10 * s)
+    eng = selection.Engine(y, np.full(len(y), SIGMA), groups, J, np.zeros(len(s)), s)
+    fit = eng.fit(selection.none_family(sur))
+    assert np.all(np.abs(fit.dz) <= calibration.BOUND_SD * s + 1e-12)
+    assert np.any(np.isclose(np.abs(fit.dz), calibration.BOUND_SD * s))

@@ -10,7 +10,8 @@ ln A = P_c + J dz, with the prior of the nominal parameters centred on their nom
 
     sum_{i in T} ((y_i - P_ci - J_i dz) / sigma_i)^2 + (z_cal + dz)' diag(1/s^2) (z_cal + dz),
 
-dz in closed form for every c (the normal matrix depends on T only), c by enumeration. The
+dz in closed form for every c (the normal matrix depends on T only) and projected onto the
+calibration's trust region |z_cal + dz| <= BOUND_SD s, c by enumeration. The
 fit leaves out one setting at a time and predicts it; the held-out residuals give the
 held-out log predictive density (elpd, weights.pointwise_lpd) -- the one criterion for the
 verdict and the weights. Everything is vectorised over replicate data sets, so the margins
@@ -26,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
+from .calibration import BOUND_SD
 from .effects import EFFECTS, LEVELS, RATIO_BIAS_LEVELS, fine_grid
 from .fitting import Surrogates
 
@@ -104,32 +106,43 @@ class Engine:
         self.g = np.array([labels.setdefault(k, len(labels)) for k in groups])
         self.n_groups = len(labels)
         lam = 1.0 / s ** 2
-        self.lz = lam * z_cal
+        self.lam, self.z_cal = lam, np.asarray(z_cal, float)
+        self.lz = lam * self.z_cal
+        # the calibration's trust region, |z_cal + dz| <= BOUND_SD s
+        self.lo = -BOUND_SD * s - self.z_cal
+        self.hi = BOUND_SD * s - self.z_cal
         self.masks = [self.g != k for k in range(self.n_groups)] + [np.ones(len(y), bool)]
-        self.Hinv = []
+        self.Hinv, self.G = [], []
         for m in self.masks:
             A = J[m] / sigma[m, None]
+            self.G.append(A.T @ A)
             self.Hinv.append(np.linalg.inv(A.T @ A + np.diag(lam)))
 
     def _solve(self, pred: np.ndarray, Y: np.ndarray, k: int
                ) -> tuple[np.ndarray, np.ndarray]:
-        """Best configuration (B,) and calibration shift (B, P) on training mask k."""
+        """Best configuration (B,) and calibration shift (B, P) on training mask k. The
+        shift of every configuration is the ridge solution projected onto the trust region
+        (clipped to [lo, hi]); the objective is evaluated at the projected shift."""
         m = self.masks[k]
         w = 1.0 / self.sigma[m]
         Ps, Ys = pred[:, m] * w, Y[:, m] * w
         A = self.J[m] * w[:, None]
         gp, gy = Ps @ A, Ys @ A                                    # (C, P), (B, P)
         pp = np.einsum("cn,cn->c", Ps, Ps)
-        H = self.Hinv[k]
+        H, G = self.Hinv[k], self.G[k]
         best = np.empty(len(Y), int)
+        dz_best = np.empty((len(Y), A.shape[1]))
         step = max(1, BLOCK // max(1, len(pred) * A.shape[1]))
         for b0 in range(0, len(Y), step):
             sl = slice(b0, b0 + step)
-            g = gy[sl, None, :] - gp[None, :, :] - self.lz        # (b, C, P)
-            obj = pp[None, :] - 2.0 * (Ys[sl] @ Ps.T) - np.sum((g @ H) * g, axis=2)
+            graw = gy[sl, None, :] - gp[None, :, :]                # A' r, (b, C, P)
+            dz = np.clip((graw - self.lz) @ H, self.lo, self.hi)
+            obj = (pp[None, :] - 2.0 * (Ys[sl] @ Ps.T) - 2.0 * np.sum(dz * graw, axis=2)
+                   + np.sum((dz @ G) * dz, axis=2)
+                   + np.sum(self.lam * (2.0 * self.z_cal * dz + dz ** 2), axis=2))
             best[sl] = np.argmin(obj, axis=1)
-        g = gy - gp[best] - self.lz
-        return best, g @ H
+            dz_best[sl] = dz[np.arange(len(best[sl])), best[sl]]
+        return best, dz_best
 
     def fit_many(self, fam: Family, Y: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -18,8 +18,8 @@ SIGMA = 0.015
 
 def _setup() -> tuple[fitting.Surrogates, np.ndarray, list, np.ndarray, np.ndarray]:
     """Nominal ln A, per-effect tables linear in the magnitude with an effect-specific
-    signature (smooth in speed, differing between the settings), one shape table for the
-    belt, and a smooth calibration Jacobian."""
+    signature (smooth in speed, differing between the settings), the belt's shape table
+    (belt_ratio_exponent 0), and a smooth calibration Jacobian."""
     pts = [(r, s) for r in RATIOS for s in SPEEDS]
     n = len(pts)
     x = np.array([(s - 200.0) / 40.0 for _, s in pts])
@@ -36,8 +36,7 @@ def _setup() -> tuple[fitting.Surrogates, np.ndarray, list, np.ndarray, np.ndarr
         sur.tables[name] = nominal[None] + 0.2 * scale[:, None] * sig[name][None]
     belt = np.array(EFFECTS["belt_elasticity"].grid) / max(EFFECTS["belt_elasticity"].grid)
     sur.shape_tables["belt_elasticity"] = [
-        sur.tables["belt_elasticity"] + 0.2 * belt[:, None] * (np.cos(5 * x) * rr)[None],
-        sur.tables["belt_elasticity"] + 0.1 * belt[:, None] * x[None]]
+        sur.tables["belt_elasticity"] + 0.2 * belt[:, None] * (np.cos(5 * x) * rr)[None]]
     J = np.column_stack([np.ones(n), x, x ** 2, rr, rr * x, np.exp(-x ** 2),
                          np.sin(x), rr ** 2, np.cos(x) * rr, x ** 3]) * 0.3
     groups = [("no_tmd", None) if r is None else ("tmd", r) for r, _ in pts]
@@ -76,7 +75,7 @@ def _data(seed: int, **mags: float) -> np.ndarray:
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_no_family_wins_on_nominal_noise(seed: int) -> None:
     """Nominal model + noise: the verdict's model is the nominal one, and the richer belt
-    law (two shape parameters) does not beat the base law after its penalty."""
+    law (its shape parameter) does not beat the base law after its penalty."""
     sel = _select(_data(seed))
     assert sel.named.family.name == "none"
     assert sel.singles["belt_elasticity"].family.n_shapes == 0
@@ -92,7 +91,7 @@ def test_a_shape_is_fitted_only_when_the_data_have_it() -> None:
         sur.shape_tables["belt_elasticity"][0][3] - sur.tables["belt_elasticity"][3])
     y = y + SIGMA * np.random.default_rng(5).standard_normal(len(y))
     sel = _select(y)
-    assert sel.named.family.name == "belt_elasticity" and sel.named.family.n_shapes == 2
+    assert sel.named.family.name == "belt_elasticity" and sel.named.family.n_shapes == 1
     alpha = sel.named.shape["belt_ratio_exponent"]              # t = 0.6 -> alpha = 0.8
     assert alpha == pytest.approx(0.8, abs=0.51)
 

@@ -90,8 +90,7 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
            _belt_fmu, lambda phi: OMEGA_REF / math.sqrt(phi) if phi > 0 else math.inf,
            description="torsional belt spring between drive shaft and driven shaft + "
                        "flywheel; fitted as flexibility phi = (25 rad/s / omega_b)^2",
-           shapes=(Shape("belt_ratio_exponent", 2.0, 0.0),
-                   Shape("belt_damping_ratio", 0.0, 0.2))),
+           shapes=(Shape("belt_ratio_exponent", 2.0, 0.0),)),
     Effect("support_friction", "support_friction_force", "N", (0.0, 3.0, 8.0, 16.0),
            lambda f: {"support_friction_force": f}, lambda f: f, affects_no_tmd=True,
            description="dry friction F_s (2/pi) atan(v / v_s) in the main mass's bearings"),

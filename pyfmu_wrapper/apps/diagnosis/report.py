@@ -87,7 +87,7 @@ def decide(ds: Dataset, resid: np.ndarray, noise: fitting.NoiseModel,
     (selection.select), the verdict, the weights and the confidence. ``resid``: ln(data /
     uncalibrated nominal); ``sur``: the surrogates at the calibrated nominal."""
     y = np.log([q.amplitude_m for q in ds.points])
-    groups = [q.setting for q in ds.points]
+    groups = selection.cv_groups(ds.points)
     ratios = np.array([q.ratio if q.ratio is not None else 1.0 for q in ds.points])
     eng = selection.Engine(y, noise.sigma, groups, cal.jacobian, cal.z,
                            calibration.prior_sd())

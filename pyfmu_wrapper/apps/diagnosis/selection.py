@@ -73,6 +73,9 @@ class FamilyFit:
     heldout: np.ndarray             # held-out residual y - prediction (N,)
     fold_index: list[int]           # configuration of each fold
     elpd: float
+    #: the calibration's prior cost of the full-data fit, (1/2) sum ((z_cal + dz) / s)^2
+    calibration_cost: float = 0.0
+    #: everything subtracted from the elpd in the score: calibration_cost + the margins
     penalty: float = 0.0
 
     @property
@@ -166,10 +169,18 @@ class Engine:
         return np.sum(-0.5 * z ** 2 - np.log(self.sigma) - 0.5 * math.log(2 * math.pi),
                       axis=-1)
 
+    def calibration_cost(self, dz: np.ndarray) -> np.ndarray:
+        """(1/2) sum_j ((z_cal + dz_j) / s_j)^2 per row of dz: minus the log prior density of
+        the calibration a model needs (up to a constant). Part of every model's score: a
+        model that explains the data only with the nominal parameters far from their priors
+        pays for it."""
+        return 0.5 * np.sum(self.lam * (self.z_cal + dz) ** 2, axis=-1)
+
     def fit(self, fam: Family) -> FamilyFit:
         held, folds, best, dz, fitted = self.fit_many(fam, self.y[None])
+        cost = float(self.calibration_cost(dz[0]))
         return FamilyFit(fam, int(best[0]), dz[0], fitted[0], held[0],
-                         [int(c) for c in folds[0]], float(self.elpd(held)[0]))
+                         [int(c) for c in folds[0]], float(self.elpd(held)[0]), cost, cost)
 
     def replicates(self, mean: np.ndarray, draws: int = REPLICATES,
                    seed: int = REPLICATE_SEED) -> np.ndarray:
@@ -178,7 +189,24 @@ class Engine:
         return mean[None] + self.sigma[None] * rng.standard_normal((draws, len(mean)))
 
     def replicate_elpd(self, fam: Family, Y: np.ndarray) -> np.ndarray:
-        return self.elpd(self.fit_many(fam, Y)[0])
+        """Held-out elpd minus the calibration cost of the family on every data set of Y."""
+        held, _, _, dz, _ = self.fit_many(fam, Y)
+        return self.elpd(held) - self.calibration_cost(dz)
+
+
+def cv_groups(points: Sequence) -> list[tuple]:
+    """The unit held out together, per point: its setting (config + ratio); the no_tmd
+    setting split into two interleaved halves along speed (even / odd rank). Why: the no_tmd
+    data alone carry the main structure's resonance; a fit without them has M, K and C from
+    the prior only, so a held-out no_tmd setting would test the prior, not the model (on the
+    sample dataset, replicates of the calibrated nominal itself predicted the held-out no_tmd
+    setting at 2.1 RMS in units of sigma, and candidates that moved the calibration gained up
+    to 65 in held-out log density there on pure noise)."""
+    order = sorted((i for i, q in enumerate(points) if q.config == "no_tmd"),
+                   key=lambda i: (points[i].speed_rpm, points[i].repeat))
+    half = {i: k % 2 for k, i in enumerate(order)}
+    return [(q.config, q.ratio, half[i]) if i in half else (q.config, q.ratio, 0)
+            for i, q in enumerate(points)]
 
 
 # -- the families ------------------------------------------------------------------------------
@@ -349,7 +377,8 @@ def select(eng: Engine, sur: Surrogates, y: np.ndarray, ratios: np.ndarray,
     chosen: dict[str, FamilyFit] = {}
     for n, fl in fits.items():
         for f in fl:
-            f.penalty = margins.single + margins.shape_penalty * f.family.n_shapes
+            f.penalty = (f.calibration_cost + margins.single
+                         + margins.shape_penalty * f.family.n_shapes)
         chosen[n] = max(fl, key=lambda f: f.score)
     ranked = sorted(chosen.values(), key=lambda f: -f.score)
     best = ranked[0]
@@ -364,7 +393,8 @@ def select(eng: Engine, sur: Surrogates, y: np.ndarray, ratios: np.ndarray,
         for pf in pfams:
             fit = eng.fit(pf)
             # the larger contribution first: the effect whose removal costs more chi-square
-            fit.penalty = margins.single + margins.pair + margins.shape_penalty * pf.n_shapes
+            fit.penalty = (fit.calibration_cost + margins.single + margins.pair
+                           + margins.shape_penalty * pf.n_shapes)
             pair_fits.append(_ordered(eng, sur, fit))
     models = [none_fit, *chosen.values(), *pair_fits]
     named = max(models, key=lambda f: f.score)
@@ -392,5 +422,6 @@ def _ordered(eng: Engine, sur: Surrogates, fit: FamilyFit) -> FamilyFit:
         inv = np.empty_like(order)
         inv[order] = np.arange(len(order))
         return FamilyFit(new, int(inv[fit.index]), fit.dz, fit.fitted, fit.heldout,
-                         [int(inv[c]) for c in fit.fold_index], fit.elpd, fit.penalty)
+                         [int(inv[c]) for c in fit.fold_index], fit.elpd,
+                         fit.calibration_cost, fit.penalty)
     return fit

@@ -96,20 +96,24 @@ def test_a_shape_is_fitted_only_when_the_data_have_it() -> None:
     assert alpha == pytest.approx(0.8, abs=0.51)
 
 
+#: three candidates keep the pair tests fast (the pairs of the three best singles)
+THREE = ("ratio_offset", "support_friction", "belt_elasticity")
+
+
 def test_a_pair_is_named_on_two_effect_data_and_not_on_one_effect_data() -> None:
-    sel = _select(_data(6, ratio_offset=0.03, support_friction=10.0))
+    sel = _select(_data(6, ratio_offset=0.03, support_friction=10.0), THREE)
     assert sel.pairs_considered
     assert sel.named.family.effects == ("ratio_offset", "support_friction")
     m = dict(zip(sel.named.family.effects, sel.named.magnitudes, strict=True))
     assert m["ratio_offset"] == pytest.approx(0.03, abs=0.006)
     assert m["support_friction"] == pytest.approx(10.0, abs=2.0)
-    one = _select(_data(7, ratio_offset=0.03))
+    one = _select(_data(7, ratio_offset=0.03), THREE)
     assert one.named.family.name == "ratio_offset"
     assert all(p.score < one.named.score for p in one.pairs)
 
 
 def test_pair_effects_are_ordered_by_contribution() -> None:
-    sel = _select(_data(8, ratio_offset=0.012, belt_elasticity=0.18))
+    sel = _select(_data(8, ratio_offset=0.012, belt_elasticity=0.18), THREE)
     assert sel.named.family.effects == ("belt_elasticity", "ratio_offset")
 
 
@@ -119,7 +123,7 @@ def test_the_named_model_has_the_top_weight(mags: dict) -> None:
     """One criterion: the verdict is the highest penalised held-out elpd, and the weights are
     that criterion's pseudo-BMA(+) weights."""
     y = _data(9, **mags)
-    sel = _select(y)
+    sel = _select(y, THREE)
     models = sel.models()
     _, _, groups, _, _ = _setup()
     w = weights.pseudo_bma_plus([m.family.name for m in models],

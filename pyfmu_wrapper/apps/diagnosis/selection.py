@@ -124,8 +124,9 @@ class Engine:
     def _solve(self, pred: np.ndarray, Y: np.ndarray, k: int
                ) -> tuple[np.ndarray, np.ndarray]:
         """Best configuration (B,) and calibration shift (B, P) on training mask k. The
-        shift of every configuration is the ridge solution projected onto the trust region
-        (clipped to [lo, hi]); the objective is evaluated at the projected shift."""
+        shift of every configuration is the ridge solution made feasible for the trust region
+        [lo, hi] (clipped, or scaled back along its direction, whichever fits better); the
+        objective is evaluated at that shift."""
         m = self.masks[k]
         w = 1.0 / self.sigma[m]
         Ps, Ys = pred[:, m] * w, Y[:, m] * w
@@ -139,10 +140,24 @@ class Engine:
         for b0 in range(0, len(Y), step):
             sl = slice(b0, b0 + step)
             graw = gy[sl, None, :] - gp[None, :, :]                # A' r, (b, C, P)
-            dz = np.clip((graw - self.lz) @ H, self.lo, self.hi)
-            obj = (pp[None, :] - 2.0 * (Ys[sl] @ Ps.T) - 2.0 * np.sum(dz * graw, axis=2)
-                   + np.sum((dz @ G) * dz, axis=2)
-                   + np.sum(self.lam * (2.0 * self.z_cal * dz + dz ** 2), axis=2))
+            free = (graw - self.lz) @ H
+            yp = Ys[sl] @ Ps.T
+
+            # two feasible shifts, the better one kept: the ridge solution clipped to the box,
+            # and scaled back along its direction to the box (z_cal is inside the box and the
+            # objective is convex, so the scaled shift is never worse than no shift)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                room = np.where(free > 0, self.hi / free,
+                                np.where(free < 0, self.lo / free, np.inf))
+            t = np.clip(np.min(room, axis=2, keepdims=True), 0.0, 1.0)
+            cands = (np.clip(free, self.lo, self.hi), t * free)
+            objs = [pp[None, :] - 2.0 * yp - 2.0 * np.sum(dz * graw, axis=2)
+                    + np.sum((dz @ G) * dz, axis=2)
+                    + np.sum(self.lam * (2.0 * self.z_cal * dz + dz ** 2), axis=2)
+                    for dz in cands]
+            use_scaled = objs[1] < objs[0]
+            obj = np.where(use_scaled, objs[1], objs[0])
+            dz = np.where(use_scaled[..., None], cands[1], cands[0])
             best[sl] = np.argmin(obj, axis=1)
             dz_best[sl] = dz[np.arange(len(best[sl])), best[sl]]
         return best, dz_best

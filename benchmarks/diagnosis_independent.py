@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import re
 import subprocess
 import sys
@@ -41,6 +42,47 @@ def _time_field(text: str, name: str) -> float:
     return float(v)
 
 
+#: an effect is identifiable when the calibrated nominal model (no effect, nominal parameters
+#: fitted within their priors on the noiseless truth) misses it by at least this many noise
+#: sigmas RMS: sqrt(1.5^2 - 1), the systematic part of a residual at the 1.5x-floor verdict
+#: threshold. Below it, `none` is as right as the effect.
+IDENTIFIABLE_SIGMAS = math.sqrt(1.5 ** 2 - 1.0)
+
+
+def _verdict_key(v: dict) -> tuple[str, ...]:
+    """A verdict as the sorted tuple of the effects it names; () for `none`, ("unexplained",)
+    for `unexplained`."""
+    if v["effect"] in ("none", "unexplained"):
+        return () if v["effect"] == "none" else ("unexplained",)
+    return tuple(sorted(v["effects"])) if v["effect"] == "compound" else (v["effect"],)
+
+
+def accepted_verdicts(truth: dict) -> set[tuple[str, ...]]:
+    """Verdicts scored right for a truth file. The expected verdict always; also `none` when
+    the truth's effect is not identifiable after calibration (``identifiable`` false, written by
+    ``python -m tests.independent_rig identify``), and for a pair the single effect whose
+    partner alone is not identifiable. A truth without calibrated gaps accepts only the
+    expected verdict."""
+    expected = truth["expected_verdict"]
+    effects = tuple(sorted(truth.get("effects", [])))
+    if expected == "none":
+        return {()}
+    if expected == "unexplained":
+        ok = {("unexplained",)}
+    else:
+        ok = {effects}
+    if truth.get("identifiable") is False:
+        ok.add(())
+    each = truth.get("calibrated_gap_ln_each") or {}
+    sigma = truth.get("noise", {}).get("sigma")
+    if expected == "compound" and sigma and len(each) == 2:
+        for e in effects:
+            partner = next(x for x in effects if x != e)
+            if each[partner] / sigma < IDENTIFIABLE_SIGMAS:
+                ok.add((e,))
+    return ok
+
+
 def run_one(csv: Path, truth: dict, out: Path, workers: int) -> dict:
     """Diagnose one dataset in a subprocess; its verdict against the truth, times."""
     cmd = ["/usr/bin/time", "-v", sys.executable, "-m", "pyfmu_wrapper", "diagnose", str(csv),
@@ -60,6 +102,9 @@ def run_one(csv: Path, truth: dict, out: Path, workers: int) -> dict:
     ok = v["effect"] == row["expected"]
     if ok and v["effect"] == "compound":
         ok = sorted(v["effects"]) == row["expected_effects"]
+    accepted = accepted_verdicts(truth)
+    row.update(correct_strict=ok, accepted=[" + ".join(a) or "none" for a in sorted(accepted)])
+    ok = _verdict_key(v) in accepted
     floor = js["noise_floor_rms_log"]
     row.update(verdict=v["effect"], effects=v["effects"], confidence=v["confidence"],
                correct=ok, noise_floor_rms_log=floor, gap_rms_log=js["gap"]["rms_log"],

@@ -40,30 +40,35 @@ class Prior:
     reason: str
 
 
-#: calibrated parameters and their priors (docs/diagnosis.md "Calibration" states the
-#: reasons). Not calibrated: inertia_driven I_2 -- scaling I_2 by (1 + delta)^2 is exactly
-#: the ratio_offset candidate (eq 10: I = (I_1 + r^2 I_2) / d_p^2, and c = c_const + c_I I
-#: depends on I only), so the data cannot tell the two apart; pinion_diameter (enters only
-#: through I_1 / d_p^2 and I_2 / d_p^2); friction_sharpness (a regularisation).
-PRIORS: tuple[Prior, ...] = (
-    Prior("main_mass", 0.02, "weighed; the moving frame parts add an estimate"),
-    Prior("main_stiffness", 0.05, "static load-deflection test of the main springs"),
-    Prior("main_damping", 0.30, "fitted to the response (curve fitting), no direct test"),
-    Prior("crank_amplitude", 0.02, "crank eccentricity measured with a caliper"),
-    Prior("tmd_mass", 0.02, "weighed"),
-    Prior("tmd_stiffness", 0.05, "equivalent stiffness of four springs, static test"),
-    Prior("c_const", 0.30, "fitted (curve fitting) damping constant"),
-    Prior("c_I", 0.30, "fitted (curve fitting) damping per unit inertance"),
-    Prior("friction_force", 0.30, "fitted dry friction level of the TMD guide"),
-    Prior("inertia_drive", 0.05, "drive-shaft inertia computed from the geometry"),
+#: the nominal parameters' priors: each is known to within a relative half-width w (uniform,
+#: docs/diagnosis.md "Calibration" states the reasons); the MAP objective takes the uniform
+#: prior's standard deviation s = w / sqrt(3) and BOUND_SD keeps every parameter inside
+#: its box, |theta / nominal - 1| <~ w. Not calibrated: pinion_diameter (enters only through
+#: I_1 / d_p^2 and I_2 / d_p^2), crank_amplitude (set on the crank, part of the excitation's
+#: definition), friction_sharpness (a regularisation). inertia_driven is calibrated within its
+#: box: a CVT ratio gain g acts exactly like I_2 (1 + g)^2 (eq 10), so a gain within about
+#: +-2.5 % is not told apart from the driven-shaft inertia -- the ratio_offset candidate names
+#: what lies beyond.
+_HALF_WIDTHS: tuple[tuple[str, float, str], ...] = (
+    ("main_mass", 0.01, "weighed; the moving frame parts add an estimate"),
+    ("main_stiffness", 0.015, "static load-deflection test of the main springs"),
+    ("main_damping", 0.25, "fitted to the response (curve fitting), no direct test"),
+    ("tmd_mass", 0.02, "weighed; the moving rack and rollers are estimated"),
+    ("tmd_stiffness", 0.03, "equivalent stiffness of four springs, static test"),
+    ("c_const", 0.20, "fitted (curve fitting) damping constant"),
+    ("c_I", 0.20, "fitted (curve fitting) damping per unit inertance"),
+    ("friction_force", 0.30, "fitted dry friction level of the TMD guide"),
+    ("inertia_drive", 0.05, "drive-shaft inertia computed from the geometry"),
+    ("inertia_driven", 0.05, "driven shaft + flywheel inertia computed from the geometry"),
 )
+PRIORS: tuple[Prior, ...] = tuple(Prior(n, w / math.sqrt(3.0), why) for n, w, why in _HALF_WIDTHS)
 
 #: the calibration stays within BOUND_SD prior standard deviations of every nominal value
 #: (a trust region): a deviation beyond it is a model-form error for an effect to explain,
 #: not a calibration -- without the bound, data with a large gap (a hardening spring, gap
 #: 0.65 in ln A) pulled c_const to 13x and main_damping to 1/40 of nominal, linearisation
 #: far outside its validity, and the candidates fitted on top of that could not recover
-BOUND_SD = 2.0
+BOUND_SD = math.sqrt(3.0)
 #: Gauss-Newton iterations (FMU batches) at most; stop when every step is below
 #: STEP_TOL prior standard deviations
 MAX_ITERATIONS = 3

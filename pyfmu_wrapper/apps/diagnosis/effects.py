@@ -33,7 +33,7 @@ class Shape:
 LEVELS = (0.0, 0.25, 0.5, 0.75, 1.0)
 #: ratio_bias values the ratio_offset family tries (no table: the true ratio r_set (1 + delta)
 #: + beta is the table's at delta' = delta + beta / r_set, exact)
-RATIO_BIAS_LEVELS = (-0.03, -0.015, 0.0, 0.015, 0.03)
+RATIO_BIAS_LEVELS = (-0.06, -0.04, -0.025, -0.012, 0.0, 0.012, 0.025, 0.04, 0.06)
 
 
 @dataclass(frozen=True)
@@ -86,16 +86,17 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
            _backlash_fmu, lambda b: b, speed_stride=3, branch_jumps=True,
            description="play 2b in the rack-and-pinion; the inerter is its own DOF, engaged "
                        "through a smooth stiff contact only across the gap"),
-    Effect("belt_elasticity", "belt_mode_frequency", "rad/s", (0.0, 0.04, 0.1, 0.2),
+    Effect("belt_elasticity", "belt_mode_frequency", "rad/s", (0.0, 0.04, 0.1, 0.2, 0.35, 0.6),
            _belt_fmu, lambda phi: OMEGA_REF / math.sqrt(phi) if phi > 0 else math.inf,
            description="torsional belt spring between drive shaft and driven shaft + "
                        "flywheel; fitted as flexibility phi = (25 rad/s / omega_b)^2",
            shapes=(Shape("belt_ratio_exponent", 2.0, 0.0),)),
-    Effect("support_friction", "support_friction_force", "N", (0.0, 3.0, 8.0, 16.0),
+    Effect("support_friction", "support_friction_force", "N", (0.0, 3.0, 8.0, 16.0, 28.0),
            lambda f: {"support_friction_force": f}, lambda f: f, affects_no_tmd=True,
            description="dry friction F_s (2/pi) atan(v / v_s) in the main mass's bearings"),
     Effect("spring_nonlinearity", "tmd_spring_hardening", "1",
-           (-0.0002, -0.0001, 0.0, 0.00015, 0.0003, 0.00045, 0.0006, 0.0008, 0.0011, 0.0015),
+           (-0.0002, -0.0001, 0.0, 0.00015, 0.0003, 0.00045, 0.0006, 0.0008, 0.0011, 0.0015,
+            0.0021, 0.003, 0.004, 0.0055),
            lambda h: {"tmd_spring_hardening": h}, lambda h: h, branch_jumps=True,
            description="TMD spring k u (1 + h (u / 0.01 m)^2), hardening (h > 0) or "
                        "softening (h < 0)"),

@@ -95,7 +95,7 @@ def test_sidecar_overrides_and_rejects_unknown(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("effect,magnitude,seed", [
-    ("ratio_offset", 0.045, 11),
+    ("support_friction", 12.0, 11),
     ("none", 0.0, 12),
 ])
 def test_diagnosis_finds_withheld_effect(tmp_path: Path, effect: str, magnitude: float,
@@ -118,13 +118,12 @@ def test_diagnosis_finds_withheld_effect(tmp_path: Path, effect: str, magnitude:
     assert 0.008 < js["noise_floor_rms_log"] < 0.05
     assert js["verdict"]["effect"] == effect
     assert js["verdict"]["heldout_rms_log_after"] <= 1.5 * js["noise_floor_rms_log"]
-    if effect == "ratio_offset":
-        # the offset trades off against the calibrated TMD mass, stiffness and c_I (each
-        # shifts the TMD's tuning or damping at every ratio); measured: 0.06 with tmd_mass
-        # +2 %, tmd_stiffness +2.2 %, c_I +62 % for the true 0.045
-        fitted = js["candidates"][0]["parameters"]["ratio_offset"]
-        assert abs(fitted["value"] - magnitude) < 0.02
-        assert js["verdict"]["shrink"] > 0.3
+    if effect != "none":
+        # dry support friction trades off against the calibrated main damping (within its
+        # prior box): the fitted magnitude is the part calibration cannot absorb
+        fitted = js["candidates"][0]["parameters"][effect]["value"]
+        assert 0.3 * magnitude < fitted < 1.7 * magnitude
+        assert js["verdict"]["shrink"] > 0.1
     for png in ("frc_overlays.png", "residual_map.png"):
         assert (tmp_path / "out" / png).stat().st_size > 10_000
     assert "Verdict" in (tmp_path / "out" / "report.md").read_text()

@@ -6,9 +6,10 @@
 For every ``DATA.csv`` in --data with a truth file ``TRUTH/DATA.json`` (key
 ``expected_verdict``, and ``effects`` for a pair), runs ``python -m pyfmu_wrapper diagnose``
 in a subprocess under ``/usr/bin/time -v`` (wall time and the CPU time of the whole process
-tree, the dask workers included), one dataset after the other, and scores the verdict: an
-effect, `none` and `unexplained` must equal the expected verdict; `compound` must also name
-the expected two effects (in any order). The truth is read only to score. Writes
+tree, the dask workers included), one dataset after the other, and scores the verdict
+(accepted_verdicts: the expected one -- a pair names both effects, in any order -- and `none`
+where calibration hides the effect; docs/diagnosis.md, "Scoring"). The truth is read only to
+score; ``--rescore`` scores earlier runs again against the current truth files. Writes
 DIR/independent.json (every run) and DIR/independent.md; when every dataset ran, also
 docs/results/diagnosis_independent.json and .png (the confusion matrix and the CPU time per
 dataset). The emulator's matrix (benchmarks/diagnosis_confusion.py) is kept beside it.
@@ -97,7 +98,14 @@ def run_one(csv: Path, truth: dict, out: Path, workers: int) -> dict:
     if proc.returncode != 0:
         row.update(verdict="error", correct=False, error=err.strip().splitlines()[-1:])
         return row
-    js = json.loads((out / "diagnosis.json").read_text())
+    return score(row, json.loads((out / "diagnosis.json").read_text()), truth)
+
+
+def score(row: dict, js: dict, truth: dict) -> dict:
+    """row (name, expected, times) completed with the verdict of diagnosis.json ``js`` and
+    whether it is right for ``truth`` (accepted_verdicts; the strict score beside it)."""
+    row = {**row, "expected": truth["expected_verdict"],
+           "expected_effects": sorted(truth.get("effects", []))}
     v = js["verdict"]
     ok = v["effect"] == row["expected"]
     if ok and v["effect"] == "compound":
@@ -168,6 +176,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--results", type=Path, default=None,
                     help="default docs/results/diagnosis_independent.json (+ .png)")
+    ap.add_argument("--rescore", action="store_true",
+                    help="do not diagnose: score the runs of OUT/independent.json again "
+                         "(their OUT/<name>/diagnosis.json) against the current truth files")
     args = ap.parse_args(argv)
     truth_dir = args.truth or args.data / "truth"
     todo = [(c, truth_dir / f"{c.stem}.json") for c in sorted(args.data.glob("*.csv"))]
@@ -175,9 +186,21 @@ def main(argv: list[str] | None = None) -> int:
     todo += [(Path(c), Path(t)) for c, t in args.extra]
     args.out.mkdir(parents=True, exist_ok=True)
     runs = []
+    previous = {}
+    if args.rescore:
+        previous = {r["name"]: r for r in
+                    json.loads((args.out / "independent.json").read_text())["runs"]}
     for csv, tf in todo:
         truth = json.loads(tf.read_text())
-        row = run_one(csv, truth, args.out / csv.stem, args.workers)
+        if args.rescore:
+            if csv.stem not in previous:
+                continue
+            row = previous[csv.stem]
+            if row["returncode"] == 0:
+                js = json.loads((args.out / csv.stem / "diagnosis.json").read_text())
+                row = score(row, js, truth)
+        else:
+            row = run_one(csv, truth, args.out / csv.stem, args.workers)
         runs.append(row)
         print(f"{row['name']}: expected {row['expected']} {row['expected_effects']}, verdict "
               f"{row['verdict']} {row.get('effects', '')} "

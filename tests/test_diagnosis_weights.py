@@ -153,7 +153,7 @@ def _result(tmp_path: Path, verdict_kind: str) -> dict:
     """A diagnosis result as report.diagnose returns it (report.decide on hand-made
     surrogates, no steady states), for 5 settings x 12 speeds: the data are the nominal
     model plus noise ('none'), plus the ratio_offset table's change at 0.04 ('effect'), plus
-    it and the support_friction table's at 16 N, the larger change ('compound'), or plus a
+    it and the support_friction table's at its largest magnitude, the larger change ('compound'), or plus a
     systematic error no candidate has ('unexplained'). Candidates ratio_offset and
     support_friction."""
     rng = np.random.default_rng(6)
@@ -172,7 +172,8 @@ def _result(tmp_path: Path, verdict_kind: str) -> dict:
     if verdict_kind in ("effect", "compound"):
         y = y + sur.interpolant("ratio_offset")(0.04) - nominal
     if verdict_kind == "compound":
-        y = y + sur.interpolant("support_friction")(16.0) - nominal
+        y = y + sur.interpolant("support_friction")(max(report.EFFECTS["support_friction"].grid)) \
+            - nominal
     if verdict_kind == "unexplained":
         y = y + 0.12 * np.sin(np.arange(n))
     ds = data.Dataset([data.Point("tmd", r, float(s), float(math.exp(v)), line=i + 2)
@@ -182,8 +183,10 @@ def _result(tmp_path: Path, verdict_kind: str) -> dict:
     noise = fitting.NoiseModel(0.01, 1 / math.sqrt(12), sigma, "given")
     P = len(calibration.PRIORS)
     J = 0.3 * np.column_stack([x ** k for k in range(P)])
+    # posterior standard errors of the calibration as calibration.calibrate gives them
+    _, cov = calibration.map_step(y, sigma, nominal, J, np.zeros(P), calibration.prior_sd())
     cal = calibration.Calibration(dict(fitting._nominal_params(ds)), np.zeros(P),
-                                  0.01 * np.ones(P), dict(fitting._nominal_params(ds)),
+                                  np.sqrt(np.diag(cov)), dict(fitting._nominal_params(ds)),
                                   nominal, {}, J, 0, 0)
     return report.decide(ds, y - nominal, noise, cal, sur,
                          ("ratio_offset", "support_friction"))

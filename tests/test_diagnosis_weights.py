@@ -153,9 +153,9 @@ def _result(tmp_path: Path, verdict_kind: str) -> dict:
     """A diagnosis result as report.diagnose returns it (report.decide on hand-made
     surrogates, no steady states), for 5 settings x 12 speeds: the data are the nominal
     model plus noise ('none'), plus the ratio_offset table's change at 0.04 ('effect'), plus
-    it and the support_friction table's at its largest magnitude, the larger change ('compound'), or plus a
-    systematic error no candidate has ('unexplained'). Candidates ratio_offset and
-    support_friction."""
+    it and the support_friction table's at its largest magnitude, the larger change
+    ('compound'), or plus a systematic error no candidate has ('unexplained'). Candidates
+    ratio_offset and support_friction."""
     rng = np.random.default_rng(6)
     speeds = np.linspace(170.0, 230.0, 12)
     ratios = [0.6, 1.0, 1.4, 1.8, 1.2]

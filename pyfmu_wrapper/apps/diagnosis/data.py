@@ -53,7 +53,7 @@ class Point:
 
     @property
     def setting(self) -> tuple[str, float | None]:
-        """A setting = config + ratio (the unit of leave-one-setting-out)."""
+        """A setting = config + ratio (held out in two halves, selection.cv_groups)."""
         return (self.config, self.ratio)
 
 

@@ -335,9 +335,9 @@ def _markdown(res: dict, js: dict) -> str:
                  "the noise)")
     L += ["", "## Which effect", "",
           "Every model is fitted on top of the calibrated nominal (calibration re-adjusted "
-          "jointly, priors kept) on all settings but one and scored on the setting left out "
-          "(leave-one-setting-out; a setting = configuration + CVT ratio, the no-TMD setting "
-          "in two interleaved halves). Score: held-out log predictive density (elpd) minus "
+          "jointly, priors kept) on all data but one half of a setting and scored on the "
+          "half left out (a setting = configuration + CVT ratio, split into two interleaved "
+          "halves along speed). Score: held-out log predictive density (elpd) minus "
           "the penalty: the calibration's prior cost plus the noise-calibrated margins, "
           f"{mg['single']:.2f} for an effect, {mg['shape_penalty']:.2f} per fitted shape "
           f"parameter; {pair_note}. The verdict names the highest score; weight: its "

@@ -1,4 +1,5 @@
-"""Model families, their leave-one-setting-out fits on top of the calibrated nominal, the
+"""Model families, their held-out fits (half a setting at a time, cv_groups) on top of the
+calibrated nominal, the
 noise-calibrated margins and the verdict: one criterion, the held-out log predictive density
 (docs/diagnosis.md, "Method" and "Confidence").
 
@@ -12,7 +13,8 @@ ln A = P_c + J dz, with the prior of the nominal parameters centred on their nom
 
 dz in closed form for every c (the normal matrix depends on T only) and projected onto the
 calibration's trust region |z_cal + dz| <= BOUND_SD s, c by enumeration. The
-fit leaves out one setting at a time and predicts it; the held-out residuals give the
+fit leaves out one half of a setting at a time (cv_groups) and predicts it; the held-out
+residuals give the
 held-out log predictive density (elpd, weights.pointwise_lpd) -- the one criterion for the
 verdict and the weights. Everything is vectorised over replicate data sets, so the margins
 are calibrated on simulated data with the data's noise at little cost.
@@ -98,7 +100,7 @@ class FamilyFit:
 
 
 class Engine:
-    """The leave-one-setting-out fits for data y (N,), noise sigma (N,), settings ``groups``
+    """The held-out fits for data y (N,), noise sigma (N,), held-out units ``groups``
     (a label per point), calibration Jacobian J (N, P) at the calibrated z_cal and the prior
     standard deviations s (P,)."""
 
@@ -210,18 +212,23 @@ class Engine:
 
 
 def cv_groups(points: Sequence) -> list[tuple]:
-    """The unit held out together, per point: its setting (config + ratio); the no_tmd
-    setting split into two interleaved halves along speed (even / odd rank). Why: the no_tmd
-    data alone carry the main structure's resonance; a fit without them has M, K and C from
-    the prior only, so a held-out no_tmd setting would test the prior, not the model (on the
-    sample dataset, replicates of the calibrated nominal itself predicted the held-out no_tmd
-    setting at 2.1 RMS in units of sigma, and candidates that moved the calibration gained up
-    to 65 in held-out log density there on pure noise)."""
-    order = sorted((i for i, q in enumerate(points) if q.config == "no_tmd"),
-                   key=lambda i: (points[i].speed_rpm, points[i].repeat))
-    half = {i: k % 2 for k, i in enumerate(order)}
-    return [(q.config, q.ratio, half[i]) if i in half else (q.config, q.ratio, 0)
-            for i, q in enumerate(points)]
+    """The unit held out together, per point: one half of a setting (config + ratio), the
+    setting's distinct speeds split into two interleaved halves (even / odd rank; repeats and
+    both sweep directions of a speed stay together). Why halves and not whole settings: the
+    calibration has parameters that one setting alone pins down (the no_tmd data alone carry
+    the main structure's resonance, each ratio's I = (I_1 + r^2 I_2) / d_p^2 its own tuning); a
+    fit without the setting has them from the prior only, so a held-out setting would test the
+    prior, not the model. On rig_1_016 of the independent datasets (nominal parameters
+    perturbed, an unidentifiable ratio error) the calibrated nominal fits all data to 0.020
+    RMS (noise 0.019) but predicted held-out whole settings at 0.054; replicates of the
+    calibrated nominal on the sample dataset predicted a held-out no_tmd setting at 2.1 sigma
+    RMS. Held-out halves still test every model out of sample, on speeds between those it
+    was fitted on."""
+    rank: dict[tuple, dict[float, int]] = {}
+    for setting in {q.setting for q in points}:
+        speeds = sorted({q.speed_rpm for q in points if q.setting == setting})
+        rank[setting] = {s: k for k, s in enumerate(speeds)}
+    return [(q.config, q.ratio, rank[q.setting][q.speed_rpm] % 2) for q in points]
 
 
 # -- the families ------------------------------------------------------------------------------

@@ -2,15 +2,15 @@
 Gelman 2018, "Using stacking to average Bayesian predictive distributions", Sec 3.3).
 
 Every model k (the nominal model and each candidate effect with its magnitude fitted without
-the held-out setting) predicts each point's ln A; the noise model (fitting.NoiseModel) makes
+the held-out unit) predicts each point's ln A; the noise model (fitting.NoiseModel) makes
 that prediction Gaussian with the point's sigma_i, so the held-out log predictive density of
 point i is
 
     lpd_ki = -r_ki^2 / (2 sigma_i^2) - ln sigma_i - ln(2 pi) / 2,    r_ki = y_i - prediction.
 
-The unit held out together is a setting (leave-one-setting-out), so the densities are summed
-per setting g, elpd_kg = sum_{i in g} lpd_ki, and the Bayesian bootstrap resamples settings:
-alpha^b ~ Dirichlet(1, ..., 1) over the G settings,
+The unit held out together is half a setting (selection.cv_groups), so the densities are summed
+per held-out unit g, elpd_kg = sum_{i in g} lpd_ki, and the Bayesian bootstrap resamples
+those units: alpha^b ~ Dirichlet(1, ..., 1) over the G units,
 
     elpd_k^b = G sum_g alpha_g^b elpd_kg,    w_k^b = exp(elpd_k^b) / sum_j exp(elpd_j^b),
     w_k = (1/B) sum_b w_k^b.
@@ -43,7 +43,7 @@ class ModelWeights:
     weight: np.ndarray
     #: pseudo-BMA weights without the bootstrap (exp(elpd_k) normalised)
     weight_plain: np.ndarray
-    #: number of held-out groups (settings) the bootstrap resamples
+    #: number of held-out groups (half settings) the bootstrap resamples
     groups: int
 
     def of(self, name: str) -> float:
@@ -96,7 +96,7 @@ def pseudo_bma_plus(names: Sequence[str], residuals: np.ndarray, sigma: np.ndarr
                     penalty: Sequence[float] | None = None) -> ModelWeights:
     """Pseudo-BMA+ weights of the models whose held-out residuals in ln A are the rows of
     ``residuals`` (models, points), per-point noise ``sigma``; ``groups`` labels the points
-    held out together (the settings; None = every point alone). ``penalty``: per model a
+    held out together (half settings; None = every point alone). ``penalty``: per model a
     log-density subtracted from its elpd (the noise-calibrated complexity margins, a log
     prior odds; None = 0); ``elpd`` is reported without it."""
     r = np.asarray(residuals, float)

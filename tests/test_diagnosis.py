@@ -121,7 +121,7 @@ def test_diagnosis_finds_withheld_effect(tmp_path: Path, effect: str, magnitude:
     if effect != "none":
         # dry support friction trades off against the calibrated main damping (within its
         # prior box): the fitted magnitude is the part calibration cannot absorb
-        fitted = js["candidates"][0]["parameters"][effect]["value"]
+        fitted = js["candidates"][0]["parameters"][effects.EFFECTS[effect].parameter]["value"]
         assert 0.3 * magnitude < fitted < 1.7 * magnitude
         assert js["verdict"]["shrink"] > 0.1
     for png in ("frc_overlays.png", "residual_map.png"):

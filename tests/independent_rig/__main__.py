@@ -1,4 +1,4 @@
-"""Command line: python -m tests.independent_rig {make,sample} ..."""
+"""Command line: python -m tests.independent_rig {make,sample,summary,identify} ..."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from .generate import make, sample
+from .identify import identify
 from .summary import write_summary
 
 
@@ -28,13 +29,21 @@ def main(argv: list[str] | None = None) -> int:
     sm.add_argument("--seed", type=int, default=2026)
     su = sub.add_parser("summary", help="summary.json + summary.png of a generated folder")
     su.add_argument("--out", type=Path, required=True)
+    ide = sub.add_parser("identify", help="calibrated gap per dataset (nominal rig fitted within "
+                                          "the priors), written into truth/NAME.json")
+    ide.add_argument("--out", type=Path, required=True)
+    ide.add_argument("--n", type=int, default=45)
+    ide.add_argument("--seed", type=int, default=1)
+    ide.add_argument("--shard", default="0/1", help="i/k: every k-th dataset from the i-th")
+    ide.add_argument("--skip-done", action="store_true", help="keep calibrations already written")
+    ide.add_argument("--names", nargs="*", help="only these datasets")
     a = ap.parse_args(argv)
     if a.cmd == "summary":
         doc = write_summary(a.out)
         print(json.dumps({k: doc[k] for k in ("datasets", "by_verdict",
                                               "effect_datasets_below_2_sigma")}))
         return 0
-    if a.cmd == "make":
+    if a.cmd in ("make", "identify"):
         if a.n < 1:
             ap.error("--n: must be at least 1")
         try:
@@ -43,6 +52,10 @@ def main(argv: list[str] | None = None) -> int:
                 raise ValueError
         except ValueError:
             ap.error(f"--shard: expected i/k with 0 <= i < k, got {a.shard!r}")
+        if a.cmd == "identify":
+            res = identify(a.out, a.n, a.seed, (i, k), a.skip_done, a.names)
+            print(json.dumps({r.name: round(r.calibrated_gap_over_noise, 3) for r in res}))
+            return 0
         truths = make(a.out, a.n, a.seed, a.skip_done, (i, k))
         low = [t["name"] for t in truths
                if t["gap_over_noise"] is not None and t["gap_over_noise"] < 2.0]

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from .generate import make, sample
-from .identify import identify
+from .identify import identify, plot_identifiability
 from .summary import write_summary
 
 
@@ -55,6 +55,10 @@ def main(argv: list[str] | None = None) -> int:
         if a.cmd == "identify":
             res = identify(a.out, a.n, a.seed, (i, k), a.skip_done, a.names)
             print(json.dumps({r.name: round(r.calibrated_gap_over_noise, 3) for r in res}))
+            if (a.out / "truth" / "nominal_reference.json").exists():
+                doc = write_summary(a.out)  # a generated folder: summary and plot once complete
+                if all(r["identifiable"] is not None for r in doc["rows"]):
+                    plot_identifiability(a.out, doc["rows"])
             return 0
         truths = make(a.out, a.n, a.seed, a.skip_done, (i, k))
         low = [t["name"] for t in truths

@@ -15,6 +15,7 @@ import json
 import math
 import sys
 import time
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -247,13 +248,12 @@ def calibrate_rig(rig: Rebuilt, draws: tuple[EffectDraw, ...],
                      skip_below=0.01 * rig.sigma)
 
 
-def identify_rig(rig: Rebuilt, truth: dict, settings: SolverSettings = FIT_SETTINGS
-                 ) -> Identification:
+def identify_rig(rig: Rebuilt, truth: dict, settings: SolverSettings = FIT_SETTINGS,
+                 with_each: bool = True) -> Identification:
+    """Calibrated gap of a dataset (and, for pairs with with_each, of each effect alone)."""
     t0 = time.process_time()
     cal = calibrate_rig(rig, rig.draws, settings)
-    each = None
-    if len(rig.draws) > 1:
-        each = {d.effect: calibrate_rig(rig, (d,), settings).gap_ln for d in rig.draws}
+    each = identify_each(rig, settings) if with_each and len(rig.draws) > 1 else None
     over = cal.gap_ln / rig.sigma
     info = {k: v for k, v in asdict(cal).items() if k not in ("gap_ln", "params")}
     info["settings"] = asdict(settings)
@@ -261,6 +261,17 @@ def identify_rig(rig: Rebuilt, truth: dict, settings: SolverSettings = FIT_SETTI
     return Identification(rig.name, rig.verdict, list(truth["effects"]), rig.sigma, cal.gap_ln,
                           over, cal.params, bool(over >= IDENTIFIABLE_OVER_NOISE), each, info,
                           time.process_time() - t0)
+
+
+def identify_each(rig: Rebuilt, settings: SolverSettings = FIT_SETTINGS) -> dict[str, float]:
+    """Calibrated gap of each effect alone on the perturbed nominals."""
+    return {d.effect: calibrate_rig(rig, (d,), settings).gap_ln for d in rig.draws}
+
+
+def _write_json(path: Path, t: dict) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(t, indent=1, sort_keys=False) + "\n")
+    tmp.replace(path)
 
 
 def write_into_truth(path: Path, ident: Identification) -> None:
@@ -272,9 +283,7 @@ def write_into_truth(path: Path, ident: Identification) -> None:
     if ident.calibrated_gap_ln_each is not None:
         t["calibrated_gap_ln_each"] = ident.calibrated_gap_ln_each
     t["calibration"] = {**ident.calibration, "cpu_s_dataset": ident.cpu_s}
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(t, indent=1, sort_keys=False) + "\n")
-    tmp.replace(path)
+    _write_json(path, t)
 
 
 def datasets(out: Path, n: int, seed: int) -> list[tuple[Spec, Path]]:
@@ -293,18 +302,71 @@ def identify(out: Path, n: int = 45, seed: int = 1, shard: tuple[int, int] = (0,
     if names:
         todo = [(s, p) for s, p in todo if s.name in names]
     todo.sort(key=lambda sp: ("backlash" in sp[0].effects, sp[0].name))
-    todo = [sp for j, sp in enumerate(todo) if j % shard[1] == shard[0]]
-    it = todo
+
+    def pending(key: str, items: list[tuple[Spec, Path]]) -> list[tuple[Spec, Path]]:
+        """Shard i of k of the items still lacking key (all items without skip_done)."""
+        if skip_done:
+            items = [(s, p) for s, p in items if key not in json.loads(p.read_text())]
+        return [sp for j, sp in enumerate(items) if j % shard[1] == shard[0]]
+
+    mains = pending("calibrated_gap_ln", todo)
+    pairs = pending("calibrated_gap_ln_each", [(s, p) for s, p in todo if len(s.effects) > 1])
+    done = []
+    # every dataset's own calibration first, then each effect of the pairs alone
+    for spec, path in _progress(mains, "calibrating"):
+        truth = json.loads(path.read_text())
+        ident = identify_rig(rebuild(spec, truth), truth, with_each=False)
+        write_into_truth(path, ident)
+        done.append(ident)
+    for spec, path in _progress(pairs, "pairs: each effect"):
+        truth = json.loads(path.read_text())
+        t0 = time.process_time()
+        truth["calibrated_gap_ln_each"] = identify_each(rebuild(spec, truth))
+        truth["calibration"]["cpu_s_each"] = time.process_time() - t0
+        _write_json(path, truth)
+    return done
+
+
+def _progress(items: list, desc: str) -> Iterable:
     if sys.stderr.isatty():
         from tqdm import tqdm
 
-        it = tqdm(todo, desc="calibrating", unit="set")
-    done = []
-    for spec, path in it:
-        truth = json.loads(path.read_text())
-        if skip_done and "calibrated_gap_ln" in truth:
-            continue
-        ident = identify_rig(rebuild(spec, truth), truth)
-        write_into_truth(path, ident)
-        done.append(ident)
-    return done
+        return tqdm(items, desc=desc, unit="set")
+    return items
+
+
+def plot_identifiability(folder: Path, rows: list[dict]) -> Path:
+    """folder/identifiability.png: each effect dataset's gap before and after calibration, in
+    noise sigmas (the numbers are the rows of folder/summary.json)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    effect_rows = [r for r in rows if r["gap_over_noise"] is not None
+                   and r.get("calibrated_gap_over_noise") is not None]
+    floor = 1e-2
+    fig, ax = plt.subplots(figsize=(8, 5))
+    verdicts = sorted({r["expected_verdict"] for r in effect_rows})
+    for i, v in enumerate(verdicts):
+        pts = [r for r in effect_rows if r["expected_verdict"] == v]
+        ax.scatter([r["gap_over_noise"] for r in pts],
+                   [max(r["calibrated_gap_over_noise"], floor) for r in pts],
+                   label=v, marker="os^Dv<>p"[i % 8])
+    xs = [min(r["gap_over_noise"] for r in effect_rows) * 0.8,
+          max(r["gap_over_noise"] for r in effect_rows) * 1.2]
+    ax.plot(xs, xs, "k:", lw=1, label="no reduction by calibration")
+    ax.axhline(IDENTIFIABLE_OVER_NOISE, color="r", ls="--", lw=1,
+               label=f"identifiable: {IDENTIFIABLE_OVER_NOISE:.3f} sigma")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("largest effect gap against the perturbed nominals / sigma")
+    ax.set_ylabel(f"gap after calibrating the nominal rig / sigma (floor {floor})")
+    n_id = sum(1 for r in effect_rows if r["identifiable"])
+    ax.set_title(f"{folder.name}: {n_id} of {len(effect_rows)} effect datasets identifiable")
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    path = folder / "identifiability.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

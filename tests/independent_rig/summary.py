@@ -20,6 +20,10 @@ class DatasetSummary:
     n_rows: int
     cpu_s: float
     points_without_stable_period1_orbit: int
+    # after `identify`: the gap left once the nominal rig is calibrated within its priors
+    calibrated_gap_ln: float | None = None
+    calibrated_gap_over_noise: float | None = None
+    identifiable: bool | None = None
 
 
 def summarize(folder: Path) -> list[DatasetSummary]:
@@ -33,7 +37,8 @@ def summarize(folder: Path) -> list[DatasetSummary]:
             t["name"], t["expected_verdict"], t["effects"], t["formulations"],
             t["noise"]["sigma"], max(gaps.values()) if gaps else None, t["gap_over_noise"],
             t["rms_gap_ln_vs_nominal"], t["design"]["n_rows"], t["solver"]["cpu_s"],
-            t["solver"]["points_without_stable_period1_orbit"]))
+            t["solver"]["points_without_stable_period1_orbit"], t.get("calibrated_gap_ln"),
+            t.get("calibrated_gap_over_noise"), t.get("identifiable")))
     return out
 
 
@@ -47,6 +52,8 @@ def write_summary(folder: Path) -> dict:
         "by_verdict": {v: sum(1 for r in rows if r.expected_verdict == v)
                        for v in sorted({r.expected_verdict for r in rows})},
         "effect_datasets_below_2_sigma": below,
+        "identifiable_effect_datasets": sum(1 for r in effect_rows if r.identifiable),
+        "effect_datasets_calibrated": sum(1 for r in effect_rows if r.identifiable is not None),
         "cpu_s_total": sum(r.cpu_s for r in rows),
         "rows": [asdict(r) for r in rows],
     }

@@ -297,11 +297,14 @@ def datasets(out: Path, n: int, seed: int) -> list[tuple[Spec, Path]]:
 
 def identify(out: Path, n: int = 45, seed: int = 1, shard: tuple[int, int] = (0, 1),
              skip_done: bool = False, names: list[str] | None = None) -> list[Identification]:
-    """Calibrate every dataset of a folder (shard i of k); backlash datasets last (slowest)."""
+    """Calibrate every dataset of a folder (shard i of k); backlash datasets last (slowest).
+    Returns the datasets calibrated in this call."""
     todo = datasets(out, n, seed)
     if names:
         todo = [(s, p) for s, p in todo if s.name in names]
-    todo.sort(key=lambda sp: ("backlash" in sp[0].effects, sp[0].name))
+    # backlash datasets last and, like the rest, cheapest first by the generator's CPU time
+    cost = {s.name: json.loads(p.read_text())["solver"]["cpu_s"] for s, p in todo}
+    todo.sort(key=lambda sp: ("backlash" in sp[0].effects, cost[sp[0].name], sp[0].name))
 
     def pending(key: str, items: list[tuple[Spec, Path]]) -> list[tuple[Spec, Path]]:
         """Shard i of k of the items still lacking key (all items without skip_done)."""

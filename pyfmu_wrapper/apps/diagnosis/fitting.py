@@ -428,12 +428,21 @@ class NoiseModel:
         return float(np.sqrt(np.mean(self.sigma ** 2)))
 
 
+#: the amplitude noise is never taken below this (ln A): where the speed jitter of the servo
+#: resolution explains the scatter alone (e.g. a gap from shifted nominal parameters grows
+#: with the FRC's slope as jitter does), a zero amplitude noise would give the points on a
+#: flat part of the FRC a sigma of ~1e-4 and let them dominate every held-out density; 0.5 %
+#: is the repeatability of a displacement reading near the rig's smallest amplitudes
+MIN_AMPLITUDE_SD = 0.005
+
+
 def estimate_noise(ds: Dataset, residual: np.ndarray,
                    speed_resolution_rpm: float = SPEED_RESOLUTION_RPM) -> NoiseModel:
     """Noise floor from the data: repeats when present (pooled variance of ln A over
     repeats), else second differences of the nominal log residual along speed within each
     setting (a gap smooth in speed cancels, white noise does not), robust (median) and
-    corrected for the known speed-jitter part."""
+    corrected for the known speed-jitter part; the amplitude noise at least
+    MIN_AMPLITUDE_SD."""
     pts = ds.points
     p = _nominal_params(ds)
     sig_s = speed_resolution_rpm / math.sqrt(12.0)
@@ -446,13 +455,17 @@ def estimate_noise(ds: Dataset, residual: np.ndarray,
         groups.setdefault((q.config, q.ratio, q.speed_rpm, q.direction), []).append(i)
     reps = [g for g in groups.values() if len(g) > 1]
     if reps:
-        ss_, dof = 0.0, 0
+        ss_, js_, dof = 0.0, 0.0, 0
         for g in reps:
             ss_ += float(np.sum((y[g] - y[g].mean()) ** 2))
+            js_ += (len(g) - 1) * float(np.mean(jit[g]))
             dof += len(g) - 1
-        var_a = max(ss_ / dof - float(np.mean(jit)), 1e-8)
+        # each repeat draws its own speed error at that point: the jitter part of the pooled
+        # variance is the repeated points' own, not the mean over all points (which the
+        # resonance flanks dominate)
+        var_a = max((ss_ - js_) / dof, MIN_AMPLITUDE_SD ** 2)
         method = (f"pooled variance of ln(amplitude) over {len(reps)} repeated points "
-                  f"({dof} degrees of freedom), minus the speed-jitter part")
+                  f"({dof} degrees of freedom), minus their speed-jitter part")
     else:
         e2, gains, jparts, jw = [], [], [], []
         for setting in ds.settings():
@@ -484,7 +497,7 @@ def estimate_noise(ds: Dataset, residual: np.ndarray,
             sim = (math.sqrt(var) * np.sqrt(g_) * zg + zu) ** 2 / tot
             return float(np.median(e2_ / tot)) - float(np.median(sim))
 
-        lo, hi = 1e-10, 1.0
+        lo, hi = MIN_AMPLITUDE_SD ** 2, 1.0
         if excess(lo) <= 0:
             var_a = lo
         else:

@@ -19,13 +19,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import re
 import subprocess
 import sys
 from pathlib import Path
 
 from benchmarks import results
+from tests.independent_rig.identify import IDENTIFIABLE_OVER_NOISE
 
 LABELS = ("none", "backlash", "belt_elasticity", "support_friction", "spring_nonlinearity",
           "ratio_offset", "compound", "unexplained")
@@ -45,9 +45,9 @@ def _time_field(text: str, name: str) -> float:
 
 #: an effect is identifiable when the calibrated nominal model (no effect, nominal parameters
 #: fitted within their priors on the noiseless truth) misses it by at least this many noise
-#: sigmas RMS: sqrt(1.5^2 - 1), the systematic part of a residual at the 1.5x-floor verdict
-#: threshold. Below it, `none` is as right as the effect.
-IDENTIFIABLE_SIGMAS = math.sqrt(1.5 ** 2 - 1.0)
+#: sigmas RMS (the threshold ``identify`` writes ``identifiable`` with). Below it, `none` is
+#: as right as the effect.
+IDENTIFIABLE_SIGMAS = IDENTIFIABLE_OVER_NOISE
 
 
 def _verdict_key(v: dict) -> tuple[str, ...]:

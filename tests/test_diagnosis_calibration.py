@@ -55,8 +55,8 @@ def test_leaves_nominal_data_at_nominal() -> None:
 
 
 def test_stays_within_the_trust_region() -> None:
-    """A gap no calibration can explain (main damping 3x, beyond the prior's 2 s.d.):
-    the bounded step keeps every parameter within BOUND_SD prior standard deviations."""
+    """A gap no calibration can explain (main damping 3x, far outside its +-25 % box): the
+    bounded step keeps every parameter within BOUND_SD prior standard deviations."""
     ds, pnom, nom, init = _fmu_data(3, main_damping=60.0)
     cal = calibration.calibrate(ds, pnom, nom, init, np.full(len(ds.points), NOISE))
     s = calibration.prior_sd()

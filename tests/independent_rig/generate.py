@@ -180,9 +180,21 @@ def write_csv(path: Path, rows: list[dict], with_tmd_amplitude: bool) -> None:
     tmp.replace(path)
 
 
-def build(spec: Spec, out: Path, settings: SolverSettings | None = None,
-          reference: dict | None = None) -> dict:
-    """Draw, simulate and write one dataset; returns its truth record."""
+@dataclass(frozen=True)
+class Drawn:
+    """A spec's random draws in generation order: design, perturbed base rig (and the
+    perturbation), effect draws, noise sigma; ``rng`` continues the stream."""
+
+    design: Design
+    base: RigParams
+    perturbation: dict
+    draws: list[EffectDraw]
+    sigma: float
+    rng: np.random.Generator
+
+
+def draw(spec: Spec) -> Drawn:
+    """Replay a spec's random stream up to the noise sigma (build and identify share it)."""
     rng = np.random.default_rng(spec.seed)
     makers = {"dense": dense_design, "paper": paper_design, "mini": mini_design}
     if spec.design not in makers:
@@ -194,6 +206,15 @@ def build(spec: Spec, out: Path, settings: SolverSettings | None = None,
         base, pert = NOMINAL, {}
     draws = list(spec.fixed_draws) or [draw_effect(rng, e, base) for e in spec.effects]
     sigma = spec.sigma if spec.sigma is not None else float(rng.uniform(0.015, 0.04))
+    return Drawn(design, base, pert, draws, sigma, rng)
+
+
+def build(spec: Spec, out: Path, settings: SolverSettings | None = None,
+          reference: dict | None = None) -> dict:
+    """Draw, simulate and write one dataset; returns its truth record."""
+    d0 = draw(spec)
+    design, base, pert, draws, sigma, rng = (d0.design, d0.base, d0.perturbation, d0.draws,
+                                             d0.sigma, d0.rng)
     repeats = bool(rng.random() < 0.3)
     full_p = apply(base, draws)
     full = simulate(full_p, design, settings)
@@ -268,10 +289,14 @@ def make(out: Path, n: int, seed: int, skip_done: bool, shard: tuple[int, int] =
     return truths
 
 
-def sample(out: Path, seed: int = 2026) -> dict:
+def sample_spec(seed: int = 2026) -> Spec:
     """The new-user sample: paper-sized design, ratio offset +0.035, unperturbed, sigma 2 %."""
-    draw = EffectDraw("ratio_offset", "offset", {"offset": 0.035}, {"ratio_offset": 0.035})
+    offset = EffectDraw("ratio_offset", "offset", {"offset": 0.035}, {"ratio_offset": 0.035})
     rng = np.random.default_rng(seed)
-    spec = Spec("rig_sample", "ratio_offset", ("ratio_offset",), "paper",
-                int(rng.integers(2**31)), perturbed=False, sigma=0.02, fixed_draws=(draw,))
-    return build(spec, out, GENERATION)
+    return Spec("rig_sample", "ratio_offset", ("ratio_offset",), "paper",
+                int(rng.integers(2**31)), perturbed=False, sigma=0.02, fixed_draws=(offset,))
+
+
+def sample(out: Path, seed: int = 2026) -> dict:
+    """Write the new-user sample (sample_spec)."""
+    return build(sample_spec(seed), out, GENERATION)

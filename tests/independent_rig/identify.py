@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
-from .design import Design, Sweep, dense_design, mini_design, paper_design
-from .effects import PERTURBATION, EffectDraw, apply, draw_effect, perturb
-from .generate import CONTRIB_POINTS, Spec, plan, subsample
+from .design import Design, Sweep
+from .effects import PERTURBATION, EffectDraw, apply
+from .generate import CONTRIB_POINTS, Spec, draw, plan, sample_spec, subsample
 from .params import NOMINAL, RigParams
 from .steady import SolverSettings, sweep
 
@@ -82,14 +82,6 @@ class Identification:
     cpu_s: float
 
 
-def sample_spec(seed: int = 2026) -> Spec:
-    """The spec generate.sample builds for examples/data/rig_sample."""
-    draw = EffectDraw("ratio_offset", "offset", {"offset": 0.035}, {"ratio_offset": 0.035})
-    rng = np.random.default_rng(seed)
-    return Spec("rig_sample", "ratio_offset", ("ratio_offset",), "paper",
-                int(rng.integers(2**31)), perturbed=False, sigma=0.02, fixed_draws=(draw,))
-
-
 def contribution_subsample(design: Design, n_points: int) -> Design:
     """generate.subsample with the size that gave the truth record's contribution_points (the
     generator's CONTRIB_POINTS when the folder was made; 24 unless the record says otherwise)."""
@@ -102,12 +94,8 @@ def contribution_subsample(design: Design, n_points: int) -> Design:
 
 def rebuild(spec: Spec, truth: dict) -> Rebuilt:
     """Replay generate.build's draws for spec; checked against the dataset's truth record."""
-    rng = np.random.default_rng(spec.seed)
-    makers = {"dense": dense_design, "paper": paper_design, "mini": mini_design}
-    design = makers[spec.design](rng)
-    base, pert = perturb(rng) if spec.perturbed else (NOMINAL, {})
-    draws = list(spec.fixed_draws) or [draw_effect(rng, e, base) for e in spec.effects]
-    sigma = spec.sigma if spec.sigma is not None else float(rng.uniform(0.015, 0.04))
+    d = draw(spec)
+    design, base, pert, draws, sigma = d.design, d.base, d.perturbation, d.draws, d.sigma
     sub = contribution_subsample(design, truth["contribution_points"])
     checks = {
         "perturbed_nominals": pert == truth["perturbed_nominals"],

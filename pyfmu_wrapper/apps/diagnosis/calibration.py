@@ -26,8 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...relations import linear_steady_state
 from .data import Dataset
+from .fitting import linear_log_amplitude, run_tasks
 
 
 @dataclass(frozen=True)
@@ -94,12 +94,6 @@ def scaled(params: Mapping[str, float], z: np.ndarray) -> dict[str, float]:
     return out
 
 
-def _df_log_amplitude(speed: float, ratio: float | None, params: Mapping[str, float]
-                      ) -> float:
-    st = linear_steady_state(speed, ratio, params, describing_function=ratio is not None)
-    return math.log(abs(st["X"]))
-
-
 def jacobian(ds: Dataset, params: Mapping[str, float], z: np.ndarray) -> np.ndarray:
     """d ln A_i / d z_j (N, P) of the describing-function linear model at exp(z) theta_0,
     by central differences (JAC_STEP)."""
@@ -110,8 +104,9 @@ def jacobian(ds: Dataset, params: Mapping[str, float], z: np.ndarray) -> np.ndar
         e[j] = JAC_STEP
         hi, lo = scaled(params, z + e), scaled(params, z - e)
         for i, q in enumerate(pts):
-            J[i, j] = (_df_log_amplitude(q.speed_rpm, q.ratio, hi)
-                       - _df_log_amplitude(q.speed_rpm, q.ratio, lo)) / (2 * JAC_STEP)
+            df = q.ratio is not None
+            J[i, j] = (linear_log_amplitude(q.speed_rpm, q.ratio, hi, df)
+                       - linear_log_amplitude(q.speed_rpm, q.ratio, lo, df)) / (2 * JAC_STEP)
     return J
 
 
@@ -162,8 +157,6 @@ def evaluate(ds: Dataset, params: Mapping[str, float], init: Mapping[int, dict],
     parameter; the calibrated ones and the sidecar's are passed on); TMD points by Newton
     shooting warm-started from ``init`` (fitting.run_tasks), no_tmd points by the exact
     linear eq 14."""
-    from .fitting import linear_log_amplitude, run_tasks
-
     pts = ds.points
     out = np.empty(len(pts))
     tmd = [i for i, q in enumerate(pts) if q.config == "tmd"]

@@ -11,7 +11,7 @@ the magnitude, linear in the shape, so cross-validation costs no further simulat
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -137,9 +137,12 @@ def run_tasks(tasks: Sequence[Task], client=None, chunks_per_worker: int = 6,
     return out
 
 
-def linear_log_amplitude(speed: float, ratio: float | None, params: dict) -> float:
-    """ln |X| of the linear (d = 0) model, eq 14 / eqs 12-13 [ln m]."""
-    return math.log(abs(linear_steady_state(speed, ratio, params)["X"]))
+def linear_log_amplitude(speed: float, ratio: float | None, params: Mapping[str, float],
+                         describing_function: bool = False) -> float:
+    """ln |X| of the linear (d = 0) model, eq 14 / eqs 12-13 [ln m]; with
+    ``describing_function`` the dry friction as its harmonic equivalent viscous damping."""
+    return math.log(abs(linear_steady_state(speed, ratio, params,
+                                            describing_function=describing_function)["X"]))
 
 
 # -- surrogates ----------------------------------------------------------------------------
@@ -241,19 +244,17 @@ def _nominal_params(ds: Dataset) -> dict:
 
 def build_surrogates(ds: Dataset, effects: Sequence[str] = tuple(EFFECTS), client=None,
                      progress: bool | None = False,
-                     nominal: tuple[np.ndarray, dict[int, dict]] | None = None,
-                     params: dict[str, float] | None = None, shapes: bool = True
+                     nominal: tuple[np.ndarray, dict[int, dict]] | None = None
                      ) -> Surrogates:
     """Nominal and per-effect grid predictions at the dataset's (commanded) speeds.
 
-    params: FMU parameter overrides of the nominal model (default: the dataset's sidecar;
-    the diagnosis passes the calibrated ones); nominal: its ln A at every point and the
-    TMD orbits (index -> initial state) when already computed (calibration.evaluate);
-    shapes: also the tables of every effect's shape variants (effects.Shape)."""
+    Every effect's table over its grid, and one more per shape parameter at its alternative
+    value (effects.Shape); nominal: the nominal model's ln A at every point and the TMD
+    orbits (index -> initial state) when already computed (calibration.evaluate)."""
     pts = ds.points
     N = len(pts)
-    over = dict(ds.params) if params is None else dict(params)
-    pnom = {**_nominal_params(ds), **over}
+    over = dict(ds.params)
+    pnom = _nominal_params(ds)
     tmd_idx = [i for i, p in enumerate(pts) if p.config == "tmd"]
     no_idx = [i for i, p in enumerate(pts) if p.config == "no_tmd"]
     if nominal is None:
@@ -274,9 +275,7 @@ def build_surrogates(ds: Dataset, effects: Sequence[str] = tuple(EFFECTS), clien
     tasks, where = [], []
     for name in effects:
         eff = EFFECTS[name]
-        variants: list[dict[str, float]] = [{}]
-        if shapes:
-            variants += [{sh.parameter: sh.alt} for sh in eff.shapes]
+        variants = [{}, *({sh.parameter: sh.alt} for sh in eff.shapes)]
         for v, extra in enumerate(variants):
             key = (name, v)
             table = np.tile(nominal_log, (len(eff.grid), 1))

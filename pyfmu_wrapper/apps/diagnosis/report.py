@@ -251,7 +251,7 @@ def _confidence_text(res: dict, js: dict) -> str:
     order = sorted(range(len(w.names)), key=lambda k: -w.weight[k])
     if v["effect"] == "unexplained":
         head = (f"Confidence {v['confidence']:.2f}: the share of Bayesian-bootstrap "
-                f"resamplings of the settings in which no model reaches "
+                f"resamplings of the held-out half settings in which no model reaches "
                 f"{fitting.EXPLAINED_FACTOR}x the noise floor.")
         others = order[:RUNNERS_UP]
         lead = "Largest weights"
@@ -262,8 +262,8 @@ def _confidence_text(res: dict, js: dict) -> str:
         top = w.names[order[0]]
         if top != named:
             head += (f" The largest weight is {_model_label(top)}'s ({w.weight[order[0]]:.2f}):"
-                     " the bootstrap over settings averages the weights, the verdict takes "
-                     "the total held-out density.")
+                     " the bootstrap over held-out half settings averages the weights, the "
+                     "verdict takes the total held-out density.")
         others = [k for k in order if w.names[k] != named][:RUNNERS_UP]
         lead = "Closest alternatives"
     alts = ", ".join(f"{_model_label(w.names[k])} (weight {w.weight[k]:.2f})" for k in others)
@@ -290,7 +290,7 @@ def _markdown(res: dict, js: dict) -> str:
     cal_text = ", ".join(f"{k} {c['nominal']:.4g} -> {c['fitted']:.4g} ± {c['se']:.2g}"
                          for k, c in js["calibration"].items()) or "no parameter moved"
     if v["effect"] == "none":
-        L.append(f"**none** — the calibrated nominal model predicts the held-out settings "
+        L.append(f"**none** — the calibrated nominal model predicts the held-out half settings "
                  f"within the noise (held-out RMS {v['heldout_rms_log_after']:.4f}, noise "
                  f"floor {floor:.4f}; uncalibrated nominal {js['gap']['rms_log']:.4f}) and no "
                  f"effect beats it by the noise-calibrated margin ({mg['single']:.2f} in "

@@ -32,6 +32,7 @@ from scipy.interpolate import PchipInterpolator
 from .calibration import BOUND_SD
 from .effects import EFFECTS, LEVELS, RATIO_BIAS_LEVELS, fine_grid
 from .fitting import Surrogates
+from .weights import PAIR_SEPARATOR, pointwise_lpd
 
 #: magnitudes per effect in the single-effect fits (the surrogate range, evenly)
 SINGLE_GRID = 121
@@ -182,9 +183,7 @@ class Engine:
 
     def elpd(self, held: np.ndarray) -> np.ndarray:
         """Held-out log predictive density summed over points, per row of ``held``."""
-        z = held / self.sigma
-        return np.sum(-0.5 * z ** 2 - np.log(self.sigma) - 0.5 * math.log(2 * math.pi),
-                      axis=-1)
+        return np.sum(pointwise_lpd(held, self.sigma), axis=-1)
 
     def calibration_cost(self, dz: np.ndarray) -> np.ndarray:
         """(1/2) sum_j ((z_cal + dz_j) / s_j)^2 per row of dz: minus the log prior density of
@@ -310,7 +309,8 @@ def pair_family(sur: Surrogates, y: np.ndarray, a: FamilyFit, b: FamilyFit) -> F
     pred = sur.nominal[None, None] + da[:, None, :] + db[None, :, :]
     mags = np.stack(np.meshgrid(ma, mb, indexing="ij"), axis=-1).reshape(-1, 2)
     shape = {**a.shape, **b.shape}
-    return Family(f"{a.family.name}+{b.family.name}", (a.family.name, b.family.name),
+    return Family(PAIR_SEPARATOR.join((a.family.name, b.family.name)),
+                  (a.family.name, b.family.name),
                   pred.reshape(-1, len(sur.nominal)), mags, [shape] * len(mags),
                   a.family.n_shapes + b.family.n_shapes, (len(ma), len(mb)))
 
@@ -439,8 +439,9 @@ def _ordered(eng: Engine, sur: Surrogates, fit: FamilyFit) -> FamilyFit:
     if cb > ca:
         # reorder configurations so that index keeps pointing to the same model
         order = np.arange(ga * gb).reshape(ga, gb).T.ravel()
-        new = Family(f"{b}+{a}", (b, a), fam.pred[order], fam.magnitudes[order][:, ::-1],
-                     [fam.shapes[i] for i in order], fam.n_shapes, (gb, ga))
+        new = Family(PAIR_SEPARATOR.join((b, a)), (b, a), fam.pred[order],
+                     fam.magnitudes[order][:, ::-1], [fam.shapes[i] for i in order],
+                     fam.n_shapes, (gb, ga))
         inv = np.empty_like(order)
         inv[order] = np.arange(len(order))
         return FamilyFit(new, int(inv[fit.index]), fit.dz, fit.fitted, fit.heldout,

@@ -2,7 +2,8 @@
 
 Builds every model in fmu_src/ into DIR/fmus/<ModelIdentifier>.fmu (FMI 2.0) and
 DIR/fmus/fmi3/<ModelIdentifier>.fmu (FMI 3.0), both Model Exchange + Co-Simulation (offline,
-reproducible: same sources -> byte-identical FMUs on the same compiler). DIR defaults to
+reproducible: same sources -> byte-identical FMUs on the same compiler), and the co-simulation
+master's native loop into DIR/host/ (build_tools/host.py). DIR defaults to
 build/ in a source checkout; installed from the wheel (as pyfmu_wrapper._build) to the
 per-user cache folder $XDG_CACHE_HOME/pyfmu_wrapper (~/.cache/pyfmu_wrapper), never into
 site-packages. --cross-check XC also writes the FMI 2.0 FMUs in the layout of the FMI
@@ -15,7 +16,7 @@ import os
 import sys
 from pathlib import Path
 
-from . import cross, crosscheck, docs, package, ssp, tables
+from . import cross, crosscheck, docs, host, package, ssp, tables
 
 VERSION = "0.1.0"
 
@@ -81,6 +82,8 @@ def run(args: argparse.Namespace) -> int:
         for m in models:
             fmu = package.package(m, args.out, fmu_dir, VERSION, sanitize=args.sanitize)
             print(f"built {fmu}")
+        if not args.sanitize and {"MainStructure", "TMDCVT"} <= {m.identifier for m in models}:
+            print(f"built {host.build(args.out)}")   # the co-simulation master's loop
         if not args.no_fmi3:
             for m in models:
                 fmu = package.package(m, args.out, fmu_dir / "fmi3", VERSION,

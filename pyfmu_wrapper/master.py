@@ -40,13 +40,25 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from ctypes import POINTER, Structure, byref, c_double, c_int, c_uint, c_void_p, cast, pointer
+from ctypes import (
+    POINTER,
+    Structure,
+    addressof,
+    byref,
+    c_double,
+    c_int,
+    c_long,
+    c_uint,
+    c_void_p,
+    cast,
+    pointer,
+)
 from dataclasses import dataclass, fields
 from typing import Any, ClassVar
 
 import numpy as np
 
-from . import fmus, relations
+from . import cosim_kernel, fmus, relations
 
 Schedule = float | Callable[[float], float]
 
@@ -243,6 +255,17 @@ class _Raw:
         self.state_ref = byref(self.state)
         self.name = inst.info.md.modelName
 
+    def kernel_view(self) -> cosim_kernel.Fmu:
+        """This instance as the native loop sees it: its FMI functions and these buffers."""
+        dll = self.inst.fmu.dll
+        fn = {name: cast(getattr(dll, f"fmi2{name}"), c_void_p).value
+              for name in ("DoStep", "SetReal", "GetReal", "SetRealInputDerivatives",
+                           "GetFMUstate", "SetFMUstate")}
+        return cosim_kernel.Fmu(
+            self.c, fn["DoStep"], fn["SetReal"], fn["GetReal"], fn["SetRealInputDerivatives"],
+            fn["GetFMUstate"], fn["SetFMUstate"], addressof(self.out_vr), self.n_out,
+            addressof(self.out), self.in_vr[0], addressof(self.in_val), addressof(self.state))
+
     def check(self, rc: int, what: str) -> None:
         if rc > 1:  # worse than fmi2Warning
             msgs = "; ".join(m for _, _, m in self.inst.messages[-3:])
@@ -404,11 +427,16 @@ class CoSimPair:
     options: a scheme name ("jacobi", "gauss_seidel", "iterative") or its options object
         (``scheme_options(...)``, JacobiOptions, ...); None = ``scheme_options()``.
     structure_params, tmd_params: parameter start values by name (variables.toml).
+    native: run the macro steps of a constant ratio in the native loop
+        (pyfmu_wrapper.cosim_kernel; bitwise the same results): None = when it is available,
+        True = always (RuntimeError naming why it is not), False = never. A ratio schedule
+        always runs in Python.
     """
 
     def __init__(self, options: SchemeOptions | str | None = None, *,
                  structure_params: Mapping[str, float] | None = None,
-                 tmd_params: Mapping[str, float] | None = None) -> None:
+                 tmd_params: Mapping[str, float] | None = None,
+                 native: bool | None = None) -> None:
         self.options = _resolve_options(options)
         self._h = self.options.h
         self.structure_params = _check_params("MainStructure", structure_params,
@@ -437,6 +465,34 @@ class CoSimPair:
                              "iterative": self._step_iterative}[self.options.scheme]
         self._ready = False
         self.stats = CoSimStats()
+        self._kernel = None if native is False else cosim_kernel.load()
+        if native and self._kernel is None:
+            raise RuntimeError(f"native co-simulation loop unavailable: "
+                               f"{cosim_kernel.unavailable_reason()}")
+        if self._kernel is not None:
+            self._kfmus = (self._s.kernel_view(), self._t.kernel_view())
+            self._loop = self._kernel_loop()
+            self._row = c_long()
+
+    @property
+    def native(self) -> bool:
+        """True when constant-ratio macro steps run in the native loop."""
+        return self._kernel is not None
+
+    def _kernel_loop(self) -> cosim_kernel.Loop:
+        """The native loop's fixed settings (the per-run ones are set in _native_steps)."""
+        o = self.options
+        loop = cosim_kernel.Loop()
+        loop.scheme = cosim_kernel.SCHEMES[o.scheme]
+        loop.p_max, loop.refine, loop.restart = o.extrapolation, self._refine, self._restart
+        if isinstance(o, IterativeOptions):
+            loop.tol, loop.max_iter, loop.relaxation = o.tol, o.max_iter, o.relaxation
+        si = [f[0] for f in _StructureOut._fields_]
+        ti = [f[0] for f in _TmdOut._fields_]
+        loop.s_a, loop.s_x, loop.s_v = si.index("a"), si.index("x"), si.index("v")
+        loop.t_F, loop.t_w = ti.index("relative_force"), ti.index("relative_velocity")
+        loop.t_u, loop.t_ratio = ti.index("relative_displacement"), ti.index("applied_cvt_ratio")
+        return loop
 
     @property
     def scheme(self) -> str:
@@ -564,6 +620,9 @@ class CoSimPair:
         """Macro steps from t0 + n_start h to t0 + n_end h, each: the scheme's step (redone
         in sub-steps at a friction reversal), the ratio of the new point, the input history;
         every ``record_every``-th point goes into rec from row k. Returns the next row."""
+        if (self._kernel is not None and self._constant_ratio
+                and self._pending_jump_I is None):
+            return self._native_steps(n_start, n_end, record_every, rec, k)
         h, t0 = self._h, self._t0
         s, t = self._s, self._t
         ha, hF = self._ha, self._hF
@@ -602,6 +661,42 @@ class CoSimPair:
                 self._record(rec, k, fresh=True)
                 k += 1
         return k
+
+    def _native_steps(self, n_start: int, n_end: int, record_every: int, rec: np.ndarray,
+                      k: int) -> int:
+        """:meth:`_macro_steps` in the native loop (constant ratio, no pending jump)."""
+        loop = self._loop
+        loop.t0, loop.h, loop.Js, loop.Jt, loop.M = self._t0, self._h, self._Js, self._Jt, self._M
+        loop.n, loop.nhist, loop.w, loop.a, loop.F = n_start, self._nhist, self._w, self._a, self._F
+        loop.ha[:] = self._ha
+        loop.hF[:] = self._hF
+        loop.fmu_steps = loop.refined_steps = loop.iterations = loop.not_converged = 0
+        loop.max_iterations, loop.max_step_residual = 0, 0.0
+        self._row.value = k
+        assert rec.flags.c_contiguous and rec.dtype == np.float64
+        rc = self._kernel.cosim_run(byref(self._kfmus[0]), byref(self._kfmus[1]), byref(loop),
+                                    n_start, n_end, record_every, rec.ctypes.data,
+                                    byref(self._row))
+        self._n, self._nhist, self._w = loop.n, loop.nhist, loop.w
+        self._a, self._F = loop.a, loop.F
+        self._ha[:] = loop.ha
+        self._hF[:] = loop.hF
+        st = self.stats
+        st.fmu_steps += loop.fmu_steps
+        st.refined_steps += loop.refined_steps
+        st.iterations += loop.iterations
+        st.max_iterations = max(st.max_iterations, loop.max_iterations)
+        st.not_converged += loop.not_converged
+        st.max_step_residual_N = max(st.max_step_residual_N, loop.max_step_residual)
+        if rc == 1:
+            raw = (self._s, self._t)[loop.err_fmu]
+            what = cosim_kernel.CALLS.get(loop.err_call, "FMI call")
+            if loop.err_call == 1:
+                what += f"(t={loop.err_t:.9g}, h={loop.err_h:g})"
+            raw.check(loop.err_status, what)
+        if rc != 0:
+            raise CouplingError(f"native co-simulation loop: bad arguments (status {rc})")
+        return self._row.value
 
     def _refined_step(self, n: int, f_extra: float) -> tuple[float, float]:
         """A relative-velocity reversal inside step n: the friction force jumps by

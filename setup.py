@@ -2,7 +2,8 @@
 
 * ``build_py`` also builds the FMUs: it runs ``python -m build_tools --out <build_temp>/fmu``
   (the project's normal build, whatever FMUs and platforms it produces) and copies every
-  ``fmus/**/*.fmu`` and ``*.ssp`` into the package as ``pyfmu_wrapper/_data/``, plus
+  ``fmus/**/*.fmu``, ``*.ssp`` and ``host/`` (the co-simulation master's native loop) into
+  the package as ``pyfmu_wrapper/_data/``, plus
   ``fmu_src/`` as ``pyfmu_wrapper/fmu_src/`` (so an installed package can rebuild, e.g. the
   ASan+UBSan variants, into the per-user cache folder).
 * ``build_tools`` is installed as the subpackage ``pyfmu_wrapper._build`` (no generic
@@ -49,7 +50,8 @@ class BuildPyWithFmus(build_py):
         fmus = sorted((out / "fmus").rglob("*.fmu"))
         if not fmus:
             raise SystemExit(f"setup.py: python -m build_tools built no FMU into {out}")
-        for fmu in [*fmus, *sorted(out.glob("*.ssp"))]:
+        # the co-simulation master's native loop (build_tools/host.py), beside the FMUs
+        for fmu in [*fmus, *sorted(out.glob("*.ssp")), *sorted((out / "host").glob("*"))]:
             dest = data / fmu.relative_to(out)
             dest.parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(fmu, dest)

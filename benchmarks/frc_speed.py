@@ -11,7 +11,9 @@ time.process_time of this process, which runs every row serially):
   with the Floquet multipliers at every point; the flow is the period map's own where it has
   sensitivities, else forward differences (``flow`` in the result says which);
 - cosim continuation: the same on the co-simulated MainStructure + TMDCVT pair
-  (Gauss-Seidel, macro step 1e-3 s; every speed on --quick's grid, every 10th otherwise);
+  (Gauss-Seidel, macro step 1e-3 s, the master's native loop; forward-difference flows on
+  the branch of the piecewise-smooth macro-step map), on the same speeds; a requested speed
+  it leaves out (no orbit of the discrete map there within the tolerance) is counted;
 - scipy brute force: tests/reference/oracle.py's eqs 12-13, solve_ivp LSODA rtol 1e-8 from
   rest, 250 periods to settle, amplitude from the last period (every 10th speed);
 - scipy shooting: Newton with a forward-difference monodromy (one period per state) on a
@@ -49,7 +51,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks import results
-from pyfmu_wrapper import fmus, relations
+from pyfmu_wrapper import cosim_kernel, fmus, relations
 from pyfmu_wrapper.analysis import frc, sweep
 from pyfmu_wrapper.analysis.continuation import continue_frc
 from pyfmu_wrapper.analysis.period_map import FmuPeriodMap
@@ -343,9 +345,18 @@ def main(argv: list[str] | None = None) -> int:
     rows["coupledrig_continuation"].update(
         branch_points=len(res.branch), periods_per_speed=res.evaluations / n,
         all_stable=bool(res.stable.all()), bifurcations=len(res.bifurcations))
-    cs = speeds if args.quick else sub
-    cres, w, c = timed(continuation, cs, r, "cosim")
-    row("cosim_continuation", cres.amplitude_m, w, c, cs)
+    cres, w, c = timed(continuation, speeds, r, "cosim")
+    row("cosim_continuation", cres.amplitude_m, w, c, speeds)
+    rows["cosim_continuation"].update(
+        complete=bool(cres.complete), periods_per_speed=cres.evaluations / n,
+        speeds_left_out=int(np.isnan(cres.amplitude_m).sum()),
+        native_loop=cosim_kernel.load() is not None,
+        ratio_to_coupledrig_continuation=rows["cosim_continuation"]["ms_cpu_per_speed"]
+        / rows["coupledrig_continuation"]["ms_cpu_per_speed"])
+    print(f"  cosim/CoupledRig continuation CPU per speed: "
+          f"{rows['cosim_continuation']['ratio_to_coupledrig_continuation']:.1f}x, "
+          f"{cres.evaluations / n:.1f} periods per speed, "
+          f"{rows['cosim_continuation']['speeds_left_out']} speeds left out", flush=True)
     amp, w, c = timed(lambda: np.array([scipy_point(s, INERTANCE_KG) for s in sub]))
     row("scipy_brute_force", amp, w, c, sub)
     amp, w, c = timed(scipy_shooting, speeds, INERTANCE_KG)

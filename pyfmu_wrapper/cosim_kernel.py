@@ -18,7 +18,17 @@ from __future__ import annotations
 import ctypes
 import os
 import threading
-from ctypes import POINTER, Structure, c_double, c_int, c_long, c_size_t, c_uint, c_void_p
+from ctypes import (
+    POINTER,
+    Structure,
+    c_double,
+    c_int,
+    c_long,
+    c_size_t,
+    c_uint,
+    c_uint64,
+    c_void_p,
+)
 from pathlib import Path
 
 from . import fmus
@@ -50,11 +60,12 @@ class Loop(Structure):
                 ("relaxation", c_double),
                 ("s_a", c_int), ("t_F", c_int), ("t_w", c_int),
                 ("s_x", c_int), ("s_v", c_int), ("t_u", c_int), ("t_ratio", c_int),
-                ("n", c_long), ("ha", c_double * 3), ("hF", c_double * 3), ("nhist", c_int), ("w", c_double),
+                ("n", c_long), ("ha", c_double * 3), ("hF", c_double * 3), ("nhist", c_int),
+                ("w", c_double),
                 ("a", c_double), ("F", c_double),
                 ("fmu_steps", c_long), ("refined_steps", c_long), ("iterations", c_long),
                 ("max_iterations", c_long), ("not_converged", c_long),
-                ("max_step_residual", c_double),
+                ("max_step_residual", c_double), ("switching", c_uint64),
                 ("err_fmu", c_int), ("err_call", c_int), ("err_status", c_int),
                 ("err_t", c_double), ("err_h", c_double)]
 
@@ -71,9 +82,11 @@ def library_path() -> Path:
 def _open() -> ctypes.CDLL | str:
     path = library_path()
     if not path.is_file():
+        if fmus.build_dir() == fmus.packaged_dir():
+            return f"{path} is not in the installed package"   # never build into it
         try:
             fmus.build_tools("host").build(fmus.build_dir())
-        except Exception as exc:  # noqa: BLE001 - any failure means: use the Python loop
+        except Exception as exc:   # any failure means: use the Python loop
             return f"{path} is missing and could not be built: {str(exc).splitlines()[0]}"
     try:
         lib = ctypes.CDLL(str(path))

@@ -417,6 +417,15 @@ class CoSimStats:
     not_converged: int = 0
     refined_steps: int = 0
     init_residual_N: float = 0.0
+    #: the discrete choices since reset (which steps were refined at a friction reversal,
+    #: after which the input history restarted), folded into one number: two runs with the
+    #: same value took the same branch of the piecewise-smooth macro-step map
+    switching: int = 0
+
+
+#: switching = (switching * SWITCH_MUL + 2 (n + 1) + restarted) mod 2**64 per switched step n
+SWITCH_MUL = 1000003
+_MASK64 = (1 << 64) - 1
 
 
 class CoSimPair:
@@ -503,6 +512,12 @@ class CoSimPair:
     def h(self) -> float:
         """Communication (macro) step [s]."""
         return self._h
+
+    def set_step(self, h: float) -> None:
+        """Change the macro step [s] (ValueError naming h if it is not > 0); it applies from
+        the next :meth:`reset`, which ``run`` then requires."""
+        self._h = _check_step(h)
+        self._ready = False
 
     # -- set-up ----------------------------------------------------------------------
     def reset(self, speed_rpm: float, cvt_ratio: Schedule,
@@ -640,7 +655,8 @@ class CoSimPair:
                 s.save()
                 t.save()
             a, F = self._advance(t0 + n * h, h, ha, hF, min(p_max, self._nhist), f_extra)
-            if refine and w_n * t.out.relative_velocity <= 0.0:
+            refined = refine and w_n * t.out.relative_velocity <= 0.0
+            if refined:
                 a, F = self._refined_step(n, f_extra)
             self._n = n + 1
             if not const and self._set_ratio(self._r(t0 + (n + 1) * h)):
@@ -652,10 +668,15 @@ class CoSimPair:
             ha[0], ha[1], ha[2] = ha[1], ha[2], a
             hF[0], hF[1], hF[2] = hF[1], hF[2], F
             w = t.out.relative_velocity
-            if restart and w * self._w <= 0.0:
+            restarted = restart and w * self._w <= 0.0
+            if restarted:
                 self._nhist = 0  # friction jump: polynomials through it would ring
             else:
                 self._nhist = min(self._nhist + 1, 2)
+            if refined or restarted:
+                st = self.stats
+                st.switching = (st.switching * SWITCH_MUL + 2 * (n + 1) + int(restarted)) \
+                    & _MASK64
             self._w = w
             if (n + 1) % record_every == 0:
                 self._record(rec, k, fresh=True)
@@ -672,6 +693,7 @@ class CoSimPair:
         loop.hF[:] = self._hF
         loop.fmu_steps = loop.refined_steps = loop.iterations = loop.not_converged = 0
         loop.max_iterations, loop.max_step_residual = 0, 0.0
+        loop.switching = self.stats.switching
         self._row.value = k
         assert rec.flags.c_contiguous and rec.dtype == np.float64
         rc = self._kernel.cosim_run(byref(self._kfmus[0]), byref(self._kfmus[1]), byref(loop),
@@ -688,6 +710,7 @@ class CoSimPair:
         st.max_iterations = max(st.max_iterations, loop.max_iterations)
         st.not_converged += loop.not_converged
         st.max_step_residual_N = max(st.max_step_residual_N, loop.max_step_residual)
+        st.switching = loop.switching
         if rc == 1:
             raw = (self._s, self._t)[loop.err_fmu]
             what = cosim_kernel.CALLS.get(loop.err_call, "FMI call")

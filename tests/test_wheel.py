@@ -137,7 +137,9 @@ def test_wheel_ships_the_fmus_and_nothing_at_its_root(dist: Dist) -> None:
     assert top_level.split() == ["pyfmu_wrapper"]
     roots = {n.split("/", 1)[0] for n in names}
     assert roots == {"pyfmu_wrapper", dist.wheel.name.split("-py3")[0] + ".dist-info"}, roots
-    assert not [n for n in names if n.endswith(".so")], "a shared library outside an FMU"
+    libs = [n for n in names if n.endswith(".so")]
+    assert libs == ["pyfmu_wrapper/_data/host/pyfmu_cosim_kernel.so"], \
+        f"shared libraries outside an FMU other than the co-simulation loop: {libs}"
     assert not [n for n in names if n.startswith("pyfmu_wrapper/build")]
     assert "pyfmu_wrapper/_build/__main__.py" in names
     assert "pyfmu_wrapper/fmu_src/cvt_controller/ratio_table.json" in names
@@ -148,11 +150,16 @@ def test_installed_wheel_runs_a_verb_outside_the_checkout(dist: Dist, tmp_path: 
     installed = sorted(p.name for p in dist.site.iterdir() if p.name != "__pycache__")
     assert installed == ["pyfmu_wrapper", "pyfmu_wrapper-0.1.0.dist-info"], installed
     probe = _run([str(dist.venv / "bin" / "python"), "-c",
-                  "import importlib.util, json, pyfmu_wrapper.fmus as f; print(json.dumps("
+                  "import importlib.util, json, pyfmu_wrapper.fmus as f, "
+                  "pyfmu_wrapper.cosim_kernel as k; print(json.dumps("
                   "[f.__file__, str(f.build_dir()), f.build_tools().__name__, f.in_checkout(),"
-                  " importlib.util.find_spec('build_tools') is None]))"],
+                  " importlib.util.find_spec('build_tools') is None, str(k.library_path()),"
+                  " k.unavailable_reason()]))"],
                  cwd=tmp_path, env=dist.env)
-    module, where, builder, checkout, no_top_level = json.loads(probe.stdout)
+    module, where, builder, checkout, no_top_level, kernel, why = json.loads(probe.stdout)
+    # the shipped native co-simulation loop is the one in use
+    assert Path(kernel).parent == dist.site / "pyfmu_wrapper" / "_data" / "host"
+    assert why is None, why
     assert Path(module).is_relative_to(dist.site)
     assert Path(where) == dist.site / "pyfmu_wrapper" / "_data"
     assert builder == "pyfmu_wrapper._build.__main__"

@@ -16,6 +16,7 @@
 
 #include <math.h>
 #include <stddef.h>
+#include <stdint.h>
 
 typedef int (*do_step_fn)(void *c, double t, double h, int no_set_prior);
 typedef int (*set_real_fn)(void *c, const unsigned int *vr, size_t n, const double *v);
@@ -50,6 +51,10 @@ typedef struct {
     void **state;
 } cosim_fmu;
 
+/* switching = switching * SWITCH_MUL + 2 (n + 1) + restarted, for every step n that was refined
+ * or restarted the history (unsigned 64-bit arithmetic, as in master.CoSimPair) */
+#define SWITCH_MUL UINT64_C(1000003)
+
 enum { SCHEME_JACOBI = 0, SCHEME_GAUSS_SEIDEL = 1, SCHEME_ITERATIVE = 2 };
 enum { CALL_DO_STEP = 1, CALL_SET_REAL, CALL_GET_REAL, CALL_SET_DER, CALL_GET_STATE,
        CALL_SET_STATE };
@@ -78,6 +83,9 @@ typedef struct {
     /* counters (added to) */
     long fmu_steps, refined_steps, iterations, max_iterations, not_converged;
     double max_step_residual;
+    /* which steps were refined and after which the input history restarted: the discrete
+     * choices that make the macro-step map piecewise smooth (SWITCH_* below) */
+    uint64_t switching;
     /* the failed call, when the return value is nonzero */
     int err_fmu;         /* 0 structure, 1 TMD */
     int err_call;        /* CALL_* */
@@ -298,8 +306,8 @@ KERNEL_API int cosim_run(const cosim_fmu *s, const cosim_fmu *t, cosim_loop *k, 
         const int p = k->p_max < k->nhist ? k->p_max : k->nhist;
         if (advance(k, s, t, k->t0 + (double)n * k->h, k->h, k->ha, k->hF, p, &a, &F))
             return 1;
-        if (refine && w_n * t->out[k->t_w] <= 0.0 && refined_step(k, s, t, n, &a, &F))
-            return 1;
+        const int refined = refine && w_n * t->out[k->t_w] <= 0.0;
+        if (refined && refined_step(k, s, t, n, &a, &F)) return 1;
         k->n = n + 1;
         k->a = a;
         k->F = F;
@@ -310,10 +318,14 @@ KERNEL_API int cosim_run(const cosim_fmu *s, const cosim_fmu *t, cosim_loop *k, 
         k->hF[1] = k->hF[2];
         k->hF[2] = F;
         const double w = t->out[k->t_w];
-        if (k->restart && w * k->w <= 0.0)
+        const int restarted = k->restart && w * k->w <= 0.0;
+        if (restarted)
             k->nhist = 0;
         else
             k->nhist = k->nhist + 1 < 2 ? k->nhist + 1 : 2;
+        if (refined || restarted)
+            k->switching = k->switching * SWITCH_MUL + 2u * (uint64_t)(n + 1) +
+                           (uint64_t)restarted;
         k->w = w;
         if ((n + 1) % record_every == 0) {
             if (!rec) return 2;

@@ -374,29 +374,54 @@ def cosim_family(name: str, speed_rpm: float, cvt_ratio: float, pool: Mapping[st
             params[name] = p
         return CosimPeriodMap(speed, ratio, params, cosim.h, cosim.scheme)
 
-    return Family(name, make, list(CORE_STATES))
+    def move(pm: PeriodMap, p: float) -> None:
+        assert isinstance(pm, CosimPeriodMap)
+        if name == "inertance_kg":
+            pm.set_value("cvt_ratio", relations.ratio_for_inertance(p, pool))
+        else:
+            pm.set_value(name, p)
+
+    return Family(name, make, list(CORE_STATES), move=move)
 
 
 def fd_flow(family: Family, z: np.ndarray, p: float, scale: np.ndarray, p_scale: float,
             fd_step: float, inactive: np.ndarray | None = None,
             z_end: np.ndarray | None = None) -> Flow:
     """Flow by forward differences: one period per active state and one for the parameter
-    (plus one for z(T) unless ``z_end`` is given)."""
+    (plus one for z(T) unless ``z_end`` is given).
+
+    A piecewise-smooth map (PeriodMap.switching not None: a fixed-step co-simulation) is
+    differentiated on the branch of z: a difference whose period took another branch (it
+    straddles a switch, where the map jumps by the co-simulation's error and the quotient
+    would be that jump over the step) is taken backwards instead, one period more."""
     n = len(z)
     used = 0
     if z_end is None:
         z_end = family(z, p)
         used += 1
+    sig = family.at(p).switching(z)
     M = np.zeros((n, n))
     skip = np.zeros(n, bool) if inactive is None else inactive
-    for j in np.flatnonzero(~skip):
-        dz = np.zeros(n)
-        dz[j] = fd_step * scale[j]
-        M[:, j] = (family(z + dz, p) - z_end) / dz[j]
+
+    def one_sided(moved: Callable[[float], np.ndarray], signature: Callable[[float], int | None],
+                  h: float) -> np.ndarray:
+        nonlocal used
+        col = (moved(h) - z_end) / h
         used += 1
-    dp = fd_step * p_scale
-    d_par = (family(z, p + dp) - z_end) / dp
-    return Flow(np.asarray(z_end, float), M, d_par, family.name, used + 1)
+        if sig is not None and signature(h) != sig:
+            col = (moved(-h) - z_end) / -h
+            used += 1
+        return col
+
+    for j in np.flatnonzero(~skip):
+        e = np.zeros(n)
+        e[j] = 1.0
+        M[:, j] = one_sided(lambda h, e=e: family(z + h * e, p),
+                            lambda h, e=e: family.at(p).switching(z + h * e),
+                            fd_step * scale[j])
+    d_par = one_sided(lambda h: family(z, p + h), lambda h: family.at(p + h).switching(z),
+                      fd_step * p_scale)
+    return Flow(np.asarray(z_end, float), M, d_par, family.name, used)
 
 
 def flow(family: Family, z: np.ndarray, p: float, scale: np.ndarray, p_scale: float,
@@ -855,9 +880,33 @@ def continue_branch(family: Family, z0: np.ndarray, p0: float, requested: Sequen
         sel = req[(req < p_a - 1e-12) & (req >= p_b)]
         return float(sel[-1]) if sel.size else None
 
+    piecewise = family.at(p0).switching(np.asarray(z0, float)) is not None
+
+    def hop(pt: _Point) -> tuple[_Corrected, bool] | None:
+        """Past a switch of a piecewise-smooth map (a co-simulation's discrete choices),
+        where the orbit jumps by the map's jump and arclength steps do not land: Newton at
+        fixed p a little further on in the direction of travel (a requested value within
+        8 locate_tol first), from the last orbit. (orbit, whether p is a requested value),
+        or None for a smooth map or when no such hop lands."""
+        if not piecewise:
+            return None
+        p_pt = p_of(pt)
+        way = 1.0 if pt.tangent[-1] >= 0 else -1.0
+        near = crossing_target(p_pt, p_pt + way * 8 * opts.locate_tol)
+        tries = [(near, True)] if near is not None else []
+        tries += [(p_pt + way * k * opts.locate_tol, False) for k in (1, 2, 4, 8)]
+        for p_to, requested_value in tries:
+            y = pt.y.copy()
+            y[-1] = p_to / c.w[-1]
+            got = c.land(y)
+            if got is not None:
+                return got, requested_value
+        return None
+
     margin = max(opts.range_margin * (hi - lo), 1e-12)
     seen_lo = p_of(cur) <= lo + 1e-12
     seen_hi = p_of(cur) >= hi - 1e-12
+    failures = 0                   # corrector failures since the last point
     while len(branch) < opts.max_points:
         A = cur.jac
         y_pred = cur.y + ds * cur.tangent
@@ -885,9 +934,15 @@ def continue_branch(family: Family, z0: np.ndarray, p0: float, requested: Sequen
             is_req = False
         if res is None:
             ds *= 0.5
-            if ds < opts.ds_min:
-                break
-            continue
+            failures += 1
+            hopped = hop(cur) if failures >= 3 or ds < opts.ds_min else None
+            if hopped is None:
+                if ds < opts.ds_min:
+                    break
+                continue
+            res, is_req = hopped
+            ds = opts.ds
+        failures = 0
         y_new, it = res.y, res.iterations
         secant = y_new - cur.y
         step_len = float(np.linalg.norm(secant))

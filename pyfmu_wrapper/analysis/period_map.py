@@ -148,6 +148,12 @@ class PeriodMap(ABC):
         """(inertance [kg], damping [N s/m]) the model applies; nan, nan without TMD."""
         return math.nan, math.nan
 
+    def switching(self, z: np.ndarray) -> int | None:
+        """For a map that is only piecewise smooth (a fixed-step co-simulation's discrete
+        choices): a number that is the same for two starts z exactly when their periods take
+        the same branch; None for a smooth map."""
+        return None
+
     @abstractmethod
     def free(self) -> None:
         """Release what the map owns (a second call does nothing)."""
@@ -541,6 +547,7 @@ class CosimPeriodMap(PeriodMap):
 
     def __init__(self, speed_rpm: float, cvt_ratio: float, params: Mapping[str, float],
                  h: float, scheme: str | None) -> None:
+        self._h_asked = h
         self.T = forcing_period(speed_rpm)
         self.steps = max(1, round(self.T / h))      # whole number of macro steps per period
         self.h = self.T / self.steps
@@ -556,6 +563,30 @@ class CosimPeriodMap(PeriodMap):
         self.speed_rpm, self.cvt_ratio = speed_rpm, cvt_ratio
         self.states = list(CORE_STATES)
         self.evaluations = 0
+        # the last period run: its start z and every macro-step point (sample() reuses it)
+        self._last: tuple[np.ndarray, dict] | None = None
+
+    def set_value(self, parameter: str, value: float) -> None:
+        """Move the map to another value of ``parameter`` in place (the pair is kept unless a
+        TMDCVT parameter changes): speed_rpm (macro steps: as for a new map), cvt_ratio or a
+        model parameter."""
+        self.parameter_value(parameter)
+        value = float(value)
+        self._last = None
+        if parameter == "speed_rpm":
+            self.speed_rpm, self.T = value, forcing_period(value)
+            self.steps = max(1, round(self.T / self._h_asked))
+            self.h = self.T / self.steps
+            self.pair.set_step(self.h)
+        elif parameter == "cvt_ratio":
+            self.cvt_ratio = value
+        elif parameter in self._sp:
+            self._sp[parameter] = value
+            self.pair.structure_params[parameter] = value
+        else:
+            self._tp[parameter] = value
+            self.pair.free()
+            self.pair = cosim_pair(self._scheme, self.h, self._sp, self._tp)
 
     def parameter_value(self, parameter: str) -> float:
         if parameter == "speed_rpm":
@@ -598,22 +629,35 @@ class CosimPeriodMap(PeriodMap):
             pair.free()
         return np.array([rec[n][-1] for n in self.states])
 
-    def _run(self, z: np.ndarray, record_every: int) -> dict:
+    def _run(self, z: np.ndarray) -> dict:
+        """One period from z, every macro-step point recorded (kept for :meth:`sample`)."""
+        z = np.array(z, dtype=float)
+        if self._last is not None and np.array_equal(self._last[0], z):
+            return self._last[1]
         self.pair.reset(self.speed_rpm, self.cvt_ratio,
                         initial_state=dict(zip(self.states, map(float, z), strict=True)))
         self.evaluations += 1
-        return self.pair.run(self.T, record_every=record_every)
+        rec = self.pair.run(self.T)
+        rec["switching"] = self.pair.stats.switching
+        self._last = (z, rec)
+        return rec
+
+    def switching(self, z: np.ndarray) -> int | None:
+        """Which steps of the period from z were refined at a friction reversal or restarted
+        the input history (CoSimStats.switching)."""
+        return int(self._run(z)["switching"])
 
     def __call__(self, z: np.ndarray) -> np.ndarray:
-        rec = self._run(z, self.steps)
+        rec = self._run(z)
         return np.array([rec[n][-1] for n in self.states])
 
     def sample(self, z: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
         every = max(1, self.steps // max(n, 1))
         while self.steps % every:
             every -= 1
-        rec = self._run(z, every)
-        return np.asarray(rec["time"]), np.column_stack([rec[s] for s in self.states])
+        rec = self._run(z)
+        return (np.asarray(rec["time"][::every]),
+                np.column_stack([rec[s][::every] for s in self.states]))
 
     def tmd_setting(self) -> tuple[float, float]:
         """TMDCVT's ``inertance`` and ``damping`` outputs with the pair's TMD parameters."""

@@ -13,7 +13,10 @@ time.process_time of this process, which runs every row serially):
 - cosim continuation: the same on the co-simulated MainStructure + TMDCVT pair
   (Gauss-Seidel, macro step 1e-3 s, the master's native loop; forward-difference flows on
   the branch of the piecewise-smooth macro-step map), on the same speeds; a requested speed
-  it leaves out (no orbit of the discrete map there within the tolerance) is counted;
+  it leaves out (no orbit of the discrete map there within the tolerance) is counted; the
+  Newton Jacobian and multipliers from CoupledRig's variational flow (CosimOptions.jacobian
+  "coupled", the default), and in a second row from forward differences of the co-simulated
+  map ("differences");
 - scipy brute force: tests/reference/oracle.py's eqs 12-13, solve_ivp LSODA rtol 1e-8 from
   rest, 250 periods to settle, amplitude from the last period (every 10th speed);
 - scipy shooting: Newton with a forward-difference monodromy (one period per state) on a
@@ -81,10 +84,14 @@ def pointwise(speeds: np.ndarray, r: float) -> np.ndarray:
     return np.array([p.amplitude_m for p in pts])
 
 
-def continuation(speeds: np.ndarray, r: float, path: str = "coupled"):
-    cosim = CosimOptions(h=1e-3, scheme="gauss_seidel") if path == "cosim" else None
+def continuation(speeds: np.ndarray, r: float, path: str = "coupled",
+                 jacobian: str = "coupled"):
+    cosim = (CosimOptions(h=1e-3, scheme="gauss_seidel", jacobian=jacobian)
+             if path == "cosim" else None)
     res = continue_frc(speeds, r, path=path, cosim=cosim)
-    assert res.complete and len(res.first()) == speeds.size
+    assert res.complete
+    if path != "cosim":          # the co-simulated map may leave out a speed in a switch gap
+        assert len(res.first()) == speeds.size
     return res
 
 
@@ -345,18 +352,19 @@ def main(argv: list[str] | None = None) -> int:
     rows["coupledrig_continuation"].update(
         branch_points=len(res.branch), periods_per_speed=res.evaluations / n,
         all_stable=bool(res.stable.all()), bifurcations=len(res.bifurcations))
-    cres, w, c = timed(continuation, speeds, r, "cosim")
-    row("cosim_continuation", cres.amplitude_m, w, c, speeds)
-    rows["cosim_continuation"].update(
-        complete=bool(cres.complete), periods_per_speed=cres.evaluations / n,
-        speeds_left_out=int(np.isnan(cres.amplitude_m).sum()),
-        native_loop=cosim_kernel.load() is not None,
-        ratio_to_coupledrig_continuation=rows["cosim_continuation"]["ms_cpu_per_speed"]
-        / rows["coupledrig_continuation"]["ms_cpu_per_speed"])
-    print(f"  cosim/CoupledRig continuation CPU per speed: "
-          f"{rows['cosim_continuation']['ratio_to_coupledrig_continuation']:.1f}x, "
-          f"{cres.evaluations / n:.1f} periods per speed, "
-          f"{rows['cosim_continuation']['speeds_left_out']} speeds left out", flush=True)
+    for name, jac in (("cosim_continuation", "coupled"),
+                      ("cosim_continuation_differences", "differences")):
+        cres, w, c = timed(continuation, speeds, r, "cosim", jac)
+        row(name, cres.amplitude_m, w, c, speeds)
+        rows[name].update(
+            jacobian=jac, complete=bool(cres.complete), periods_per_speed=cres.evaluations / n,
+            speeds_left_out=int(np.isnan(cres.amplitude_m).sum()),
+            native_loop=cosim_kernel.load() is not None,
+            ratio_to_coupledrig_continuation=rows[name]["ms_cpu_per_speed"]
+            / rows["coupledrig_continuation"]["ms_cpu_per_speed"])
+        print(f"    {rows[name]['ratio_to_coupledrig_continuation']:.1f}x CoupledRig "
+              f"continuation's CPU, {cres.evaluations / n:.1f} periods per speed, "
+              f"{rows[name]['speeds_left_out']} speed(s) left out", flush=True)
     amp, w, c = timed(lambda: np.array([scipy_point(s, INERTANCE_KG) for s in sub]))
     row("scipy_brute_force", amp, w, c, sub)
     amp, w, c = timed(scipy_shooting, speeds, INERTANCE_KG)

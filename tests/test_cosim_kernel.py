@@ -99,7 +99,30 @@ def test_period_map_moved_in_place_is_a_new_map():
         fresh.free()
 
 
-def test_continued_cosim_frc_passes_its_switches():
+def test_coupled_jacobian_gives_the_cosim_orbits_and_close_multipliers():
+    """The CoupledRig Jacobian (the default) and forward differences of the co-simulated map
+    converge to the same orbits of that map; the multipliers (the rig's equations linearised
+    on the orbit vs the discrete map's own) agree to the coupling error, at well under half
+    the periods."""
+    speeds = np.arange(200.0, 211.0, 1.0)
+    coupled = continue_frc(speeds, _ratio(), path="cosim", cosim=CosimOptions())
+    own = continue_frc(speeds, _ratio(), path="cosim",
+                       cosim=CosimOptions(jacobian="differences"))
+    assert coupled.complete and own.complete
+    np.testing.assert_allclose(coupled.amplitude_m, own.amplitude_m, rtol=1e-6, atol=0)
+    for a, b in zip(coupled.first(), own.first(), strict=True):
+        np.testing.assert_allclose(np.abs(a.multipliers), np.abs(b.multipliers), atol=0.01)
+        assert a.stable and b.stable
+    assert coupled.evaluations < 0.5 * own.evaluations
+
+
+def test_bad_cosim_jacobian_names_the_field():
+    with pytest.raises(ValueError, match="jacobian"):
+        CosimOptions(jacobian="exact")
+
+
+@pytest.mark.parametrize("jacobian", ["coupled", "differences"])
+def test_continued_cosim_frc_passes_its_switches(jacobian: str):
     """On 1-rpm steps the co-simulated branch meets points where a friction reversal crosses
     a communication point (the macro-step map switches branch and the orbit jumps by the
     coupling error). The continuation hops them and goes on to the end of the range; where
@@ -107,7 +130,7 @@ def test_continued_cosim_frc_passes_its_switches():
     map). A requested speed right at a switch (175 rpm here, 0.006 rpm from one) may have no
     orbit of the discrete map within the acceptance tolerance and is then left out (nan)."""
     speeds = np.arange(165.0, 186.0, 1.0)
-    co = CosimOptions(h=1e-3, scheme="gauss_seidel")
+    co = CosimOptions(h=1e-3, scheme="gauss_seidel", jacobian=jacobian)
     res = continue_frc(speeds, _ratio(), path="cosim", cosim=co)
     assert res.complete
     landed = [p.parameter for p in res.first()]

@@ -269,6 +269,13 @@ class ContinuationResult:
         return runs
 
 
+#: corrector iterations after which a piecewise-smooth map's corrector may give up when its
+#: steps stop halving (_Continuer.stalled)
+STALL_ITERATIONS = 4
+#: corrector failures in a row after which a piecewise-smooth map's continuation hops
+HOP_AFTER = 3
+
+
 # -- the parametrised period map --------------------------------------------------------
 
 class Family:
@@ -287,6 +294,9 @@ class Family:
         self._move = move            # moves a map to another p in place (no new map)
         self._cache: tuple[float, PeriodMap] | None = None
         self.evaluations = 0
+        #: a family of a smooth model of the same states whose flow gives the Jacobian
+        #: (CosimOptions.jacobian = "coupled"), else None
+        self.surrogate: Family | None = None
 
     def at(self, p: float) -> PeriodMap:
         if self._cache is not None and self._cache[0] != p and self._move is not None:
@@ -304,7 +314,8 @@ class Family:
         return self._cache[1] if self._cache is not None else None
 
     def total_evaluations(self) -> int:
-        return self.evaluations + (self._cache[1].evaluations if self._cache else 0)
+        own = self.evaluations + (self._cache[1].evaluations if self._cache else 0)
+        return own + (self.surrogate.total_evaluations() if self.surrogate else 0)
 
     def __call__(self, z: np.ndarray, p: float) -> np.ndarray:
         return self.at(p)(z)
@@ -314,6 +325,8 @@ class Family:
             self.evaluations += self._cache[1].evaluations
             self._cache[1].free()
             self._cache = None
+        if self.surrogate is not None:
+            self.surrogate.free()
         self._release()
 
 
@@ -381,7 +394,15 @@ def cosim_family(name: str, speed_rpm: float, cvt_ratio: float, pool: Mapping[st
         else:
             pm.set_value(name, p)
 
-    return Family(name, make, list(CORE_STATES), move=move)
+    fam = Family(name, make, list(CORE_STATES), move=move)
+    if cosim.jacobian == "coupled" and name != "inertance_kg":
+        # CoupledRig: the same equations unsplit, the same states in the same order
+        fam.surrogate = fmu_family(name, "CoupledRig", speed_rpm,
+                                   cvt_ratio, pool)
+        if fam.surrogate.states != fam.states:
+            raise RuntimeError(f"CoupledRig states {fam.surrogate.states} are not the "
+                               f"co-simulated pair's {fam.states}")
+    return fam
 
 
 def fd_flow(family: Family, z: np.ndarray, p: float, scale: np.ndarray, p_scale: float,
@@ -434,6 +455,15 @@ def flow(family: Family, z: np.ndarray, p: float, scale: np.ndarray, p_scale: fl
     if isinstance(pm, FmuPeriodMap) and getattr(pm, "_sens", None) is not None \
             and family.name != "inertance_kg":
         return pm.flow(z, parameter=family.name)
+    if family.surrogate is not None:
+        # P(z) from this map, its derivatives from the surrogate's variational flow
+        used = 0
+        if z_end is None:
+            z_end = family(z, p)
+            used = 1
+        sur = flow(family.surrogate, z, p, scale, p_scale, opts, inactive)
+        return Flow(np.asarray(z_end, float), sur.monodromy, sur.d_parameter, family.name,
+                    used + sur.evaluations)
     return fd_flow(family, z, p, scale, p_scale, opts.fd_step, inactive, z_end)
 
 
@@ -480,6 +510,14 @@ class _Continuer:
         self.n = len(z0)
         self.sample = sample
         self.y0 = np.append(z0, p0) / self.w
+        #: the map is only piecewise smooth (PeriodMap.switching): a corrector whose steps
+        #: stop contracting (iterates on both sides of a switch, no orbit between) gives up
+        #: after STALL_ITERATIONS instead of max_iterations
+        self.piecewise = family.at(p0).switching(np.asarray(z0, float)) is not None
+
+    def stalled(self, it: int, norm: float, prev: float) -> bool:
+        """A piecewise-smooth map's corrector that has stopped contracting."""
+        return self.piecewise and it >= STALL_ITERATIONS and norm > 0.5 * prev
 
     def unscale(self, y: np.ndarray) -> tuple[np.ndarray, float]:
         v = y * self.w
@@ -551,6 +589,8 @@ class _Continuer:
             except np.linalg.LinAlgError:
                 return None
             norm = float(np.max(np.abs(step)))
+            if self.stalled(it, norm, prev):
+                return None
             if verified and norm < self.opts.accept_tol:
                 # y + step: the orbit (one more Newton step); its samples and monodromy
                 # are those of y, within accept_tol of it
@@ -641,6 +681,7 @@ class _Continuer:
         B = np.vstack([self.jacobian(fl), e_p])
         kept, record = fl, fl.samples
         fresh_step = 0.0           # relative size of the last step from a fresh Jacobian
+        prev = math.inf
         for it in range(1, opts.max_iterations + 1):
             if not np.all(np.isfinite(F)):
                 return None
@@ -649,6 +690,9 @@ class _Continuer:
             except np.linalg.LinAlgError:
                 return None
             norm = float(np.max(np.abs(step)))
+            if self.stalled(it, norm, prev):
+                return None
+            prev = norm
             rel = float(np.max(np.abs(step[:-1]) / self._amplitudes(record, size)))
             if rel < opts.accept_tol:
                 if fresh_step > 0.0 and record is not kept.samples:
@@ -872,15 +916,19 @@ def continue_branch(family: Family, z0: np.ndarray, p0: float, requested: Sequen
     def p_of(pt: _Point) -> float:
         return c.unscale(pt.y)[1]
 
+    given_up: set[float] = set()   # requested values without an orbit (see hop)
+    missed: dict[float, int] = {}  # failed landings per requested value
+
     def crossing_target(p_a: float, p_b: float) -> float | None:
         """The first requested value strictly beyond p_a up to p_b, in travel order."""
         if p_b > p_a:
             sel = req[(req > p_a + 1e-12) & (req <= p_b)]
-            return float(sel[0]) if sel.size else None
-        sel = req[(req < p_a - 1e-12) & (req >= p_b)]
-        return float(sel[-1]) if sel.size else None
+        else:
+            sel = req[(req < p_a - 1e-12) & (req >= p_b)][::-1]
+        sel = [float(v) for v in sel if float(v) not in given_up]
+        return sel[0] if sel else None
 
-    piecewise = family.at(p0).switching(np.asarray(z0, float)) is not None
+    piecewise = c.piecewise
 
     def hop(pt: _Point) -> tuple[_Corrected, bool] | None:
         """Past a switch of a piecewise-smooth map (a co-simulation's discrete choices),
@@ -901,6 +949,10 @@ def continue_branch(family: Family, z0: np.ndarray, p0: float, requested: Sequen
             got = c.land(y)
             if got is not None:
                 return got, requested_value
+            if requested_value:
+                # no orbit of the discrete map there (it lies in the gap a switch leaves
+                # between the orbits of its two sides): left out, not tried again
+                given_up.add(p_to)
         return None
 
     margin = max(opts.range_margin * (hi - lo), 1e-12)
@@ -935,7 +987,13 @@ def continue_branch(family: Family, z0: np.ndarray, p0: float, requested: Sequen
         if res is None:
             ds *= 0.5
             failures += 1
-            hopped = hop(cur) if failures >= 3 or ds < opts.ds_min else None
+            if is_req and piecewise and target is not None:
+                # a piecewise-smooth map: a requested value whose landing keeps failing
+                # while the branch approaches it lies in a switch's gap
+                missed[target] = missed.get(target, 0) + 1
+                if missed[target] >= HOP_AFTER:
+                    given_up.add(target)
+            hopped = hop(cur) if failures >= HOP_AFTER or ds < opts.ds_min else None
             if hopped is None:
                 if ds < opts.ds_min:
                     break

@@ -133,15 +133,26 @@ class CosimOptions:
         co-simulation's own map then only corrects the coupling error: 2-3 co-simulated
         periods instead of ~8); the criterion is checked on the co-simulated map itself.
         Only without an ``initial_state`` and with method "newton".
+    jacobian: where the continuation's Newton Jacobian and Floquet multipliers come from.
+        "coupled": the monolithic CoupledRig's variational flow (one period) at the same
+        states and parameter, the residual from the co-simulated map (its orbits are the
+        co-simulation's; the multipliers those of the rig's equations linearised on it).
+        "differences": forward differences of the co-simulated map itself (n + 1 periods;
+        its discrete map's own multipliers, which its piecewise smoothness disturbs near
+        a switch).
     """
 
     h: float = 1e-3
     scheme: str | None = "gauss_seidel"
     warm_start: bool = True
+    jacobian: str = "coupled"
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.h) and self.h > 0):
             raise ValueError(f"h = {self.h!r} must be a finite macro step > 0 [s]")
+        if self.jacobian not in ("coupled", "differences"):
+            raise ValueError(f"jacobian = {self.jacobian!r} must be 'coupled' or "
+                             "'differences'")
 
 
 @dataclass

@@ -22,6 +22,7 @@ from pyfmu_wrapper import fmus
 from pyfmu_wrapper.analysis import frc
 from pyfmu_wrapper.analysis.continuation import (
     STABILITY_TOL,
+    ContinuationOptions,
     ContinuationResult,
     continue_frc,
 )
@@ -134,3 +135,44 @@ def test_backlash_multipliers_match_central_difference_monodromy(backlash_frc):
     # the pinion's coordinates enter the monodromy (a column a relaxed state would not have)
     iq = pm.states.index("inerter_displacement")
     assert np.max(np.abs(M[:, iq])) > 1e-3
+
+
+# -- the small S-curve near the free rack's resonance (sqrt(k/m): 291 rpm) -------------
+
+@pytest.fixture(scope="module")
+def near_free_rack() -> ContinuationResult:
+    """284-290 rpm in steps of at most 0.05 (scaled arclength): with the default ds_max the
+    corrector steps from the upper branch onto the lower one across this fold."""
+    return continue_frc(np.arange(284.0, 290.01, 1.0), R, BACKLASH, identifier="RigEffects",
+                        inactive_states=INACTIVE,
+                        options=ContinuationOptions(ds=0.05, ds_max=0.05, sample_branch=True))
+
+
+@pytest.mark.slow
+def test_backlash_fold_near_free_rack_against_brute_force(near_free_rack):
+    """Where the rack alone would resonate, the backlash bends the FRC into a narrow
+    S: the continued fold is where a brute-force up-sweep (fine steps, each from the
+    previous orbit) leaves the upper orbit, to 0.1 rpm; a down-sweep reaches a third orbit
+    at 286.8 rpm, distinct from the continued upper (stable) and middle (unstable) ones."""
+    folds = [b for b in near_free_rack.folds() if 286.0 < b.parameter < 288.0]
+    assert folds, [(b.kind, b.parameter) for b in near_free_rack.bifurcations]
+    fold = folds[0]
+    assert fold.bracket[1] - fold.bracket[0] <= 0.1
+    f = fold.parameter
+    s_fold = fold.point.arclength
+    upper = [p for p in near_free_rack.branch if p.arclength < s_fold and p.parameter > 285.0]
+    middle = [p for p in near_free_rack.branch
+              if p.arclength > s_fold and p.parameter < f - 0.05]
+    assert upper and middle
+    assert all(p.stable for p in upper if p.parameter < f - 0.05)
+    assert not any(p.stable for p in middle)
+    a_below, a_above = _sweep([286.5, 286.8, f - 0.2, f - 0.1, f + 0.1],
+                              near_free_rack.at(286.0)[0].state)[-2:]
+    assert abs(a_below / fold.point.amplitude_m - 1) < 0.01
+    assert a_above < a_below * (1 - 0.01)            # the jump: 1.7 %
+    # three orbits at 286.8 rpm: continued upper and middle, swept lower
+    lower = _sweep([288.0, 287.6, 287.2, 287.0, 286.8], None)[-1]
+    here = [p for p in near_free_rack.branch if abs(p.parameter - 286.8) < 0.03]
+    a_up = min((p for p in here if p.stable), key=lambda p: abs(p.parameter - 286.8))
+    a_mid = min((p for p in here if not p.stable), key=lambda p: abs(p.parameter - 286.8))
+    assert lower < a_mid.amplitude_m * (1 - 1e-3) < a_up.amplitude_m * (1 - 2e-3)

@@ -15,6 +15,8 @@ monodromy of the period map for the multipliers of the pinion states.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import pytest
 
@@ -22,6 +24,7 @@ from pyfmu_wrapper import fmus
 from pyfmu_wrapper.analysis import frc
 from pyfmu_wrapper.analysis.continuation import (
     STABILITY_TOL,
+    BranchPoint,
     ContinuationOptions,
     ContinuationResult,
     continue_frc,
@@ -55,17 +58,28 @@ def _pointwise(speeds: np.ndarray, params: dict, inactive: tuple[str, ...]) -> n
                      for s in speeds])
 
 
-def _sweep(speeds: list[float], start: dict[str, float] | None) -> list[float]:
+@dataclass
+class Sweep:
+    """A brute-force sweep: the amplitude at each speed [m], whether time-stepping settled
+    there, and the last orbit's states (the start of a continued sweep)."""
+
+    amplitude_m: list[float]
+    converged: list[bool]
+    last_state: dict[str, float]
+
+
+def _sweep(speeds: list[float], start: dict[str, float] | None) -> Sweep:
     """Brute force: time-stepping at each speed from the previous speed's orbit (the first
     from ``start``, None: the linear steady state); only stable orbits are reached."""
-    amps = []
+    amps, settled = [], []
     for s in speeds:
-        st = steady_state(s, R, BACKLASH, identifier="RigEffects", method="time-stepping",
-                          initial_state=start, inactive_states=INACTIVE, options=SWEEP)
-        assert st.converged, s
+        st = steady_state(float(s), R, BACKLASH, identifier="RigEffects",
+                          method="time-stepping", initial_state=start,
+                          inactive_states=INACTIVE, options=SWEEP)
         amps.append(st.amplitude_m)
+        settled.append(st.converged)
         start = st.initial_state
-    return amps
+    return Sweep(amps, settled, dict(start or {}))
 
 
 @pytest.fixture(scope="module")
@@ -107,8 +121,9 @@ def test_backlash_frc_against_brute_force_sweeps(backlash_frc):
     orbits the continuation could have missed. Time-stepping to an estimated scaled
     distance of 1e-7 from the orbit gives the amplitude to ~1e-6; asserted to 1e-5."""
     speeds = SPEEDS.tolist()
-    up = _sweep(speeds, None)
-    down = _sweep(speeds[::-1], None)[::-1]
+    up, down = _sweep(speeds, None), _sweep(speeds[::-1], None)
+    assert all(up.converged) and all(down.converged)
+    up, down = up.amplitude_m, down.amplitude_m[::-1]
     np.testing.assert_allclose(up, backlash_frc.amplitude_m, rtol=1e-5, atol=0)
     np.testing.assert_allclose(down, backlash_frc.amplitude_m, rtol=1e-5, atol=0)
 
@@ -137,42 +152,137 @@ def test_backlash_multipliers_match_central_difference_monodromy(backlash_frc):
     assert np.max(np.abs(M[:, iq])) > 1e-3
 
 
-# -- the small S-curve near the free rack's resonance (sqrt(k/m): 291 rpm) -------------
+# -- the S-curve near the free rack's resonance (sqrt(k/m): 291 rpm) --------------------
+#
+# Below 291 rpm the rack swings ~6 mm (twice the half gap) and the engaged share of each
+# period, i.e. the inertance the rack carries, grows with the amplitude: the effective
+# frequency falls with amplitude and the FRC bends back into a narrow S between
+# 286.31 and 287.09 rpm. Its middle branch is short in arclength, and the turn at the
+# lower fold is sharp: ds_max = 0.05 keeps the corrector on the branch (with the default
+# it steps across the S onto the lower branch), ds_min = 1e-7 lets it turn at that fold.
+
+S_OPTIONS = ContinuationOptions(ds=0.05, ds_max=0.05, ds_min=1e-7, sample_branch=True)
+S_RANGE = (286.0, 287.5)
+
 
 @pytest.fixture(scope="module")
-def near_free_rack() -> ContinuationResult:
-    """284-290 rpm in steps of at most 0.05 (scaled arclength): with the default ds_max the
-    corrector steps from the upper branch onto the lower one across this fold."""
+def s_curve() -> ContinuationResult:
     return continue_frc(np.arange(284.0, 290.01, 1.0), R, BACKLASH, identifier="RigEffects",
-                        inactive_states=INACTIVE,
-                        options=ContinuationOptions(ds=0.05, ds_max=0.05, sample_branch=True))
+                        inactive_states=INACTIVE, options=S_OPTIONS)
+
+
+def _s_folds(res: ContinuationResult) -> list:
+    return [b for b in res.folds() if S_RANGE[0] < b.parameter < S_RANGE[1]]
+
+
+def _lower_branch_regains_stability(res: ContinuationResult) -> tuple[BranchPoint,
+                                                                      BranchPoint]:
+    """(last unstable, first stable) point of the lower branch beyond the lower fold."""
+    lower_fold = _s_folds(res)[1]
+    lower = [p for p in res.branch
+             if p.arclength > lower_fold.point.arclength and p.parameter < S_RANGE[1]]
+    k = max(i for i, p in enumerate(lower) if not p.stable)
+    return lower[k], lower[k + 1]
+
+
+def _amplitude_on(points: list[BranchPoint], speed: float) -> float:
+    """Amplitude [m] at ``speed`` interpolated linearly along a run of branch points on
+    which the speed is monotone (0.05 rpm apart here)."""
+    pts = sorted(points, key=lambda p: p.parameter)
+    par = [p.parameter for p in pts]
+    assert par[0] <= speed <= par[-1], speed
+    return float(np.interp(speed, par, [p.amplitude_m for p in pts]))
 
 
 @pytest.mark.slow
-def test_backlash_fold_near_free_rack_against_brute_force(near_free_rack):
-    """Where the rack alone would resonate, the backlash bends the FRC into a narrow
-    S: the continued fold is where a brute-force up-sweep (fine steps, each from the
-    previous orbit) leaves the upper orbit, to 0.1 rpm; a down-sweep reaches a third orbit
-    at 286.8 rpm, distinct from the continued upper (stable) and middle (unstable) ones."""
-    folds = [b for b in near_free_rack.folds() if 286.0 < b.parameter < 288.0]
-    assert folds, [(b.kind, b.parameter) for b in near_free_rack.bifurcations]
-    fold = folds[0]
-    assert fold.bracket[1] - fold.bracket[0] <= 0.1
-    f = fold.parameter
-    s_fold = fold.point.arclength
-    upper = [p for p in near_free_rack.branch if p.arclength < s_fold and p.parameter > 285.0]
-    middle = [p for p in near_free_rack.branch
-              if p.arclength > s_fold and p.parameter < f - 0.05]
-    assert upper and middle
-    assert all(p.stable for p in upper if p.parameter < f - 0.05)
+def test_s_curve_two_folds(s_curve):
+    assert s_curve.complete
+    folds = _s_folds(s_curve)
+    assert len(folds) == 2, [(b.kind, b.parameter) for b in s_curve.bifurcations]
+    upper, lower = folds                              # the branch turns back, then up
+    assert upper.parameter > lower.parameter + 0.5
+    for b in folds:
+        assert b.bracket[1] - b.bracket[0] <= 0.1
+    # at the folds a real multiplier is 1 (its distance from 1 is the bracket's doing)
+    for b in folds:
+        real = b.point.multipliers[np.isreal(b.point.multipliers)].real
+        assert np.min(np.abs(real - 1)) < 0.05
+
+
+@pytest.mark.slow
+def test_s_curve_middle_branch_unstable_outer_stable(s_curve):
+    upper, lower = _s_folds(s_curve)
+    s_up, s_lo = upper.point.arclength, lower.point.arclength
+    middle = [p for p in s_curve.branch if s_up < p.arclength < s_lo]
+    before = [p for p in s_curve.branch
+              if p.arclength < s_up and 284.0 <= p.parameter < upper.parameter - 0.05]
+    last_unstable, first_stable = _lower_branch_regains_stability(s_curve)
+    after = [p for p in s_curve.branch
+             if p.arclength >= first_stable.arclength and p.parameter <= 290.0]
+    assert middle and before and after
     assert not any(p.stable for p in middle)
-    a_below, a_above = _sweep([286.5, 286.8, f - 0.2, f - 0.1, f + 0.1],
-                              near_free_rack.at(286.0)[0].state)[-2:]
-    assert abs(a_below / fold.point.amplitude_m - 1) < 0.01
-    assert a_above < a_below * (1 - 0.01)            # the jump: 1.7 %
-    # three orbits at 286.8 rpm: continued upper and middle, swept lower
-    lower = _sweep([288.0, 287.6, 287.2, 287.0, 286.8], None)[-1]
-    here = [p for p in near_free_rack.branch if abs(p.parameter - 286.8) < 0.03]
-    a_up = min((p for p in here if p.stable), key=lambda p: abs(p.parameter - 286.8))
-    a_mid = min((p for p in here if not p.stable), key=lambda p: abs(p.parameter - 286.8))
-    assert lower < a_mid.amplitude_m * (1 - 1e-3) < a_up.amplitude_m * (1 - 2e-3)
+    # the middle branch: one real multiplier outside the unit circle (saddle)
+    assert all(np.isreal(p.multipliers[0]) and p.multipliers[0].real > 1 for p in middle
+               if p.parameter < upper.parameter - 0.05 and p.parameter > lower.parameter + 0.05)
+    assert all(p.stable for p in before + after)
+    # the lower branch leaves the lower fold stable only for a moment: a complex pair
+    # is outside the unit circle up to ~286.6 rpm (not located: a Neimark-Sacker pair)
+    mu = last_unstable.multipliers[0]
+    assert np.iscomplex(mu) and abs(mu) > 1
+    assert lower.parameter + 0.1 < first_stable.parameter < upper.parameter - 0.1
+    assert first_stable.parameter - last_unstable.parameter <= 0.1
+    orbits = s_curve.at(287.0)                        # three coexisting orbits
+    assert [p.stable for p in orbits] == [True, False, True]
+    amps = [p.amplitude_m for p in orbits]
+    assert amps[0] > amps[1] > amps[2]
+    assert amps[0] / amps[2] - 1 > 0.01              # 1.5 % apart
+
+
+@pytest.mark.slow
+def test_s_curve_against_brute_force_sweeps(s_curve):
+    """Brute force, each speed from the previous orbit. Up: the upper orbit is kept
+    0.1 rpm below the upper fold and left 0.1 rpm above it. Down: the lower orbit is kept
+    0.1 rpm above the speed where the continued lower branch turns stable; 0.1 rpm below
+    it time-stepping settles on no periodic orbit within 3000 periods (the complex pair
+    outside the unit circle), and 0.05 rpm above the lower fold it lands on the continued
+    upper orbit. The lower fold itself is out of the brute force's reach: the lower branch
+    is stable for only 1e-3 rpm next to it. At 286 and 287 rpm the sweeps land on the
+    continued orbits (the up-sweep's at 286, the outer two of the three at 287)."""
+    upper, lower = _s_folds(s_curve)
+    f_up = upper.parameter
+    up = _sweep([286.0, 286.5, 286.8, f_up - 0.2, f_up - 0.1, 287.0, f_up + 0.1],
+                s_curve.at(285.0)[0].state)
+    assert all(up.converged)
+    a_below, a_above = up.amplitude_m[4], up.amplitude_m[6]
+    upper_run = [p for p in s_curve.branch if p.arclength <= upper.point.arclength]
+    assert abs(a_below / _amplitude_on(upper_run, f_up - 0.1) - 1) < 1e-3
+    assert a_above < a_below * (1 - 0.01)
+
+    _, first_stable = _lower_branch_regains_stability(s_curve)
+    p_ns = first_stable.parameter
+    down = _sweep([288.0, 287.6, 287.2, 287.0, p_ns + 0.2, p_ns + 0.1], None)
+    assert all(down.converged)
+    lower_run = [p for p in s_curve.branch if p.arclength >= first_stable.arclength]
+    assert abs(down.amplitude_m[-1] / _amplitude_on(lower_run, p_ns + 0.1) - 1) < 1e-3
+    unsettled = _sweep([p_ns - 0.1], down.last_state)
+    assert not unsettled.converged[0]
+    jumped = _sweep([lower.parameter + 0.05], down.last_state)
+    assert jumped.converged[0]
+    assert abs(jumped.amplitude_m[0] / _amplitude_on(upper_run, lower.parameter + 0.05)
+               - 1) < 1e-3
+    assert jumped.amplitude_m[0] > down.amplitude_m[-1] * (1 + 0.01)
+
+    orbits = s_curve.at(287.0)
+    np.testing.assert_allclose([up.amplitude_m[0], up.amplitude_m[5], down.amplitude_m[3]],
+                               [s_curve.at(286.0)[0].amplitude_m, orbits[0].amplitude_m,
+                                orbits[-1].amplitude_m], rtol=1e-5, atol=0)
+
+
+@pytest.mark.slow
+def test_s_curve_stable_branches_match_time_stepping(s_curve):
+    """Off the S, at requested speeds on both sides, the continued amplitudes equal
+    time-stepping from the linear steady state to 1e-5."""
+    speeds = [284.0, 285.0, 288.0, 289.0, 290.0]
+    got = [s_curve.at(s)[0].amplitude_m for s in speeds]
+    want = [_sweep([s], None).amplitude_m[0] for s in speeds]
+    np.testing.assert_allclose(got, want, rtol=1e-5, atol=0)

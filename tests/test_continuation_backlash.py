@@ -3,14 +3,16 @@
 A 3 mm half gap (6 mm play) in the rack-and-pinion, the contact defaults (k_c = 1e5 N/m,
 c_c = 300 N s/m, eps = 0.3 mm) and the TMD's dry friction at its default (11 N), I = 7.2 kg:
 the pinion is its own degree of freedom, so ``inerter_*`` stay active and only the
-flywheel states (no belt elasticity) are inactive. The backlash moves the FRC by up to
-~60 % against the rigid rack (230-250 rpm) and bends no fold into it: one stable orbit
-per speed over 150-250 rpm (docs/continuation.md, "Backlash").
+flywheel states (no belt elasticity) are inactive. Over 150-250 rpm the backlash moves the
+FRC by up to ~60 % against the rigid rack (230-250 rpm) and bends no fold into it: one
+stable orbit per speed. Near the free rack's resonance (sqrt(k/m), 291 rpm) it bends the
+FRC into a narrow S with folds at 287.09 and 286.31 rpm, the two stable orbits 1.5 %
+apart in main-mass amplitude (docs/continuation.md, "Backlash").
 
 Oracles: point-wise shooting (an independent Newton solve per speed from the linear
 steady state), brute-force time-stepping up and down sweeps (each speed from the previous
-orbit: hysteresis would show as the two sweeps disagreeing) and a central-difference
-monodromy of the period map for the multipliers of the pinion states.
+orbit: only stable orbits are reached, a fold or loss of stability shows as a jump) and a
+central-difference monodromy of the period map for the multipliers of the pinion states.
 """
 
 from __future__ import annotations

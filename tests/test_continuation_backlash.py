@@ -248,7 +248,7 @@ def test_s_curve_against_brute_force_sweeps(s_curve):
     it time-stepping settles on no periodic orbit within 3000 periods (the complex pair
     outside the unit circle), and 0.05 rpm above the lower fold it lands on the continued
     upper orbit. The lower fold itself is out of the brute force's reach: the lower branch
-    is stable for only 1e-3 rpm next to it. At 286 and 287 rpm the sweeps land on the
+    is stable for only ~2e-3 rpm next to it. At 286 and 287 rpm the sweeps land on the
     continued orbits (the up-sweep's at 286, the outer two of the three at 287)."""
     upper, lower = _s_folds(s_curve)
     f_up = upper.parameter

@@ -26,6 +26,7 @@ from pyfmu_wrapper import fmus
 from pyfmu_wrapper.analysis import frc
 from pyfmu_wrapper.analysis.continuation import (
     STABILITY_TOL,
+    Bifurcation,
     BranchPoint,
     ContinuationOptions,
     ContinuationResult,
@@ -161,7 +162,7 @@ def test_backlash_multipliers_match_central_difference_monodromy(backlash_frc):
 # frequency falls with amplitude and the FRC bends back into a narrow S between
 # 286.31 and 287.09 rpm. Its middle branch is short in arclength, and the turn at the
 # lower fold is sharp: ds_max = 0.05 keeps the corrector on the branch (with the default
-# it steps across the S onto the lower branch), ds_min = 1e-7 lets it turn at that fold.
+# it can step across the S onto the lower branch), ds_min = 1e-7 lets it turn at that fold.
 
 S_OPTIONS = ContinuationOptions(ds=0.05, ds_max=0.05, ds_min=1e-7, sample_branch=True)
 S_RANGE = (286.0, 287.5)
@@ -173,7 +174,7 @@ def s_curve() -> ContinuationResult:
                         inactive_states=INACTIVE, options=S_OPTIONS)
 
 
-def _s_folds(res: ContinuationResult) -> list:
+def _s_folds(res: ContinuationResult) -> list[Bifurcation]:
     return [b for b in res.folds() if S_RANGE[0] < b.parameter < S_RANGE[1]]
 
 

@@ -15,8 +15,9 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import fsolve
 
-from pyfmu_wrapper import fmus
+from pyfmu_wrapper import fmus, relations
 from pyfmu_wrapper.analysis import steady_state as ss
+from pyfmu_wrapper.analysis.period_map import state_names
 from tests.reference import oracle
 
 
@@ -234,3 +235,22 @@ def test_bad_method_path_and_macro_step_are_named():
     with pytest.raises(ValueError, match="h = "):
         ss.CosimOptions(h=0.0)
     assert set(ss.METHODS) == {"newton", "time-stepping"}
+
+
+def test_variational_jacobian_with_inactive_states_gives_the_same_orbit():
+    """RigEffects with backlash: six active states (the pinion's own, the flywheel's two
+    inactive). The variational monodromy (used above VARIATIONAL_BREAK_EVEN active states)
+    and forward differences in the active states converge to the same orbit, the
+    variational one in fewer period integrations."""
+    r = relations.ratio_for_inertance(7.2)
+    p = {"backlash_half_gap": 0.002, "solver_rtol": 1e-6}
+    inactive = ("flywheel_displacement", "flywheel_velocity")
+    assert len(state_names("RigEffects")) - len(inactive) > ss.VARIATIONAL_BREAK_EVEN
+    got = {}
+    for variational in (True, False):
+        got[variational] = ss.steady_state(
+            205.0, r, p, identifier="RigEffects", inactive_states=inactive,
+            options=ss.SteadyStateOptions(rtol=1e-6, variational=variational))
+        assert got[variational].converged
+    assert abs(got[True].amplitude_m / got[False].amplitude_m - 1) < 1e-5
+    assert got[True].periods < got[False].periods

@@ -14,8 +14,8 @@ describing-function damping by default), then quasi-Newton iterations on F(z) = 
 the Jacobian dP/dz at the start, improved by Broyden rank-1 updates after each iteration
 (free), and recomputed when an iteration fails to halve the residual. The Jacobian is the
 monodromy of the FMU's variational equations where the period map has them and no state is
-inactive (one period, about two plain periods of cost), else forward differences (one extra
-period per active state). (Where dry friction makes the linear start poor, e.g.
+inactive or more than VARIATIONAL_BREAK_EVEN are active (one period, about three plain
+periods of cost), else forward differences (one extra period per active state). (Where dry friction makes the linear start poor, e.g.
 sticking phases at 150 rpm, the start Jacobian alone converges only linearly.) When Newton
 does not converge, time-stepping continues from its last iterate ("newton->time-stepping").
 
@@ -97,7 +97,8 @@ class SteadyStateOptions:
     describing_function: start Newton from the linear steady state with the dry friction
         replaced by its describing-function damping instead of friction 0.
     variational: Newton's Jacobian from the FMU's variational equations where the period
-        map has them and no state is inactive (else forward differences).
+        map has them and no state is inactive or more than VARIATIONAL_BREAK_EVEN are
+        (else forward differences).
     """
 
     rtol: float | None = None
@@ -270,6 +271,12 @@ def _scaled_norm(v: np.ndarray, scale: np.ndarray) -> float:
     return float(np.max(np.abs(v / scale)))
 
 
+#: with states known inactive, the variational flow is used only for more active states
+#: than this: a flow costs 2.8 (CoupledRig) to 3.2-3.9 (RigEffects, nominal to backlash)
+#: plain periods at 200 rpm, forward differences one period per active state
+VARIATIONAL_BREAK_EVEN = 4
+
+
 def _newton(pmap: PeriodMap, z: np.ndarray, scale: np.ndarray, opts: SteadyStateOptions, *,
             jacobian: np.ndarray | None = None, inactive: np.ndarray | None = None
             ) -> SolverResult:
@@ -280,10 +287,11 @@ def _newton(pmap: PeriodMap, z: np.ndarray, scale: np.ndarray, opts: SteadyState
     eye = np.eye(n)
     skip = np.zeros(n, bool) if inactive is None else inactive
 
-    # an FMU with variational equations gives the monodromy from one period (about two
-    # plain periods of cost) instead of one period per active state
+    # an FMU with variational equations gives the monodromy from one period (2.8-3.9 plain
+    # periods of cost) instead of one period per active state
     variational = (opts.variational and isinstance(pmap, FmuPeriodMap)
-                   and pmap.has_sensitivities and not skip.any())
+                   and pmap.has_sensitivities
+                   and (not skip.any() or int(np.sum(~skip)) > VARIATIONAL_BREAK_EVEN))
 
     def forward_differences(z0: np.ndarray, p0: np.ndarray) -> np.ndarray:
         if variational:

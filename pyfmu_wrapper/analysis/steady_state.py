@@ -15,8 +15,9 @@ the Jacobian dP/dz at the start, improved by Broyden rank-1 updates after each i
 (free), and recomputed when an iteration fails to halve the residual. The Jacobian is the
 monodromy of the FMU's variational equations where the period map has them and no state is
 inactive or more than VARIATIONAL_BREAK_EVEN are active (one period, about three plain
-periods of cost), else forward differences (one extra period per active state). (Where dry friction makes the linear start poor, e.g.
-sticking phases at 150 rpm, the start Jacobian alone converges only linearly.) When Newton
+periods of cost), else forward differences (one extra period per active state). (Where
+dry friction makes the linear start poor, e.g. sticking phases at 150 rpm, the start
+Jacobian alone converges only linearly.) When Newton
 does not converge, time-stepping continues from its last iterate ("newton->time-stepping").
 
 Method ``"time-stepping"``: integrate period after period.

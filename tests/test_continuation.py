@@ -24,7 +24,6 @@ from pyfmu_wrapper.analysis.continuation import (
 from pyfmu_wrapper.analysis.period_map import (
     Extrema,
     FmuPeriodMap,
-    central_monodromy,
     state_names,
 )
 from pyfmu_wrapper.analysis.steady_state import (
@@ -32,6 +31,7 @@ from pyfmu_wrapper.analysis.steady_state import (
     hermite_extrema,
     steady_state,
 )
+from tests.reference.floquet import central_difference_multipliers
 
 PAPER_INERTANCES = (2.4, 4.2, 5.2, 7.2, 9.3, 12.0)
 INACTIVE = ("inerter_displacement", "inerter_velocity", "flywheel_displacement",
@@ -93,17 +93,8 @@ def test_multipliers_match_central_difference_monodromy():
     r = _ratio(7.2)
     res = continue_frc([215.0, 220.0, 225.0], r)
     pt = res.at(225.0)[0]
-    inst = fmus.Instance("CoupledRig")
-    try:
-        pm = FmuPeriodMap(inst, 225.0, {"cvt_ratio": r, "solver_rtol": 1e-12},
-                          state_names("CoupledRig"))
-        z = np.array([pt.state[s] for s in pm.states])
-        # the orbit of the rtol 1e-8 map is one of the rtol 1e-12 map to ~1e-8
-        np.testing.assert_allclose(pm(z), z, rtol=0, atol=1e-7 * np.max(np.abs(z)))
-        M = central_monodromy(pm, z, np.maximum(np.abs(z), 1e-3 * np.max(np.abs(z))))
-    finally:
-        inst.free()
-    mu = np.linalg.eigvals(M)
+    mu = central_difference_multipliers("CoupledRig", 225.0, {"cvt_ratio": r},
+                                        pt.state).multipliers
     got = np.sort_complex(pt.multipliers)
     want = np.sort_complex(mu)
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-6)

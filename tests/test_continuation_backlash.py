@@ -22,7 +22,6 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from pyfmu_wrapper import fmus
 from pyfmu_wrapper.analysis import frc
 from pyfmu_wrapper.analysis.continuation import (
     STABILITY_TOL,
@@ -32,8 +31,8 @@ from pyfmu_wrapper.analysis.continuation import (
     ContinuationResult,
     continue_frc,
 )
-from pyfmu_wrapper.analysis.period_map import FmuPeriodMap, central_monodromy, state_names
 from pyfmu_wrapper.analysis.steady_state import SteadyStateOptions, steady_state
+from tests.reference.floquet import central_difference_multipliers
 
 BACKLASH = {"backlash_half_gap": 0.003}
 INACTIVE = ("flywheel_displacement", "flywheel_velocity")
@@ -137,22 +136,15 @@ def test_backlash_multipliers_match_central_difference_monodromy(backlash_frc):
     eight states, the pinion's included) against the eigenvalues of a central-difference
     monodromy of the FMU's period map at solver_rtol 1e-12: within 1e-6."""
     pt = backlash_frc.at(200.0)[0]
-    inst = fmus.Instance("RigEffects")
-    try:
-        pm = FmuPeriodMap(inst, 200.0, {"cvt_ratio": R, "solver_rtol": 1e-12, **BACKLASH},
-                          state_names("RigEffects"))
-        z = np.array([pt.state[s] for s in pm.states])
-        np.testing.assert_allclose(pm(z), z, rtol=0, atol=1e-7 * np.max(np.abs(z)))
-        M = central_monodromy(pm, z, np.maximum(np.abs(z), 1e-3 * np.max(np.abs(z))))
-    finally:
-        inst.free()
-    mu = np.linalg.eigvals(M)
+    cd = central_difference_multipliers("RigEffects", 200.0, {"cvt_ratio": R, **BACKLASH},
+                                        pt.state)
+    mu = cd.multipliers
     np.testing.assert_allclose(np.sort_complex(pt.multipliers), np.sort_complex(mu),
                                rtol=0, atol=1e-6)
     assert pt.stable == bool(np.max(np.abs(mu)) < 1 - STABILITY_TOL)
     # the pinion's coordinates enter the monodromy (a column a relaxed state would not have)
-    iq = pm.states.index("inerter_displacement")
-    assert np.max(np.abs(M[:, iq])) > 1e-3
+    iq = cd.states.index("inerter_displacement")
+    assert np.max(np.abs(cd.monodromy[:, iq])) > 1e-3
 
 
 # -- the S-curve near the free rack's resonance (sqrt(k/m): 291 rpm) --------------------

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from pyfmu_wrapper import cosim_kernel, master, relations
-from pyfmu_wrapper.analysis.continuation import continue_frc
+from pyfmu_wrapper.analysis.continuation import continue_frc, continue_parameter
 from pyfmu_wrapper.analysis.period_map import CORE_STATES, CosimPeriodMap
 from pyfmu_wrapper.analysis.steady_state import CosimOptions, steady_state
 
@@ -114,6 +114,22 @@ def test_coupled_jacobian_gives_the_cosim_orbits_and_close_multipliers():
         np.testing.assert_allclose(np.abs(a.multipliers), np.abs(b.multipliers), atol=0.01)
         assert a.stable and b.stable
     assert coupled.evaluations < 0.5 * own.evaluations
+
+
+def test_cosim_continuation_in_the_cvt_ratio_with_either_jacobian():
+    """Continued in the CVT ratio at 210 rpm (I = 6.0-8.4 kg), the CoupledRig Jacobian
+    (ratio sensitivities of its variational flow) and forward differences reach the same
+    co-simulated orbits, which are the point-wise ones at the ends."""
+    ratios = [relations.ratio_for_inertance(i) for i in (6.0, 7.2, 8.4)]
+    got = {jac: continue_parameter("cvt_ratio", ratios, 210.0, ratios[0], path="cosim",
+                                   cosim=CosimOptions(jacobian=jac))
+           for jac in ("coupled", "differences")}
+    assert all(r.complete for r in got.values())
+    np.testing.assert_allclose(got["coupled"].amplitude_m, got["differences"].amplitude_m,
+                               rtol=1e-6, atol=0)
+    for k in (0, 2):
+        st = steady_state(210.0, ratios[k], path="cosim", cosim=CosimOptions())
+        assert abs(got["coupled"].amplitude_m[k] / st.amplitude_m - 1) < 1e-5
 
 
 def test_bad_cosim_jacobian_names_the_field():

@@ -11,12 +11,12 @@ time.process_time of this process, which runs every row serially):
   with the Floquet multipliers at every point; the flow is the period map's own where it has
   sensitivities, else forward differences (``flow`` in the result says which);
 - cosim continuation: the same on the co-simulated MainStructure + TMDCVT pair
-  (Gauss-Seidel, macro step 1e-3 s, the master's native loop; forward-difference flows on
-  the branch of the piecewise-smooth macro-step map), on the same speeds; a requested speed
-  it leaves out (no orbit of the discrete map there within the tolerance) is counted; the
+  (Gauss-Seidel, macro step 1e-3 s, the master's native loop) on the same speeds, the
   Newton Jacobian and multipliers from CoupledRig's variational flow (CosimOptions.jacobian
   "coupled", the default), and in a second row from forward differences of the co-simulated
-  map ("differences");
+  map on the branch of its piecewise-smooth macro-step map ("differences"); a requested
+  speed a row leaves out (no orbit of the discrete map there within the tolerance) is
+  counted;
 - scipy brute force: tests/reference/oracle.py's eqs 12-13, solve_ivp LSODA rtol 1e-8 from
   rest, 250 periods to settle, amplitude from the last period (every 10th speed);
 - scipy shooting: Newton with a forward-difference monodromy (one period per state) on a

@@ -76,7 +76,12 @@ _cache: dict[str, object] = {}
 
 def library_path() -> Path:
     """Where the kernel library of the FMUs in use is (beside them, in <build dir>/host/)."""
-    return fmus.build_dir() / "host" / fmus.build_tools("host").library_name()
+    return fmus.build_tools("host").library_path(fmus.build_dir())
+
+
+def _python_forced() -> bool:
+    """The environment asks for the Python loop (ENV=python)."""
+    return os.environ.get(ENV, "").strip().lower() == "python"
 
 
 def _open() -> ctypes.CDLL | str:
@@ -101,7 +106,7 @@ def _open() -> ctypes.CDLL | str:
 
 def load() -> ctypes.CDLL | None:
     """The kernel library (loaded once per process), or None: see :func:`unavailable_reason`."""
-    if os.environ.get(ENV, "").strip().lower() == "python":
+    if _python_forced():
         return None
     with _lock:
         if "lib" not in _cache:
@@ -112,7 +117,7 @@ def load() -> ctypes.CDLL | None:
 
 def unavailable_reason() -> str | None:
     """Why :func:`load` gives None (None when the kernel is in use)."""
-    if os.environ.get(ENV, "").strip().lower() == "python":
+    if _python_forced():
         return f"{ENV}=python"
     load()
     lib = _cache.get("lib")

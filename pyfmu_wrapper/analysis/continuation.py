@@ -358,16 +358,24 @@ def fmu_family(name: str, identifier: str, speed_rpm: float, cvt_ratio: float | 
             fixed[name] = p
         return FmuPeriodMap(inst, speed, fixed, states)
 
+    real = name in ("speed_rpm", "cvt_ratio", "inertance_kg") or variables[name].type == "Real"
+    return Family(name, make, states, inst.free if own else (lambda: None),
+                  _mover(name, params) if real else None)
+
+
+def _mover(name: str, params: Mapping[str, float] | None
+           ) -> Callable[[PeriodMap, float], None]:
+    """Family.move for maps with ``set_value`` (FmuPeriodMap, CosimPeriodMap): p of the
+    parameter ``name``, an inertance through the CVT ratio that gives it."""
+
     def move(pm: PeriodMap, p: float) -> None:
-        assert isinstance(pm, FmuPeriodMap)
+        assert isinstance(pm, FmuPeriodMap | CosimPeriodMap)
         if name == "inertance_kg":
             pm.set_value("cvt_ratio", relations.ratio_for_inertance(p, params))
         else:
             pm.set_value(name, p)
 
-    real = name in ("speed_rpm", "cvt_ratio", "inertance_kg") or variables[name].type == "Real"
-    return Family(name, make, states, inst.free if own else (lambda: None),
-                  move if real else None)
+    return move
 
 
 def cosim_family(name: str, speed_rpm: float, cvt_ratio: float, pool: Mapping[str, float],
@@ -387,18 +395,10 @@ def cosim_family(name: str, speed_rpm: float, cvt_ratio: float, pool: Mapping[st
             params[name] = p
         return CosimPeriodMap(speed, ratio, params, cosim.h, cosim.scheme)
 
-    def move(pm: PeriodMap, p: float) -> None:
-        assert isinstance(pm, CosimPeriodMap)
-        if name == "inertance_kg":
-            pm.set_value("cvt_ratio", relations.ratio_for_inertance(p, pool))
-        else:
-            pm.set_value(name, p)
-
-    fam = Family(name, make, list(CORE_STATES), move=move)
+    fam = Family(name, make, list(CORE_STATES), move=_mover(name, pool))
     if cosim.jacobian == "coupled" and name != "inertance_kg":
         # CoupledRig: the same equations unsplit, the same states in the same order
-        fam.surrogate = fmu_family(name, "CoupledRig", speed_rpm,
-                                   cvt_ratio, pool)
+        fam.surrogate = fmu_family(name, "CoupledRig", speed_rpm, cvt_ratio, pool)
         if fam.surrogate.states != fam.states:
             raise RuntimeError(f"CoupledRig states {fam.surrogate.states} are not the "
                                f"co-simulated pair's {fam.states}")
@@ -928,15 +928,13 @@ def continue_branch(family: Family, z0: np.ndarray, p0: float, requested: Sequen
         sel = [float(v) for v in sel if float(v) not in given_up]
         return sel[0] if sel else None
 
-    piecewise = c.piecewise
-
     def hop(pt: _Point) -> tuple[_Corrected, bool] | None:
         """Past a switch of a piecewise-smooth map (a co-simulation's discrete choices),
         where the orbit jumps by the map's jump and arclength steps do not land: Newton at
         fixed p a little further on in the direction of travel (a requested value within
         8 locate_tol first), from the last orbit. (orbit, whether p is a requested value),
         or None for a smooth map or when no such hop lands."""
-        if not piecewise:
+        if not c.piecewise:
             return None
         p_pt = p_of(pt)
         way = 1.0 if pt.tangent[-1] >= 0 else -1.0
@@ -987,7 +985,7 @@ def continue_branch(family: Family, z0: np.ndarray, p0: float, requested: Sequen
         if res is None:
             ds *= 0.5
             failures += 1
-            if is_req and piecewise and target is not None:
+            if is_req and c.piecewise and target is not None:
                 # a piecewise-smooth map: a requested value whose landing keeps failing
                 # while the branch approaches it lies in a switch's gap
                 missed[target] = missed.get(target, 0) + 1

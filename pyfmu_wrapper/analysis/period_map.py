@@ -563,8 +563,9 @@ class CosimPeriodMap(PeriodMap):
         self.speed_rpm, self.cvt_ratio = speed_rpm, cvt_ratio
         self.states = list(CORE_STATES)
         self.evaluations = 0
-        # the last period run: its start z and every macro-step point (sample() reuses it)
-        self._last: tuple[np.ndarray, dict] | None = None
+        # the last period run: its start z, every macro-step point (sample() reuses it) and
+        # its CoSimStats.switching
+        self._last: tuple[np.ndarray, dict, int] | None = None
 
     def set_value(self, parameter: str, value: float) -> None:
         """Move the map to another value of ``parameter`` in place (the pair is kept unless a
@@ -629,33 +630,32 @@ class CosimPeriodMap(PeriodMap):
             pair.free()
         return np.array([rec[n][-1] for n in self.states])
 
-    def _run(self, z: np.ndarray) -> dict:
-        """One period from z, every macro-step point recorded (kept for :meth:`sample`)."""
+    def _run(self, z: np.ndarray) -> tuple[np.ndarray, dict, int]:
+        """One period from z: (z, every macro-step point, CoSimStats.switching), kept for
+        :meth:`sample` and :meth:`switching` at the same z."""
         z = np.array(z, dtype=float)
-        if self._last is not None and np.array_equal(self._last[0], z):
-            return self._last[1]
-        self.pair.reset(self.speed_rpm, self.cvt_ratio,
-                        initial_state=dict(zip(self.states, map(float, z), strict=True)))
-        self.evaluations += 1
-        rec = self.pair.run(self.T)
-        rec["switching"] = self.pair.stats.switching
-        self._last = (z, rec)
-        return rec
+        if self._last is None or not np.array_equal(self._last[0], z):
+            self.pair.reset(self.speed_rpm, self.cvt_ratio,
+                            initial_state=dict(zip(self.states, map(float, z), strict=True)))
+            self.evaluations += 1
+            rec = self.pair.run(self.T)
+            self._last = (z, rec, self.pair.stats.switching)
+        return self._last
 
     def switching(self, z: np.ndarray) -> int | None:
         """Which steps of the period from z were refined at a friction reversal or restarted
         the input history (CoSimStats.switching)."""
-        return int(self._run(z)["switching"])
+        return self._run(z)[2]
 
     def __call__(self, z: np.ndarray) -> np.ndarray:
-        rec = self._run(z)
+        rec = self._run(z)[1]
         return np.array([rec[n][-1] for n in self.states])
 
     def sample(self, z: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
         every = max(1, self.steps // max(n, 1))
         while self.steps % every:
             every -= 1
-        rec = self._run(z)
+        rec = self._run(z)[1]
         return (np.asarray(rec["time"][::every]),
                 np.column_stack([rec[s][::every] for s in self.states]))
 

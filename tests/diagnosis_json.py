@@ -4,10 +4,12 @@ from __future__ import annotations
 
 TOP_KEYS = {"noise_floor_rms_log", "gap", "calibration", "candidates", "verdict"}
 VERDICT_KEYS = {"effect", "effects", "confidence", "heldout_rms_log_after", "shrink",
-                "margins"}
+                "heldout_rms_log_all", "transient_readings", "margins"}
+TRANSIENT_KEYS = {"config", "ratio", "speed_rpm", "direction", "heldout_residual_log"}
 MARGIN_KEYS = {"single", "pair", "shape_penalty"}
 CANDIDATE_KEYS = {"effect", "effects", "parameters", "shape", "heldout_rms_log_before",
-                  "heldout_rms_log_after", "shrink", "heldout_elpd", "penalty", "weight"}
+                  "heldout_rms_log_after", "transient_readings", "shrink", "heldout_elpd",
+                  "penalty", "weight"}
 CALIBRATION_KEYS = {"nominal", "fitted", "se"}
 
 
@@ -20,6 +22,8 @@ def assert_documented_keys(js: dict) -> None:
         assert set(entry) == CALIBRATION_KEYS
     assert set(js["verdict"]) == VERDICT_KEYS
     assert set(js["verdict"]["margins"]) == MARGIN_KEYS
+    for t in js["verdict"]["transient_readings"]:
+        assert set(t) == TRANSIENT_KEYS
     for c in js["candidates"]:
         assert set(c) == CANDIDATE_KEYS
         assert c["effect"] == "+".join(c["effects"])

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pyfmu_wrapper.apps.diagnosis import calibration, fitting, selection, weights
+from pyfmu_wrapper.apps.diagnosis import calibration, fitting, observation, selection, weights
 from pyfmu_wrapper.apps.diagnosis.effects import EFFECTS
 
 RATIOS = (None, 0.6, 1.0, 1.4, 1.8)
@@ -144,7 +144,7 @@ def test_heldout_fit_equals_direct_least_squares() -> None:
     z0 = 0.5 * s
     eng = selection.Engine(y, np.full(len(y), SIGMA), groups, J, z0, s)
     fam = selection.none_family(sur)
-    fit = eng.fit(fam)
+    fit = eng.fit_least_squares(fam)
     test = np.array([g == ("tmd", 1.0) for g in groups])
     A = np.vstack([J[~test] / SIGMA, np.diag(1 / s)])
     b = np.concatenate([(y - sur.nominal)[~test] / SIGMA, -z0 / s])
@@ -161,6 +161,35 @@ def test_calibration_shift_stays_in_the_trust_region() -> None:
     s = calibration.prior_sd()
     y = sur.nominal + J @ (10 * s)
     eng = selection.Engine(y, np.full(len(y), SIGMA), groups, J, np.zeros(len(s)), s)
-    fit = eng.fit(selection.none_family(sur))
+    fit = eng.fit_least_squares(selection.none_family(sur))
     assert np.all(np.abs(fit.dz) <= calibration.BOUND_SD * s + 1e-12)
     assert np.any(np.isclose(np.abs(fit.dz), calibration.BOUND_SD * s))
+    robust = eng.fit(selection.none_family(sur))
+    assert np.all(np.abs(robust.dz) <= calibration.BOUND_SD * s + 1e-12)
+
+
+def test_mixture_fit_is_least_squares_on_clean_data_and_ignores_a_transient() -> None:
+    """The observation model's fit (Engine.fit): on data with Gaussian noise only it picks the
+    least-squares configuration with the same shift to 1e-2 of a prior sd; with one reading
+    replaced by a transient (+0.8 in ln A at the top of the resonance) the least-squares
+    calibration shift moves by more than a prior sd, the mixture's by less than 0.05, and the
+    reading is the one read as a transient."""
+    y = _data(11, ratio_offset=0.03)
+    sur, J, groups, ratios, _ = _setup()
+    s = calibration.prior_sd()
+    sigma = np.full(len(y), SIGMA)
+    fam = selection.single_families(sur, y, ratios, THREE)["ratio_offset"][0]
+    eng = selection.Engine(y, sigma, groups, J, np.zeros(len(s)), s)
+    ls, mix = eng.fit_least_squares(fam), eng.fit(fam)
+    assert mix.index == ls.index
+    assert fam.magnitudes[mix.index][0] == pytest.approx(0.03, abs=0.003)
+    assert np.max(np.abs((mix.dz - ls.dz) / s)) < 1e-2
+    assert not np.any(~observation.settled(mix.heldout, sigma))
+    bad = y.copy()
+    k = int(np.argmax(sur.nominal))
+    bad[k] += 0.8
+    eng2 = selection.Engine(bad, sigma, groups, J, np.zeros(len(s)), s)
+    ls2, mix2 = eng2.fit_least_squares(fam), eng2.fit(fam)
+    assert np.max(np.abs((ls2.dz - ls.dz) / s)) > 1.0
+    assert np.max(np.abs((mix2.dz - mix.dz) / s)) < 0.05
+    assert np.flatnonzero(~observation.settled(mix2.heldout, sigma)).tolist() == [k]

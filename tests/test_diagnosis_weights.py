@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pyfmu_wrapper.apps.diagnosis import calibration, data, fitting, report, weights
+from pyfmu_wrapper.apps.diagnosis import calibration, data, fitting, observation, report, weights
 from tests.diagnosis_json import assert_documented_keys
 
 SIG = 0.035
@@ -41,21 +41,55 @@ def test_weights_are_probabilities_ordered_by_heldout_density() -> None:
     assert w.of("a") == w.weight[0]
 
 
+def _mixture_lpd(r: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """The observation model's density written out: (1 - eps) N(r; 0, sigma^2) +
+    eps N(r; 0, tau^2) for the max_transients(n) readings where the transient term adds the
+    most (sorted here), (1 - eps) N(r; 0, sigma^2) for the others."""
+    eps, tau = observation.TRANSIENT_RATE, observation.TRANSIENT_SD
+    settled = (1 - eps) * np.exp(-0.5 * (r / sigma) ** 2) / (sigma * math.sqrt(2 * math.pi))
+    transient = eps * np.exp(-0.5 * (r / tau) ** 2) / (tau * math.sqrt(2 * math.pi))
+    both = settled + transient
+    k = observation.max_transients(len(r))
+    order = sorted(range(len(r)), key=lambda i: -(math.log(both[i]) - math.log(settled[i])))
+    out = np.log(settled)
+    for i in order[:k]:
+        out[i] = math.log(both[i])
+    return out
+
+
 def test_plain_weights_match_the_two_model_logistic_and_one_group_needs_no_bootstrap() -> None:
     """Oracle: for two models the pseudo-BMA weight is 1 / (1 + exp(-d)) with
-    d = sum (r_2^2 - r_1^2) / (2 sigma^2) (the log sigma terms cancel). With a single
-    held-out group every Dirichlet draw is [1], so pseudo-BMA+ equals pseudo-BMA."""
+    d = sum (lpd_1 - lpd_2), lpd the observation model's density. With a single held-out
+    group every Dirichlet draw is [1], so pseudo-BMA+ equals pseudo-BMA."""
     rng = np.random.default_rng(2)
     n = 40
     sigma = SIG * (1.0 + rng.uniform(0, 1, n))
     r1 = 1.0 * sigma * rng.standard_normal(n)
     r2 = 1.05 * sigma * rng.standard_normal(n)
-    d = float(np.sum((r2 ** 2 - r1 ** 2) / (2 * sigma ** 2)))
+    r2[3] = 0.8                                     # a transient reading under model two
+    d = float(np.sum(_mixture_lpd(r1, sigma) - _mixture_lpd(r2, sigma)))
     w = weights.pseudo_bma_plus(["one", "two"], np.vstack([r1, r2]), sigma, ["g"] * n)
-    assert w.weight_plain[0] == pytest.approx(1.0 / (1.0 + math.exp(-d)), rel=1e-12)
+    assert w.weight_plain[0] == pytest.approx(1.0 / (1.0 + math.exp(-d)), rel=1e-10)
     assert w.weight == pytest.approx(w.weight_plain, rel=1e-12)
-    lpd = -0.5 * (r1 / sigma) ** 2 - np.log(sigma) - 0.5 * math.log(2 * math.pi)
-    assert w.elpd[0] == pytest.approx(float(lpd.sum()), rel=1e-12)
+    assert w.elpd[0] == pytest.approx(float(_mixture_lpd(r1, sigma).sum()), rel=1e-12)
+    # the transient costs model two a bounded amount, not the Gaussian 0.5 (r / sigma)^2
+    gauss = -0.5 * (0.8 / sigma[3]) ** 2 - math.log(sigma[3]) - 0.5 * math.log(2 * math.pi)
+    assert _mixture_lpd(r2, sigma)[3] > gauss + 50
+
+
+def test_the_transient_share_is_capped_at_the_prior_quantile() -> None:
+    """Twenty readings 1.0 off in ln A among 60 at the noise: only max_transients(60) of them
+    get the transient density; the others keep the settled density, so a model that misses
+    broadly is not excused."""
+    n = 60
+    sigma = np.full(n, SIG)
+    r = SIG * np.random.default_rng(4).standard_normal(n)
+    r[:20] = 1.0
+    k = observation.max_transients(n)
+    assert 1 <= k < 20
+    p = observation.settled_probability(r, sigma)
+    assert np.sum(p < 0.5) == k and np.all(p[20:] > 0.99)
+    assert observation.log_density(r, sigma) == pytest.approx(_mixture_lpd(r, sigma), rel=1e-12)
 
 
 def test_a_much_better_candidate_takes_the_weight_and_equal_ones_share_it() -> None:

@@ -6,16 +6,21 @@ log-normal prior around its nominal value, z_j = ln(theta_j / theta_j0) ~ N(0, s
 s_j from the kind of measurement (PRIORS, docs/diagnosis.md "Calibration"). The maximum a
 posteriori (MAP) parameters minimise
 
-    sum_i ((y_i - f_i(z)) / sigma_i)^2 + sum_j (z_j / s_j)^2,     y_i = ln A_i (data),
+    -2 sum_i ln p(y_i - f_i(z)) + sum_j (z_j / s_j)^2,     y_i = ln A_i (data),
+
+with p the observation model (observation.py: Gaussian noise sigma_i for a settled reading,
+a small share of wide transient readings; the chi-square sum_i ((y_i - f_i) / sigma_i)^2 where
+every reading is settled),
 
 f_i(z) the FMU's steady state (ln amplitude) at the data point with the parameters exp(z)
 theta_0. Gauss-Newton in the chord form: the residual is the FMU's, the Jacobian
 d f_i / d z_j that of the describing-function linear model (pyfmu_wrapper.relations,
 linear_steady_state(describing_function=True); eq 14 exact for no_tmd), which costs no
 simulation. Each iteration is one batch of FMU steady states warm-started from the
-previous orbits. The candidates are then fitted on top of the calibrated nominal (their
-surrogates are built at the MAP parameters) with the calibration re-adjusted jointly and
-linearly (selection.py), the prior still centred on the nominal values.
+previous orbits, each step weighted least squares with the weights of the readings' settled
+probabilities at the current orbits. The candidates are then fitted on top of the
+calibrated nominal (their surrogates are built at the MAP parameters) with the calibration
+re-adjusted jointly and linearly (selection.py), the prior still centred on the nominal values.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import observation
 from .data import Dataset
 from .fitting import linear_log_amplitude, run_tasks
 
@@ -196,8 +202,15 @@ def map_step(y: np.ndarray, sigma: np.ndarray, f: np.ndarray, J: np.ndarray, z: 
 
 def objective(y: np.ndarray, sigma: np.ndarray, f: np.ndarray, z: np.ndarray,
               s: np.ndarray) -> float:
-    """The MAP objective (chi-square + prior)."""
-    return float(np.sum(((y - f) / sigma) ** 2) + np.sum((z / s) ** 2))
+    """The MAP objective: -2 ln p(data) under the observation model (observation.py; the
+    chi-square where every reading is settled, up to a constant) + the prior's."""
+    return float(-2.0 * np.sum(observation.log_density(y - f, sigma)) + np.sum((z / s) ** 2))
+
+
+def _reweighted(y: np.ndarray, sigma: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """sigma_i / sqrt(w_i), w_i the posterior probability that reading i is settled at the
+    model f: the Gauss-Newton step of the mixture objective as weighted least squares."""
+    return sigma / np.sqrt(np.maximum(observation.settled_probability(y - f, sigma), 1e-12))
 
 
 def calibrate(ds: Dataset, nominal_params: Mapping[str, float], nominal_log: np.ndarray,
@@ -213,7 +226,7 @@ def calibrate(ds: Dataset, nominal_params: Mapping[str, float], nominal_log: np.
     J = jacobian(ds, nominal_params, z)
     sims, it = 0, 0
     for _ in range(MAX_ITERATIONS):
-        z_new, _ = map_step(y, sigma, f, J, z, s)
+        z_new, _ = map_step(y, _reweighted(y, sigma, f), f, J, z, s)
         if np.max(np.abs(z_new - z) / s) < STEP_TOL:
             break
         for _ in range(2):
@@ -229,6 +242,6 @@ def calibrate(ds: Dataset, nominal_params: Mapping[str, float], nominal_log: np.
         z, f, init, best = z_new, f_new, init_new, obj
         it += 1
         J = jacobian(ds, nominal_params, z)
-    _, cov = map_step(y, sigma, f, J, z, s)
+    _, cov = map_step(y, _reweighted(y, sigma, f), f, J, z, s)
     return Calibration(dict(nominal_params), z, np.sqrt(np.diag(cov)),
                        scaled(nominal_params, z), f, init, J, it, sims)

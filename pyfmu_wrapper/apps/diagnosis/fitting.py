@@ -167,6 +167,17 @@ class Surrogates:
         for key in self.keys():
             self.table_of(key)[...] += delta[None]
 
+    def merge(self, other: Surrogates) -> None:
+        """Take the tables of ``other`` (other effects, on the same nominal ln A) and add its
+        counters."""
+        if not np.allclose(other.nominal, self.nominal, rtol=0.0, atol=1e-9):
+            raise ValueError("merge: the surrogates have different nominal ln A")
+        self.tables.update(other.tables)
+        self.shape_tables.update(other.shape_tables)
+        self.simulations += other.simulations
+        self.failed += other.failed
+        self.branch_switches += other.branch_switches
+
     def keys(self) -> list[tuple[str, int]]:
         """(effect, variant) of every table: variant 0 the effect's base law, j > 0 its
         shape j - 1 at the alt value."""
@@ -244,16 +255,19 @@ def _nominal_params(ds: Dataset) -> dict:
 
 def build_surrogates(ds: Dataset, effects: Sequence[str] = tuple(EFFECTS), client=None,
                      progress: bool | None = False,
-                     nominal: tuple[np.ndarray, dict[int, dict]] | None = None
-                     ) -> Surrogates:
+                     nominal: tuple[np.ndarray, dict[int, dict]] | None = None,
+                     overrides: Mapping[str, float] | None = None) -> Surrogates:
     """Nominal and per-effect grid predictions at the dataset's (commanded) speeds.
 
     Every effect's table over its grid, and one more per shape parameter at its alternative
     value (effects.Shape); nominal: the nominal model's ln A at every point and the TMD
-    orbits (index -> initial state) when already computed (calibration.evaluate)."""
+    orbits (index -> initial state) when already computed (calibration.evaluate);
+    overrides: the FMU parameters the tables are computed at (default the dataset's
+    sidecar; calibration.overrides for the calibrated nominal, with ``nominal`` its ln A and
+    orbits)."""
     pts = ds.points
     N = len(pts)
-    over = dict(ds.params)
+    over = dict(ds.params) if overrides is None else dict(overrides)
     pnom = _nominal_params(ds)
     tmd_idx = [i for i, p in enumerate(pts) if p.config == "tmd"]
     no_idx = [i for i, p in enumerate(pts) if p.config == "no_tmd"]

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ...outputs import json_text
-from . import calibration, fitting, selection, weights
+from . import calibration, fitting, observation, selection, weights
 from .data import Dataset, read_dataset
 from .effects import EFFECTS
 
@@ -71,11 +71,19 @@ def diagnose(ds: Dataset, client=None, progress: bool | None = False,
     resid = y - nominal_log
     noise = fitting.estimate_noise(ds, resid)
     cal = calibration.calibrate(ds, pnom, nominal_log, init, noise.sigma, client, progress)
-    # the effects' changes of ln A at the nominal parameters, added to the calibrated nominal
-    # (docs/diagnosis.md, "Calibration": why not at the calibrated parameters)
-    sur = fitting.build_surrogates(ds, effects, client=client, progress=progress,
+    # the smooth effects' changes of ln A at the nominal parameters, added to the calibrated
+    # nominal; the effects with coexisting orbits at the calibrated parameters, where their
+    # folds lie (docs/diagnosis.md, "Calibration")
+    at_cal = tuple(e for e in effects if EFFECTS[e].branch_jumps)
+    smooth = tuple(e for e in effects if e not in at_cal)
+    sur = fitting.build_surrogates(ds, smooth, client=client, progress=progress,
                                    nominal=(nominal_log, init))
     sur.shift(cal.log_amplitude - nominal_log)
+    if at_cal:
+        folds = fitting.build_surrogates(ds, at_cal, client=client, progress=progress,
+                                         nominal=(cal.log_amplitude, cal.init),
+                                         overrides=calibration.overrides(ds, cal.params))
+        sur.merge(folds)
     sur.simulations += len(init) + cal.simulations
     return decide(ds, resid, noise, cal, sur, effects, pairs, t0)
 
@@ -93,10 +101,13 @@ def decide(ds: Dataset, resid: np.ndarray, noise: fitting.NoiseModel,
                            calibration.prior_sd())
     sel = selection.select(eng, sur, y, ratios, effects, pairs=pairs)
     models = sel.models()
-    floor = noise.floor_rms_log
     named = sel.named
-    after = _rms(named.heldout)
-    if after > fitting.EXPLAINED_FACTOR * floor:
+    keep = observation.settled(named.heldout, noise.sigma)
+    transients = int(np.sum(~keep))
+    # the held-out RMS over the readings the named model reads as settled, against the
+    # noise of those readings (observation.py)
+    after = _rms(named.heldout[keep])
+    if after > fitting.EXPLAINED_FACTOR * _rms(noise.sigma[keep]):
         verdict = "unexplained"
     elif named.family.name == "none":
         verdict = "none"
@@ -107,8 +118,9 @@ def decide(ds: Dataset, resid: np.ndarray, noise: fitting.NoiseModel,
     held = np.vstack([m.heldout for m in models])
     w = weights.pseudo_bma_plus([m.family.name for m in models], held, noise.sigma, groups,
                                 penalty=[m.penalty for m in models])
-    p_unexplained = weights.unexplained_probability(held, noise.sigma,
-                                                    fitting.EXPLAINED_FACTOR, groups)
+    p_unexplained = weights.unexplained_probability(
+        held, noise.sigma, fitting.EXPLAINED_FACTOR, groups,
+        keep=observation.settled(held, noise.sigma[None]))
     conf = weights.verdict_confidence("unexplained" if verdict == "unexplained"
                                       else named.family.name, w, p_unexplained)
     rms_before = _rms(resid)
@@ -116,6 +128,7 @@ def decide(ds: Dataset, resid: np.ndarray, noise: fitting.NoiseModel,
             "dataset": ds, "surrogates": sur, "noise": noise, "residual": resid,
             "calibration": cal, "selection": sel, "models": models, "named": named,
             "regions": _regions(ds, resid), "verdict": verdict, "after": after,
+            "after_all": _rms(named.heldout), "transients": transients,
             "shrink": 1.0 - after / rms_before if rms_before > 0 else 0.0,
             "rms_before": rms_before,
             "seconds": 0.0 if t0 is None else time.perf_counter() - t0}
@@ -148,12 +161,14 @@ def to_json(res: dict) -> dict:
     for m in res["models"]:
         if m.family.name == weights.NOMINAL:
             continue
-        after = _rms(m.heldout)
+        keep = observation.settled(m.heldout, res["noise"].sigma)
+        after = _rms(m.heldout[keep])
         cands.append({"effect": m.family.name, "effects": list(m.family.effects),
                       "parameters": _parameters(m),
                       "shape": dict(m.shape),
                       "heldout_rms_log_before": before,
                       "heldout_rms_log_after": after,
+                      "transient_readings": int(np.sum(~keep)),
                       "shrink": 1.0 - after / before if before > 0 else 0.0,
                       "heldout_elpd": m.elpd, "penalty": m.penalty,
                       "weight": w.of(m.family.name)})
@@ -168,9 +183,22 @@ def to_json(res: dict) -> dict:
             "verdict": {"effect": res["verdict"], "effects": list(conf.effects),
                         "confidence": conf.confidence,
                         "heldout_rms_log_after": res["after"], "shrink": res["shrink"],
+                        "heldout_rms_log_all": res["after_all"],
+                        "transient_readings": _transients(res),
                         "margins": {"single": mg.single,
                                     "pair": mg.pair if math.isfinite(mg.pair) else None,
                                     "shape_penalty": mg.shape_penalty}}}
+
+
+def _transients(res: dict) -> list[dict]:
+    """The readings the named model reads as transients (observation.py), with their
+    held-out residuals."""
+    named = res["named"]
+    keep = observation.settled(named.heldout, res["noise"].sigma)
+    return [{"config": q.config, "ratio": q.ratio, "speed_rpm": q.speed_rpm,
+             "direction": q.direction, "heldout_residual_log": float(r)}
+            for q, r, k in zip(res["dataset"].points, named.heldout, keep, strict=True)
+            if not k]
 
 
 def _label(s: tuple, params: dict | None = None) -> str:
@@ -307,6 +335,15 @@ def _markdown(res: dict, js: dict) -> str:
         L.append(f"{what} — held-out RMS log residual {js['gap']['rms_log']:.4f} -> "
                  f"{v['heldout_rms_log_after']:.4f} (noise floor {floor:.4f}), shrink "
                  f"{v['shrink']:.0%}; fitted {_parameter_text(c)}.")
+    tr = v["transient_readings"]
+    if tr:
+        listed = "; ".join(f"{_label((t['config'], t['ratio']))} at {t['speed_rpm']:g} rpm "
+                           f"({t['heldout_residual_log']:+.2f})" for t in tr)
+        L += ["", f"Read as transients (observation model, docs/diagnosis.md; at most "
+              f"{observation.max_transients(len(res['dataset'].points))} of "
+              f"{len(res['dataset'].points)} allowed), left out of the held-out RMS: "
+              f"{len(tr)} reading{'s' if len(tr) > 1 else ''}, {listed}. Held-out RMS over "
+              f"all readings: {v['heldout_rms_log_all']:.4f}."]
     L += ["", f"Calibration (nominal parameters, MAP with the priors of docs/diagnosis.md; "
           f"moved = more than {calibration.MOVED_SE:g} standard errors): {cal_text}."]
     L += ["", _confidence_text(res, js)]

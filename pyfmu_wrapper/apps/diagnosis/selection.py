@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
+from . import observation
 from .calibration import BOUND_SD
 from .effects import EFFECTS, LEVELS, RATIO_BIAS_LEVELS, fine_grid
 from .fitting import Surrogates
@@ -97,7 +98,8 @@ class FamilyFit:
         """Jackknife standard error of the magnitudes over the folds."""
         m = self.family.magnitudes[self.fold_index]
         n = len(m)
-        return np.sqrt((n - 1) / n * np.sum((m - m.mean(axis=0)) ** 2, axis=0))
+        se = np.sqrt((n - 1) / n * np.sum((m - m.mean(axis=0)) ** 2, axis=0))
+        return np.where(np.ptp(m, axis=0) > 0, se, 0.0)    # equal folds: exactly 0
 
 
 class Engine:
@@ -192,7 +194,55 @@ class Engine:
         pays for it."""
         return 0.5 * np.sum(self.lam * (self.z_cal + dz) ** 2, axis=-1)
 
+    def _solve_mixture(self, pred: np.ndarray, k: int) -> tuple[int, np.ndarray]:
+        """Best configuration and calibration shift (P,) on training mask k for the data
+        under the observation model's settled-or-transient mixture (observation.py): per
+        configuration the MAP shift by iteratively reweighted least squares (weights: the
+        posterior probability that a reading is settled; IRLS_ITERATIONS passes from least
+        squares, each shift clipped to the trust region), then the configuration of the
+        least mixture objective -ln p(training residuals) + the calibration prior."""
+        m = self.masks[k]
+        s = self.sigma[m]
+        A = self.J[m] / s[:, None]                                 # (Nm, P)
+        best_obj, best_c, best_dz = math.inf, 0, np.zeros(A.shape[1])
+        step = max(1, BLOCK // max(1, m.sum() * A.shape[1] * A.shape[1]))
+        for c0 in range(0, len(pred), step):
+            R0 = (self.y[m][None] - pred[c0:c0 + step, m]) / s[None]      # (c, Nm)
+            W = np.ones_like(R0)
+            for _ in range(observation.IRLS_ITERATIONS):
+                WA = W[:, :, None] * A[None]                               # (c, Nm, P)
+                H = np.einsum("cnp,nq->cpq", WA, A) + np.diag(self.lam)[None]
+                g = np.einsum("cnp,cn->cp", WA, R0) - self.lz[None]
+                dz = np.clip(np.linalg.solve(H, g[..., None])[..., 0], self.lo, self.hi)
+                r = (R0 - dz @ A.T) * s[None]
+                W = observation.settled_probability(r, s[None])
+            obj = (-np.sum(observation.log_density(r, s[None]), axis=1)
+                   + 0.5 * np.sum(self.lam * (self.z_cal + dz) ** 2, axis=1))
+            c = int(np.argmin(obj))
+            if obj[c] < best_obj:
+                best_obj, best_c, best_dz = float(obj[c]), c0 + c, dz[c]
+        return best_c, best_dz
+
     def fit(self, fam: Family) -> FamilyFit:
+        """The family's held-out fits on the data under the observation model (each fold and
+        the full data by _solve_mixture)."""
+        N = len(self.y)
+        held = np.empty(N)
+        folds = []
+        for k in range(self.n_groups):
+            c, dz = self._solve_mixture(fam.pred, k)
+            test = ~self.masks[k]
+            held[test] = self.y[test] - fam.pred[c, test] - self.J[test] @ dz
+            folds.append(c)
+        c, dz = self._solve_mixture(fam.pred, self.n_groups)
+        fitted = fam.pred[c] + self.J @ dz
+        cost = float(self.calibration_cost(dz))
+        return FamilyFit(fam, c, dz, fitted, held, folds, float(self.elpd(held[None])[0]),
+                         cost, cost)
+
+    def fit_least_squares(self, fam: Family) -> FamilyFit:
+        """The family's held-out fits by least squares (the Gaussian noise model alone, as
+        the margin replicates are fitted)."""
         held, folds, best, dz, fitted = self.fit_many(fam, self.y[None])
         cost = float(self.calibration_cost(dz[0]))
         return FamilyFit(fam, int(best[0]), dz[0], fitted[0], held[0],

@@ -3,10 +3,12 @@ Gelman 2018, "Using stacking to average Bayesian predictive distributions", Sec 
 
 Every model k (the nominal model and each candidate effect with its magnitude fitted without
 the held-out unit) predicts each point's ln A; the noise model (fitting.NoiseModel) makes
-that prediction Gaussian with the point's sigma_i, so the held-out log predictive density of
-point i is
+that prediction Gaussian with the point's sigma_i, and the observation model
+(observation.py) admits a small share of transient readings, so the held-out log predictive
+density of point i is
 
-    lpd_ki = -r_ki^2 / (2 sigma_i^2) - ln sigma_i - ln(2 pi) / 2,    r_ki = y_i - prediction.
+    lpd_ki = ln((1 - eps) N(r_ki; 0, sigma_i^2) + eps N(r_ki; 0, TRANSIENT_SD^2)),
+    r_ki = y_i - prediction.
 
 The unit held out together is half a setting (selection.cv_groups), so the densities are summed
 per held-out unit g, elpd_kg = sum_{i in g} lpd_ki, and the Bayesian bootstrap resamples
@@ -26,6 +28,8 @@ from collections.abc import Hashable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
+from . import observation
 
 #: Bayesian-bootstrap draws and their seed (fixed: the weights are deterministic)
 BOOTSTRAP_DRAWS = 4000
@@ -80,9 +84,9 @@ def dirichlet_draws(n_groups: int, draws: int = BOOTSTRAP_DRAWS,
 
 
 def pointwise_lpd(residuals: np.ndarray, sigma: np.ndarray) -> np.ndarray:
-    """Gaussian log predictive density (models, points) of held-out residuals in ln A."""
-    z = residuals / sigma
-    return -0.5 * z ** 2 - np.log(sigma) - 0.5 * math.log(2.0 * math.pi)
+    """Log predictive density (models, points) of held-out residuals in ln A: the
+    observation model's settled-or-transient mixture (observation.log_density)."""
+    return observation.log_density(residuals, sigma)
 
 
 def _softmax(x: np.ndarray) -> np.ndarray:
@@ -121,28 +125,33 @@ def pseudo_bma_plus(names: Sequence[str], residuals: np.ndarray, sigma: np.ndarr
 
 def unexplained_probability(residuals: np.ndarray, sigma: np.ndarray, factor: float,
                             groups: Sequence[Hashable] | None = None,
-                            draws: int = BOOTSTRAP_DRAWS, seed: int = BOOTSTRAP_SEED
-                            ) -> float:
+                            draws: int = BOOTSTRAP_DRAWS, seed: int = BOOTSTRAP_SEED,
+                            keep: np.ndarray | None = None) -> float:
     """Bayesian-bootstrap probability that no candidate (rows of ``residuals``) brings the
     held-out RMS log residual within ``factor`` x the noise floor (the verdict's rule for
     `unexplained`): the fraction of draws alpha^b (Dirichlet over the groups, the same draws
     as the weights) in which, for every candidate k,
-    sum_g alpha_g SS_kg > factor^2 sum_g alpha_g S2_g, with SS_kg the candidate's squared
-    held-out residuals and S2_g the squared sigma_i summed over group g. At alpha_g = 1/G the
-    inequality is the verdict's own (RMS_k > factor * floor)."""
+    sum_g alpha_g SS_kg > factor^2 sum_g alpha_g S2_kg, with SS_kg the candidate's squared
+    held-out residuals and S2_kg the squared sigma_i summed over group g. At alpha_g = 1/G the
+    inequality is the verdict's own (RMS_k > factor * floor). ``keep`` (models, points): the
+    readings each candidate reads as settled, the only ones its sums take (observation.py;
+    None: all)."""
     r = np.asarray(residuals, float)
     s = np.asarray(sigma, float)
     _check(r, s)
     if not (factor > 0 and math.isfinite(factor)):
         raise ValueError(f"factor: need a finite value > 0, got {factor}")
+    kp = np.ones(r.shape, bool) if keep is None else np.asarray(keep, bool)
+    if kp.shape != r.shape:
+        raise ValueError(f"keep: need shape {r.shape}, got {kp.shape}")
     g = _groups(groups, r.shape[1])
     n_g = int(g.max()) + 1
     ss = np.zeros((r.shape[0], n_g))
-    np.add.at(ss, (slice(None), g), r ** 2)
-    s2 = np.zeros(n_g)
-    np.add.at(s2, g, s ** 2)
+    np.add.at(ss, (slice(None), g), np.where(kp, r ** 2, 0.0))
+    s2 = np.zeros((r.shape[0], n_g))
+    np.add.at(s2, (slice(None), g), np.where(kp, s[None] ** 2, 0.0))
     alpha = dirichlet_draws(n_g, draws, seed)                       # (B, G)
-    above = alpha @ ss.T > factor ** 2 * (alpha @ s2)[:, None]      # (B, K)
+    above = alpha @ ss.T > factor ** 2 * (alpha @ s2.T)             # (B, K)
     return float(np.mean(np.all(above, axis=1)))
 
 

@@ -18,8 +18,9 @@ SIGMA = 0.015
 
 def _setup() -> tuple[fitting.Surrogates, np.ndarray, list, np.ndarray, np.ndarray]:
     """Nominal ln A, per-effect tables linear in the magnitude with an effect-specific
-    signature (smooth in speed, differing between the settings), the belt's shape table
-    (belt_ratio_exponent 0), and a smooth calibration Jacobian."""
+    signature (smooth in speed, differing between the settings), the belt's shape tables
+    (belt_ratio_exponent 0 and 1, belt_damping_ratio at its alt value), and a smooth
+    calibration Jacobian."""
     pts = [(r, s) for r in RATIOS for s in SPEEDS]
     n = len(pts)
     x = np.array([(s - 200.0) / 40.0 for _, s in pts])
@@ -35,8 +36,12 @@ def _setup() -> tuple[fitting.Surrogates, np.ndarray, list, np.ndarray, np.ndarr
         scale = grid / np.max(np.abs(grid))
         sur.tables[name] = nominal[None] + 0.2 * scale[:, None] * sig[name][None]
     belt = np.array(EFFECTS["belt_elasticity"].grid) / max(EFFECTS["belt_elasticity"].grid)
-    sur.shape_tables["belt_elasticity"] = [
-        sur.tables["belt_elasticity"] + 0.2 * belt[:, None] * (np.cos(5 * x) * rr)[None]]
+    # effects.Effect.variants order: exponent at alt, damping at alt, exponent at t = 1/2
+    # (half way: the quadratic interpolant in t is then the linear one)
+    alpha = 0.2 * belt[:, None] * (np.cos(5 * x) * rr)[None]
+    damping = 0.1 * belt[:, None] * (np.exp(-9 * x ** 2) * rr)[None]
+    base = sur.tables["belt_elasticity"]
+    sur.shape_tables["belt_elasticity"] = [base + alpha, base + damping, base + 0.5 * alpha]
     J = np.column_stack([np.ones(n), x, x ** 2, rr, rr * x, np.exp(-x ** 2),
                          np.sin(x), rr ** 2, np.cos(x) * rr, x ** 3]) * 0.3
     groups = [("no_tmd", None) if r is None else ("tmd", r) for r, _ in pts]

@@ -18,12 +18,15 @@ OMEGA_REF = 25.0
 class Shape:
     """A shape parameter of an effect's law (a RigEffects parameter): ``base`` is its value in
     the single-parameter law, ``alt`` the value of the second surrogate table. The fitted
-    shape is base + t (alt - base) with t in LEVELS, the model's ln A interpolated linearly
-    in t between the two tables (docs/diagnosis.md, "Effect families")."""
+    shape is base + t (alt - base) with t in LEVELS, the model's ln A interpolated in t
+    between the tables: linearly between base and alt, or (``mid_table``, a law whose ln A
+    bends in t) quadratically through a third table at t = 1/2 (docs/diagnosis.md, "Effect
+    families")."""
 
     parameter: str
     base: float
     alt: float
+    mid_table: bool = False
 
     def value(self, t: float) -> float:
         return self.base + t * (self.alt - self.base)
@@ -61,10 +64,28 @@ class Effect:
     branch_jumps: bool = False
     shapes: tuple[Shape, ...] = ()
 
+    def variants(self) -> list[dict[str, float]]:
+        """The FMU parameters of every surrogate table beyond the magnitude: {} for the base
+        law, then one per shape at its alt value, then one per shape with a mid table at
+        t = 1/2 (Surrogates.shape_tables in this order)."""
+        return [{}, *({sh.parameter: sh.alt} for sh in self.shapes),
+                *({sh.parameter: sh.value(0.5)} for sh in self.shapes if sh.mid_table)]
+
+    def mid_variant(self, j: int) -> int | None:
+        """The table variant (as in variants) of shape j's mid table, None without one."""
+        if not self.shapes[j].mid_table:
+            return None
+        return 1 + len(self.shapes) + sum(sh.mid_table for sh in self.shapes[:j])
+
 
 def _belt_fmu(phi: float) -> dict[str, float]:
     return {"belt_mode_frequency": OMEGA_REF / math.sqrt(phi) if phi > 0 else 0.0}
 
+
+#: belt damping ratio of the belt family's second table: the damping of a rubber or
+#: polymer belt span, ~0.02-0.2 of critical (a damping ratio of the belt mode; its loss
+#: below the mode grows linearly with it, so a linear interpolant in it suffices)
+BELT_DAMPING_ALT = 0.2
 
 #: contact of the backlash candidate (the FMU's defaults are 1e5 N/m, 0.3 mm): stiffer and
 #: sharper, so that the engaged teeth are nearer rigid (a soft contact is itself a series
@@ -90,7 +111,8 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
            _belt_fmu, lambda phi: OMEGA_REF / math.sqrt(phi) if phi > 0 else math.inf,
            description="torsional belt spring between drive shaft and driven shaft + "
                        "flywheel; fitted as flexibility phi = (25 rad/s / omega_b)^2",
-           shapes=(Shape("belt_ratio_exponent", 2.0, 0.0),)),
+           shapes=(Shape("belt_ratio_exponent", 2.0, 0.0, mid_table=True),
+                   Shape("belt_damping_ratio", 0.0, BELT_DAMPING_ALT))),
     Effect("support_friction", "support_friction_force", "N", (0.0, 3.0, 8.0, 16.0, 28.0),
            lambda f: {"support_friction_force": f}, lambda f: f, affects_no_tmd=True,
            description="dry friction F_s (2/pi) atan(v / v_s) in the main mass's bearings"),

@@ -157,7 +157,7 @@ class Surrogates:
     simulations: int = 0
     failed: int = 0
     branch_switches: int = 0
-    #: per effect, one table per shape (effects.Effect.shapes) at the shape's alt value
+    #: per effect, the tables of its shapes (effects.Effect.variants after the base law)
     shape_tables: dict[str, list[np.ndarray]] = field(default_factory=dict)
 
     def shift(self, delta: np.ndarray) -> None:
@@ -289,7 +289,7 @@ def build_surrogates(ds: Dataset, effects: Sequence[str] = tuple(EFFECTS), clien
     tasks, where = [], []
     for name in effects:
         eff = EFFECTS[name]
-        variants = [{}, *({sh.parameter: sh.alt} for sh in eff.shapes)]
+        variants = eff.variants()
         for v, extra in enumerate(variants):
             key = (name, v)
             table = np.tile(nominal_log, (len(eff.grid), 1))

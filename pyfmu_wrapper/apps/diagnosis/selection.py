@@ -22,8 +22,9 @@ are calibrated on simulated data with the data's noise at little cost.
 
 from __future__ import annotations
 
+import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -324,19 +325,45 @@ def single_families(sur: Surrogates, y: np.ndarray, ratios: np.ndarray,
             d, m, shp = _ratio_with_bias(sur, ratios, mags)
             fams.append(Family(name, (name,), sur.nominal[None] + d, m[:, None], shp, 1))
         elif eff.shapes and name in sur.shape_tables:
-            alts = [_effect_delta(sur, name, y, mags, j + 1) - base_delta
-                    for j in range(len(eff.shapes))]
-            rows, conf, shp = [], [], []
-            for ts in np.array(np.meshgrid(*[LEVELS] * len(eff.shapes),
-                                           indexing="ij")).reshape(len(eff.shapes), -1).T:
-                d = base_delta + sum(t * a for t, a in zip(ts, alts, strict=True))
-                rows.append(d)
-                conf.append(mags)
-                shp += [{sh.parameter: sh.value(t) for sh, t in zip(eff.shapes, ts,
-                                                                     strict=True)}] * len(mags)
-            fams.append(Family(name, (name,), sur.nominal[None] + np.vstack(rows),
-                               np.concatenate(conf)[:, None], shp, len(eff.shapes)))
+            fams += _shaped_families(sur, y, name, mags, base_delta, base_shape)
         out[name] = fams
+    return out
+
+
+def _shape_delta(sur: Surrogates, y: np.ndarray, name: str, mags: np.ndarray,
+                 base_delta: np.ndarray, j: int) -> Callable[[float], np.ndarray]:
+    """The change of ln A over the base law that shape j makes at level t (len(mags), N):
+    linear in t to its alt table, or quadratic through its mid table (effects.Shape)."""
+    eff = EFFECTS[name]
+    alt = _effect_delta(sur, name, y, mags, j + 1) - base_delta
+    mv = eff.mid_variant(j)
+    if mv is None:
+        return lambda t: t * alt
+    mid = _effect_delta(sur, name, y, mags, mv) - base_delta
+    return lambda t: t * (2.0 * t - 1.0) * alt + 4.0 * t * (1.0 - t) * mid
+
+
+def _shaped_families(sur: Surrogates, y: np.ndarray, name: str, mags: np.ndarray,
+                     base_delta: np.ndarray, base_shape: dict[str, float]) -> list[Family]:
+    """One family per non-empty subset of the effect's shapes: those shapes on LEVELS (the
+    others at their base values), the magnitude on ``mags``; the shapes' changes add in
+    ln A."""
+    eff = EFFECTS[name]
+    deltas = [_shape_delta(sur, y, name, mags, base_delta, j) for j in range(len(eff.shapes))]
+    out = []
+    for k in range(1, len(eff.shapes) + 1):
+        for subset in itertools.combinations(range(len(eff.shapes)), k):
+            rows, conf, shp = [], [], []
+            for ts in itertools.product(LEVELS, repeat=k):
+                rows.append(base_delta + sum(deltas[j](t) for j, t in
+                                             zip(subset, ts, strict=True)))
+                conf.append(mags)
+                shape = dict(base_shape)
+                shape.update({eff.shapes[j].parameter: eff.shapes[j].value(t)
+                              for j, t in zip(subset, ts, strict=True)})
+                shp += [shape] * len(mags)
+            out.append(Family(name, (name,), sur.nominal[None] + np.vstack(rows),
+                              np.concatenate(conf)[:, None], shp, k))
     return out
 
 
@@ -393,11 +420,12 @@ def calibrate_single_margins(eng: Engine, none_fit: FamilyFit,
     Y = eng.replicates(none_fit.fitted)
     e_none = eng.replicate_elpd(none_fit.family, Y)
     base = {n: eng.replicate_elpd(f[0], Y) for n, f in singles.items()}
-    rich = {n: eng.replicate_elpd(f[1], Y) for n, f in singles.items() if len(f) > 1}
-    gains = [(rich[n] - base[n]) / singles[n][1].n_shapes for n in rich]
+    rich = {n: [(eng.replicate_elpd(g, Y), g.n_shapes) for g in f[1:]]
+            for n, f in singles.items() if len(f) > 1}
+    gains = [(e - base[n]) / k for n, fl in rich.items() for e, k in fl]
     lam = _q(np.concatenate(gains)) if gains else 0.0
-    scores = np.vstack([np.maximum(base[n], rich[n] - lam * singles[n][1].n_shapes)
-                        if n in rich else base[n] for n in singles])
+    scores = np.vstack([np.max([base[n], *(e - lam * k for e, k in rich.get(n, []))], axis=0)
+                        for n in singles])
     return Margins(lam, _q(scores.max(axis=0) - e_none))
 
 

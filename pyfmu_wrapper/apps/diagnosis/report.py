@@ -103,7 +103,6 @@ def decide(ds: Dataset, resid: np.ndarray, noise: fitting.NoiseModel,
     models = sel.models()
     named = sel.named
     keep = observation.settled(named.heldout, noise.sigma)
-    transients = int(np.sum(~keep))
     # the held-out RMS over the readings the named model reads as settled, against the
     # noise of those readings (observation.py)
     after = _rms(named.heldout[keep])
@@ -128,7 +127,7 @@ def decide(ds: Dataset, resid: np.ndarray, noise: fitting.NoiseModel,
             "dataset": ds, "surrogates": sur, "noise": noise, "residual": resid,
             "calibration": cal, "selection": sel, "models": models, "named": named,
             "regions": _regions(ds, resid), "verdict": verdict, "after": after,
-            "after_all": _rms(named.heldout), "transients": transients,
+            "after_all": _rms(named.heldout), "settled": keep,
             "shrink": 1.0 - after / rms_before if rms_before > 0 else 0.0,
             "rms_before": rms_before,
             "seconds": 0.0 if t0 is None else time.perf_counter() - t0}
@@ -194,10 +193,10 @@ def _transients(res: dict) -> list[dict]:
     """The readings the named model reads as transients (observation.py), with their
     held-out residuals."""
     named = res["named"]
-    keep = observation.settled(named.heldout, res["noise"].sigma)
     return [{"config": q.config, "ratio": q.ratio, "speed_rpm": q.speed_rpm,
              "direction": q.direction, "heldout_residual_log": float(r)}
-            for q, r, k in zip(res["dataset"].points, named.heldout, keep, strict=True)
+            for q, r, k in zip(res["dataset"].points, named.heldout, res["settled"],
+                               strict=True)
             if not k]
 
 

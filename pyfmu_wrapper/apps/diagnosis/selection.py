@@ -218,7 +218,7 @@ class Engine:
                 r = (R0 - dz @ A.T) * s[None]
                 W = observation.settled_probability(r, s[None])
             obj = (-np.sum(observation.log_density(r, s[None]), axis=1)
-                   + 0.5 * np.sum(self.lam * (self.z_cal + dz) ** 2, axis=1))
+                   + self.calibration_cost(dz))
             c = int(np.argmin(obj))
             if obj[c] < best_obj:
                 best_obj, best_c, best_dz = float(obj[c]), c0 + c, dz[c]

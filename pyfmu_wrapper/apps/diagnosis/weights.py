@@ -8,7 +8,10 @@ that prediction Gaussian with the point's sigma_i, and the observation model
 density of point i is
 
     lpd_ki = ln((1 - eps) N(r_ki; 0, sigma_i^2) + eps N(r_ki; 0, TRANSIENT_SD^2)),
-    r_ki = y_i - prediction.
+    r_ki = y_i - prediction,
+
+the transient term for at most observation.max_transients(n) of model k's n readings (those
+it favours most), the settled term alone for the others.
 
 The unit held out together is half a setting (selection.cv_groups), so the densities are summed
 per held-out unit g, elpd_kg = sum_{i in g} lpd_ki, and the Bayesian bootstrap resamples

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 TOP_KEYS = {"noise_floor_rms_log", "gap", "calibration", "candidates", "verdict"}
 VERDICT_KEYS = {"effect", "effects", "confidence", "heldout_rms_log_after", "shrink",
-                "heldout_rms_log_all", "transient_readings", "margins"}
+                "heldout_rms_log_all", "transient_readings", "evidence", "margins"}
 TRANSIENT_KEYS = {"config", "ratio", "speed_rpm", "direction", "heldout_residual_log"}
 MARGIN_KEYS = {"single", "pair", "shape_penalty"}
+EVIDENCE_KEYS = {"model", "against", "weight", "passed"}
 CANDIDATE_KEYS = {"effect", "effects", "parameters", "shape", "heldout_rms_log_before",
                   "heldout_rms_log_after", "transient_readings", "shrink", "heldout_elpd",
                   "penalty", "weight"}
@@ -24,6 +25,9 @@ def assert_documented_keys(js: dict) -> None:
     assert set(js["verdict"]["margins"]) == MARGIN_KEYS
     for t in js["verdict"]["transient_readings"]:
         assert set(t) == TRANSIENT_KEYS
+    for e in js["verdict"]["evidence"]:
+        assert set(e) == EVIDENCE_KEYS
+        assert 0.0 <= e["weight"] <= 1.0
     for c in js["candidates"]:
         assert set(c) == CANDIDATE_KEYS
         assert c["effect"] == "+".join(c["effects"])

@@ -140,6 +140,29 @@ def test_the_named_model_has_the_top_weight(mags: dict) -> None:
     assert w.names[int(np.argmax(w.weight))] == sel.named.family.name
 
 
+def test_an_effect_past_the_margin_without_3_to_1_odds_is_not_named() -> None:
+    """A weak ratio offset beats the calibrated nominal past the margin (score above the
+    nominal's) but its two-model pseudo-BMA+ weight is below EVIDENCE_WEIGHT: the verdict
+    steps down to the nominal; a stronger one passes. The recorded weight is that of
+    weights.pseudo_bma_plus on the two models alone."""
+    _, _, groups, _, _ = _setup()
+    for mag, seed, named in ((0.004, 1, "none"), (0.008, 3, "ratio_offset")):
+        y = _data(seed, ratio_offset=mag)
+        sel = _select(y, THREE)
+        top = sel.models()[0]
+        assert top.family.name == "ratio_offset" and top.score > sel.none.score
+        (ev,) = sel.evidence
+        w = weights.pseudo_bma_plus(["ratio_offset", "none"],
+                                    np.vstack([top.heldout, sel.none.heldout]),
+                                    np.full(len(y), SIGMA), groups,
+                                    penalty=[top.penalty, sel.none.penalty])
+        assert (ev.model, ev.against) == ("ratio_offset", "none")
+        assert ev.weight == pytest.approx(w.of("ratio_offset"), abs=1e-12)
+        assert ev.passed == (ev.weight >= selection.EVIDENCE_WEIGHT)
+        assert sel.named.family.name == named
+        assert ev.passed == (named != "none")
+
+
 def test_heldout_fit_equals_direct_least_squares() -> None:
     """One configuration, one fold: the engine's calibration shift and held-out residual
     are those of the ridge problem solved directly (inside the trust region)."""

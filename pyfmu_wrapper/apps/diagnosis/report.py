@@ -184,6 +184,9 @@ def to_json(res: dict) -> dict:
                         "heldout_rms_log_after": res["after"], "shrink": res["shrink"],
                         "heldout_rms_log_all": res["after_all"],
                         "transient_readings": _transients(res),
+                        "evidence": [{"model": e.model, "against": e.against,
+                                      "weight": e.weight, "passed": e.passed}
+                                     for e in res["selection"].evidence],
                         "margins": {"single": mg.single,
                                     "pair": mg.pair if math.isfinite(mg.pair) else None,
                                     "shape_penalty": mg.shape_penalty}}}
@@ -321,7 +324,8 @@ def _markdown(res: dict, js: dict) -> str:
                  f"within the noise (held-out RMS {v['heldout_rms_log_after']:.4f}, noise "
                  f"floor {floor:.4f}; uncalibrated nominal {js['gap']['rms_log']:.4f}) and no "
                  f"effect beats it by the noise-calibrated margin ({mg['single']:.2f} in "
-                 "held-out log density).")
+                 "held-out log density) with odds of at least "
+                 f"{selection.EVIDENCE_WEIGHT / (1 - selection.EVIDENCE_WEIGHT):.0f} : 1.")
     elif v["effect"] == "unexplained":
         L.append(f"**unexplained** — the best model, **{named.family.name}**, leaves a "
                  f"held-out RMS {v['heldout_rms_log_after']:.4f} above "
@@ -346,6 +350,12 @@ def _markdown(res: dict, js: dict) -> str:
     L += ["", f"Calibration (nominal parameters, MAP with the priors of docs/diagnosis.md; "
           f"moved = more than {calibration.MOVED_SE:g} standard errors): {cal_text}."]
     L += ["", _confidence_text(res, js)]
+    failed = [e for e in v["evidence"] if not e["passed"]]
+    if failed:
+        L += ["", "Scored higher but not named, its weight against the simpler model below "
+              f"{selection.EVIDENCE_WEIGHT:g} (odds 3 : 1; docs/diagnosis.md, Method): "
+              + "; ".join(f"{e['model']} against {_model_label(e['against'])}, weight "
+                          f"{e['weight']:.2f}" for e in failed) + "."]
     L += ["", "## Where the gap is", "",
           f"Noise floor (RMS of the per-point noise): **{floor:.4f}**; amplitude noise "
           f"{n.sigma_amp:.4f}, speed jitter std {n.sigma_speed_rpm:.3f} rpm. Obtained by: "
@@ -376,7 +386,10 @@ def _markdown(res: dict, js: dict) -> str:
           "halves along speed). Score: held-out log predictive density (elpd) minus "
           "the penalty: the calibration's prior cost plus the noise-calibrated margins, "
           f"{mg['single']:.2f} for an effect, {mg['shape_penalty']:.2f} per fitted shape "
-          f"parameter; {pair_note}. The verdict names the highest score; weight: its "
+          f"parameter; {pair_note}. The verdict names the highest score if its pseudo-BMA+ "
+          "weight against the simpler model it was chosen over (the calibrated nominal for an "
+          f"effect, the best single for a pair) is at least {selection.EVIDENCE_WEIGHT:g}, "
+          "else that simpler model; weight: its "
           "pseudo-BMA+ weight (docs/diagnosis.md, Confidence); the calibrated nominal's "
           f"weight is {res['weights'].of(weights.NOMINAL):.3f} (elpd "
           f"{res['selection'].none.elpd:.1f}).", "",

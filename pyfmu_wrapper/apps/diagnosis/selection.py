@@ -34,7 +34,7 @@ from . import observation
 from .calibration import BOUND_SD
 from .effects import EFFECTS, LEVELS, RATIO_BIAS_LEVELS, fine_grid
 from .fitting import Surrogates
-from .weights import PAIR_SEPARATOR, pointwise_lpd
+from .weights import PAIR_SEPARATOR, pointwise_lpd, pseudo_bma_plus
 
 #: magnitudes per effect in the single-effect fits (the surrogate range, evenly)
 SINGLE_GRID = 121
@@ -47,6 +47,10 @@ REPLICATE_SEED = 4242
 MARGIN_QUANTILE = 0.99
 #: singles the pairs are formed from (the best by score)
 PAIR_TOP = 3
+#: the named model's pseudo-BMA+ weight against the simpler model it was chosen over (the
+#: calibrated nominal for an effect, the best single for a pair) must reach this: odds of at
+#: least 3 : 1, "positive" evidence on the scale of Kass and Raftery (1995)
+EVIDENCE_WEIGHT = 0.75
 #: replicate x configuration x point elements per vectorised block (memory bound)
 BLOCK = 4_000_000
 
@@ -446,6 +450,27 @@ def none_threshold(n_points: int) -> float:
     return math.sqrt(1.0 + 3.0 * math.sqrt(2.0 / n_points))
 
 
+@dataclass(frozen=True)
+class Evidence:
+    """The named model's check against the simpler model it was chosen over: its two-model
+    pseudo-BMA+ weight (penalised held-out elpd, Bayesian bootstrap over the held-out units)
+    and whether it passed (weight >= EVIDENCE_WEIGHT)."""
+
+    model: str
+    against: str
+    weight: float
+    passed: bool
+
+
+def evidence_weight(eng: Engine, model: FamilyFit, simpler: FamilyFit) -> float:
+    """Pseudo-BMA+ weight of ``model`` against ``simpler`` alone (their penalised held-out
+    elpds, resampled over the held-out units as in weights.pseudo_bma_plus)."""
+    w = pseudo_bma_plus([model.family.name, simpler.family.name],
+                        np.vstack([model.heldout, simpler.heldout]), eng.sigma, eng.g,
+                        penalty=[model.penalty, simpler.penalty])
+    return float(w.weight[0])
+
+
 @dataclass
 class Selection:
     """Everything the verdict rests on: the fits (none, the singles' chosen laws, the pairs
@@ -458,6 +483,8 @@ class Selection:
     named: FamilyFit
     pairs_considered: bool
     all_single_fits: dict[str, list[FamilyFit]] = field(default_factory=dict)
+    #: the evidence checks from the best-scoring model down to the named one
+    evidence: list[Evidence] = field(default_factory=list)
 
     def models(self) -> list[FamilyFit]:
         """All scored models, best score first."""
@@ -498,7 +525,18 @@ def select(eng: Engine, sur: Surrogates, y: np.ndarray, ratios: np.ndarray,
             pair_fits.append(_ordered(eng, sur, fit))
     models = [none_fit, *chosen.values(), *pair_fits]
     named = max(models, key=lambda f: f.score)
-    return Selection(none_fit, chosen, pair_fits, margins, named, consider, fits)
+    evidence: list[Evidence] = []
+    while named is not none_fit:
+        # the margins hold the false-positive rate on Gaussian replicates; the bootstrap over
+        # the held-out units asks whether the gain is carried by the data as they scatter
+        simpler = none_fit if len(named.family.effects) == 1 else best
+        w = evidence_weight(eng, named, simpler)
+        evidence.append(Evidence(named.family.name, simpler.family.name, w,
+                                 w >= EVIDENCE_WEIGHT))
+        if w >= EVIDENCE_WEIGHT:
+            break
+        named = simpler
+    return Selection(none_fit, chosen, pair_fits, margins, named, consider, fits, evidence)
 
 
 def _ordered(eng: Engine, sur: Surrogates, fit: FamilyFit) -> FamilyFit:

@@ -324,8 +324,7 @@ def _markdown(res: dict, js: dict) -> str:
                  f"within the noise (held-out RMS {v['heldout_rms_log_after']:.4f}, noise "
                  f"floor {floor:.4f}; uncalibrated nominal {js['gap']['rms_log']:.4f}) and no "
                  f"effect beats it by the noise-calibrated margin ({mg['single']:.2f} in "
-                 "held-out log density) with odds of at least "
-                 f"{selection.EVIDENCE_WEIGHT / (1 - selection.EVIDENCE_WEIGHT):.0f} : 1.")
+                 f"held-out log density) with odds of at least {selection.EVIDENCE_ODDS:g} : 1.")
     elif v["effect"] == "unexplained":
         L.append(f"**unexplained** — the best model, **{named.family.name}**, leaves a "
                  f"held-out RMS {v['heldout_rms_log_after']:.4f} above "
@@ -353,7 +352,8 @@ def _markdown(res: dict, js: dict) -> str:
     failed = [e for e in v["evidence"] if not e["passed"]]
     if failed:
         L += ["", "Scored higher but not named, its weight against the simpler model below "
-              f"{selection.EVIDENCE_WEIGHT:g} (odds 3 : 1; docs/diagnosis.md, Method): "
+              f"{selection.EVIDENCE_WEIGHT:g} (odds {selection.EVIDENCE_ODDS:g} : 1; "
+              "docs/diagnosis.md, Method): "
               + "; ".join(f"{e['model']} against {_model_label(e['against'])}, weight "
                           f"{e['weight']:.2f}" for e in failed) + "."]
     L += ["", "## Where the gap is", "",

@@ -51,6 +51,8 @@ PAIR_TOP = 3
 #: calibrated nominal for an effect, the best single for a pair) must reach this: odds of at
 #: least 3 : 1, "positive" evidence on the scale of Kass and Raftery (1995)
 EVIDENCE_WEIGHT = 0.75
+#: the same as odds, as the report states it
+EVIDENCE_ODDS = EVIDENCE_WEIGHT / (1.0 - EVIDENCE_WEIGHT)
 #: replicate x configuration x point elements per vectorised block (memory bound)
 BLOCK = 4_000_000
 
@@ -459,7 +461,10 @@ class Evidence:
     model: str
     against: str
     weight: float
-    passed: bool
+
+    @property
+    def passed(self) -> bool:
+        return self.weight >= EVIDENCE_WEIGHT
 
 
 def evidence_weight(eng: Engine, model: FamilyFit, simpler: FamilyFit) -> float:
@@ -494,9 +499,10 @@ class Selection:
 
 def select(eng: Engine, sur: Surrogates, y: np.ndarray, ratios: np.ndarray,
            effects: Sequence[str], pairs: bool = True) -> Selection:
-    """Fit every family, calibrate the margins and name the model of the highest penalised
+    """Fit every family, calibrate the margins and take the model of the highest penalised
     held-out elpd (penalties: the single margin for an effect, + the pair margin for a pair,
-    + the shape penalty per shape parameter)."""
+    + the shape penalty per shape parameter); name it if its weight against the simpler model
+    it was chosen over reaches EVIDENCE_WEIGHT, else check that simpler model the same way."""
     none_fit = eng.fit(none_family(sur))
     fams = single_families(sur, y, ratios, effects)
     margins = calibrate_single_margins(eng, none_fit, fams)
@@ -530,10 +536,9 @@ def select(eng: Engine, sur: Surrogates, y: np.ndarray, ratios: np.ndarray,
         # the margins hold the false-positive rate on Gaussian replicates; the bootstrap over
         # the held-out units asks whether the gain is carried by the data as they scatter
         simpler = none_fit if len(named.family.effects) == 1 else best
-        w = evidence_weight(eng, named, simpler)
-        evidence.append(Evidence(named.family.name, simpler.family.name, w,
-                                 w >= EVIDENCE_WEIGHT))
-        if w >= EVIDENCE_WEIGHT:
+        evidence.append(Evidence(named.family.name, simpler.family.name,
+                                 evidence_weight(eng, named, simpler)))
+        if evidence[-1].passed:
             break
         named = simpler
     return Selection(none_fit, chosen, pair_fits, margins, named, consider, fits, evidence)

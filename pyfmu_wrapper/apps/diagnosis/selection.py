@@ -145,31 +145,41 @@ class Engine:
         A = self.J[m] * w[:, None]
         gp, gy = Ps @ A, Ys @ A                                    # (C, P), (B, P)
         pp = np.einsum("cn,cn->c", Ps, Ps)
-        H, G = self.Hinv[k], self.G[k]
+        H = self.Hinv[k]
+        M = self.G[k] + np.diag(self.lam)                          # H = M^-1
+        # g = A' r - lam z_cal and the ridge solution H g of every (data set, configuration)
+        # as differences of their data and configuration parts
+        gyl = gy - self.lz
+        fy, fp = gyl @ H, gp @ H
         best = np.empty(len(Y), int)
         dz_best = np.empty((len(Y), A.shape[1]))
         step = max(1, BLOCK // max(1, len(pred) * A.shape[1]))
         for b0 in range(0, len(Y), step):
             sl = slice(b0, b0 + step)
-            graw = gy[sl, None, :] - gp[None, :, :]                # A' r, (b, C, P)
-            free = (graw - self.lz) @ H
+            g = gyl[sl, None, :] - gp[None, :, :]                  # (b, C, P)
+            dz = fy[sl, None, :] - fp[None, :, :]
             yp = Ys[sl] @ Ps.T
-
-            # two feasible shifts, the better one kept: the ridge solution clipped to the box,
-            # and scaled back along its direction to the box (z_cal is inside the box and the
-            # objective is convex, so the scaled shift is never worse than no shift)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                room = np.where(free > 0, self.hi / free,
-                                np.where(free < 0, self.lo / free, np.inf))
-            t = np.clip(np.min(room, axis=2, keepdims=True), 0.0, 1.0)
-            cands = (np.clip(free, self.lo, self.hi), t * free)
-            objs = [pp[None, :] - 2.0 * yp - 2.0 * np.sum(dz * graw, axis=2)
-                    + np.sum((dz @ G) * dz, axis=2)
-                    + np.sum(self.lam * (2.0 * self.z_cal * dz + dz ** 2), axis=2)
-                    for dz in cands]
-            use_scaled = objs[1] < objs[0]
-            obj = np.where(use_scaled, objs[1], objs[0])
-            dz = np.where(use_scaled[..., None], cands[1], cands[0])
+            # the objective |r - A dz|^2 + |(z_cal + dz) / s|^2 up to |r|^2 is
+            # pp - 2 yp - 2 dz.g + dz' M dz, at the ridge solution pp - 2 yp - g.dz
+            obj = pp[None, :] - 2.0 * yp - np.sum(g * dz, axis=2)
+            # outside the trust region [lo, hi]: two feasible shifts, the better one kept: the
+            # ridge solution clipped to the box, and scaled back along its direction to the
+            # box (z_cal is inside the box and the objective is convex, so the scaled shift
+            # is never worse than no shift)
+            bi, ci = np.nonzero(np.any((dz < self.lo) | (dz > self.hi), axis=2))
+            if len(bi):
+                free, gk = dz[bi, ci], g[bi, ci]                   # (K, P)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    room = np.where(free > 0, self.hi / free,
+                                    np.where(free < 0, self.lo / free, np.inf))
+                t = np.clip(np.min(room, axis=1, keepdims=True), 0.0, 1.0)
+                cands = (np.clip(free, self.lo, self.hi), t * free)
+                base = pp[ci] - 2.0 * yp[bi, ci]
+                objs = [base - 2.0 * np.sum(d * gk, axis=1) + np.sum((d @ M) * d, axis=1)
+                        for d in cands]
+                use_scaled = objs[1] < objs[0]
+                obj[bi, ci] = np.where(use_scaled, objs[1], objs[0])
+                dz[bi, ci] = np.where(use_scaled[:, None], cands[1], cands[0])
             best[sl] = np.argmin(obj, axis=1)
             dz_best[sl] = dz[np.arange(len(best[sl])), best[sl]]
         return best, dz_best
@@ -218,8 +228,8 @@ class Engine:
             W = np.ones_like(R0)
             for _ in range(observation.IRLS_ITERATIONS):
                 WA = W[:, :, None] * A[None]                               # (c, Nm, P)
-                H = np.einsum("cnp,nq->cpq", WA, A) + np.diag(self.lam)[None]
-                g = np.einsum("cnp,cn->cp", WA, R0) - self.lz[None]
+                H = np.matmul(WA.transpose(0, 2, 1), A) + np.diag(self.lam)[None]
+                g = np.matmul(R0[:, None, :], WA)[:, 0, :] - self.lz[None]
                 dz = np.clip(np.linalg.solve(H, g[..., None])[..., 0], self.lo, self.hi)
                 r = (R0 - dz @ A.T) * s[None]
                 W = observation.settled_probability(r, s[None])

@@ -100,6 +100,11 @@ class SteadyStateOptions:
     variational: Newton's Jacobian from the FMU's variational equations where the period
         map has them and no state is inactive or more than VARIATIONAL_BREAK_EVEN are
         (else forward differences).
+    max_state: Newton stops, not converged, before it evaluates an iterate farther than
+        this from zero in the scaled norm (states over their linear amplitudes) [-]. A
+        Newton step near a fold can throw the iterate to states no orbit has (a hardening
+        spring at a thousand times its amplitude), where one period costs 100-700 ms
+        instead of 0.5 ms; inf: no limit.
     """
 
     rtol: float | None = None
@@ -110,6 +115,7 @@ class SteadyStateOptions:
     fd_step: float = 1e-5
     describing_function: bool = True
     variational: bool = True
+    max_state: float = math.inf
 
     def __post_init__(self) -> None:
         if self.rtol is not None and not self.rtol > 0:
@@ -121,6 +127,8 @@ class SteadyStateOptions:
                 raise ValueError(f"{name} = {value!r} must be an integer >= {low}")
         if not self.fd_step > 0:
             raise ValueError(f"fd_step = {self.fd_step!r} must be > 0")
+        if not self.max_state > 0:
+            raise ValueError(f"max_state = {self.max_state!r} must be > 0")
 
 
 @dataclass(frozen=True)
@@ -329,6 +337,8 @@ def _newton(pmap: PeriodMap, z: np.ndarray, scale: np.ndarray, opts: SteadyState
             done = True
             break
         z_new = z + step
+        if not _scaled_norm(z_new, scale) <= opts.max_state:
+            break
         samples_new = None
         if est < LAZY_SAMPLING * rtol:
             p_new, samples_new = pmap.orbit(z_new, opts.samples_per_period)

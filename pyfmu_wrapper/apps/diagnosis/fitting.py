@@ -22,7 +22,7 @@ from ...progress import progress as show_progress
 from ...progress import shown
 from ...relations import linear_steady_state
 from .data import Dataset
-from .effects import EFFECTS, EVAL_PARAMS, relaxed_states
+from .effects import EFFECTS, EVAL_PARAMS, FLYWHEEL_STATES, INERTER_STATES, relaxed_states
 
 #: servo speed resolution of the rig (paper Sec 4: 1.0 rpm); the true speed is uniform
 #: within +-0.5 rpm of the commanded one, std 1/sqrt(12) rpm
@@ -56,16 +56,22 @@ SHAPE_STRIDE = 3
 #: steady-state tolerance (scaled distance to the orbit, pyfmu_wrapper.analysis.steady_state): 1e-4
 #: of the amplitude (1e-3 measured no faster)
 SOLVE_RTOL = 1e-4
+#: Newton's iterates stay within this many linear amplitudes of zero (steady_state
+#: SteadyStateOptions.max_state); the stable orbits of the effect tables reach 46 on the
+#: benchmark's dataset (docs/diagnosis.md, "Speed")
+MAX_SCALED_STATE = 200.0
 
 
-def _solve(inst, speed: float, ratio: float, p: dict, start: dict | None
-           ) -> ss.SteadyState:
+def _solve(inst, speed: float, ratio: float, p: dict, start: dict | None,
+           jacobian: np.ndarray | None = None) -> ss.SteadyState:
     # 16 samples per period: Hermite extrema error ~ (2 pi / 16)^4 / 384 = 6e-5 of the
     # amplitude (steady_state module docstring), far below the rig's 1.5 % noise
     kw = dict(identifier="RigEffects", instance=inst, inactive_states=relaxed_states(p))
-    base = ss.SteadyStateOptions(rtol=SOLVE_RTOL, samples_per_period=16)
+    base = ss.SteadyStateOptions(rtol=SOLVE_RTOL, samples_per_period=16,
+                                 max_state=MAX_SCALED_STATE)
     newton = replace(base, max_periods=0, max_newton=FIRST_NEWTON)
-    st = ss.steady_state(speed, ratio, p, initial_state=start, options=newton, **kw)
+    st = ss.steady_state(speed, ratio, p, initial_state=start, options=newton,
+                         start_jacobian=jacobian, **kw)
     if st.converged:
         return st
     march = ss.steady_state(speed, ratio, p, initial_state=start, method="time-stepping",
@@ -78,27 +84,56 @@ def _solve(inst, speed: float, ratio: float, p: dict, start: dict | None
     return st if st.converged else march
 
 
-def _eval_chunk(chunk: Sequence[Task]) -> list[Result]:
+def _core_only(p: dict) -> bool:
+    """No extra degree of freedom acts (backlash, belt): Newton's Jacobian comes from forward
+    differences in the four core states, which a known Jacobian saves. With an extra one it
+    comes from one variational period, and the previous magnitude's Jacobian is a worse
+    start than a fresh one (the belt mode moves with the magnitude: 2.5x as many marches on
+    the benchmark's dataset)."""
+    relaxed = relaxed_states(p)
+    return all(s in relaxed for s in INERTER_STATES + FLYWHEEL_STATES)
+
+
+def _jacobian_key(speed: float, ratio: float, p: dict) -> tuple:
+    """Tasks whose period-map Jacobians are near each other: one data point, one effect and
+    shape variant (the same parameter names; the magnitudes differ), the same active
+    states."""
+    return speed, ratio, frozenset(p), relaxed_states(p)
+
+
+def _eval_chunk(chunk: Sequence[Task], reuse_jacobian: bool = False) -> list[Result]:
     """Steady states of one chunk of tasks on one RigEffects instance (a dask task). A point
     whose solve fails (solver error) is retried from the other start (warm <-> linear
-    guess) on a fresh instance; if that fails too its amplitude is nan (filled in later)."""
+    guess) on a fresh instance; if that fails too its amplitude is nan (filled in later).
+
+    reuse_jacobian: Newton starts from the final Jacobian of the previous task of the chunk
+    at the same point, effect and shape (_jacobian_key) instead of forward differences or a
+    variational period -- the tables' magnitudes at one point, solved in order from the same
+    start orbit (steady_state recomputes the Jacobian where the iteration stalls). Not for
+    tasks whose Floquet multipliers are used (_second_branch): with a Jacobian given, they
+    are the estimate's."""
     from ... import fmus
 
     inst = fmus.Instance("RigEffects")
     out = []
+    known: dict[tuple, np.ndarray] = {}
     try:
         for speed, ratio, params, init in chunk:
             p = {**EVAL_PARAMS, **params}
             if ratio is None:
                 p["tmd_attached"] = False
                 ratio = 1.0
+            key = _jacobian_key(speed, ratio, p)
             result: Result = (math.nan, {}, math.nan)
             for start in (init, None if init is not None else "skip"):
                 if start == "skip":
                     break
                 try:
-                    st = _solve(inst, speed, ratio, p, start)
+                    st = _solve(inst, speed, ratio, p, start,
+                                known.get(key) if reuse_jacobian and _core_only(p) else None)
                     result = (st.amplitude_m, st.initial_state, st.floquet_max)
+                    if st.monodromy is not None and np.all(np.isfinite(st.monodromy)):
+                        known[key] = st.monodromy
                     break
                 except Exception:
                     inst.free()
@@ -110,19 +145,26 @@ def _eval_chunk(chunk: Sequence[Task]) -> list[Result]:
 
 
 def run_tasks(tasks: Sequence[Task], client=None, chunks_per_worker: int = 6,
-              progress: bool | None = False, desc: str = "diagnosis steady states"
-              ) -> list[Result]:
+              progress: bool | None = False, desc: str = "diagnosis steady states",
+              reuse_jacobian: bool = False) -> list[Result]:
     """Evaluate tasks, on ``client`` (dask.distributed) when given, else serially; with a
-    progress bar labelled ``desc`` (pyfmu_wrapper.progress) on dask."""
+    progress bar labelled ``desc`` (pyfmu_wrapper.progress) on dask. The tasks of one
+    operating point (speed, ratio) stay in one chunk, in their order (reuse_jacobian:
+    _eval_chunk); the points are dealt out to the chunks round-robin, so that costly and
+    cheap points mix."""
     if not tasks:
         return []
     if client is None:
-        return _eval_chunk(tasks)
+        return _eval_chunk(tasks, reuse_jacobian)
     n_workers = max(1, len(client.scheduler_info()["workers"]))
-    n = min(len(tasks), n_workers * chunks_per_worker)
-    # round-robin chunks so that costly and cheap tasks mix
-    idx = [list(range(i, len(tasks), n)) for i in range(n)]
-    futures = client.map(_eval_chunk, [[tasks[j] for j in ii] for ii in idx], pure=False)
+    by_point: dict[tuple, list[int]] = {}
+    for j, (speed, ratio, _, _) in enumerate(tasks):
+        by_point.setdefault((speed, ratio), []).append(j)
+    groups = list(by_point.values())
+    n = min(len(groups), n_workers * chunks_per_worker)
+    idx = [[j for g in groups[i::n] for j in g] for i in range(n)]
+    futures = client.map(_eval_chunk, [[tasks[j] for j in ii] for ii in idx],
+                         reuse_jacobian=reuse_jacobian, pure=False)
     if shown(progress):
         from distributed import as_completed
 
@@ -315,7 +357,7 @@ def build_surrogates(ds: Dataset, effects: Sequence[str] = tuple(EFFECTS), clien
                                   {**over, **eff.to_fmu(mag), **extra}, z0))
                     where.append((key, g, i))
     # round-robin chunks balance the load of costly and cheap effects
-    results = run_tasks(tasks, client, progress=progress)
+    results = run_tasks(tasks, client, progress=progress, reuse_jacobian=True)
     sur.simulations += len(tasks)
     results = _second_branch(ds, tasks, where, results, sur, client, progress)
     filled: dict[tuple[tuple[str, int], int], list[int]] = {}

@@ -180,6 +180,36 @@ def test_switched_off_dof_columns_are_skipped_without_changing_the_orbit() -> No
         ss.steady_state(200.0, r, p, inactive_states=("flywheel_angle",), **kw)
 
 
+def test_a_table_carries_its_jacobian_across_magnitudes_without_moving_the_orbits(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Hardening spring at three speeds, six magnitudes each, solved in a table's order: with
+    the previous magnitude's Jacobian as Newton's start the amplitudes are those of fresh
+    forward differences (within the solve tolerance) for fewer integrated periods; a belt
+    (an extra degree of freedom, variational Jacobian) is solved as without it."""
+    r = round(em.ratio_of(7.2), 4)
+    spring = [(s, r, {"tmd_spring_hardening": h}, None) for s in (190.0, 205.0, 240.0)
+              for h in (0.00015, 0.0003, 0.0006, 0.0011, 0.0021, 0.004)]
+    belt = [(205.0, r, effects.EFFECTS["belt_elasticity"].to_fmu(phi), None)
+            for phi in (0.1, 0.2, 0.35)]
+    periods = []
+    solve = ss.steady_state
+
+    def counted(*a, **kw):
+        st = solve(*a, **kw)
+        periods.append(st.periods)
+        return st
+
+    monkeypatch.setattr(fitting.ss, "steady_state", counted)
+    cost, amps = {}, {}
+    for reuse in (False, True):
+        periods.clear()
+        amps[reuse] = [a for a, _, _ in fitting._eval_chunk(spring + belt, reuse)]
+        cost[reuse] = sum(periods)
+    assert np.allclose(amps[True], amps[False], rtol=1e-3)
+    assert amps[True][-3:] == amps[False][-3:]
+    assert cost[True] < cost[False] - 2 * len(spring)
+
+
 def test_branch_aware_interpolant_follows_the_data_across_a_fold_only() -> None:
     """Column 0 rises steeply but smoothly (PCHIP everywhere); column 1 jumps between two
     grid magnitudes (a fold): there the value is the branch the data are on."""

@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -136,6 +137,26 @@ def test_newton_from_far_start_lands_on_the_orbit(rig):
         assert np.max(np.abs(pm(z) - z) / scale) < 1e-5
 
 
+def test_newton_stops_before_an_iterate_beyond_max_state(rig):
+    """From 20x the orbit, Newton's first step lands near the orbit; a bound below the
+    start's scaled norm stops it before that step is evaluated (not converged, the
+    iterate still the start), a bound above the start does not."""
+    s, r = SLOW[0], oracle.ratio_for(SLOW[1])
+    ref = ss.steady_state(s, r, instance=rig)
+    far = {k: 20.0 * v for k, v in ref.initial_state.items()}
+    opts = ss.SteadyStateOptions(max_periods=0, variational=False)
+    free = ss.steady_state(s, r, instance=rig, initial_state=far, options=opts)
+    assert free.converged
+    stopped = ss.steady_state(s, r, instance=rig, initial_state=far,
+                              options=replace(opts, max_state=1e-3))
+    assert not stopped.converged
+    assert stopped.periods < free.periods
+    assert all(stopped.initial_state[k] == pytest.approx(v) for k, v in far.items())
+    wide = ss.steady_state(s, r, instance=rig, initial_state=far,
+                           options=replace(opts, max_state=1e3))
+    assert wide.converged and wide.amplitude_m == free.amplitude_m
+
+
 def test_unreachable_tolerance_is_not_reported_converged(rig):
     st = ss.steady_state(220.0, oracle.ratio_for(7.2), instance=rig,
                          options=ss.SteadyStateOptions(rtol=1e-15, max_newton=3,
@@ -221,7 +242,7 @@ def test_explicit_main_structure_is_the_no_tmd_model():
 @pytest.mark.parametrize("kw,field", [
     (dict(rtol=0.0), "rtol"), (dict(samples_per_period=0), "samples_per_period"),
     (dict(max_periods=-1), "max_periods"), (dict(window=0), "window"),
-    (dict(fd_step=0.0), "fd_step")])
+    (dict(fd_step=0.0), "fd_step"), (dict(max_state=0.0), "max_state")])
 def test_bad_options_name_the_field(kw, field):
     with pytest.raises(ValueError, match=field):
         ss.SteadyStateOptions(**kw)

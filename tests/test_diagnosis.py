@@ -30,8 +30,8 @@ def test_branch_selection_keeps_only_stable_orbits_nearer_the_data() -> None:
     """Hardening spring, 195 rpm, I = 12 kg: the FMU's stable orbit at h = 0.0015 is the high
     one (~0.083 m; the emulator's at h = 0.0012 too). Data far above it (2.3 m) trigger the
     data-scaled restart; whatever it finds (a probe from 6x that orbit found a 2.3 m orbit
-    with Floquet multiplier ~2e9) must not replace the stable orbit. A candidate with a unique orbit
-    (ratio offset) does not move however far the data are. (A real switch between coexisting
+    with Floquet multiplier ~2e9) must not replace the stable orbit. A candidate with a unique
+    orbit (ratio offset) is not re-solved however far the data are. (A real switch between coexisting
     stable orbits happens in the confusion benchmark; report.md counts them.)"""
     r = round(em.ratio_of(12.0), 4)
     g = list(effects.EFFECTS["spring_nonlinearity"].grid).index(0.0015)
@@ -46,7 +46,10 @@ def test_branch_selection_keeps_only_stable_orbits_nearer_the_data() -> None:
     assert sur.branch_switches == 0
     assert sur.tables["spring_nonlinearity"][g, 0] == pytest.approx(stable, abs=0.01)
     far = _one_point(r, 195.0, 3.0 * math.exp(sur.nominal[0]))
-    assert fitting.build_surrogates(far, effects=("ratio_offset",)).branch_switches == 0
+    unique = fitting.build_surrogates(far, effects=("ratio_offset",))
+    assert unique.branch_switches == 0
+    # the nominal orbit and one solve per magnitude: no data-scaled re-solve
+    assert unique.simulations == 1 + sum(m != 0 for m in effects.EFFECTS["ratio_offset"].grid)
 
 
 GOOD = "config,ratio,speed_rpm,amplitude_m\nno_tmd,,200,0.02\ntmd,1.0,200,0.01\n"

@@ -405,13 +405,14 @@ def _second_branch(ds: Dataset, tasks: list[Task], where: list[tuple[str, int, i
     solution misses the measured amplitude by more than BRANCH_LOG_GAP in ln A, solve again
     from that orbit scaled to the measured amplitude, and keep the new orbit when it is
     stable (Floquet multipliers inside STABLE_FLOQUET) and nearer the data by
-    BRANCH_MIN_GAIN: the data select the branch, the model must have it. A model with a
-    unique orbit returns the same one, so only candidates that really have a second branch
-    gain from this."""
+    BRANCH_MIN_GAIN: the data select the branch, the model must have it. Only for the
+    effects with coexisting orbits (effects.Effect.branch_jumps, whose interpolant follows
+    a jump): a model with a unique orbit returns the same one (on the benchmark's dataset
+    540 such re-solves, a sixth of the belt's CPU, moved one belt table entry)."""
     pts = ds.points
     redo, new_tasks = [], []
-    for k, ((_, _, i), (a, z, _)) in enumerate(zip(where, results, strict=True)):
-        if not (a > 0) or not z:
+    for k, (((name, _), _, i), (a, z, _)) in enumerate(zip(where, results, strict=True)):
+        if not (a > 0) or not z or not EFFECTS[name].branch_jumps:
             continue
         f = pts[i].amplitude_m / a
         if abs(math.log(f)) > BRANCH_LOG_GAP:

@@ -33,18 +33,34 @@ def quiet_shutdown() -> Iterator[None]:
             lg.setLevel(level)
 
 
+#: the housekeeping intervals of a LocalCluster this module starts: psutil system and
+#: memory monitors every 5 s instead of 0.1-0.5 s, the event-loop health tick and work
+#: stealing every 0.5 / 1 s instead of 20 / 100 ms. The defaults cost ~0.11 CPU-s per second
+#: of an idle 2-worker cluster, these ~0.07 (mostly in the scheduler's process), measured on
+#: the 2-core CI machine; the diagnosis's tasks run for seconds and need ~0.4 GB per worker,
+#: so nothing waits on these
+LOCAL_CLUSTER_CONFIG = {
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "5s",
+    "distributed.admin.tick.interval": "500ms",
+    "distributed.scheduler.work-stealing-interval": "1s",
+}
+
+
 def start(n_workers: int = 2, scheduler: str | None = None) -> tuple[Any, Any]:
     """(client, cluster): a client of the scheduler at ``scheduler`` (cluster None), else of a
     new LocalCluster of ``n_workers`` single-threaded worker processes."""
+    import dask
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
         return Client(scheduler), None
     # a free port for the dashboard: the default 8787 may be taken by another cluster, and
     # then distributed warns
-    cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                           dashboard_address=":0", silence_logs=logging.ERROR)
-    return Client(cluster), cluster
+    with dask.config.set(LOCAL_CLUSTER_CONFIG):
+        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                               dashboard_address=":0", silence_logs=logging.ERROR)
+        return Client(cluster), cluster
 
 
 def stop(client: Any, cluster: Any | None) -> None:

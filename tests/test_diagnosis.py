@@ -31,8 +31,8 @@ def test_branch_selection_keeps_only_stable_orbits_nearer_the_data() -> None:
     one (~0.083 m; the emulator's at h = 0.0012 too). Data far above it (2.3 m) trigger the
     data-scaled restart; whatever it finds (a probe from 6x that orbit found a 2.3 m orbit
     with Floquet multiplier ~2e9) must not replace the stable orbit. A candidate with a unique
-    orbit (ratio offset) is not re-solved however far the data are. (A real switch between coexisting
-    stable orbits happens in the confusion benchmark; report.md counts them.)"""
+    orbit (ratio offset) is not re-solved however far the data are. (A real switch between
+    coexisting stable orbits happens in the confusion benchmark; report.md counts them.)"""
     r = round(em.ratio_of(12.0), 4)
     g = list(effects.EFFECTS["spring_nonlinearity"].grid).index(0.0015)
     high = float(em.steady_amplitudes(np.array([195.2]), np.array([r]),

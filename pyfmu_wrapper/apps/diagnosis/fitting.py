@@ -58,7 +58,7 @@ SHAPE_STRIDE = 3
 SOLVE_RTOL = 1e-4
 #: Newton's iterates stay within this many linear amplitudes of zero (steady_state
 #: SteadyStateOptions.max_state); the stable orbits of the effect tables reach 46 on the
-#: benchmark's dataset (docs/diagnosis.md, "Speed")
+#: benchmark's dataset (docs/diagnosis.md, "Method")
 MAX_SCALED_STATE = 200.0
 
 

@@ -96,7 +96,9 @@ def run_one(csv: Path, truth: dict, out: Path, workers: int) -> dict:
            "cpu_s": _time_field(err, "User time (seconds)")
            + _time_field(err, "System time (seconds)"), "returncode": proc.returncode}
     if proc.returncode != 0:
-        row.update(verdict="error", correct=False, error=err.strip().splitlines()[-1:])
+        # the diagnosis's own last lines, before /usr/bin/time's report
+        own = err.split("\tCommand being timed:")[0].strip().splitlines()
+        row.update(verdict="error", correct=False, error=own[-3:])
         return row
     return score(row, json.loads((out / "diagnosis.json").read_text()), truth)
 

@@ -356,7 +356,7 @@ def build_surrogates(ds: Dataset, effects: Sequence[str] = tuple(EFFECTS), clien
                     tasks.append((pts[i].speed_rpm, pts[i].ratio,
                                   {**over, **eff.to_fmu(mag), **extra}, z0))
                     where.append((key, g, i))
-    # round-robin chunks balance the load of costly and cheap effects
+    # the tasks of one operating point stay together, points dealt round-robin (run_tasks)
     results = run_tasks(tasks, client, progress=progress, reuse_jacobian=True)
     sur.simulations += len(tasks)
     results = _second_branch(ds, tasks, where, results, sur, client, progress)

@@ -37,8 +37,8 @@ def quiet_shutdown() -> Iterator[None]:
 #: memory monitors every 5 s instead of 0.1-0.5 s, the event-loop health tick and work
 #: stealing every 0.5 / 1 s instead of 20 / 100 ms. The defaults cost ~0.11 CPU-s per second
 #: of an idle 2-worker cluster, these ~0.07 (mostly in the scheduler's process), measured on
-#: the 2-core CI machine; the diagnosis's tasks run for seconds and need ~0.4 GB per worker,
-#: so nothing waits on these
+#: a 2-core development machine; the diagnosis's tasks run for seconds and the whole serial
+#: diagnosis peaks at ~0.4 GB, so nothing waits on these
 LOCAL_CLUSTER_CONFIG = {
     "distributed.admin.system-monitor.interval": "5s",
     "distributed.worker.memory.monitor-interval": "5s",

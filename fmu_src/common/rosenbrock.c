@@ -69,10 +69,10 @@ static ROS_INLINE int lu_factor(int n, double *a, int *piv) {
 }
 
 static ROS_INLINE void lu_solve(int n, const double *a, const int *piv, double *b) {
-    for (int k = 0; k < n; k++) {
+    for (int k = 0; k < n; k++)
         if (piv[k] != k) { double t = b[k]; b[k] = b[piv[k]]; b[piv[k]] = t; }
+    for (int k = 0; k < n; k++)
         for (int i = k + 1; i < n; i++) b[i] -= a[i * n + k] * b[k];
-    }
     for (int k = n - 1; k >= 0; k--) {
         for (int j = k + 1; j < n; j++) b[k] -= a[k * n + j] * b[j];
         b[k] /= a[k * n + k];

@@ -56,6 +56,10 @@ STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 
 _lock = threading.Lock()
 _cache: dict[Path, FmuInfo] = {}
+#: the resolved FMU path of (identifier, FMI version, the environment build_dir() reads): the
+#: steady-state solvers ask for an FMU's info several times per solve, and resolving its path
+#: (environment, file system) cost more than the lookup
+_resolved: dict[tuple[str, int, str | None, str | None], Path] = {}
 
 
 class FmuError(RuntimeError):
@@ -229,7 +233,15 @@ class FmuInfo:
 
 
 def info(identifier: str, fmi_version: int = 2) -> FmuInfo:
-    path = fmu_path(identifier, fmi_version).resolve()
+    """The FMU of ``identifier`` (a name of FMU_IDS or an .fmu file), unpacked once per
+    process."""
+    key_id = (identifier, fmi_version, os.environ.get("PYFMU_BUILD_DIR"),
+              os.environ.get("XDG_CACHE_HOME"))
+    path = None if identifier.endswith(".fmu") else _resolved.get(key_id)
+    if path is None or path not in _cache:
+        path = fmu_path(identifier, fmi_version).resolve()
+        if not identifier.endswith(".fmu"):
+            _resolved[key_id] = path
     with _lock:
         key = path
         cached = _cache.get(key)
@@ -251,6 +263,7 @@ def clear_cache() -> None:
         for fi in _cache.values():
             shutil.rmtree(fi.unzipdir, ignore_errors=True)
         _cache.clear()
+        _resolved.clear()
 
 
 atexit.register(clear_cache)

@@ -105,11 +105,13 @@ def linear_steady_state(speed_rpm: float, cvt_ratio: float | None,
         I, c0 = inertance_of(cvt_ratio, params), damping_of(cvt_ratio, params)
 
         def solve(c: float) -> tuple[complex, complex]:
-            link = k - I * w * w + 1j * c * w             # -(coupling impedance), eqs 12-13
-            Z = np.array([[7.0 * K + k - (M + I) * w * w + 1j * (C + c) * w, -link],
-                          [-link, k - (m + I) * w * w + 1j * c * w]])
-            X, Y = np.linalg.solve(Z, np.array([K * A, 0.0], dtype=complex))
-            return X, Y - X
+            # Z [X, Y] = [K A, 0] with the symmetric impedance matrix of eqs 12-13,
+            # Z = [[z_x, -link], [-link, z_y]], by Cramer's rule
+            link = k - I * w * w + 1j * c * w             # -(coupling impedance)
+            z_x = 7.0 * K + k - (M + I) * w * w + 1j * (C + c) * w
+            z_y = k - (m + I) * w * w + 1j * c * w
+            f = K * A / (z_x * z_y - link * link)
+            return f * z_y, f * (link - z_y)              # X, U = Y - X
 
         X, U = solve(c0)
         d = float(params.get("friction_force", 0.0))

@@ -131,3 +131,19 @@ def test_extracted_fmus_are_removed_at_exit() -> None:
                          check=True).stdout.split()
     assert len(out) == 2
     assert not any(Path(d).exists() for d in out)
+
+
+def test_info_follows_the_build_folder_setting(monkeypatch: pytest.MonkeyPatch,
+                                               tmp_path: Path) -> None:
+    """fmus.info keeps each FMU's resolved path, but per PYFMU_BUILD_DIR: setting it points
+    info at that folder's FMU, unsetting it back at the default one."""
+    default = fmus.info("TMDCVT")
+    assert fmus.info("TMDCVT") is default
+    (tmp_path / "fmus").mkdir()
+    shutil.copy(default.path, tmp_path / "fmus" / "TMDCVT.fmu")
+    monkeypatch.setenv("PYFMU_BUILD_DIR", str(tmp_path))
+    moved = fmus.info("TMDCVT")
+    assert moved.path == (tmp_path / "fmus" / "TMDCVT.fmu").resolve()
+    assert moved.unzipdir != default.unzipdir
+    monkeypatch.delenv("PYFMU_BUILD_DIR")
+    assert fmus.info("TMDCVT") is default

@@ -275,3 +275,21 @@ def test_variational_jacobian_with_inactive_states_gives_the_same_orbit():
         assert got[variational].converged
     assert abs(got[True].amplitude_m / got[False].amplitude_m - 1) < 1e-5
     assert got[True].periods < got[False].periods
+
+
+@pytest.mark.parametrize("speed", [150.0, 221.0, 226.0, 300.0])
+@pytest.mark.parametrize("inertance", [None, 2.4, 7.2, 12.0])
+def test_linear_start_matches_the_oracle_solve(speed, inertance):
+    """The linear steady state the shooting starts from (relations, in closed form) is the
+    oracle's complex solve of eqs 12-14, states at t = 0 included."""
+    r = None if inertance is None else oracle.ratio_for(inertance)
+    p = fmus.info("CoupledRig").parameters()
+    lin = relations.linear_steady_state(speed, r, p)
+    X, Y = oracle.linear_response(speed, r)
+    w = oracle.omega(speed)
+    assert lin["X"] == pytest.approx(X, rel=1e-12)
+    assert (lin["x"], lin["v"]) == pytest.approx((X.real, -w * X.imag), rel=1e-12)
+    if r is not None:
+        assert lin["U"] == pytest.approx(Y - X, rel=1e-12)
+        assert (lin["relative_displacement"], lin["relative_velocity"]) == pytest.approx(
+            ((Y - X).real, -w * (Y - X).imag), rel=1e-12)

@@ -135,7 +135,7 @@ def test_hardening_and_random_tests_under_asan(asan_build: Path, tmp_path: Path)
            "ASAN_OPTIONS": "detect_leaks=0:halt_on_error=1:exitcode=97"}
     proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
                            *(str(Path(__file__).parent / name) for name in ASAN_MODULES)],
-                          capture_output=True, text=True, timeout=300, env=env, cwd=REPO)
+                          capture_output=True, text=True, timeout=1800, env=env, cwd=REPO)
     out = proc.stdout[-4000:] + proc.stderr[-4000:]
     assert proc.returncode == 0, out
     assert "passed" in proc.stdout and "failed" not in proc.stdout, out

@@ -235,12 +235,13 @@ class FmuInfo:
 def info(identifier: str, fmi_version: int = 2) -> FmuInfo:
     """The FMU of ``identifier`` (a name of FMU_IDS or an .fmu file), unpacked once per
     process."""
+    by_name = not identifier.endswith(".fmu")   # a file path is resolved every time
     key_id = (identifier, fmi_version, os.environ.get("PYFMU_BUILD_DIR"),
               os.environ.get("XDG_CACHE_HOME"))
-    path = None if identifier.endswith(".fmu") else _resolved.get(key_id)
+    path = _resolved.get(key_id) if by_name else None
     if path is None or path not in _cache:
         path = fmu_path(identifier, fmi_version).resolve()
-        if not identifier.endswith(".fmu"):
+        if by_name:
             _resolved[key_id] = path
     with _lock:
         key = path

@@ -31,9 +31,11 @@ def pytest_configure(config: pytest.Config) -> None:
 
 def _fmu_of(item: pytest.Item) -> str:
     params = getattr(getattr(item, "callspec", None), "params", {})
-    for key in ("fmu", "ident", "pair"):
+    for key in ("fmu", "ident"):
         if key in params:
             return str(params[key])
+    if "pair" in params:                # "A<-B": B's state handed to A, a check of A
+        return str(params["pair"]).split("<-")[0]
     return str(getattr(getattr(item, "cls", None), "fmu_id", "all"))
 
 
@@ -56,9 +58,10 @@ def pytest_terminal_summary(terminalreporter, exitstatus: int) -> None:
         next(k for k in _RESULTS if k[0] == c)))
     columns = sorted({f for _, f in _RESULTS})
     width = max(len(c) for c in checks) + 2
+    cell = max(16, max(len(f) for f in columns) + 2)
     tr = terminalreporter
     tr.section("FMU compliance summary")
-    tr.write_line("check".ljust(width) + "".join(f.ljust(16) for f in columns))
+    tr.write_line("check".ljust(width) + "".join(f.ljust(cell) for f in columns))
     for c in checks:
         cells = []
         for f in columns:
@@ -71,4 +74,4 @@ def pytest_terminal_summary(terminalreporter, exitstatus: int) -> None:
                 cells.append(f"SKIP {res.count('skipped')}/{len(res)}")
             else:
                 cells.append(f"pass {len(res)}")
-        tr.write_line(c.ljust(width) + "".join(x.ljust(16) for x in cells))
+        tr.write_line(c.ljust(width) + "".join(x.ljust(cell) for x in cells))

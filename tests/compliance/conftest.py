@@ -1,8 +1,12 @@
 """Compliance suite: collects each check's outcome per FMU and prints a summary table at
-the end of the pytest run (check -> result per FMU)."""
+the end of the pytest run (check -> result per FMU). The outcome travels in the test report's
+user_properties, so the table is complete when pytest-xdist runs the tests in worker
+processes (the reports reach the controller, which prints the summary)."""
 
 from __future__ import annotations
 
+import fcntl
+import os
 import subprocess
 import sys
 from collections import defaultdict
@@ -17,11 +21,20 @@ _RESULTS: dict[tuple[str, str], list[str]] = defaultdict(list)
 def asan_build(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """ASan+UBSan FMUs built from the current sources (checks that --sanitize works), shared
     by the sanitizer tests of every module."""
-    out = tmp_path_factory.mktemp("asan")
-    proc = subprocess.run([sys.executable, "-m", "build_tools", "--out", str(out),
-                           "--sanitize"], capture_output=True, text=True,
-                          cwd=Path(__file__).resolve().parents[2])
-    assert proc.returncode == 0, proc.stdout + proc.stderr
+    # under pytest-xdist every worker has a session of its own: the first builds into the
+    # run's shared temporary folder, under a lock, and the others use that build
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent
+    out = root / "asan"
+    with open(root / "asan.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (out / "built").exists():
+            proc = subprocess.run([sys.executable, "-m", "build_tools", "--out", str(out),
+                                   "--sanitize"], capture_output=True, text=True,
+                                  cwd=Path(__file__).resolve().parents[2])
+            assert proc.returncode == 0, proc.stdout + proc.stderr
+            (out / "built").touch()
     return out
 
 
@@ -48,7 +61,14 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo):
         return
     if rep.when == "call" or (rep.when == "setup" and not rep.passed):
         result = "skipped" if rep.skipped else ("passed" if rep.passed else "FAILED")
-        _RESULTS[(marker.args[0], _fmu_of(item))].append(result)
+        rep.user_properties.append(("compliance", (marker.args[0], _fmu_of(item), result)))
+
+
+def pytest_runtest_logreport(report: pytest.TestReport) -> None:
+    for key, value in report.user_properties:
+        if key == "compliance":
+            check, fmu, result = value
+            _RESULTS[(check, fmu)].append(result)
 
 
 def pytest_terminal_summary(terminalreporter, exitstatus: int) -> None:

@@ -221,3 +221,43 @@ def test_mixture_fit_is_least_squares_on_clean_data_and_ignores_a_transient() ->
     assert np.max(np.abs((ls2.dz - ls.dz) / s)) > 1.0
     assert np.max(np.abs((mix2.dz - mix.dz) / s)) < 0.05
     assert np.flatnonzero(~observation.settled(mix2.heldout, sigma)).tolist() == [k]
+
+
+def test_vectorised_solve_matches_a_solve_per_data_set_and_configuration() -> None:
+    """Engine._solve against the same problem solved one (data set, configuration) at a
+    time: the ridge shift by lstsq; outside the trust region the better of it clipped to the
+    box and scaled back along its direction to the box, compared on the full objective;
+    then the configuration of the least objective. Configurations far off the data push
+    many shifts outside the box."""
+    sur, J, groups, _, _ = _setup()
+    s = calibration.prior_sd()
+    rng = np.random.default_rng(12)
+    n, p = J.shape
+    z0 = rng.uniform(-1.0, 1.0, p) * s
+    pred = sur.nominal[None] + (rng.uniform(-3.0, 3.0, (40, p)) * s) @ J.T
+    Y = sur.nominal[None] + SIGMA * rng.standard_normal((6, n))
+    sigma = np.full(n, SIGMA)
+    eng = selection.Engine(Y[0], sigma, groups, J, z0, s)
+    lo, hi = -calibration.BOUND_SD * s - z0, calibration.BOUND_SD * s - z0
+    clipped = 0
+    for k in (0, eng.n_groups):
+        m = eng.masks[k]
+        best, dz = eng._solve(pred, Y, k)
+        A = np.vstack([J[m] / SIGMA, np.diag(1 / s)])
+        for b in range(len(Y)):
+            objs, shifts = [], []
+            for c in range(len(pred)):
+                rhs = np.concatenate([(Y[b] - pred[c])[m] / SIGMA, -z0 / s])
+                d = np.linalg.lstsq(A, rhs, rcond=None)[0]
+                if np.any((d < lo) | (d > hi)):
+                    clipped += 1
+                    t = min(1.0, *(hi[j] / d[j] if d[j] > 0 else lo[j] / d[j]
+                                   for j in range(p) if d[j] != 0))
+                    d = min((np.clip(d, lo, hi), t * d),
+                            key=lambda x: float(np.sum((A @ x - rhs) ** 2)))
+                objs.append(float(np.sum((A @ d - rhs) ** 2)))
+                shifts.append(d)
+            c = int(np.argmin(objs))
+            assert best[b] == c
+            assert dz[b] == pytest.approx(shifts[c], abs=1e-9)
+    assert clipped > len(Y) * len(pred) // 2

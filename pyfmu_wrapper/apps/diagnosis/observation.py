@@ -35,6 +35,7 @@ verdict's held-out RMS is taken over the readings the model reads as settled
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -63,21 +64,23 @@ def _parts(residuals: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.nda
     return settled, transient
 
 
-def _capped_gain(residuals: np.ndarray, sigma: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The settled part a, the transient part b and the mask of the readings the mixture may
-    read as transients: the max_transients(n) of the n readings along the last axis whose
-    mixture gains most over the settled density."""
+def _capped(residuals: np.ndarray, sigma: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The settled part a, the transient part b, their difference d = b - a (the log odds of
+    a transient) and the mask of the readings the mixture may read as transients: the
+    max_transients(n) of the n readings along the last axis whose mixture gains most over
+    the settled density. The gain ln(e^a + e^b) - a = ln(1 + e^d) grows with d, so these are
+    the readings of the largest d."""
     a, b = _parts(residuals, sigma)
     a, b = np.broadcast_arrays(a, b)
-    gain = np.logaddexp(a, b) - a
-    n = gain.shape[-1]
+    d = b - a
+    n = d.shape[-1]
     k = min(max_transients(n), n)
-    allowed = np.zeros(gain.shape, bool)
+    allowed = np.zeros(d.shape, bool)
     if k > 0:
-        top = np.argpartition(-gain, k - 1, axis=-1)[..., :k]
+        top = np.argpartition(-d, k - 1, axis=-1)[..., :k]
         np.put_along_axis(allowed, top, True, axis=-1)
-    return a, b, allowed
+    return a, b, d, allowed
 
 
 def log_density(residuals: np.ndarray, sigma: np.ndarray) -> np.ndarray:
@@ -86,15 +89,15 @@ def log_density(residuals: np.ndarray, sigma: np.ndarray) -> np.ndarray:
     (1 - eps) N(r_i; 0, sigma_i^2) for the others -- a prior on the share of transients
     capped at its TRANSIENT_QUANTILE quantile, so that a model that misses the data
     broadly cannot read them away as transients."""
-    a, b, allowed = _capped_gain(residuals, sigma)
+    a, b, _, allowed = _capped(residuals, sigma)
     return np.where(allowed, np.logaddexp(a, b), a) - _HALF_LOG_2PI
 
 
 def settled_probability(residuals: np.ndarray, sigma: np.ndarray) -> np.ndarray:
     """Posterior probability that each reading is a settled orbit under log_density (the
     IRLS weight; 1 for the readings beyond the cap)."""
-    a, b, allowed = _capped_gain(residuals, sigma)
-    p = 1.0 / (1.0 + np.exp(np.clip(b - a, -700.0, 700.0)))
+    _, _, d, allowed = _capped(residuals, sigma)
+    p = 1.0 / (1.0 + np.exp(np.clip(d, -700.0, 700.0)))
     return np.where(allowed, p, 1.0)
 
 
@@ -103,6 +106,7 @@ def settled(residuals: np.ndarray, sigma: np.ndarray) -> np.ndarray:
     return settled_probability(residuals, sigma) >= 0.5
 
 
+@functools.cache
 def max_transients(n: int) -> int:
     """The most readings of n that may be transients: the TRANSIENT_QUANTILE quantile of
     Binomial(n, TRANSIENT_RATE)."""

@@ -147,42 +147,77 @@ class Engine:
         pp = np.einsum("cn,cn->c", Ps, Ps)
         H = self.Hinv[k]
         M = self.G[k] + np.diag(self.lam)                          # H = M^-1
-        # g = A' r - lam z_cal and the ridge solution H g of every (data set, configuration)
-        # as differences of their data and configuration parts
+        # g = A' r - lam z_cal and the ridge solution dz = H g of every (data set,
+        # configuration) are differences of a data part and a configuration part:
+        # g = gyl - gp, dz = fy - fp
         gyl = gy - self.lz
         fy, fp = gyl @ H, gp @ H
+        # the objective |r - A dz|^2 + |(z_cal + dz) / s|^2 up to |r|^2 is
+        # pp - 2 yp - 2 dz.g + dz' M dz, at the ridge solution pp - 2 yp - g.dz, where
+        # g.dz = gyl.fy - 2 fy.gp + gp.fp (H is symmetric): matrix products only
+        base_c = pp - np.einsum("cp,cp->c", gp, fp)
+        base_b = np.einsum("bp,bp->b", gyl, fy)
         best = np.empty(len(Y), int)
         dz_best = np.empty((len(Y), A.shape[1]))
         step = max(1, BLOCK // max(1, len(pred) * A.shape[1]))
         for b0 in range(0, len(Y), step):
             sl = slice(b0, b0 + step)
-            g = gyl[sl, None, :] - gp[None, :, :]                  # (b, C, P)
-            dz = fy[sl, None, :] - fp[None, :, :]
+            fys, gyls = fy[sl], gyl[sl]
             yp = Ys[sl] @ Ps.T
-            # the objective |r - A dz|^2 + |(z_cal + dz) / s|^2 up to |r|^2 is
-            # pp - 2 yp - 2 dz.g + dz' M dz, at the ridge solution pp - 2 yp - g.dz
-            obj = pp[None, :] - 2.0 * yp - np.sum(g * dz, axis=2)
-            # outside the trust region [lo, hi]: two feasible shifts, the better one kept: the
-            # ridge solution clipped to the box, and scaled back along its direction to the
-            # box (z_cal is inside the box and the objective is convex, so the scaled shift
-            # is never worse than no shift)
-            bi, ci = np.nonzero(np.any((dz < self.lo) | (dz > self.hi), axis=2))
+            obj = base_c[None, :] - base_b[sl, None] - 2.0 * (yp - fys @ gp.T)
+            # the ridge solutions outside the trust region [lo, hi], one shift component at
+            # a time
+            out = np.zeros(obj.shape, bool)
+            for j in range(A.shape[1]):
+                dzj = fys[:, j, None] - fp[None, :, j]
+                out |= (dzj < self.lo[j]) | (dzj > self.hi[j])
+            # a feasible shift's objective is never below the ridge solution's, so only a
+            # configuration whose ridge objective is at most the best feasible one found so
+            # far can be the best: the bound is the best inside the box or, if lower, the
+            # feasible objective of the outside configuration of the least ridge objective
+            rows = np.arange(len(obj))
+            bound = np.min(np.where(out, np.inf, obj), axis=1)
+            ridge_out = np.where(out, obj, np.inf)
+            c1 = np.argmin(ridge_out, axis=1)
+            has = np.isfinite(ridge_out[rows, c1])
+            parts = (fys, fp, gyls, gp, pp, yp, M)
+            if np.any(has):
+                first = self._feasible(rows[has], c1[has], *parts)[0]
+                bound[has] = np.minimum(bound[has], first)
+            bi, ci = np.nonzero(out & (obj <= bound[:, None]))
+            obj[out] = np.inf
+            fixed = None
             if len(bi):
-                free, gk = dz[bi, ci], g[bi, ci]                   # (K, P)
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    room = np.where(free > 0, self.hi / free,
-                                    np.where(free < 0, self.lo / free, np.inf))
-                t = np.clip(np.min(room, axis=1, keepdims=True), 0.0, 1.0)
-                cands = (np.clip(free, self.lo, self.hi), t * free)
-                base = pp[ci] - 2.0 * yp[bi, ci]
-                objs = [base - 2.0 * np.sum(d * gk, axis=1) + np.sum((d @ M) * d, axis=1)
-                        for d in cands]
-                use_scaled = objs[1] < objs[0]
-                obj[bi, ci] = np.where(use_scaled, objs[1], objs[0])
-                dz[bi, ci] = np.where(use_scaled[:, None], cands[1], cands[0])
-            best[sl] = np.argmin(obj, axis=1)
-            dz_best[sl] = dz[np.arange(len(best[sl])), best[sl]]
+                obj[bi, ci], fixed = self._feasible(bi, ci, *parts)
+            bb = np.argmin(obj, axis=1)
+            best[sl] = bb
+            dz_best[sl] = fys - fp[bb]
+            if fixed is not None:
+                hit = ci == bb[bi]                                  # the chosen was clipped
+                dz_best[sl][bi[hit]] = fixed[hit]
         return best, dz_best
+
+    def _feasible(self, bi: np.ndarray, ci: np.ndarray, fy: np.ndarray, fp: np.ndarray,
+                  gyl: np.ndarray, gp: np.ndarray, pp: np.ndarray, yp: np.ndarray,
+                  M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Objective and shift of the (data set, configuration) pairs bi, ci whose ridge
+        solution fy[bi] - fp[ci] is outside the box (_solve's parts): two feasible shifts,
+        the better one kept: the ridge solution clipped to the box, and scaled back along its
+        direction to the box (z_cal is inside the box and the objective is convex, so the
+        scaled shift is never worse than no shift)."""
+        free = fy[bi] - fp[ci]                                      # (K, P)
+        gk = gyl[bi] - gp[ci]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            room = np.where(free > 0, self.hi / free,
+                            np.where(free < 0, self.lo / free, np.inf))
+        t = np.clip(np.min(room, axis=1, keepdims=True), 0.0, 1.0)
+        cands = (np.clip(free, self.lo, self.hi), t * free)
+        base = pp[ci] - 2.0 * yp[bi, ci]
+        objs = [base - 2.0 * np.sum(d * gk, axis=1) + np.sum((d @ M) * d, axis=1)
+                for d in cands]
+        use_scaled = objs[1] < objs[0]
+        return (np.where(use_scaled, objs[1], objs[0]),
+                np.where(use_scaled[:, None], cands[1], cands[0]))
 
     def fit_many(self, fam: Family, Y: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -221,18 +256,21 @@ class Engine:
         m = self.masks[k]
         s = self.sigma[m]
         A = self.J[m] / s[:, None]                                 # (Nm, P)
-        best_obj, best_c, best_dz = math.inf, 0, np.zeros(A.shape[1])
-        step = max(1, BLOCK // max(1, m.sum() * A.shape[1] * A.shape[1]))
+        P = A.shape[1]
+        # the weighted normal matrices A' diag(w_c) A of all configurations as one product
+        AA = (A[:, :, None] * A[:, None, :]).reshape(len(A), P * P)
+        best_obj, best_c, best_dz = math.inf, 0, np.zeros(P)
+        step = max(1, BLOCK // max(1, m.sum() * P * P))
         for c0 in range(0, len(pred), step):
             R0 = (self.y[m][None] - pred[c0:c0 + step, m]) / s[None]      # (c, Nm)
             W = np.ones_like(R0)
-            for _ in range(observation.IRLS_ITERATIONS):
-                WA = W[:, :, None] * A[None]                               # (c, Nm, P)
-                H = np.matmul(WA.transpose(0, 2, 1), A) + np.diag(self.lam)[None]
-                g = np.matmul(R0[:, None, :], WA)[:, 0, :] - self.lz[None]
+            for it in range(observation.IRLS_ITERATIONS):
+                H = (W @ AA).reshape(len(W), P, P) + np.diag(self.lam)[None]
+                g = (R0 * W) @ A - self.lz[None]
                 dz = np.clip(np.linalg.solve(H, g[..., None])[..., 0], self.lo, self.hi)
                 r = (R0 - dz @ A.T) * s[None]
-                W = observation.settled_probability(r, s[None])
+                if it + 1 < observation.IRLS_ITERATIONS:
+                    W = observation.settled_probability(r, s[None])
             obj = (-np.sum(observation.log_density(r, s[None]), axis=1)
                    + self.calibration_cost(dz))
             c = int(np.argmin(obj))

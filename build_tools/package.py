@@ -21,7 +21,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import codegen, xmlgen
+from . import codegen, compile_cache, xmlgen
 from .tables import FMU_SRC, ModelTable
 
 CORE_SOURCES = ["common/fmu_core.c", "common/rosenbrock.c"]
@@ -129,9 +129,14 @@ def compile_model(t: ModelTable, gen_dir: Path, out: Path, sanitize: bool = Fals
     cmd = [cc, *cflags, *(SANITIZE_FLAGS if sanitize else []), *defs, "-shared",
            *[f"-I{d}" for d in include_dirs], *sources, "-o", str(out), "-lm"]
     out.parent.mkdir(parents=True, exist_ok=True)
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise BuildError(f"compiling {t.identifier} failed:\n{' '.join(cmd)}\n{proc.stderr}")
+
+    def run() -> None:
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise BuildError(f"compiling {t.identifier} failed:\n{' '.join(cmd)}\n"
+                             f"{proc.stderr}")
+
+    compile_cache.compile_cached(cmd, out, run)
 
 
 def _zip_write(z: zipfile.ZipFile, arcname: str, data: bytes) -> None:

@@ -146,14 +146,29 @@ def _params() -> list:
     return marks
 
 
+#: README commands that ran successfully in this session, and the folder they ran in
+_RAN: dict[str, Path] = {}
+
+
+def _folder_for(command: str, tmp_path: Path) -> Path:
+    """Where ``command`` runs: the folder of the earlier commands that feed it if they all
+    ran there already (their outputs are in its out/), else tmp_path after running them."""
+    feeders = [e for e in RUN[:RUN.index(command)] if _feeds(e, command)]
+    folders = {_RAN.get(e) for e in feeders}
+    if feeders and len(folders) == 1 and None not in folders:
+        return folders.pop()
+    for earlier in feeders:
+        assert run(earlier, tmp_path).returncode == 0, earlier
+    return tmp_path
+
+
 @pytest.mark.parametrize("command", _params())
 def test_readme_command_runs(command: str, tmp_path: Path) -> None:
     # the README's commands run in order; a later one may read what an earlier one wrote
-    for earlier in RUN[:RUN.index(command)]:
-        if _feeds(earlier, command):
-            assert run(earlier, tmp_path).returncode == 0, earlier
-    r = run(command, tmp_path)
+    where = _folder_for(command, tmp_path)
+    r = run(command, where)
     assert r.returncode == 0, f"{r.command}\n{r.log[-3000:]}"
+    _RAN[command] = where
     assert r.stdout.strip() or r.written, f"{r.command}: printed and wrote nothing"
     if command == MAIN_JOB:
         check_main_job_log(r)

@@ -41,8 +41,10 @@ def cache_dir() -> Path | None:
         return None
     if setting:
         return Path(setting)
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "pyfmu_wrapper" / "compile"
+    # the XDG rule of the build folder; imported here because package imports this module
+    from .__main__ import user_cache_dir
+
+    return user_cache_dir() / "compile"
 
 
 @functools.cache

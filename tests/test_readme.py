@@ -146,7 +146,7 @@ def _params() -> list:
     return marks
 
 
-#: README commands that ran successfully in this session, and the folder they ran in
+#: README commands that ran successfully in this pytest process, and the folder they ran in
 _RAN: dict[str, Path] = {}
 
 

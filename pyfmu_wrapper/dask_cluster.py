@@ -44,6 +44,7 @@ LOCAL_CLUSTER_CONFIG = {
     "distributed.worker.memory.monitor-interval": "5s",
     "distributed.admin.tick.interval": "500ms",
     "distributed.scheduler.work-stealing-interval": "1s",
+    "distributed.worker.profile.enabled": False,
 }
 
 

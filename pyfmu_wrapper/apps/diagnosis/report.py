@@ -9,6 +9,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from ...outputs import json_text
 from . import calibration, fitting, observation, selection, weights
@@ -434,7 +435,11 @@ def run(csv_path: str | Path, out: str | Path, workers: int = 2,
 
         client, cluster = dask_cluster.start(workers)
     try:
-        res = diagnose(ds, client, progress=progress, effects=effects, pairs=pairs)
+        # one BLAS thread in this process (dask's workers have one already): the selection's
+        # matrix products are too small for a second thread to shorten them, and its spinning
+        # doubled their CPU time (benchmarks/diagnosis_speed.py)
+        with threadpool_limits(limits=1, user_api="blas"):
+            res = diagnose(ds, client, progress=progress, effects=effects, pairs=pairs)
     finally:
         if client is not None:
             dask_cluster.stop(client, cluster)

@@ -183,25 +183,17 @@ def test_switched_off_dof_columns_are_skipped_without_changing_the_orbit() -> No
         ss.steady_state(200.0, r, p, inactive_states=("flywheel_angle",), **kw)
 
 
-def test_a_table_continues_along_its_magnitudes_without_moving_the_orbits(
+def test_a_table_carries_its_jacobian_across_magnitudes_without_moving_the_orbits(
         monkeypatch: pytest.MonkeyPatch) -> None:
-    """Hardening spring at three speeds, six magnitudes each, solved in a table's order from
-    the nominal orbit: continued along the table (Newton from the nearest solved magnitude's
-    orbit and the previous magnitude's Jacobian) the amplitudes are those of solves from the
-    nominal orbit with fresh forward differences (within the solve tolerance), for fewer
-    integrated periods; a belt (an extra degree of freedom, variational Jacobian) keeps its
-    own Jacobian and reaches the same orbits."""
+    """Hardening spring at three speeds, six magnitudes each, solved in a table's order: with
+    the previous magnitude's Jacobian as Newton's start the amplitudes are those of fresh
+    forward differences (within the solve tolerance) for fewer integrated periods; a belt
+    (an extra degree of freedom, variational Jacobian) is solved as without it."""
     r = round(em.ratio_of(7.2), 4)
-    speeds = (190.0, 205.0, 240.0)
-    nominal = {s: z for s, (_, z, _) in zip(
-        speeds, fitting._eval_chunk([(s, r, {}, None, None) for s in speeds]), strict=True)}
-    spring = [(s, r, {"tmd_spring_hardening": h}, nominal[s], (("spring", 0), h))
-              for s in speeds for h in (0.00015, 0.0003, 0.0006, 0.0011, 0.0021, 0.004)]
-    belt_start = {**nominal[205.0], "flywheel_displacement":
-                  nominal[205.0]["relative_displacement"], "flywheel_velocity":
-                  nominal[205.0]["relative_velocity"]}
-    belt = [(205.0, r, effects.EFFECTS["belt_elasticity"].to_fmu(phi), belt_start,
-             (("belt", 0), phi)) for phi in (0.1, 0.2, 0.35)]
+    spring = [(s, r, {"tmd_spring_hardening": h}, None) for s in (190.0, 205.0, 240.0)
+              for h in (0.00015, 0.0003, 0.0006, 0.0011, 0.0021, 0.004)]
+    belt = [(205.0, r, effects.EFFECTS["belt_elasticity"].to_fmu(phi), None)
+            for phi in (0.1, 0.2, 0.35)]
     periods = []
     solve = ss.steady_state
 
@@ -212,11 +204,12 @@ def test_a_table_continues_along_its_magnitudes_without_moving_the_orbits(
 
     monkeypatch.setattr(fitting.ss, "steady_state", counted)
     cost, amps = {}, {}
-    for continued in (False, True):
+    for reuse in (False, True):
         periods.clear()
-        amps[continued] = [a for a, _, _ in fitting._eval_chunk(spring + belt, continued)]
-        cost[continued] = sum(periods)
+        amps[reuse] = [a for a, _, _ in fitting._eval_chunk(spring + belt, reuse)]
+        cost[reuse] = sum(periods)
     assert np.allclose(amps[True], amps[False], rtol=1e-3)
+    assert amps[True][-3:] == amps[False][-3:]
     assert cost[True] < cost[False] - 2 * len(spring)
 
 

@@ -170,7 +170,7 @@ def evaluate(ds: Dataset, params: Mapping[str, float], init: Mapping[int, dict],
         if q.config == "no_tmd":
             out[i] = linear_log_amplitude(q.speed_rpm, None, params)
     over = overrides(ds, params)
-    res = run_tasks([(pts[i].speed_rpm, pts[i].ratio, over, init.get(i), None) for i in tmd],
+    res = run_tasks([(pts[i].speed_rpm, pts[i].ratio, over, init.get(i)) for i in tmd],
                     client, progress=progress, desc="diagnosis calibration")
     new = {}
     for i, (a, z0, _) in zip(tmd, res, strict=True):

@@ -34,9 +34,7 @@ EXPLAINED_FACTOR = 1.5
 
 # -- steady states on the FMU ------------------------------------------------------------
 
-#: speed, ratio, params, initial state, and where the task lies along a surrogate table (the
-#: table's key and the magnitude, the fit coordinate; None outside a table)
-Task = tuple[float, float | None, dict, dict | None, tuple[tuple, float] | None]
+Task = tuple[float, float | None, dict, dict | None]   # speed, ratio, params, initial state
 
 
 Result = tuple[float, dict, float]   # amplitude, orbit initial state, largest |multiplier|
@@ -104,28 +102,15 @@ def _jacobian_key(speed: float, ratio: float, p: dict) -> tuple:
     return speed, ratio, frozenset(p), relaxed_states(p)
 
 
-def _continued(orbits: Sequence[tuple[float, dict]], magnitude: float) -> dict | None:
-    """The orbit, among a table's converged ones at one point (magnitude, orbit), nearest
-    to ``magnitude`` on its side of the nominal model (magnitude 0), if nearer than the
-    nominal; else None."""
-    best, start = abs(magnitude), None
-    for m, z in orbits:
-        if m * magnitude > 0 and abs(magnitude - m) < best:
-            best, start = abs(magnitude - m), z
-    return start
-
-
-def _eval_chunk(chunk: Sequence[Task], continuation: bool = False) -> list[Result]:
+def _eval_chunk(chunk: Sequence[Task], reuse_jacobian: bool = False) -> list[Result]:
     """Steady states of one chunk of tasks on one RigEffects instance (a dask task). A point
     whose solve fails (solver error) is retried from the other start (warm <-> linear
     guess) on a fresh instance; if that fails too its amplitude is nan (filled in later).
 
-    continuation: the tasks along a table (the magnitudes at one point, solved in order)
-    continue from each other. Newton starts from the converged orbit of the nearest solved
-    magnitude on the same side of the nominal (_continued; the nominal orbit where none is
-    nearer), and, without an extra degree of freedom (_core_only), from the final Jacobian
-    of the previous task at the same point, effect and shape (_jacobian_key) instead of
-    forward differences (steady_state recomputes it where the iteration stalls). Not for
+    reuse_jacobian: Newton starts from the final Jacobian of the previous task of the chunk
+    at the same point, effect and shape (_jacobian_key) instead of forward differences or a
+    variational period -- the tables' magnitudes at one point, solved in order from the same
+    start orbit (steady_state recomputes the Jacobian where the iteration stalls). Not for
     tasks whose Floquet multipliers are used (_second_branch): with a Jacobian given, they
     are the estimate's."""
     from ... import fmus
@@ -133,29 +118,23 @@ def _eval_chunk(chunk: Sequence[Task], continuation: bool = False) -> list[Resul
     inst = fmus.Instance("RigEffects")
     out = []
     known: dict[tuple, np.ndarray] = {}
-    orbits: dict[tuple, list[tuple[float, dict]]] = {}
     try:
-        for speed, ratio, params, init, along in chunk:
+        for speed, ratio, params, init in chunk:
             p = {**EVAL_PARAMS, **params}
             if ratio is None:
                 p["tmd_attached"] = False
                 ratio = 1.0
             key = _jacobian_key(speed, ratio, p)
-            chain = None if along is None or not continuation else (key, along[0])
-            if chain is not None and init is not None:
-                init = _continued(orbits.get(chain, ()), along[1]) or init
             result: Result = (math.nan, {}, math.nan)
             for start in (init, None if init is not None else "skip"):
                 if start == "skip":
                     break
                 try:
                     st = _solve(inst, speed, ratio, p, start,
-                                known.get(key) if continuation and _core_only(p) else None)
+                                known.get(key) if reuse_jacobian and _core_only(p) else None)
                     result = (st.amplitude_m, st.initial_state, st.floquet_max)
                     if st.monodromy is not None and np.all(np.isfinite(st.monodromy)):
                         known[key] = st.monodromy
-                    if chain is not None and st.converged:
-                        orbits.setdefault(chain, []).append((along[1], st.initial_state))
                     break
                 except Exception:
                     inst.free()
@@ -168,25 +147,25 @@ def _eval_chunk(chunk: Sequence[Task], continuation: bool = False) -> list[Resul
 
 def run_tasks(tasks: Sequence[Task], client=None, chunks_per_worker: int = 6,
               progress: bool | None = False, desc: str = "diagnosis steady states",
-              continuation: bool = False) -> list[Result]:
+              reuse_jacobian: bool = False) -> list[Result]:
     """Evaluate tasks, on ``client`` (dask.distributed) when given, else serially; with a
     progress bar labelled ``desc`` (pyfmu_wrapper.progress) on dask. The tasks of one
-    operating point (speed, ratio) stay in one chunk, in their order (continuation:
+    operating point (speed, ratio) stay in one chunk, in their order (reuse_jacobian:
     _eval_chunk); the points are dealt out to the chunks round-robin, so that costly and
     cheap points mix."""
     if not tasks:
         return []
     if client is None:
-        return _eval_chunk(tasks, continuation)
+        return _eval_chunk(tasks, reuse_jacobian)
     n_workers = max(1, len(client.scheduler_info()["workers"]))
     by_point: dict[tuple, list[int]] = {}
-    for j, (speed, ratio, *_) in enumerate(tasks):
+    for j, (speed, ratio, _, _) in enumerate(tasks):
         by_point.setdefault((speed, ratio), []).append(j)
     groups = list(by_point.values())
     n = min(len(groups), n_workers * chunks_per_worker)
     idx = [[j for g in groups[i::n] for j in g] for i in range(n)]
     futures = client.map(_eval_chunk, [[tasks[j] for j in ii] for ii in idx],
-                         continuation=continuation, pure=False)
+                         reuse_jacobian=reuse_jacobian, pure=False)
     if shown(progress):
         from distributed import as_completed
 
@@ -339,7 +318,7 @@ def build_surrogates(ds: Dataset, effects: Sequence[str] = tuple(EFFECTS), clien
         nominal_log = np.empty(N)
         for i in no_idx:                        # eq 14 is linear: exact steady state
             nominal_log[i] = linear_log_amplitude(pts[i].speed_rpm, None, pnom)
-        res = run_tasks([(pts[i].speed_rpm, pts[i].ratio, over, None, None) for i in tmd_idx],
+        res = run_tasks([(pts[i].speed_rpm, pts[i].ratio, over, None) for i in tmd_idx],
                         client, progress=progress)
         init = {}
         for i, (a, z, _) in zip(tmd_idx, res, strict=True):
@@ -376,10 +355,10 @@ def build_surrogates(ds: Dataset, effects: Sequence[str] = tuple(EFFECTS), clien
                         z0.update(inerter_displacement=u, inerter_velocity=w,
                                   flywheel_displacement=u, flywheel_velocity=w)
                     tasks.append((pts[i].speed_rpm, pts[i].ratio,
-                                  {**over, **eff.to_fmu(mag), **extra}, z0, (key, mag)))
+                                  {**over, **eff.to_fmu(mag), **extra}, z0))
                     where.append((key, g, i))
     # the tasks of one operating point stay together, points dealt round-robin (run_tasks)
-    results = run_tasks(tasks, client, progress=progress, continuation=True)
+    results = run_tasks(tasks, client, progress=progress, reuse_jacobian=True)
     sur.simulations += len(tasks)
     results = _second_branch(ds, tasks, where, results, sur, client, progress)
     filled: dict[tuple[tuple[str, int], int], list[int]] = {}
@@ -438,9 +417,9 @@ def _second_branch(ds: Dataset, tasks: list[Task], where: list[tuple[str, int, i
             continue
         f = pts[i].amplitude_m / a
         if abs(math.log(f)) > BRANCH_LOG_GAP:
-            speed, ratio, params, *_ = tasks[k]
+            speed, ratio, params, _ = tasks[k]
             redo.append(k)
-            new_tasks.append((speed, ratio, params, {n: v * f for n, v in z.items()}, None))
+            new_tasks.append((speed, ratio, params, {n: v * f for n, v in z.items()}))
     if not new_tasks:
         return results
     out = list(results)

@@ -113,9 +113,7 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
                        "flywheel; fitted as flexibility phi = (25 rad/s / omega_b)^2",
            shapes=(Shape("belt_ratio_exponent", 2.0, 0.0, mid_table=True),
                    Shape("belt_damping_ratio", 0.0, BELT_DAMPING_ALT))),
-    # ln A is smooth in F_s: PCHIP through 0, 8, 28 N meets the tables at 3 and 16 N within
-    # 3e-4 (benchmark dataset, every point)
-    Effect("support_friction", "support_friction_force", "N", (0.0, 8.0, 28.0),
+    Effect("support_friction", "support_friction_force", "N", (0.0, 3.0, 8.0, 16.0, 28.0),
            lambda f: {"support_friction_force": f}, lambda f: f, affects_no_tmd=True,
            description="dry friction F_s (2/pi) atan(v / v_s) in the main mass's bearings"),
     Effect("spring_nonlinearity", "tmd_spring_hardening", "1",
@@ -148,7 +146,7 @@ def relaxed_states(params: dict[str, float]) -> tuple[str, ...]:
 
 
 #: fixed solver/contact settings for the diagnosis' evaluations
-EVAL_PARAMS = {"solver_rtol": 1e-5}
+EVAL_PARAMS = {"solver_rtol": 1e-6}
 
 
 def fine_grid(effect: Effect, n: int = 241) -> np.ndarray:

@@ -45,12 +45,11 @@ Result = tuple[float, dict, float]   # amplitude, orbit initial state, largest |
 #: rig settles on from the start, marched TRANSIENT_PERIODS periods, then Newton again (as a
 #: rig run: the wandering Newton iterate itself is no physical state)
 TRANSIENT_PERIODS = 60
-#: Newton iterations of each attempt (most converging solves take 2-4; next to a resonance,
-#: where a Floquet multiplier is ~0.95-0.97, the quasi-Newton iteration converges linearly
-#: and takes 7-10: at 6, 14 % of the hardening spring's solves on the benchmark's dataset
-#: fell back to the 60-period march, at 12, 6 %; MAX_SCALED_STATE stops a Newton that
-#: wanders off to a huge orbit; where the second one fails the marched state is the answer)
-FIRST_NEWTON = 12
+#: Newton iterations of each attempt (converging solves take 2-4; a wandering Newton near a
+#: fold costs ~50 periods at 12, measured on the hardening spring; a second Newton that
+#: wanders off to a huge orbit cost 7 s per point at 61 ms per period, so where the second
+#: one fails the marched state is the answer)
+FIRST_NEWTON = 6
 #: speed stride of the shape tables (the shape's change of ln A is interpolated in speed
 #: between every third speed, refined where the nominal curve bends: fitting._strided)
 SHAPE_STRIDE = 3

@@ -243,3 +243,29 @@ def test_strided_speeds_refined_where_the_nominal_curve_bends() -> None:
     refined = fitting._strided(pts, idx, 3, nominal)
     assert dip not in plain and dip in refined
     assert set(plain) <= set(refined) and len(refined) <= len(plain) + 3
+
+
+def test_the_diagnosing_process_runs_one_blas_thread_and_its_workers_no_profiler(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """report.run holds BLAS at one thread while it diagnoses (a second one only spins on the
+    selection's small products) and starts dask workers without the statistical profiler,
+    whose stack sampling every 10 ms cost ~10 % of the workers' CPU."""
+    from threadpoolctl import threadpool_info
+
+    seen: dict = {}
+
+    def fake_diagnose(ds, client, **kw):
+        seen["blas"] = [i["num_threads"] for i in threadpool_info()
+                        if i["user_api"] == "blas"]
+        seen["profiler"] = set(client.run(
+            lambda: __import__("dask").config.get("distributed.worker.profile.enabled")
+        ).values())
+        return {}
+
+    monkeypatch.setattr(report, "diagnose", fake_diagnose)
+    monkeypatch.setattr(report, "write_outputs", lambda res, out: {})
+    csv = tmp_path / "d.csv"
+    csv.write_text(GOOD)
+    report.run(csv, tmp_path / "out", workers=1)
+    assert seen["blas"] and set(seen["blas"]) == {1}
+    assert seen["profiler"] == {False}

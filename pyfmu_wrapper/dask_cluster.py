@@ -38,7 +38,9 @@ def quiet_shutdown() -> Iterator[None]:
 #: stealing every 0.5 / 1 s instead of 20 / 100 ms. The defaults cost ~0.11 CPU-s per second
 #: of an idle 2-worker cluster, these ~0.07 (mostly in the scheduler's process), measured on
 #: a 2-core development machine; the diagnosis's tasks run for seconds and the whole serial
-#: diagnosis peaks at ~0.4 GB, so nothing waits on these
+#: diagnosis peaks at ~0.4 GB, so nothing waits on these. The workers' statistical profiler (a
+#: stack sample every 10 ms) is off: it cost ~10 % of a diagnosis's worker CPU (docs/diagnosis.md,
+#: "Speed")
 LOCAL_CLUSTER_CONFIG = {
     "distributed.admin.system-monitor.interval": "5s",
     "distributed.worker.memory.monitor-interval": "5s",

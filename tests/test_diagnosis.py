@@ -254,12 +254,15 @@ def test_the_diagnosing_process_runs_one_blas_thread_and_its_workers_no_profiler
 
     seen: dict = {}
 
+    def profiler_setting() -> bool:
+        import dask
+
+        return dask.config.get("distributed.worker.profile.enabled")
+
     def fake_diagnose(ds, client, **kw):
         seen["blas"] = [i["num_threads"] for i in threadpool_info()
                         if i["user_api"] == "blas"]
-        seen["profiler"] = set(client.run(
-            lambda: __import__("dask").config.get("distributed.worker.profile.enabled")
-        ).values())
+        seen["profiler"] = set(client.run(profiler_setting).values())
         return {}
 
     monkeypatch.setattr(report, "diagnose", fake_diagnose)

@@ -437,7 +437,7 @@ def run(csv_path: str | Path, out: str | Path, workers: int = 2,
     try:
         # one BLAS thread in this process (dask's workers have one already): the selection's
         # matrix products are too small for a second thread to shorten them, and its spinning
-        # doubled their CPU time (benchmarks/diagnosis_speed.py)
+        # doubled their CPU time (docs/diagnosis.md, "Speed")
         with threadpool_limits(limits=1, user_api="blas"):
             res = diagnose(ds, client, progress=progress, effects=effects, pairs=pairs)
     finally:

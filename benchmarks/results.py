@@ -2,7 +2,9 @@
 
 Each file holds the numbers of the last run together with what produced them: the
 benchmark's name, the git commit of the checkout it ran on (``git rev-parse --short HEAD``),
-whether that checkout had uncommitted changes to tracked files, and the command line. A
+whether that checkout had uncommitted changes to tracked files, the command line and the
+machine (its CPU model and core count: CPU seconds measured on one machine are not those of
+another, which is why the benchmarks also print ratios against a baseline of the same run). A
 ``--quick`` (smoke-size) run writes ``<benchmark>.quick.json`` instead, so that it never
 replaces the numbers of a full run.
 """
@@ -11,6 +13,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import platform
 import shlex
 import subprocess
 import sys
@@ -53,6 +57,26 @@ def default_path(name: str, quick: bool = False) -> Path:
     return RESULTS_DIR / f"{name}{'.quick' if quick else ''}.json"
 
 
+def machine() -> dict[str, Any]:
+    """The machine a benchmark runs on: CPU model (``/proc/cpuinfo``'s model name where
+    there is one), logical cores, the 1-minute load average at the call (None where the
+    platform has none) and the Python version."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        load: float | None = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        load = None
+    return {"cpu": cpu, "cores": os.cpu_count(), "load_average_1min": load,
+            "python": platform.python_version()}
+
+
 def _finite(obj: Any) -> Any:
     """NaN / inf -> None, so that the file is strict JSON."""
     if isinstance(obj, float) and not math.isfinite(obj):
@@ -67,9 +91,10 @@ def _finite(obj: Any) -> Any:
 def write(name: str, numbers: Mapping[str, Any], *, quick: bool = False,
           path: Path | None = None, argv: list[str] | None = None) -> Path:
     """Write ``numbers`` with the run's provenance (benchmark, commit, worktree_clean,
-    command) to ``path`` (default: :func:`default_path`); returns the path written."""
+    command, machine) to ``path`` (default: :func:`default_path`); returns the path
+    written."""
     meta = {"benchmark": name, "commit": commit(), "worktree_clean": worktree_clean(),
-            "command": command(name, argv)}
+            "command": command(name, argv), "machine": machine()}
     clash = set(meta) & set(numbers)
     if clash:
         raise ValueError(f"numbers must not use the provenance keys {sorted(clash)}")

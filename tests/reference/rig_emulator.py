@@ -367,15 +367,18 @@ def make_dataset(effect: str, magnitude: float, seed: int, noise: float = 0.015,
                  speed_jitter_rpm: float = 0.5) -> list[dict]:
     """Rows {config, ratio, speed_rpm, amplitude_m} of a paper-shaped dataset with one
     effect injected. True speeds are the commanded ones + U(-jitter, jitter); measured
-    amplitudes carry multiplicative log-normal noise of relative size ``noise``."""
+    amplitudes carry multiplicative log-normal noise of relative size ``noise``. Each row
+    also holds the truth the CSV leaves out: ``true_speed_rpm`` and ``true_amplitude_m``
+    (the amplitude there without noise)."""
     rng = np.random.default_rng(seed)
     no_tmd, tmd = paper_speeds(rng)
     rows: list[dict] = []
     true = no_tmd + rng.uniform(-speed_jitter_rpm, speed_jitter_rpm, len(no_tmd))
     amp = steady_amplitudes(true, None, effect, magnitude)
-    for s, a in zip(no_tmd, amp, strict=True):
+    for s, st, a in zip(no_tmd, true, amp, strict=True):
         rows.append({"config": "no_tmd", "ratio": None, "speed_rpm": float(s),
-                     "amplitude_m": float(a * math.exp(noise * rng.standard_normal()))})
+                     "amplitude_m": float(a * math.exp(noise * rng.standard_normal())),
+                     "true_speed_rpm": float(st), "true_amplitude_m": float(a)})
     speeds, ratios, cmd = [], [], []
     for I, sp in zip(INERTANCES_KG, tmd, strict=True):
         r = round(ratio_of(I), 4)
@@ -383,9 +386,11 @@ def make_dataset(effect: str, magnitude: float, seed: int, noise: float = 0.015,
         ratios.append(np.full(len(sp), r))
         cmd.append(sp)
     amp = steady_amplitudes(np.concatenate(speeds), np.concatenate(ratios), effect, magnitude)
-    for s, r, a in zip(np.concatenate(cmd), np.concatenate(ratios), amp, strict=True):
+    for s, st, r, a in zip(np.concatenate(cmd), np.concatenate(speeds), np.concatenate(ratios),
+                           amp, strict=True):
         rows.append({"config": "tmd", "ratio": float(r), "speed_rpm": float(s),
-                     "amplitude_m": float(a * math.exp(noise * rng.standard_normal()))})
+                     "amplitude_m": float(a * math.exp(noise * rng.standard_normal())),
+                     "true_speed_rpm": float(st), "true_amplitude_m": float(a)})
     return rows
 
 

@@ -3,7 +3,7 @@
     python -m benchmarks.diagnosis_confusion --out DIR [--quick] [--workers 2] [--results FILE]
 
 For every library effect x 3 magnitudes x 2 seeds, plus `none` (2 seeds) and one effect outside
-the library (main spring stiffness +2 %, expected verdict `unexplained`, 2 seeds), the
+the library (main spring stiffness +2 % and +5 %, expected verdict `unexplained`, 2 seeds), the
 independent emulator (tests/reference/rig_emulator.py) makes a paper-shaped dataset with the
 effect injected at a magnitude the diagnosis is not told; the diagnosis runs on it. Scoring
 as for the independent datasets: the expected verdict is right, and `none` too where the
@@ -45,7 +45,9 @@ MAGNITUDES = {
     "spring_nonlinearity": (0.0004, 0.0007, 0.0012),
     "ratio_offset": (-0.04, 0.02, 0.045),
 }
-OUTSIDE = ("main_stiffness_error", 0.02)
+#: the effect outside the library and its magnitudes: +2 % of the main springs is within what
+#: the calibration of K (box 1.5 %) and M (1 %) absorbs, +5 % is not
+OUTSIDE = ("main_stiffness_error", (0.02, 0.05))
 LABELS = ("none", "backlash", "belt_elasticity", "support_friction", "spring_nonlinearity",
           "ratio_offset", "compound", "unexplained")
 
@@ -59,7 +61,8 @@ def cases(quick: bool, seeds: tuple[int, ...] | None = None
         for mag in (mags[1:2] if quick else mags):
             out += [(eff, mag, s, eff) for s in seeds]
     out += [("none", 0.0, s, "none") for s in seeds]
-    out += [(OUTSIDE[0], OUTSIDE[1], s, "unexplained") for s in seeds]
+    for mag in (OUTSIDE[1][:1] if quick else OUTSIDE[1]):
+        out += [(OUTSIDE[0], mag, s, "unexplained") for s in seeds]
     return out
 
 

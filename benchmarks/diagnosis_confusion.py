@@ -127,8 +127,10 @@ def _dataset(args: argparse.Namespace, eff: str, mag: float, seed: int) -> Path 
     if not (args.reuse and ident.exists()):
         got = (emulator_identify.identify(eff, mag, seed) if rows is None
                else emulator_identify.identify_rows(rows))
-        ident.write_text(json.dumps({**asdict(got), "gap_over_noise": got.gap_over_noise},
-                                    indent=2))
+        part = ident.with_suffix(".part")   # whole or absent, never half-written
+        part.write_text(json.dumps({**asdict(got), "gap_over_noise": got.gap_over_noise},
+                                   indent=2))
+        part.replace(ident)
     return csv
 
 

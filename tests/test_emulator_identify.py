@@ -4,11 +4,15 @@ outside them is, and `none` is accepted exactly where the effect is not identifi
 
 from __future__ import annotations
 
+import argparse
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+import benchmarks.diagnosis_confusion as dc
 from benchmarks.diagnosis_confusion import accepted_verdicts
 from pyfmu_wrapper.apps.diagnosis.calibration import BOUND_SD, PRIORS
 from tests.reference import emulator_identify as ei
@@ -70,3 +74,23 @@ def test_identification_refuses_a_truth_without_amplitudes() -> None:
              "true_amplitude_m": math.nan}]
     with pytest.raises(ValueError, match="true_amplitude_m"):
         ei.identify_rows(rows)
+
+
+def test_the_identification_is_cached_beside_a_reused_dataset(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    (tmp_path / "backlash_0.001_101.csv").write_text("config,ratio,speed_rpm,amplitude_m\n")
+    calls = []
+
+    def fake(effect: str, magnitude: float, seed: int) -> ei.Identification:
+        calls.append((effect, magnitude, seed))
+        return ei.Identification(0.02, 0.05, 0.015, True, {"main_mass": 0.01}, 3)
+
+    monkeypatch.setattr(dc.emulator_identify, "identify", fake)
+    args = argparse.Namespace(out=tmp_path, reuse=True)
+    for _ in range(2):                       # the second call reads the cache
+        assert dc._dataset(args, "backlash", 0.001, 101) == tmp_path / "backlash_0.001_101.csv"
+    assert calls == [("backlash", 0.001, 101)]
+    got = json.loads((tmp_path / "backlash_0.001_101.identify.json").read_text())
+    assert got["identifiable"] is True
+    assert got["gap_over_noise"] == pytest.approx(0.02 / 0.015)
+    assert not list(tmp_path.glob("*.part"))

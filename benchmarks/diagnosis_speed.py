@@ -59,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
         t0, c0 = time.perf_counter(), time.process_time()
         fitting.build_surrogates(ds, effects=())
         t_nom, cpu_nom = time.perf_counter() - t0, time.process_time() - c0
-        load_before = results.machine()["load_average_1min"]
+        host = results.machine()             # the load average before the diagnosis
         t0, c0 = time.perf_counter(), _children_cpu()
         subprocess.run([sys.executable, "-m", "pyfmu_wrapper", "diagnose", str(csv), "--out",
                         str(Path(tmp) / "out"), "--workers", str(args.workers), "--quiet"],
@@ -74,8 +74,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{'met' if t_diag <= 60 else 'NOT met'}; CPU of the process tree {cpu_diag:.1f} s "
           f"= {cpu_diag / cpu_nom:.1f}x the baseline's CPU, "
           f"target 120 s: {'met' if cpu_diag <= 120 else 'NOT met'}")
-    print(f"machine: {results.machine()['cpu']}, {results.machine()['cores']} cores, "
-          f"load average {load_before} before the diagnosis")
+    print(f"machine: {host['cpu']}, {host['cores']} cores, "
+          f"load average {host['load_average_1min']} before the diagnosis")
     print(f"verdict: {js['verdict']['effect']}")
     results.write("diagnosis_speed",
                   {"points": len(ds.points), "settings": len(ds.settings()),
@@ -86,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
                    "diagnosis_cpu_s": cpu_diag,
                    "diagnosis_over_baseline_wall": t_diag / t_nom,
                    "diagnosis_cpu_over_baseline_cpu": cpu_diag / cpu_nom,
-                   "load_average_1min_before": load_before, "target_s": 60.0,
+                   "load_average_1min_before": host["load_average_1min"], "target_s": 60.0,
                    "target_cpu_s": 120.0,
                    "target_met": t_diag <= 60.0 and cpu_diag <= 120.0,
                    "verdict": js["verdict"]["effect"]}, path=args.results, argv=argv)

@@ -58,8 +58,9 @@ def test_a_truth_outside_the_boxes_is_identifiable() -> None:
     got = ei.identify_rows(_rows({"main_stiffness": em.PAPER["main_stiffness"] * 1.06}))
     assert got.identifiable
     assert got.gap_over_noise > ei.IDENTIFIABLE_OVER_NOISE
-    assert got.fitted["main_stiffness"] == pytest.approx(
-        math.expm1(BOUND_SD * PRIORS[1].rel_sd), rel=1e-6)
+    box = {p.parameter: BOUND_SD * p.rel_sd for p in PRIORS}
+    assert got.fitted["main_stiffness"] == pytest.approx(math.expm1(box["main_stiffness"]),
+                                                         rel=1e-6)
 
 
 def test_none_is_accepted_exactly_where_the_effect_is_not_identifiable() -> None:

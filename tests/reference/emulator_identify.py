@@ -8,12 +8,13 @@ on the emulator itself, not on the diagnosis's model: the emulator's nominal-onl
 effect) is fitted to the dataset's noiseless truth (the same true speeds,
 rig_emulator.make_dataset's ``true_*`` fields) by bounded least squares over the ten
 calibrated parameters, each inside its box: Gauss-Newton in the chord form, the residual the
-emulator's, the search direction from the Jacobian of the describing-function linear model
-(pyfmu_wrapper.relations; one emulator run of every point costs ~12 s, a forward-difference
-Jacobian ten of them). The RMS ln residual at the best iterate is the calibrated gap; the
-effect is identifiable when it is at least sqrt(1.5^2 - 1) = 1.118 noise sigmas (the
-systematic part of a residual at the verdict's 1.5x floor threshold), the rule the
-independent datasets are scored by (tests/independent_rig/identify.py).
+emulator's, the search direction from the diagnosis calibration's Jacobian of the
+describing-function linear model (calibration.jacobian, here at the true speeds; one emulator
+run of every point costs ~12 s, a forward-difference Jacobian ten of them). The RMS ln
+residual at the best iterate is the calibrated gap; the effect is identifiable when it is at
+least sqrt(1.5^2 - 1) = 1.118 noise sigmas (the systematic part of a residual at the
+verdict's 1.5x floor threshold): the rule, and its constant, of the independent datasets
+(tests/independent_rig/identify.py).
 
 The noise sigma is the dataset's amplitude noise (``noise`` of make_dataset, 0.015 in ln A)
 without the speed-jitter part, and the fit may stop short of the optimum (a chord
@@ -30,15 +31,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import lsq_linear
 
-from pyfmu_wrapper.apps.diagnosis.calibration import BOUND_SD, PRIORS
-from pyfmu_wrapper.relations import linear_steady_state
+from pyfmu_wrapper.apps.diagnosis.calibration import BOUND_SD, PRIORS, jacobian, scaled
+from pyfmu_wrapper.apps.diagnosis.data import Dataset, Point
+from tests.independent_rig.identify import IDENTIFIABLE_OVER_NOISE
 
 from . import rig_emulator as em
 
-#: a systematic part of 1.118 sigma makes a residual's RMS 1.5x the noise: sqrt(1.5^2 - 1)
-IDENTIFIABLE_OVER_NOISE = math.sqrt(1.5 ** 2 - 1.0)
-#: central-difference step in ln(theta) of the linear model's Jacobian
-JAC_STEP = 1e-3
+__all__ = ["IDENTIFIABLE_OVER_NOISE", "Identification", "identify", "identify_rows"]
 #: Gauss-Newton steps (emulator runs of every point) at most; a step that does not lower
 #: the sum of squares is halved once, then the fit stops
 MAX_ITERATIONS = 4
@@ -67,10 +66,10 @@ class Identification:
         return self.gap_ln / self.sigma_ln
 
 
-def _nominal_log(rows: list[dict], z: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
-    """ln A of the emulator without effect at the rows' true speeds, parameters
-    nominal * exp(z)."""
-    params = {n: em.PAPER[n] * math.exp(float(v)) for n, v in zip(names, z, strict=True)}
+def _nominal_log(rows: list[dict], z: np.ndarray) -> np.ndarray:
+    """ln A of the emulator without effect at the rows' true speeds, the calibrated
+    parameters at nominal * exp(z)."""
+    params = scaled(em.PAPER, z)
     out = np.empty(len(rows))
     for config in ("no_tmd", "tmd"):
         idx = [i for i, r in enumerate(rows) if r["config"] == config]
@@ -82,27 +81,6 @@ def _nominal_log(rows: list[dict], z: np.ndarray, names: tuple[str, ...]) -> np.
     return out
 
 
-def _linear_jacobian(rows: list[dict], z: np.ndarray, names: tuple[str, ...]
-                     ) -> np.ndarray:
-    """d ln A_i / d z_j (N, P) of the describing-function linear model (the TMD's dry
-    friction as its harmonic equivalent damping) at nominal * exp(z), central differences."""
-    J = np.empty((len(rows), len(names)))
-
-    def log_amp(zz: np.ndarray, r: dict) -> float:
-        params = {**em.PAPER, **{n: em.PAPER[n] * math.exp(float(v))
-                                 for n, v in zip(names, zz, strict=True)}}
-        ratio = None if r["config"] == "no_tmd" else r["ratio"]
-        return math.log(abs(linear_steady_state(r["true_speed_rpm"], ratio, params,
-                                                describing_function=ratio is not None)["X"]))
-
-    for j in range(len(names)):
-        e = np.zeros(len(names))
-        e[j] = JAC_STEP
-        for i, r in enumerate(rows):
-            J[i, j] = (log_amp(z + e, r) - log_amp(z - e, r)) / (2.0 * JAC_STEP)
-    return J
-
-
 def identify_rows(rows: list[dict], noise: float = 0.015) -> Identification:
     """The calibrated gap of a dataset made by rig_emulator.make_dataset (its rows, with
     their ``true_*`` fields)."""
@@ -111,19 +89,22 @@ def identify_rows(rows: list[dict], noise: float = 0.015) -> Identification:
     truth = np.log([r["true_amplitude_m"] for r in rows])
     if not np.all(np.isfinite(truth)):
         raise ValueError("true_amplitude_m: the emulator left a point without amplitude")
+    # the calibration's describing-function Jacobian (calibration.jacobian), at the true speeds
+    at_true = Dataset([Point(r["config"], r["ratio"], r["true_speed_rpm"],
+                             r["true_amplitude_m"], i + 1) for i, r in enumerate(rows)])
     calls = 0
 
     def residual(z: np.ndarray) -> np.ndarray:
         nonlocal calls
         calls += 1
-        r = _nominal_log(rows, z, names) - truth
+        r = _nominal_log(rows, z) - truth
         # a point whose emulator run diverges at these parameters counts as far off
         return np.where(np.isfinite(r), r, 1.0)
 
     z = np.zeros(len(names))
     r0 = residual(z)
     r, best = r0, float(np.sum(r0 ** 2))
-    J = _linear_jacobian(rows, z, names)
+    J = jacobian(at_true, em.PAPER, z)
     for _ in range(MAX_ITERATIONS):
         # min || r + J dz || within the boxes |z + dz| <= half
         step = lsq_linear(J, -r, bounds=(-half - z, half - z)).x
@@ -137,7 +118,7 @@ def identify_rows(rows: list[dict], noise: float = 0.015) -> Identification:
         if not float(np.sum(r_new ** 2)) < best:
             break
         z, r, best = z + step, r_new, float(np.sum(r_new ** 2))
-        J = _linear_jacobian(rows, z, names)
+        J = jacobian(at_true, em.PAPER, z)
     gap = float(np.sqrt(np.mean(r ** 2)))
     return Identification(
         gap_ln=gap, uncalibrated_gap_ln=float(np.sqrt(np.mean(r0 ** 2))), sigma_ln=noise,
